@@ -1,0 +1,649 @@
+"""Case files (TOML): schema, validation, variants, ``--set`` overrides, and the build into core objects.
+
+This is the input edge. Every mistake becomes one :class:`~dcmg.errors.InputError` line naming the
+file, the field, the value and the rule it breaks. The full reference is ``docs/case-file.md``.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import re
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from .case import Case
+from .control import Controller
+from .errors import InputError, ModelError
+from .events import Event, Scenario, validate_event, windows
+from .network import Network
+
+Num = Annotated[float, Field(allow_inf_nan=False)]
+Pos = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNeg = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Value = float | str  # a number or a symbolic expression such as "V_max" or "0.7 D"
+PerDG = Value | list[Value]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
+
+class CaseMeta(_Strict):
+    name: str
+    description: str = ""
+    V_n: Pos
+    default_variant: str | None = None
+
+
+class PerUnit(_Strict):
+    R: Pos | None = Field(None, description="resistance base [ohm]")
+    L: Pos | None = Field(None, description="inductance base [H]")
+
+
+class BusIn(_Strict):
+    name: str
+    C: Pos = Field(description="shunt capacitance [F]")
+
+
+class _RL(_Strict):
+    R: Pos | None = None
+    L: Pos | None = None
+    R_pu: Pos | None = None
+    L_pu: Pos | None = None
+
+
+class LineIn(_RL):
+    name: str
+    from_: str = Field(alias="from")
+    to: str
+
+
+class DGIn(_RL):
+    name: str
+    bus: str
+    I_rated: Pos = Field(description="rated current [A]")
+
+
+class LoadIn(_Strict):
+    name: str
+    bus: str
+    G: NonNeg = Field(0.0, description="constant conductance [S]")
+    I_cte: NonNeg = Field(0.0, description="constant current [A]")
+
+
+class CommIn(_Strict):
+    links: list[tuple[str, str]] | None = None
+    weights: list[Pos] | None = None
+    adjacency: list[list[NonNeg]] | None = None
+
+
+class ControllerIn(_Strict):
+    mu: Num = 0.05
+    phi: PerDG = 1.0
+    tau: PerDG = 1.0
+    tau_p: PerDG = 10.0
+    tau_d: PerDG = 10.0
+    K_v: PerDG = "V*"
+    k: Num = 10.0
+    b: Num = 5.0
+    alpha: PerDG = "V_max"
+    k_p: PerDG = 0.0
+    D1: PerDG = "D"
+    D2: PerDG = 0.0
+    v_tol: Value | None = None
+    B_v: PerDG = 0.0
+    B_zeta: PerDG = 0.0
+    B_lambda: PerDG = 0.0
+
+
+class ScaleIn(_Strict):
+    I_rated: Pos = 1.0
+    G: NonNeg = 1.0
+    I_cte: NonNeg = 1.0
+
+
+class ScenarioIn(_Strict):
+    t_end: Pos = 10.0
+
+
+class EventIn(_Strict):
+    t: Num
+    action: Literal["activate", "scale", "set", "disconnect", "connect"]
+    target: str | None = None
+    until: Num | None = None
+    factor: Num | None = None
+    value: Num | None = None
+
+
+class CaseIn(_Strict):
+    case: CaseMeta
+    per_unit: PerUnit = PerUnit()
+    bus: list[BusIn]
+    line: list[LineIn] = []
+    dg: list[DGIn]
+    load: list[LoadIn] = []
+    communication: CommIn
+    controller: ControllerIn = ControllerIn()
+    scale: ScaleIn = ScaleIn()
+    scenario: ScenarioIn = ScenarioIn()
+    event: list[EventIn] = []
+    variants: dict[str, dict[str, Any]] = {}
+
+
+#: sections that are lists of named tables (addressed by name in dotted paths)
+_LISTS = {"bus": BusIn, "line": LineIn, "dg": DGIn, "load": LoadIn, "event": EventIn}
+_TABLES = {"case": CaseMeta, "per_unit": PerUnit, "communication": CommIn,
+           "controller": ControllerIn, "scale": ScaleIn, "scenario": ScenarioIn}
+
+CONTROLLER_DOC = {
+    "mu": "voltage band half-width, V_max = (1 + mu) V_n",
+    "phi": "current set-point range, sigma in [1 - phi, 1 + phi] p.u.",
+    "tau": "inner integrator time constant [s]",
+    "tau_p": "primal (lambda) communication time constant [s]",
+    "tau_d": "dual (zeta) communication time constant [s]",
+    "K_v": "integrator gain [V]",
+    "k": "consensus gain on lambda",
+    "b": "steepness of the leakage rho(v)",
+    "alpha": "leakage coefficient of rho(v)",
+    "k_p": "proportional gain of omega2",
+    "D1": "weight of omega1 [V] (D1 + D2 = D)",
+    "D2": "weight of omega2 [V]",
+    "v_tol": "saturation tolerance of the leakage knees [V]",
+    "B_v": "constant leakage on v",
+    "B_zeta": "constant leakage on zeta",
+    "B_lambda": "virtual leakage on lambda (towards lambda*)",
+}
+
+# --- reading -------------------------------------------------------------------------------------
+
+
+def read_toml(path: str | Path) -> dict:
+    """Parse a TOML case file (one-line :class:`InputError` on failure)."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as e:
+        raise InputError(f"{p}: cannot read case file ({e.strerror})") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(f"{p}: malformed TOML: {e}") from None
+
+
+def parse_cli_value(text: str) -> Any:
+    """A ``--set`` value: a TOML literal (number, array, bool, quoted string) or a bare word."""
+    try:
+        return tomllib.loads(f"x = {text}")["x"]
+    except tomllib.TOMLDecodeError:
+        return text.strip()
+
+
+# --- dotted paths ----------------------------------------------------------------------------
+
+
+def _flatten(d: dict, prefix: str = "") -> dict[str, Any]:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def _model_fields(model) -> dict[str, str]:
+    """Map accepted keys (names and aliases) to field names."""
+    keys = {}
+    for name, f in model.model_fields.items():
+        keys[f.alias or name] = name
+        keys[name] = name
+    return keys
+
+
+def set_path(raw: dict, path: str, value: Any, source: str, origin: str = "--set") -> None:
+    """Set ``value`` at dotted ``path`` in the raw case dictionary (validated against the schema).
+
+    Paths: ``controller.<field>``, ``scale.<field>``, ``scenario.t_end``, ``case.V_n``,
+    ``per_unit.<R|L>``, ``<bus|line|dg|load>.<name>.<field>``, ``communication.<field>``.
+    """
+    parts = path.split(".")
+    bad = f"{source}: {origin} {path}"
+    head = parts[0]
+    if head in _TABLES and len(parts) == 2:
+        fields = _model_fields(_TABLES[head])
+        if parts[1] not in fields:
+            raise InputError(
+                f"{bad}: unknown field '{parts[1]}' in [{head}] "
+                f"(known: {', '.join(sorted(set(fields.values())))})"
+            )
+        raw.setdefault(head, {})[parts[1]] = value
+        return
+    if head in _LISTS and head != "event" and len(parts) == 3:
+        items = raw.get(head, [])
+        match = [it for it in items if str(it.get("name")) == parts[1]]
+        if not match:
+            names = ", ".join(str(it.get("name")) for it in items)
+            raise InputError(f"{bad}: no {head} named '{parts[1]}' (known: {names})")
+        fields = _model_fields(_LISTS[head])
+        if parts[2] not in fields or parts[2] == "name":
+            raise InputError(
+                f"{bad}: unknown field '{parts[2]}' for a {head} "
+                f"(known: {', '.join(sorted(set(fields.values()) - {'name'}))})"
+            )
+        match[0][parts[2]] = value
+        return
+    known = ", ".join([f"{t}.<field>" for t in _TABLES] + [f"{t}.<name>.<field>" for t in _LISTS
+                                                            if t != "event"])
+    raise InputError(f"{bad}: unknown path (known forms: {known})")
+
+
+# --- validation ------------------------------------------------------------------------------
+
+
+def _loc_text(loc: tuple, raw: dict) -> str:
+    out, node = [], raw
+    for part in loc:
+        if isinstance(part, int):
+            name = node[part].get("name") if isinstance(node, list) and isinstance(
+                node[part], dict) else None
+            out[-1] = f"{out[-1]}[{name if name is not None else part}]" if out else str(part)
+            node = node[part] if isinstance(node, list) else node
+        else:
+            out.append(str(part))
+            node = node.get(part, {}) if isinstance(node, dict) else {}
+    return ".".join(out)
+
+
+def _loc_value(loc: tuple, raw: Any) -> Any:
+    node = raw
+    for part in loc:
+        try:
+            node = node[part]
+        except (KeyError, IndexError, TypeError):
+            return None
+    return node
+
+
+def _first_error(e: ValidationError, raw: dict, source: str) -> InputError:
+    err = e.errors()[0]
+    loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p in (
+        "float", "str", "list[union[float,str]]", "function-after[...]")))
+    # drop union-branch tags pydantic appends (e.g. 'float', 'str', 'list[...]')
+    loc = tuple(p for p in loc if not (isinstance(p, str) and ("[" in p or p in ("float", "str"))))
+    path = _loc_text(loc, raw)
+    msg = err["msg"]
+    if err["type"] == "missing":
+        return InputError(f"{source}: {path}: required field is missing")
+    if err["type"] == "extra_forbidden":
+        return InputError(f"{source}: {path}: unknown field")
+    val = err.get("input", _loc_value(loc, raw))
+    return InputError(f"{source}: {path} = {val!r}: {msg[0].lower() + msg[1:]}")
+
+
+_SYM = re.compile(
+    r"^\s*(?:(?P<f>[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*\*?\s*)?"
+    r"(?P<s>V\*|V_star|V_max|V_min|V_n|D)\s*$"
+)
+
+
+def _resolve(value, symbols: dict[str, float], source: str, path: str) -> float:
+    if isinstance(value, bool):
+        raise InputError(f"{source}: {path} = {value!r}: must be a number")
+    if isinstance(value, int | float):
+        return float(value)
+    m = _SYM.match(str(value))
+    if not m:
+        raise InputError(
+            f"{source}: {path} = {value!r}: must be a number or '<factor> <symbol>' with symbol "
+            "one of V*, V_max, V_min, V_n, D"
+        )
+    sym = "V*" if m["s"] == "V_star" else m["s"]
+    return (float(m["f"]) if m["f"] else 1.0) * symbols[sym]
+
+
+def _per_dg(value, n: int, symbols, source: str, path: str) -> np.ndarray:
+    if isinstance(value, list):
+        if len(value) != n:
+            raise InputError(
+                f"{source}: {path} = {value!r}: a per-DG list needs {n} entries, got {len(value)}"
+            )
+        arr = np.array([_resolve(v, symbols, source, f"{path}[{i}]") for i, v in enumerate(value)])
+    else:
+        arr = np.full(n, _resolve(value, symbols, source, path))
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{source}: {path} = {value!r}: must be finite")
+    return arr
+
+
+def _require(ok, source, path, value, rule):
+    if not np.all(ok):
+        raise InputError(f"{source}: {path} = {value!r}: {rule}")
+
+
+# --- building --------------------------------------------------------------------------------
+
+
+def _rl(item: _RL, base: PerUnit, source: str, where: str) -> tuple[float, float]:
+    out = []
+    for q in ("R", "L"):
+        si, pu = getattr(item, q), getattr(item, f"{q}_pu")
+        if (si is None) == (pu is None):
+            raise InputError(f"{source}: {where}: give exactly one of {q} (SI) or {q}_pu")
+        if pu is not None:
+            b = getattr(base, q)
+            if b is None:
+                raise InputError(
+                    f"{source}: {where}.{q}_pu = {pu!r}: needs a base per_unit.{q} in [per_unit]"
+                )
+            out.append(pu * b)
+        else:
+            out.append(si)
+    return out[0], out[1]
+
+
+def build_case(raw: dict, source: str = "<case>", variant: str | None = None,
+               overrides: dict[str, Any] | None = None) -> Case:
+    """Validate a raw case dictionary, apply a variant and overrides, and build a :class:`Case`.
+
+    Parameters
+    ----------
+    raw : dict
+        Parsed TOML.
+    source : str
+        Name used in error messages (file path or built-in case name).
+    variant : str, optional
+        Key of ``[variants]`` to apply (``case.default_variant`` when omitted).
+    overrides : dict, optional
+        Dotted path -> value, applied after the variant (``--set``).
+    """
+    raw = copy.deepcopy(raw)
+    variants = raw.get("variants", {}) if isinstance(raw.get("variants", {}), dict) else {}
+    if variant is None:
+        variant = (raw.get("case") or {}).get("default_variant")
+        variant = None if variant is None else str(variant)
+    if variant is not None:
+        if variant not in variants:
+            known = ", ".join(variants) or "none"
+            raise InputError(f"{source}: unknown scheme '{variant}' (known: {known})")
+        for path, val in _flatten({k: v for k, v in variants[variant].items()
+                                   if k != "description"}).items():
+            set_path(raw, path, val, source, origin=f"variants.{variant}:")
+    for path, val in (overrides or {}).items():
+        set_path(raw, path, val, source)
+    try:
+        cin = CaseIn.model_validate(raw)
+    except ValidationError as e:
+        raise _first_error(e, raw, source) from None
+
+    net = _build_network(cin, source)
+    ctrl = _build_controller(cin, net, source)
+    scenario = _build_scenario(cin, net, source)
+    try:
+        windows(net, scenario)
+    except ModelError as e:
+        raise InputError(f"{source}: {e}") from None
+    desc = cin.case.description
+    if variant is not None and variants[variant].get("description"):
+        desc = f"{desc} -- {variants[variant]['description']}"
+    return Case(
+        name=cin.case.name, network=net, controller=ctrl, scenario=scenario, description=desc,
+        variant=variant, source=source, params=cin.model_dump(by_alias=True),
+    )
+
+
+def _names(items, kind, source):
+    names = [it.name for it in items]
+    seen = set()
+    for n in names:
+        if n in seen:
+            raise InputError(f"{source}: {kind}[{n}].name = {n!r}: names must be unique")
+        seen.add(n)
+    return names
+
+
+def _build_network(c: CaseIn, source: str) -> Network:
+    buses = _names(c.bus, "bus", source)
+    bidx = {n: i for i, n in enumerate(buses)}
+
+    def bus_of(name, where):
+        if name not in bidx:
+            raise InputError(f"{source}: {where} = {name!r}: no such bus (known: "
+                             f"{', '.join(buses)})")
+        return bidx[name]
+
+    lines = _names(c.line, "line", source)
+    lf, lt, R_E, L_E = [], [], [], []
+    for ln in c.line:
+        a = bus_of(ln.from_, f"line[{ln.name}].from")
+        b = bus_of(ln.to, f"line[{ln.name}].to")
+        if a == b:
+            raise InputError(f"{source}: line[{ln.name}].to = {ln.to!r}: a line needs two buses")
+        r, l = _rl(ln, c.per_unit, source, f"line[{ln.name}]")
+        lf.append(a), lt.append(b), R_E.append(r), L_E.append(l)
+    dgs = _names(c.dg, "dg", source)
+    if not dgs:
+        raise InputError(f"{source}: dg: at least one DG is required")
+    dbus, R_G, L_G, Ir = [], [], [], []
+    for d in c.dg:
+        dbus.append(bus_of(d.bus, f"dg[{d.name}].bus"))
+        r, l = _rl(d, c.per_unit, source, f"dg[{d.name}]")
+        R_G.append(r), L_G.append(l), Ir.append(d.I_rated * c.scale.I_rated)
+    loads = _names(c.load, "load", source)
+    lb = [bus_of(ld.bus, f"load[{ld.name}].bus") for ld in c.load]
+    G = [ld.G * c.scale.G for ld in c.load]
+    Ic = [ld.I_cte * c.scale.I_cte for ld in c.load]
+    links, weights = _build_links(c.communication, dgs, source)
+    f = np.array
+    return Network(
+        V_n=c.case.V_n, buses=tuple(buses), C=f([b.C for b in c.bus], float),
+        lines=tuple(lines), line_from=f(lf, int), line_to=f(lt, int),
+        R_line=f(R_E, float), L_line=f(L_E, float),
+        dgs=tuple(dgs), dg_bus=f(dbus, int), R_dg=f(R_G, float), L_dg=f(L_G, float),
+        I_rated=f(Ir, float), loads=tuple(loads), load_bus=f(lb, int),
+        G_load=f(G, float), I_load=f(Ic, float),
+        links=f(links, int).reshape(-1, 2), link_weight=f(weights, float),
+    )
+
+
+def _build_links(comm: CommIn, dgs: list[str], source: str):
+    didx = {n: i for i, n in enumerate(dgs)}
+    if (comm.links is None) == (comm.adjacency is None):
+        raise InputError(f"{source}: communication: give exactly one of links or adjacency")
+    pairs: dict[tuple[int, int], float] = {}
+    if comm.adjacency is not None:
+        A = np.array(comm.adjacency, float)
+        if A.shape != (len(dgs), len(dgs)):
+            raise InputError(f"{source}: communication.adjacency: must be {len(dgs)} x "
+                             f"{len(dgs)} (one row per DG), got shape {A.shape}")
+        if not np.allclose(A, A.T, rtol=1e-12, atol=0):
+            i, j = np.argwhere(~np.isclose(A, A.T, rtol=1e-12, atol=0))[0]
+            raise InputError(
+                f"{source}: communication.adjacency[{i}][{j}] = {A[i, j]!r}: the communication "
+                f"graph must be undirected (a_ij = a_ji, but a_ji = {A[j, i]!r}; Assumption 1)")
+        if np.any(np.diag(A) != 0):
+            raise InputError(f"{source}: communication.adjacency: diagonal must be zero")
+        for i, j in zip(*np.nonzero(np.triu(A)), strict=True):
+            pairs[(int(i), int(j))] = float(A[i, j])
+    else:
+        w = comm.weights if comm.weights is not None else [1.0] * len(comm.links)
+        if len(w) != len(comm.links):
+            raise InputError(f"{source}: communication.weights: needs {len(comm.links)} entries "
+                             f"(one per link), got {len(w)}")
+        for k, ((a, b), wk) in enumerate(zip(comm.links, w, strict=True)):
+            for n in (a, b):
+                if n not in didx:
+                    raise InputError(f"{source}: communication.links[{k}] = {[a, b]!r}: no DG "
+                                     f"named {n!r} (known: {', '.join(dgs)})")
+            i, j = didx[a], didx[b]
+            if i == j:
+                raise InputError(f"{source}: communication.links[{k}] = {[a, b]!r}: a link needs "
+                                 "two distinct DGs")
+            key = (min(i, j), max(i, j))
+            if key in pairs:
+                if pairs[key] != wk:
+                    raise InputError(
+                        f"{source}: communication.links[{k}] = {[a, b]!r}: weight {wk!r} differs "
+                        f"from the reverse link's {pairs[key]!r}: the communication graph must be "
+                        "undirected (Assumption 1)")
+                raise InputError(f"{source}: communication.links[{k}] = {[a, b]!r}: duplicate "
+                                 "link (links are undirected; list each pair once)")
+            pairs[key] = float(wk)
+    return [list(k) for k in pairs], list(pairs.values())
+
+
+def _build_controller(c: CaseIn, net: Network, source: str) -> Controller:
+    ci = c.controller
+    n = net.n_dg
+    mu = ci.mu
+    _require(0 < mu < 1, source, "controller.mu", mu, "must be in (0, 1)")
+    V_n = net.V_n
+    V_max, V_min = (1 + mu) * V_n, (1 - mu) * V_n
+    D = 0.5 * (V_max - V_min)
+    sym = {"V*": 0.5 * (V_max + V_min), "V_max": V_max, "V_min": V_min, "V_n": V_n, "D": D}
+    vals: dict[str, Any] = {}
+    rules = {
+        "tau": ("gt", 0), "tau_p": ("gt", 0), "tau_d": ("gt", 0), "K_v": ("gt", 0),
+        "alpha": ("ge", 0), "k_p": ("ge", 0), "D1": ("gt", 0), "D2": ("ge", 0),
+        "phi": ("gt", 0), "B_v": ("ge", 0), "B_zeta": ("ge", 0), "B_lambda": ("ge", 0),
+    }
+    for name, (op, lim) in rules.items():
+        raw = getattr(ci, name)
+        arr = _per_dg(raw, n, sym, source, f"controller.{name}")
+        ok = arr > lim if op == "gt" else arr >= lim
+        bad = raw if not isinstance(raw, list) else raw[int(np.argmin(ok))]
+        _require(ok, source, f"controller.{name}", bad,
+                 f"must be {'>' if op == 'gt' else '>='} {lim}")
+        vals[name] = arr
+    for name in ("k", "b"):
+        v = getattr(ci, name)
+        _require(v > 0, source, f"controller.{name}", v, "must be > 0")
+    s = vals["D1"] + vals["D2"]
+    if not np.allclose(s, D, rtol=1e-9, atol=1e-12):
+        i = int(np.argmax(np.abs(s - D)))
+        raise InputError(
+            f"{source}: controller.D1 + controller.D2 = {s[i]!r} (DG {net.dgs[i]}): must equal "
+            f"D = (V_max - V_min)/2 = {D!r} V")
+    v_tol = 0.1 * V_n / 48.0 if ci.v_tol is None else _resolve(ci.v_tol, sym, source,
+                                                                "controller.v_tol")
+    _require(0 < v_tol < D and math.isfinite(v_tol), source, "controller.v_tol", ci.v_tol,
+             f"must be in (0, D = {D:g} V)")
+    return Controller(V_n=V_n, mu=mu, k=ci.k, b=ci.b, v_tol=v_tol,
+                      lambda_star=np.zeros(n), **vals)
+
+
+def _target(t: str | None, net: Network, source: str, where: str):
+    if not t:
+        raise InputError(f"{source}: {where}.target: required for this action")
+    parts = t.split(".")
+    kinds = {"dg": net.dgs, "load": net.loads, "bus": net.buses, "line": net.lines}
+    if parts[0] == "link" and len(parts) == 2:
+        ab = parts[1].split("-")
+        if len(ab) == 2 and all(x in net.dgs for x in ab):
+            i, j = net.dgs.index(ab[0]), net.dgs.index(ab[1])
+            for k, (a, b) in enumerate(net.links):
+                if {a, b} == {i, j}:
+                    return "link", k, None
+        raise InputError(f"{source}: {where}.target = {t!r}: no such communication link "
+                         f"(known: {', '.join(net.link_names)})")
+    if parts[0] not in kinds or len(parts) not in (2, 3):
+        raise InputError(f"{source}: {where}.target = {t!r}: must be dg.<name>, load.<name>, "
+                         "bus.<name>, line.<name>, link.<dg>-<dg> or load.<name>.<G|I_cte>")
+    names = kinds[parts[0]]
+    if parts[1] not in names:
+        raise InputError(f"{source}: {where}.target = {t!r}: unknown {parts[0]} '{parts[1]}' "
+                         f"(known: {', '.join(names)})")
+    return parts[0], names.index(parts[1]), (parts[2] if len(parts) == 3 else None)
+
+
+def _build_scenario(c: CaseIn, net: Network, source: str) -> Scenario:
+    t_end = c.scenario.t_end
+    evs: list[Event] = []
+    for k, e in enumerate(c.event):
+        where = f"event[{k}]"
+        for tt, nm in ((e.t, "t"), (e.until, "until")):
+            if tt is not None and not (0 <= tt <= t_end):
+                raise InputError(f"{source}: {where}.{nm} = {tt!r}: outside the run "
+                                 f"[0, scenario.t_end = {t_end:g}] s")
+        if e.until is not None and e.until <= e.t:
+            raise InputError(f"{source}: {where}.until = {e.until!r}: must be after t = {e.t!r}")
+        if e.action == "activate":
+            if e.target not in (None, "control"):
+                raise InputError(f"{source}: {where}.target = {e.target!r}: activate takes no "
+                                 "target (or 'control')")
+            evs.append(Event(e.t, "activate", label="control activation"))
+            continue
+        kind, idx, fld = _target(e.target, net, source, where)
+        if e.action in ("scale", "set"):
+            if kind != "load" or fld not in ("G", "I_cte"):
+                raise InputError(f"{source}: {where}.target = {e.target!r}: {e.action} needs "
+                                 "load.<name>.G or load.<name>.I_cte")
+            key = "factor" if e.action == "scale" else "value"
+            val = getattr(e, key)
+            if val is None or val < 0:
+                raise InputError(f"{source}: {where}.{key} = {val!r}: {e.action} needs a "
+                                 f"non-negative {key}")
+            name = net.loads[idx]
+            lab = f"{'x' if key == 'factor' else '= '}{val:g}"
+            evs.append(Event(e.t, e.action, kind, idx, fld, val, f"load {name} {fld} {lab}"))
+            if e.until is not None:
+                if e.action == "scale" and val == 0:
+                    raise InputError(f"{source}: {where}.factor = 0.0: cannot be undone at until")
+                back = ("scale", 1.0 / val) if e.action == "scale" else (
+                    "set", float((net.G_load if fld == "G" else net.I_load)[idx]))
+                evs.append(Event(e.until, back[0], kind, idx, fld, back[1],
+                                 f"load {name} {fld} restored"))
+        else:
+            if fld is not None:
+                raise InputError(f"{source}: {where}.target = {e.target!r}: {e.action} takes "
+                                 "a unit (dg.<name>, load.<name>, bus.<name>, line.<name>, link)")
+            name = (net.link_names if kind == "link" else
+                    {"dg": net.dgs, "load": net.loads, "bus": net.buses,
+                     "line": net.lines}[kind])[idx]
+            evs.append(Event(e.t, e.action, kind, idx, label=f"{e.action} {kind} {name}"))
+            if e.until is not None:
+                other = "connect" if e.action == "disconnect" else "disconnect"
+                evs.append(Event(e.until, other, kind, idx, label=f"{other} {kind} {name}"))
+    for ev in evs:
+        try:
+            validate_event(net, ev, t_end)
+        except ModelError as err:
+            raise InputError(f"{source}: {ev.describe()}: {err}") from None
+    evs.sort(key=lambda e: e.t)
+    return Scenario(t_end=t_end, events=tuple(evs))
+
+
+def load_case(case: str | Path, scheme: str | None = None,
+              overrides: dict[str, Any] | None = None) -> Case:
+    """Load a built-in case by name or a TOML case file by path.
+
+    Parameters
+    ----------
+    case : str or Path
+        Built-in name (see :func:`dcmg.cases`) or path to a ``.toml`` file.
+    scheme : str, optional
+        Variant to apply (for ``paper4``: ``"1"``..``"5"``, ``"pi"``).
+    overrides : dict, optional
+        Dotted path -> value (the CLI's ``--set``); strings are parsed as TOML literals.
+
+    Examples
+    --------
+    >>> c = load_case("paper4", scheme="5", overrides={"controller.tau_p": 20.0})
+    """
+    from .cases import builtin_names, builtin_raw
+
+    p = Path(case)
+    if str(case) in builtin_names() and not p.suffix:
+        raw, source = builtin_raw(str(case)), str(case)
+    elif p.suffix == ".toml" or p.exists():
+        raw, source = read_toml(p), str(p)
+    else:
+        raw, source = builtin_raw(str(case)), str(case)  # raises the unknown-case error
+    ov = {k: (parse_cli_value(v) if isinstance(v, str) else v)
+          for k, v in (overrides or {}).items()}
+    return build_case(raw, source, None if scheme is None else str(scheme), ov)

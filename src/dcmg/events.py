@@ -1,0 +1,126 @@
+"""Scheduled events and their semantics (NOTES section 2).
+
+Actions:
+
+- ``activate``: the controller starts. Before it every converter holds ``u = V*`` and the controller
+  states stay at zero.
+- ``scale`` / ``set``: multiply / set a load's ``G`` or ``I_cte`` (a scale multiplies the present value).
+- ``disconnect`` / ``connect``: open / close a DG, load, bus, line or communication link. A
+  disconnected DG's current is forced to zero and held, its links leave the communication graph and
+  its controller states are held until it reconnects, when they resume. A disconnected load has
+  ``G = I_cte = 0`` (bus and capacitor stay). A disconnected bus removes its loads, the DGs on it and
+  every line touching it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ModelError
+from .network import Network, check_topology
+from .operating import Operating
+
+ACTIONS = ("activate", "scale", "set", "disconnect", "connect")
+SWITCHABLE = ("dg", "load", "bus", "line", "link")
+LOAD_FIELDS = ("G", "I_cte")
+
+
+@dataclass(frozen=True)
+class Event:
+    """One scheduled change at time ``t`` [s].
+
+    ``kind``/``index`` name the unit (``None`` for ``activate``), ``field`` the load quantity for
+    ``scale``/``set``, ``value`` the factor or the new value [S or A].
+    """
+
+    t: float
+    action: str
+    kind: str | None = None
+    index: int = -1
+    field: str | None = None
+    value: float | None = None
+    label: str = ""
+
+    def describe(self) -> str:
+        return self.label or f"{self.action} {self.kind or ''}".strip()
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Run length and the time-ordered events. ``control_start`` is the activation time, or
+    ``None`` when the controller is active from t = 0."""
+
+    t_end: float
+    events: tuple[Event, ...] = ()
+
+    @property
+    def control_start(self) -> float | None:
+        for e in self.events:
+            if e.action == "activate":
+                return e.t
+        return None
+
+
+def apply_event(op: Operating, ev: Event) -> Operating:
+    """Operating state after ``ev`` (pure)."""
+    if ev.action == "activate":
+        return op.replace(control_on=True)
+    if ev.action in ("scale", "set"):
+        attr = {"G": "G_load", "I_cte": "I_load"}[ev.field]
+        arr = getattr(op, attr).copy()
+        arr[ev.index] = arr[ev.index] * ev.value if ev.action == "scale" else ev.value
+        return op.replace(**{attr: arr})
+    off = ev.action == "disconnect"
+    attr = f"{ev.kind}_off"
+    arr = getattr(op, attr).copy()
+    arr[ev.index] = off
+    return op.replace(**{attr: arr})
+
+
+@dataclass(frozen=True)
+class Window:
+    """A time interval with a constant operating state; ``events`` happened at ``start``."""
+
+    start: float
+    end: float
+    op: Operating
+    events: tuple[Event, ...]
+
+
+def windows(net: Network, scenario: Scenario) -> list[Window]:
+    """Split ``[0, t_end]`` at the event times and give the operating state of each piece.
+
+    Raises :class:`ModelError` if an event leaves the communication graph disconnected or a bus
+    without an electrical path to a connected DG.
+    """
+    op = Operating.base(net, control_on=scenario.control_start is None)
+    check_topology(net, op.dg_on, op.line_on, op.bus_on, op.link_on, "in the base topology")
+    times = sorted({0.0, scenario.t_end, *(e.t for e in scenario.events)})
+    times = [t for t in times if t <= scenario.t_end]
+    out: list[Window] = []
+    for a, b in zip(times[:-1], times[1:], strict=True):
+        evs = tuple(e for e in scenario.events if e.t == a)
+        for e in evs:
+            op = apply_event(op, e)
+        if any(e.action in ("disconnect", "connect") for e in evs):
+            check_topology(
+                net, op.dg_on, op.line_on, op.bus_on, op.link_on,
+                f"after the event(s) at t = {a:g} s ({'; '.join(e.describe() for e in evs)})",
+            )
+        out.append(Window(a, b, op, evs))
+    return out
+
+
+def validate_event(net: Network, ev: Event, t_end: float) -> None:
+    """Check one event against the network and the run length (raises :class:`ModelError`)."""
+    if ev.action not in ACTIONS:
+        raise ModelError(f"unknown action '{ev.action}' (known: {', '.join(ACTIONS)})")
+    if not (np.isfinite(ev.t) and 0.0 <= ev.t <= t_end):
+        raise ModelError(f"event time {ev.t!r} is outside the run [0, {t_end:g}] s")
+    if ev.action in ("scale", "set"):
+        if ev.kind != "load" or ev.field not in LOAD_FIELDS:
+            raise ModelError(f"{ev.action} applies to load.<name>.G or load.<name>.I_cte")
+        if ev.value is None or not np.isfinite(ev.value) or ev.value < 0:
+            raise ModelError(f"{ev.action} needs a finite non-negative value, got {ev.value!r}")

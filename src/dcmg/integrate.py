@@ -1,0 +1,364 @@
+"""Stiff integrator: the L-stable Rosenbrock method Rodas3 with the model's analytic Jacobian.
+
+Why a Rosenbrock method, written here: the grids couple lightly damped LC modes (kHz on feeders) with
+controller modes of seconds and a leakage mode of 1e5 s. The integrator must be L-stable (strong
+damping of the unresolved stiff modes; BDF of order > 2, scipy's default stiff choice, is not even
+A-stable, so it cuts its order or its step on oscillatory modes) and should exploit the exact
+Jacobian we have. A Rosenbrock method does exactly that: each step is linearly implicit, needs no
+Newton iteration (no convergence failures when a tanh saturates) and costs one Jacobian, one LU and
+three right-hand sides. scipy ships no Rosenbrock method and runs its step loop in Python (about
+0.1-0.3 ms per step); here the loop is compiled with numba for grids small enough for dense linear
+algebra, and runs in Python around a sparse LU (SuperLU) for large grids, where the factorization
+dominates anyway.
+
+Method: Rodas3 (Sandu et al., Atmos. Environ. 31, 1997), 4 stages, order 3 with an embedded order-2
+solution, stiffly accurate, L-stable, gamma = 1/2. In standard form::
+
+    alpha = [[0,0,0,0], [0,0,0,0], [1,0,0,0], [3/4,-1/4,1/2,0]]
+    Gamma = [[1/2,0,0,0], [1,1/2,0,0], [-1/4,-1/4,1/2,0], [1/12,1/12,-2/3,1/2]]
+    b = [5/6,-1/6,-1/6,1/2],  b_hat = [3/4,-1/4,1/2,0]
+
+It is used in the transformed form of Hairer & Wanner (II, sec. IV.7), computed from these tables
+in :func:`rodas3_tableau` (``a = alpha Gamma^-1``, ``C = diag(1/gamma) - Gamma^-1``,
+``m = b Gamma^-1``). Output at arbitrary times is by cubic Hermite interpolation on each accepted
+step (third order, like the method). Step-size control: ``h_new = h * clip(0.9 err^(-1/3), 0.2, 5)``
+with the weighted RMS norm ``err = rms(e / (atol + rtol max(|y|, |y_new|)))``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from . import kernels as K
+
+GAMMA = 0.5
+
+
+def rodas3_tableau() -> dict[str, np.ndarray]:
+    """Rodas3 coefficients, standard form and the transformed (implementation) form."""
+    alpha = np.array([[0, 0, 0, 0], [0, 0, 0, 0], [1, 0, 0, 0], [0.75, -0.25, 0.5, 0]], float)
+    Gam = np.array([[0.5, 0, 0, 0], [1, 0.5, 0, 0], [-0.25, -0.25, 0.5, 0],
+                    [1 / 12, 1 / 12, -2 / 3, 0.5]], float)
+    b = np.array([5 / 6, -1 / 6, -1 / 6, 0.5])
+    bh = np.array([0.75, -0.25, 0.5, 0.0])
+    Gi = np.linalg.inv(Gam)
+    return {"alpha": alpha, "Gamma": Gam, "b": b, "b_hat": bh,
+            "a": alpha @ Gi, "C": np.diag(1 / np.diag(Gam)) - Gi, "m": b @ Gi, "m_hat": bh @ Gi}
+
+
+_T = rodas3_tableau()
+# the transformed tableau is sparse and exact in binary: a31 = a41 = 2, a43 = 1, c21 = 4,
+# c31 = c41 = 1, c32 = c42 = -1, c43 = -8/3, m = (2, 0, 1, 1), m_hat = (2, 0, 1, 0)
+A31, A41, A43 = _T["a"][2, 0], _T["a"][3, 0], _T["a"][3, 2]
+C21, C31, C32 = _T["C"][1, 0], _T["C"][2, 0], _T["C"][2, 1]
+C41, C42, C43 = _T["C"][3, 0], _T["C"][3, 1], _T["C"][3, 2]
+assert np.allclose(_T["a"][1], 0) and np.allclose(_T["a"][3, 1], 0)
+assert np.allclose(_T["m"], [A41, 0, A43, 1]) and np.allclose(_T["m_hat"], [A41, 0, A43, 0])
+
+STATUS = {0: "reached the end of the window", -1: "too many steps",
+          -2: "step size became too small", -3: "non-finite state"}
+
+
+@dataclass
+class Options:
+    """Integrator options.
+
+    Parameters
+    ----------
+    rtol, atol : float
+        Relative and absolute tolerances (``atol`` may be per state).
+    h_max : float
+        Largest step [s] (``inf``: none).
+    max_steps : int
+        Step limit per event window.
+    dense_max : int
+        Largest system integrated with the compiled dense loop; above it the sparse loop is used.
+    """
+
+    rtol: float = 1e-6
+    atol: float | np.ndarray = 1e-8
+    h_max: float = np.inf
+    max_steps: int = 1_000_000
+    dense_max: int = 400
+
+
+@nb.njit(cache=True, nogil=True)
+def lu_factor(M):
+    """In-place LU factorization with partial pivoting (Doolittle); returns ``(LU, piv)``.
+
+    numba exposes no LU factorization (only ``solve``/``inv``), and LAPACK through ctypes pointers
+    would disable numba's compile cache; this is the textbook algorithm (Golub & Van Loan 3.4.1).
+    """
+    n = M.shape[0]
+    piv = np.arange(n)
+    for k in range(n):
+        p = k
+        big = abs(M[k, k])
+        for i in range(k + 1, n):
+            if abs(M[i, k]) > big:
+                big = abs(M[i, k])
+                p = i
+        if p != k:
+            for j in range(n):
+                tmp = M[k, j]
+                M[k, j] = M[p, j]
+                M[p, j] = tmp
+            tmp2 = piv[k]
+            piv[k] = piv[p]
+            piv[p] = tmp2
+        d = M[k, k]
+        if d == 0.0:
+            continue
+        for i in range(k + 1, n):
+            l = M[i, k] / d
+            if l != 0.0:
+                M[i, k] = l
+                for j in range(k + 1, n):
+                    M[i, j] -= l * M[k, j]
+    return M, piv
+
+
+@nb.njit(cache=True, nogil=True)
+def lu_solve(LU, piv, b):
+    """Solve ``M x = b`` from :func:`lu_factor` (``piv`` is the row permutation)."""
+    n = b.size
+    x = np.empty(n)
+    for i in range(n):
+        s = b[piv[i]]
+        for j in range(i):
+            s -= LU[i, j] * x[j]
+        x[i] = s
+    for i in range(n - 1, -1, -1):
+        s = x[i]
+        for j in range(i + 1, n):
+            s -= LU[i, j] * x[j]
+        x[i] = s / LU[i, i]
+    return x
+
+
+@nb.njit(cache=True, nogil=True)
+def _wrms(e, y, ynew, rtol, atol):
+    s = 0.0
+    n = e.size
+    for i in range(n):
+        sc = atol[i] + rtol * max(abs(y[i]), abs(ynew[i]))
+        s += (e[i] / sc) ** 2
+    return np.sqrt(s / n)
+
+
+@nb.njit(cache=True, nogil=True)
+def _hermite(y0, f0, y1, f1, h, th):
+    t2 = th * th
+    t3 = t2 * th
+    return ((2 * t3 - 3 * t2 + 1) * y0 + (t3 - 2 * t2 + th) * h * f0
+            + (-2 * t3 + 3 * t2) * y1 + (t3 - t2) * h * f1)
+
+
+@nb.njit(cache=True, nogil=True)
+def _initial_step(y, f0, t_span, rtol, atol, h_max, Aptr, Aind, Adat, c, P, S, off):
+    """Hairer-Wanner starting step for a method of order 3."""
+    n = y.size
+    d0 = 0.0
+    d1 = 0.0
+    for i in range(n):
+        sc = atol[i] + rtol * abs(y[i])
+        d0 += (y[i] / sc) ** 2
+        d1 += (f0[i] / sc) ** 2
+    d0 = np.sqrt(d0 / n)
+    d1 = np.sqrt(d1 / n)
+    h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+    h0 = min(h0, t_span)
+    f1 = K.rhs(y + h0 * f0, Aptr, Aind, Adat, c, P, S, off)
+    d2 = 0.0
+    for i in range(n):
+        sc = atol[i] + rtol * abs(y[i])
+        d2 += ((f1[i] - f0[i]) / sc) ** 2
+    d2 = np.sqrt(d2 / n) / h0
+    m = max(d1, d2)
+    h1 = max(1e-6, h0 * 1e-3) if m <= 1e-15 else (0.01 / m) ** (1.0 / 4.0)
+    return min(100 * h0, h1, h_max, t_span)
+
+
+@nb.njit(cache=True, nogil=True)
+def _step_factor(err):
+    if not np.isfinite(err):
+        return 0.2
+    if err == 0.0:
+        return 5.0
+    return min(5.0, max(0.2, 0.9 * err ** (-1.0 / 3.0)))
+
+
+@nb.njit(cache=True, nogil=True)
+def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps,
+                 Aptr, Aind, Adat, c, P, S, off, J0, Jind, Jptr, nlpos):
+    """Integrate one window with the compiled dense loop.
+
+    Returns ``(y_end, Y_out, stats, status)``; ``Y_out[k]`` is the state at ``t_out[k]`` (all in
+    ``[t0, t1]``) and ``stats = [accepted, rejected, rhs_evals, jac_evals, lu_decompositions]``.
+    """
+    n = y0.size
+    Y = np.empty((t_out.size, n))
+    stats = np.zeros(5, np.int64)
+    y = y0.copy()
+    t = t0
+    k = 0
+    while k < t_out.size and t_out[k] <= t0:
+        Y[k] = y
+        k += 1
+    if t1 <= t0:
+        return y, Y, stats, 0
+    f0 = K.rhs(y, Aptr, Aind, Adat, c, P, S, off)
+    h = _initial_step(y, f0, t1 - t0, rtol, atol, h_max, Aptr, Aind, Adat, c, P, S, off)
+    stats[2] += 3
+    eye = np.eye(n)
+    need_jac = True
+    Jd = np.empty((n, n))
+    last_rejected = False
+    status = 0
+    while t < t1:
+        if stats[0] + stats[1] >= max_steps:
+            status = -1
+            break
+        if t + 1.05 * h >= t1:
+            h = t1 - t
+        if h <= 1e-14 * max(1.0, abs(t)):
+            status = -2
+            break
+        if need_jac:
+            Jd = K.csc_to_dense(K.jac_data(y, J0, nlpos, P, S, off), Jind, Jptr, n)
+            stats[3] += 1
+            need_jac = False
+        LU, piv = lu_factor(eye * (1.0 / (GAMMA * h)) - Jd)
+        stats[4] += 1
+        u1 = lu_solve(LU, piv, f0)
+        u2 = lu_solve(LU, piv, f0 + (C21 / h) * u1)
+        y3 = y + A31 * u1
+        u3 = lu_solve(LU, piv, K.rhs(y3, Aptr, Aind, Adat, c, P, S, off)
+                      + (C31 * u1 + C32 * u2) / h)
+        y4 = y + A41 * u1 + A43 * u3
+        u4 = lu_solve(LU, piv, K.rhs(y4, Aptr, Aind, Adat, c, P, S, off)
+                      + (C41 * u1 + C42 * u2 + C43 * u3) / h)
+        stats[2] += 2
+        ynew = y4 + u4
+        err = _wrms(u4, y, ynew, rtol, atol)
+        fac = _step_factor(err)
+        if err <= 1.0:
+            f1 = K.rhs(ynew, Aptr, Aind, Adat, c, P, S, off)
+            stats[2] += 1
+            if not np.all(np.isfinite(f1)):
+                status = -3
+                break
+            tn = t + h
+            while k < t_out.size and t_out[k] <= tn:
+                Y[k] = _hermite(y, f0, ynew, f1, h, (t_out[k] - t) / h)
+                k += 1
+            t = tn
+            y = ynew
+            f0 = f1
+            stats[0] += 1
+            need_jac = True
+            h = h * (min(1.0, fac) if last_rejected else fac)
+            last_rejected = False
+        else:
+            stats[1] += 1
+            h = h * fac
+            last_rejected = True
+        h = min(h, h_max)
+    while k < t_out.size:
+        Y[k] = y
+        k += 1
+    return y, Y, stats, status
+
+
+def rodas3_sparse(y0, t0, t1, t_out, rtol, atol, h_max, max_steps,
+                  Aptr, Aind, Adat, c, P, S, off, J0, Jind, Jptr, nlpos):
+    """Same method and control as :func:`rodas3_dense`, around a sparse LU (SuperLU)."""
+    n = y0.size
+    Y = np.empty((t_out.size, n))
+    stats = np.zeros(5, np.int64)
+    y = y0.copy()
+    t = t0
+    k = int(np.searchsorted(t_out, t0, side="right"))
+    Y[:k] = y
+    if t1 <= t0:
+        return y, Y, stats, 0
+    args = (Aptr, Aind, Adat, c, P, S, off)
+    f0 = K.rhs(y, *args)
+    h = _initial_step(y, f0, t1 - t0, rtol, atol, h_max, *args)
+    stats[2] += 3
+    eye = sp.identity(n, format="csc")
+    J = None
+    last_rejected = False
+    status = 0
+    while t < t1:
+        if stats[0] + stats[1] >= max_steps:
+            status = -1
+            break
+        if t + 1.05 * h >= t1:
+            h = t1 - t
+        if h <= 1e-14 * max(1.0, abs(t)):
+            status = -2
+            break
+        if J is None:
+            J = sp.csc_matrix((K.jac_data(y, J0, nlpos, P, S, off), Jind, Jptr), shape=(n, n))
+            stats[3] += 1
+        lu = spla.splu((eye / (GAMMA * h) - J).tocsc())
+        stats[4] += 1
+        u1 = lu.solve(f0)
+        u2 = lu.solve(f0 + (C21 / h) * u1)
+        u3 = lu.solve(K.rhs(y + A31 * u1, *args) + (C31 * u1 + C32 * u2) / h)
+        y4 = y + A41 * u1 + A43 * u3
+        u4 = lu.solve(K.rhs(y4, *args) + (C41 * u1 + C42 * u2 + C43 * u3) / h)
+        stats[2] += 2
+        ynew = y4 + u4
+        err = _wrms(u4, y, ynew, rtol, atol)
+        fac = _step_factor(err)
+        if err <= 1.0:
+            f1 = K.rhs(ynew, *args)
+            stats[2] += 1
+            if not np.all(np.isfinite(f1)):
+                status = -3
+                break
+            tn = t + h
+            k1 = int(np.searchsorted(t_out, tn, side="right"))
+            if k1 > k:
+                th = (t_out[k:k1] - t) / h
+                Y[k:k1] = _hermite_rows(y, f0, ynew, f1, h, th)
+                k = k1
+            t, y, f0 = tn, ynew, f1
+            stats[0] += 1
+            J = None
+            h = h * (min(1.0, fac) if last_rejected else fac)
+            last_rejected = False
+        else:
+            stats[1] += 1
+            h = h * fac
+            last_rejected = True
+        h = min(h, h_max)
+    Y[k:] = y
+    return y, Y, stats, status
+
+
+def _hermite_rows(y0, f0, y1, f1, h, th):
+    th = th[:, None]
+    t2, t3 = th * th, th * th * th
+    return ((2 * t3 - 3 * t2 + 1) * y0 + (t3 - 2 * t2 + th) * h * f0
+            + (-2 * t3 + 3 * t2) * y1 + (t3 - t2) * h * f1)
+
+
+def integrate_window(model, y0: np.ndarray, t0: float, t1: float, t_out: np.ndarray,
+                     opts: Options):
+    """Integrate ``model`` from ``(t0, y0)`` to ``t1``; states at the sorted times ``t_out``.
+
+    Returns ``(y_end, Y_out, stats, status)`` (see :func:`rodas3_dense`).
+    """
+    n = model.layout.n
+    atol = np.broadcast_to(np.asarray(opts.atol, float), (n,)).copy()
+    fn = rodas3_dense if n <= opts.dense_max else rodas3_sparse
+    return fn(np.asarray(y0, float), float(t0), float(t1), np.asarray(t_out, float),
+              float(opts.rtol), atol, float(opts.h_max), int(opts.max_steps), *model.kernel_args)

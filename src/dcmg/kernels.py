@@ -1,0 +1,85 @@
+"""Compiled kernels: the right-hand side and the Jacobian values of :class:`dcmg.model.Model`.
+
+The controller's static functions are those of :mod:`dcmg.control`, compiled by numba (one source
+for the numpy post-processing and for the kernels). The model packs its data into flat arrays:
+
+- the constant part ``A y + c`` as CSR arrays ``(Aptr, Aind, Adat)`` and ``c``;
+- ``P`` (11 x n_dg): rows ``iLG, itau, itaup, Lam, D1, D2, k_p, K_I, D_I, K_v, alpha`` where the
+  ``i*`` rows are inverse inertias already masked by connection and control activation;
+- ``S``: ``V*, b, v_pos, v_neg, control_on, has_omega2``;
+- ``off``: offsets of the ``I_G``, ``v``, ``lambda`` blocks and ``n_dg``.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from . import control as C
+
+_jit = nb.njit(cache=True, nogil=True)
+
+omega1, d_omega1, omega2, d_omega2_dI = C.omega1, C.d_omega1, C.omega2, C.d_omega2_dI
+sigma, d_sigma, gamma, d_gamma = C.sigma, C.d_sigma, C.gamma, C.d_gamma
+
+P_ROWS = ("iLG", "itau", "itaup", "Lam", "D1", "D2", "k_p", "K_I", "D_I", "K_v", "alpha")
+
+
+@_jit
+def rhs(y, Aptr, Aind, Adat, c, P, S, off):
+    """``A y + c + N(y)``."""
+    n = y.size
+    f = np.empty(n)
+    for r in range(n):
+        s = c[r]
+        for k in range(Aptr[r], Aptr[r + 1]):
+            s += Adat[k] * y[Aind[k]]
+        f[r] = s
+    if S[4] != 0.0:
+        oI, ov, ol, ni = off[0], off[1], off[2], off[3]
+        Vs, b, vp, vn = S[0], S[1], S[2], S[3]
+        has2 = S[5] != 0.0
+        for i in range(ni):
+            v = y[ov + i]
+            lam = y[ol + i]
+            u = omega1(v, Vs, P[4, i])
+            if has2:
+                u -= omega2(lam, y[oI + i], P[3, i], P[5, i], P[6, i])
+            sg = sigma(lam, P[7, i], P[8, i])
+            f[oI + i] += P[0, i] * u
+            f[ov + i] += P[1, i] * (P[9, i] * sg - gamma(v, P[10, i], b, vp, vn))
+            f[ol + i] -= P[2, i] * sg
+    return f
+
+
+@_jit
+def jac_data(y, J0, nlpos, P, S, off):
+    """Values of the Jacobian on its fixed CSC pattern (``J0`` holds the constant part)."""
+    data = J0.copy()
+    if S[4] != 0.0:
+        oI, ov, ol, ni = off[0], off[1], off[2], off[3]
+        b, vp, vn = S[1], S[2], S[3]
+        has2 = S[5] != 0.0
+        for i in range(ni):
+            v = y[ov + i]
+            lam = y[ol + i]
+            data[nlpos[0, i]] += P[0, i] * d_omega1(v, P[4, i])
+            if has2:
+                g = d_omega2_dI(lam, y[oI + i], P[3, i], P[5, i], P[6, i])
+                data[nlpos[1, i]] -= P[0, i] * g
+                data[nlpos[2, i]] += P[0, i] * g / P[3, i]
+            data[nlpos[3, i]] -= P[1, i] * d_gamma(v, P[10, i], b, vp, vn)
+            ds = d_sigma(lam, P[8, i])
+            data[nlpos[4, i]] += P[1, i] * P[9, i] * ds
+            data[nlpos[5, i]] -= P[2, i] * ds
+    return data
+
+
+@_jit
+def csc_to_dense(data, ind, ptr, n):
+    """Dense copy of a CSC matrix."""
+    M = np.zeros((n, n))
+    for j in range(n):
+        for k in range(ptr[j], ptr[j + 1]):
+            M[ind[k], j] += data[k]
+    return M

@@ -1,0 +1,250 @@
+"""Closed-loop model (NOTES section 1): state layout, right-hand side and analytic sparse Jacobian.
+
+States, in this order: ``I_G`` (DG currents), ``I_E`` (line currents), ``V_N`` (bus voltages), ``v``
+(inner integrators), ``lambda`` and ``zeta`` (consensus states)::
+
+    L_G dI_G/dt = u - beta_G V_N - R_G I_G,            u = omega1(v) - omega2(lambda, I_G)
+    L_E dI_E/dt = -beta_E V_N - R_E I_E
+    C   dV_N/dt = beta_E^T I_E + beta_G^T I_G - G V_N - I_cte
+    tau   dv/dt = -rho(v) v + K_v (sigma(lambda) - Lambda I_G) - B_v v
+    tau_p dlambda/dt = Lambda I_G - sigma(lambda) - Lap zeta - k Lap lambda - B_lambda (lambda - lambda*)
+    tau_d dzeta/dt   = Lap lambda - B_zeta zeta
+
+The right-hand side is written as ``A y + c + N(y)``: ``A`` is a constant sparse matrix (the whole
+network and every linear controller term), ``N`` collects the DG-local nonlinearities. The Jacobian
+is ``A + dN/dy``, where ``dN/dy`` has six diagonal DG blocks; it is assembled into a fixed CSC
+pattern, so one Jacobian costs a few vector operations whatever the grid size.
+
+States of units that are out (a disconnected DG's current and controller, an open line's current, an
+isolated bus's voltage) and the controller states before activation are *held*: their derivative and
+their Jacobian rows are zero.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import scipy.sparse as sp
+
+from . import control as ctl
+from . import kernels as K
+from .control import Controller
+from .network import Network
+from .operating import Operating
+
+BLOCKS = ("I_G", "I_E", "V_N", "v", "lambda", "zeta")
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Named slices of the state vector."""
+
+    n_dg: int
+    n_line: int
+    n_bus: int
+
+    @property
+    def sizes(self) -> tuple[int, ...]:
+        i, j, k = self.n_dg, self.n_line, self.n_bus
+        return (i, j, k, i, i, i)
+
+    @property
+    def n(self) -> int:
+        return sum(self.sizes)
+
+    @cached_property
+    def offsets(self) -> dict[str, int]:
+        off = np.concatenate([[0], np.cumsum(self.sizes)])
+        return {b: int(o) for b, o in zip(BLOCKS, off[:-1], strict=True)}
+
+    def slice(self, block: str) -> slice:
+        o = self.offsets[block]
+        return slice(o, o + self.sizes[BLOCKS.index(block)])
+
+    @property
+    def I_G(self) -> slice:
+        return self.slice("I_G")
+
+    @property
+    def I_E(self) -> slice:
+        return self.slice("I_E")
+
+    @property
+    def V_N(self) -> slice:
+        return self.slice("V_N")
+
+    @property
+    def v(self) -> slice:
+        return self.slice("v")
+
+    @property
+    def lam(self) -> slice:
+        return self.slice("lambda")
+
+    @property
+    def zeta(self) -> slice:
+        return self.slice("zeta")
+
+    def split(self, y: np.ndarray):
+        """Views ``(I_G, I_E, V_N, v, lambda, zeta)`` of ``y`` (last axis)."""
+        return tuple(y[..., self.slice(b)] for b in BLOCKS)
+
+    def names(self, net: Network) -> list[str]:
+        unit = {"I_G": net.dgs, "I_E": net.lines, "V_N": net.buses,
+                "v": net.dgs, "lambda": net.dgs, "zeta": net.dgs}
+        return [f"{b}[{u}]" for b in BLOCKS for u in unit[b]]
+
+
+class Model:
+    """The closed loop of one grid, controller and operating state (a frozen object).
+
+    Parameters
+    ----------
+    net : Network
+    ctrl : Controller
+    op : Operating
+        Switching state; build a new :class:`Model` after an event (cheap: vectorized assembly).
+    """
+
+    def __init__(self, net: Network, ctrl: Controller, op: Operating):
+        self.net, self.ctrl, self.op = net, ctrl, op
+        self.layout = lay = Layout(net.n_dg, net.n_line, net.n_bus)
+        self.Lam = 1.0 / net.I_rated
+        dg_on, line_on, bus_on = op.dg_on, op.line_on, op.bus_on
+        cm = dg_on & op.control_on
+        self._iLG = dg_on / net.L_dg
+        self._itau = cm / ctrl.tau
+        self._itaup = cm / ctrl.tau_p
+        self._itaud = cm / ctrl.tau_d
+        iLE = line_on / net.L_line
+        iC = bus_on / net.C
+        self.G_bus, self.I_bus = op.G_bus, op.I_bus
+        self.Lap = net.laplacian(op.link_on)
+
+        o = lay.offsets
+        oI, oE, oV, ov, ol, oz = (o[b] for b in BLOCKS)
+        i = np.arange(lay.n_dg)
+        j = np.arange(lay.n_line)
+        k = np.arange(lay.n_bus)
+        fb, tb, gb = net.line_from, net.line_to, net.dg_bus
+        Lc = self.Lap.tocoo()
+        li, lj, lw = Lc.row, Lc.col, Lc.data
+        B_lam_diag = ctrl.B_lambda
+        # (row, col, value) triplets, one line per term of the equations in the module docstring
+        T = [
+            (oI + i, oI + i, -self._iLG * net.R_dg),                # L_G dI_G: -R_G I_G
+            (oI + i, oV + gb, -self._iLG * dg_on),                  #           -beta_G V_N
+            (oE + j, oE + j, -iLE * net.R_line),                    # L_E dI_E: -R_E I_E
+            (oE + j, oV + fb, iLE),                                 #   -beta_E V_N (beta = -1 at from)
+            (oE + j, oV + tb, -iLE),                                #               (beta = +1 at to)
+            (oV + gb, oI + i, iC[gb] * dg_on),                      # C dV_N: +beta_G^T I_G
+            (oV + fb, oE + j, -iC[fb] * line_on),                   #         +beta_E^T I_E
+            (oV + tb, oE + j, iC[tb] * line_on),
+            (oV + k, oV + k, -iC * self.G_bus),                     #         -G V_N
+            (ov + i, oI + i, -self._itau * ctrl.K_v * self.Lam),    # tau dv: -K_v Lambda I_G
+            (ov + i, ov + i, -self._itau * ctrl.B_v),               #         -B_v v
+            (ol + i, oI + i, self._itaup * self.Lam),               # tau_p dlam: +Lambda I_G
+            (ol + li, ol + lj, -self._itaup[li] * ctrl.k * lw),     #   -k Lap lambda
+            (ol + i, ol + i, -self._itaup * B_lam_diag),            #   -B_lambda lambda
+            (ol + li, oz + lj, -self._itaup[li] * lw),              #   -Lap zeta
+            (oz + li, ol + lj, self._itaud[li] * lw),               # tau_d dzeta: +Lap lambda
+            (oz + i, oz + i, -self._itaud * ctrl.B_zeta),           #   -B_zeta zeta
+        ]
+        rows = np.concatenate([t[0] for t in T])
+        cols = np.concatenate([t[1] for t in T])
+        vals = np.concatenate([np.broadcast_to(t[2], t[0].shape) for t in T])
+        n = lay.n
+        A = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+        A.eliminate_zeros()
+        A.sort_indices()
+        self.A = A
+        c = np.zeros(n)
+        c[lay.V_N] = -iC * self.I_bus                               # C dV_N: -I_cte
+        c[lay.lam] = self._itaup * ctrl.B_lambda * ctrl.lambda_star  # +B_lambda lambda*
+        if not op.control_on:
+            c[lay.I_G] = self._iLG * ctrl.V_star                   # u = V* before activation
+        self.c = c
+        # nonlinear DG-diagonal Jacobian blocks: (I_G,v) (I_G,I_G) (I_G,lam) (v,v) (v,lam) (lam,lam)
+        nl_r = np.concatenate([oI + i, oI + i, oI + i, ov + i, ov + i, ol + i])
+        nl_c = np.concatenate([ov + i, oI + i, ol + i, ov + i, ol + i, ol + i])
+        Acoo = A.tocoo()
+        key_A = Acoo.col.astype(np.int64) * n + Acoo.row
+        key_nl = nl_c.astype(np.int64) * n + nl_r
+        keys = np.union1d(key_A, key_nl)                             # sorted = CSC order
+        self._jac_data0 = np.zeros(keys.size)
+        self._jac_data0[np.searchsorted(keys, key_A)] = Acoo.data
+        self._nl_pos = np.searchsorted(keys, key_nl).reshape(6, -1).astype(np.int64)
+        self._jac_indices = (keys % n).astype(np.int64)
+        self._jac_indptr = np.searchsorted(keys // n, np.arange(n + 1)).astype(np.int64)
+        self._pack()
+
+    # --- held states ---------------------------------------------------------------------------
+    @cached_property
+    def held(self) -> np.ndarray:
+        """Boolean mask of the states whose derivative is identically zero in this window."""
+        lay, op = self.layout, self.op
+        h = np.zeros(lay.n, bool)
+        h[lay.I_G] = ~op.dg_on
+        h[lay.I_E] = ~op.line_on
+        h[lay.V_N] = ~op.bus_on
+        ctrl_held = ~(op.dg_on & op.control_on)
+        for s in (lay.v, lay.lam, lay.zeta):
+            h[s] = ctrl_held
+        return h
+
+    # --- outputs -------------------------------------------------------------------------------
+    def u(self, y: np.ndarray) -> np.ndarray:
+        """DG output voltage set-points ``u = omega1(v) - omega2(lambda, I_G)`` (any leading axes)."""
+        IG, _, _, v, lam, _ = self.layout.split(y)
+        c = self.ctrl
+        if not self.op.control_on:
+            return np.full(IG.shape, c.V_star)
+        return ctl.omega1(v, c.V_star, c.D1) - ctl.omega2(lam, IG, self.Lam, c.D2, c.k_p)
+
+    def integration_error(self, y: np.ndarray) -> np.ndarray:
+        """``Lambda I_G - sigma(lambda)`` per DG."""
+        IG, _, _, _, lam, _ = self.layout.split(y)
+        return self.Lam * IG - ctl.sigma(lam, self.ctrl.K_I, self.ctrl.D_I)
+
+    # --- right-hand side -----------------------------------------------------------------------
+    def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
+        """Time derivative ``dy/dt`` (``t`` unused: the model is autonomous within a window)."""
+        return K.rhs(np.asarray(y, float), *self.kernel_args[:7])
+
+    # --- Jacobian ------------------------------------------------------------------------------
+    def jac(self, t: float, y: np.ndarray) -> sp.csc_matrix:
+        """Analytic Jacobian ``d(rhs)/dy`` as a CSC matrix with a fixed sparsity pattern."""
+        a = self.kernel_args
+        data = K.jac_data(np.asarray(y, float), a[7], a[10], a[4], a[5], a[6])
+        n = self.layout.n
+        return sp.csc_matrix((data, a[8], a[9]), shape=(n, n))
+
+    def _pack(self) -> None:
+        """Flat arrays for :mod:`dcmg.kernels`: ``(Aptr, Aind, Adat, c, P, S, off, J0, Jind, Jptr,
+        nlpos)``."""
+        c, lay = self.ctrl, self.layout
+        rows = {"iLG": self._iLG, "itau": self._itau, "itaup": self._itaup, "Lam": self.Lam,
+                "D1": c.D1, "D2": c.D2, "k_p": c.k_p, "K_I": c.K_I, "D_I": c.D_I, "K_v": c.K_v,
+                "alpha": c.alpha}
+        P = np.ascontiguousarray(np.vstack([np.broadcast_to(rows[r], (lay.n_dg,))
+                                            for r in K.P_ROWS]), dtype=float)
+        has2 = float(np.any(c.D2 * c.k_p != 0))
+        S = np.array([c.V_star, c.b, c.v_pos, c.v_neg, float(self.op.control_on), has2])
+        off = np.array([lay.I_G.start, lay.v.start, lay.lam.start, lay.n_dg], dtype=np.int64)
+        A = self.A
+        self.kernel_args = (
+            A.indptr.astype(np.int64), A.indices.astype(np.int64), A.data.astype(float),
+            self.c.astype(float), P, S, off,
+            self._jac_data0, self._jac_indices.astype(np.int64),
+            self._jac_indptr.astype(np.int64), self._nl_pos,
+        )
+
+    @property
+    def jac_sparsity(self) -> sp.csc_matrix:
+        """Structural sparsity pattern of the Jacobian (ones)."""
+        n = self.layout.n
+        return sp.csc_matrix(
+            (np.ones_like(self._jac_data0), self._jac_indices, self._jac_indptr), shape=(n, n)
+        )
