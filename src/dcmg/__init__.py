@@ -1,0 +1,31 @@
+"""dcmg: cyber-physical DC microgrids with nested nonlinear distributed control.
+
+Public API::
+
+    case = dcmg.load_case("paper4", scheme="4", overrides={"controller.tau_p": 20})
+    traj = dcmg.simulate(case)           # Trajectory: .summary() .to_frame() .save() .plot()
+    eq = dcmg.equilibrium(case)          # Equilibrium: .to_dict() .to_frame() .save() .plot()
+"""
+
+from .analysis.equilibrium import equilibrium
+from .case import Case
+from .casefile import load_case
+from .cases import builtin_names
+from .errors import DcmgError, InputError, ModelError, NonUniqueEquilibrium, SolverError
+from .results import Equilibrium, Trajectory
+from .simulate import simulate
+
+__version__ = "0.1.0"
+
+
+def cases() -> dict[str, str]:
+    """Built-in cases and their one-line descriptions."""
+    from .cases import builtin_raw
+
+    return {n: builtin_raw(n)["case"].get("description", "") for n in builtin_names()}
+
+
+__all__ = [
+    "Case", "DcmgError", "Equilibrium", "InputError", "ModelError", "NonUniqueEquilibrium",
+    "SolverError", "Trajectory", "cases", "equilibrium", "load_case", "simulate", "__version__",
+]

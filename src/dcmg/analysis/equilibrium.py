@@ -1,0 +1,310 @@
+"""Equilibrium of the closed loop: a Newton-type solve of the full model (not a long simulation).
+
+The inner integrator state v is a bad unknown: with ``alpha = 1e-11`` and ``B_v = 1e-5`` a saturated
+DG sits at ``v`` of order 1e5-1e7 where ``tanh(v / D1)`` is flat in floating point, so the Jacobian in
+v is numerically singular. We solve in a well-conditioned variable instead::
+
+    p = tanh(v / D1) + gamma_B(v) / K_v,        gamma_B(v) = (rho(v) + B_v) v
+
+``p`` is strictly increasing in v (both terms are), ranges over the real line when ``alpha + B_v > 0``,
+and carries the two things the equilibrium needs with bounded derivatives: the converter output
+``w = tanh(v / D1)`` (inside the band) and the integration error ``e = gamma_B(v) / K_v`` (in
+saturation). At an equilibrium the v-equation reads ``e(p) = sigma(lambda) - Lambda I_G``. v is
+recovered from p by a safeguarded scalar Newton solve per DG.
+
+The residual is the model's right-hand side scaled row by row (inertias and p.u. bases), the unknowns
+are scaled to p.u., and the solve is ``scipy.optimize.root`` (Powell hybrid, MINPACK) with the analytic
+Jacobian chained through ``dv/dp``; Levenberg-Marquardt is the fallback. The reported ``residual`` is
+the max abs of the unscaled right-hand side at the returned state.
+
+Uniqueness: when the scaled Jacobian is singular to working precision the equilibrium is a manifold,
+not a point (``B_v = 0`` leaves the common mode of v free, ``B_zeta = 0`` that of zeta): we raise
+:class:`~dcmg.errors.NonUniqueEquilibrium` naming the free direction instead of returning a point.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.optimize as so
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .. import control as ctl
+from ..case import Case
+from ..errors import ModelError, NonUniqueEquilibrium, SolverError
+from ..model import Model
+from ..operating import Operating
+
+#: relative singular-value threshold below which the equilibrium is declared non-unique
+SINGULAR_RTOL = 1e-11
+
+
+def network_steady_state(model: Model) -> np.ndarray:
+    """Steady state of the (linear) network with the controller inactive (``u = V*``).
+
+    Solves ``A y + c = 0`` over the states that are not held; controller states are zero.
+    """
+    if model.op.control_on:
+        raise ModelError("network_steady_state needs a model with the controller inactive")
+    free = ~model.held
+    y = np.zeros(model.layout.n)
+    A = model.A.tocsc()[free][:, free]
+    y[free] = spla.spsolve(A.tocsc(), -model.c[free])
+    return y
+
+
+# --- the p <-> v map -----------------------------------------------------------------------------
+
+
+def _phi(v, c, K_v, alpha, B_v):
+    g = ctl.gamma(v, alpha, c.b, c.v_pos, c.v_neg) + B_v * v
+    return np.tanh(v / c.D1) + g / K_v
+
+
+def _dphi(v, c, K_v, alpha, B_v):
+    w1 = ctl.d_omega1(v, c.D1) / c.D1
+    dg = ctl.d_gamma(v, alpha, c.b, c.v_pos, c.v_neg) + B_v
+    return w1 + dg / K_v, w1, dg / K_v
+
+
+def p_of_v(v: np.ndarray, c) -> np.ndarray:
+    """``p = tanh(v / D1) + (rho(v) + B_v) v / K_v`` per DG."""
+    return _phi(v, c, c.K_v, c.alpha, c.B_v)
+
+
+def v_of_p(p: np.ndarray, c, idx=None) -> np.ndarray:
+    """Invert :func:`p_of_v` (vectorized safeguarded Newton on a bracket; ``idx`` selects DGs)."""
+    sel = slice(None) if idx is None else idx
+    K_v, alpha, B_v, D1 = c.K_v[sel], c.alpha[sel], c.B_v[sel], c.D1[sel]
+    cc = _Sub(c, D1)
+    p = np.asarray(p, float)
+    lo = -np.ones_like(p)
+    hi = np.ones_like(p)
+    for _ in range(2000):
+        bad = _phi(lo, cc, K_v, alpha, B_v) > p
+        if not bad.any():
+            break
+        lo[bad] *= 4.0
+    for _ in range(2000):
+        bad = _phi(hi, cc, K_v, alpha, B_v) < p
+        if not bad.any():
+            break
+        hi[bad] *= 4.0
+    v = np.clip(D1 * np.arctanh(np.clip(p, -0.999999, 0.999999)), lo, hi)
+    for _ in range(200):
+        f = _phi(v, cc, K_v, alpha, B_v) - p
+        lo = np.where(f < 0, v, lo)
+        hi = np.where(f > 0, v, hi)
+        d, _, _ = _dphi(v, cc, K_v, alpha, B_v)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            vn = v - f / d
+        mid = np.where(lo * hi > 0, np.sign(hi) * np.sqrt(np.abs(lo * hi)), 0.5 * (lo + hi))
+        out = ~np.isfinite(vn) | (vn <= lo) | (vn >= hi)
+        vn = np.where(out, mid, vn)
+        done = (np.abs(f) <= 4e-16 * (1.0 + np.abs(p))) | (hi - lo <= 1e-15 * np.abs(v))
+        v = np.where(done, v, vn)
+        if done.all():
+            break
+    return v
+
+
+class _Sub:
+    """Controller view with a DG subset's D1 (scalar fields shared)."""
+
+    def __init__(self, c, D1):
+        self.D1, self.b, self.v_pos, self.v_neg = D1, c.b, c.v_pos, c.v_neg
+
+
+# --- the solve -----------------------------------------------------------------------------------
+
+
+class _System:
+    """Scaled residual and Jacobian over the free states, with v replaced by p."""
+
+    def __init__(self, model: Model):
+        self.m = m = model
+        lay, net, c = m.layout, m.net, m.ctrl
+        self.free = free = ~m.held
+        n = lay.n
+        I_ref = float(np.mean(net.I_rated))
+        row = np.ones(n)
+        col = np.ones(n)
+        row[lay.I_G] = net.L_dg / net.V_n
+        row[lay.I_E] = net.L_line / net.V_n
+        row[lay.V_N] = net.C / I_ref
+        row[lay.v] = -c.tau / c.K_v
+        row[lay.lam] = c.tau_p
+        row[lay.zeta] = c.tau_d
+        col[lay.I_G] = net.I_rated
+        col[lay.I_E] = I_ref
+        col[lay.V_N] = net.V_n
+        self.row, self.col = row[free], col[free]
+        vpos = np.arange(lay.v.start, lay.v.stop)
+        self.vmask = np.zeros(n, bool)
+        self.vmask[vpos] = True
+        self.vmask_f = self.vmask[free]
+        self.v_dg = np.flatnonzero(free[lay.v])  # DGs whose v is free
+        self.names = np.array(lay.names(net))[free]
+
+    def state(self, z: np.ndarray) -> np.ndarray:
+        y = np.zeros(self.m.layout.n)
+        x = z * self.col
+        yf = x.copy()
+        if self.v_dg.size:
+            yf[self.vmask_f] = v_of_p(x[self.vmask_f], self.m.ctrl, self.v_dg)
+        y[self.free] = yf
+        return y
+
+    def z_of_state(self, y: np.ndarray) -> np.ndarray:
+        x = y[self.free].copy()
+        if self.v_dg.size:
+            vv = y[self.m.layout.v][self.v_dg]
+            c = self.m.ctrl
+            x[self.vmask_f] = _phi(vv, _Sub(c, c.D1[self.v_dg]), c.K_v[self.v_dg],
+                                   c.alpha[self.v_dg], c.B_v[self.v_dg])
+        return x / self.col
+
+    def fun_jac(self, z: np.ndarray):
+        y = self.state(z)
+        m = self.m
+        F = m.rhs(0.0, y)[self.free] * self.row
+        J = m.jac(0.0, y)[self.free][:, self.free]
+        dydx = np.ones(self.free.sum())
+        if self.v_dg.size:
+            c = m.ctrl
+            vv = y[m.layout.v][self.v_dg]
+            d, _, _ = _dphi(vv, _Sub(c, c.D1[self.v_dg]), c.K_v[self.v_dg], c.alpha[self.v_dg],
+                            c.B_v[self.v_dg])
+            dydx[self.vmask_f] = 1.0 / d
+        J = sp.diags(self.row) @ J @ sp.diags(dydx * self.col)
+        return F, J
+
+
+def _initial_guess(model: Model) -> np.ndarray:
+    net, c, op = model.net, model.ctrl, model.op
+    y = network_steady_state(Model(net, c, op.replace(control_on=False)))
+    lay = model.layout
+    on = op.dg_on
+    s = y[lay.I_G][on].sum() / net.I_rated[on].sum()
+    lam0 = c.D_I * np.arctanh(np.clip((s - c.K_I) / c.D_I, -0.99, 0.99))
+    y[lay.lam] = np.where(on, lam0, 0.0)
+    return y
+
+
+def solve_equilibrium(model: Model, y0: np.ndarray | None = None, tol: float = 1e-9,
+                      check_unique: bool = True) -> dict:
+    """Solve ``rhs(y) = 0`` over the free states of ``model``.
+
+    Returns a dict with ``y``, ``residual`` (max abs unscaled RHS), ``residual_scaled``,
+    ``nfev``, ``method``, ``sigma_min`` (smallest singular value of the scaled Jacobian relative to
+    the largest) and ``direction`` (names of the states in the weakest direction).
+    """
+    sysm = _System(model)
+    y0 = _initial_guess(model) if y0 is None else np.asarray(y0, float)
+    z0 = sysm.z_of_state(y0)
+    best = None
+    nfev = 0
+    for method in ("hybr", "lm"):
+        opts = {"xtol": 1e-14} if method == "hybr" else {"xtol": 1e-15, "ftol": 1e-15}
+        sol = so.root(lambda z: _dense(sysm.fun_jac(z)), z0, jac=True, method=method,
+                      options=opts)
+        nfev += int(getattr(sol, "nfev", 0))
+        F, _ = sysm.fun_jac(sol.x)
+        r = float(np.max(np.abs(F))) if F.size else 0.0
+        if best is None or r < best[1]:
+            best = (sol.x, r, method)
+        if r <= tol:
+            break
+        z0 = best[0]
+    z, r_scaled, method = best
+    y = sysm.state(z)
+    res = float(np.max(np.abs(model.rhs(0.0, y)[sysm.free]))) if sysm.free.any() else 0.0
+    if r_scaled > tol:
+        raise SolverError(
+            f"equilibrium solve did not converge: scaled residual {r_scaled:.3g} > {tol:g} "
+            f"(max abs RHS {res:.3g}) after {nfev} evaluations")
+    _, J = sysm.fun_jac(z)
+    Jd = J.toarray()
+    s_min, s_max, direction = 1.0, 1.0, []
+    if Jd.size and check_unique:
+        U, sv, Vt = sla.svd(Jd)
+        s_max, s_min = sv[0], sv[-1]
+        vec = Vt[-1]
+        big = np.abs(vec) > 0.2 * np.abs(vec).max()
+        direction = [str(nm) for nm in sysm.names[big]]
+        if s_min <= SINGULAR_RTOL * s_max:
+            raise NonUniqueEquilibrium(
+                "the equilibrium is not unique: the Jacobian is singular "
+                f"(sigma_min/sigma_max = {s_min / s_max:.1e}) along "
+                f"{', '.join(direction)}; {_hint(direction, model)}")
+    return {"y": y, "residual": res, "residual_scaled": r_scaled, "nfev": nfev, "method": method,
+            "sigma_min": float(s_min / s_max), "direction": direction}
+
+
+def _dense(fj):
+    F, J = fj
+    return F, J.toarray()
+
+
+def _hint(direction: list[str], model: Model) -> str:
+    c = model.ctrl
+    if any(d.startswith("v[") for d in direction) and np.any(c.B_v == 0):
+        return "B_v = 0 leaves the common mode of v free (only alpha-sized terms pin it): set B_v > 0"
+    if any(d.startswith("zeta[") for d in direction) and np.any(c.B_zeta == 0):
+        return "B_zeta = 0 leaves the common mode of zeta free: set B_zeta > 0"
+    return "a leakage (B_v, B_zeta) > 0 makes it isolated"
+
+
+def normal_operation(case: Case) -> Operating:
+    """Operating state of normal operation: everything connected, base loads, control active."""
+    return Operating.base(case.network, control_on=True)
+
+
+def operating_at(case: Case, t: float) -> Operating:
+    """Operating state of the scenario at time ``t`` (events at ``t`` applied), control active."""
+    from ..events import windows
+
+    if not 0 <= t <= case.scenario.t_end:
+        raise ModelError(f"time {t!r} is outside the run [0, {case.scenario.t_end:g}] s")
+    ws = windows(case.network, case.scenario)
+    w = next(w for w in reversed(ws) if w.start <= t)
+    return w.op.replace(control_on=True)
+
+
+def with_lambda_star(case: Case) -> Case:
+    """The case with ``lambda*`` computed (NOTES 1): the consensus value of lambda at the
+    normal-operation equilibrium of the same grid with ``B_lambda = 0``. No-op if B_lambda = 0."""
+    c = case.controller
+    if not np.any(c.B_lambda > 0):
+        return case
+    c0 = c.replace(B_lambda=np.zeros_like(c.B_lambda), lambda_star=np.zeros_like(c.B_lambda))
+    m = Model(case.network, c0, normal_operation(case))
+    sol = solve_equilibrium(m)
+    lam = sol["y"][m.layout.lam]
+    star = float(np.mean(lam[m.op.dg_on]))
+    return case.replace(controller=c.replace(lambda_star=np.full_like(lam, star)))
+
+
+def equilibrium(case: Case, at: float | None = None, op: Operating | None = None,
+                tol: float = 1e-9):
+    """Equilibrium of ``case`` under normal operation (default), at the scenario's operating state
+    at time ``at`` (control active), or under an explicit :class:`Operating` state.
+
+    Raises :class:`~dcmg.errors.NonUniqueEquilibrium` when the equilibrium is not isolated and
+    :class:`~dcmg.errors.SolverError` when the scaled residual stays above ``tol``.
+
+    Returns
+    -------
+    Equilibrium
+    """
+    from ..results import Equilibrium
+
+    case = with_lambda_star(case)
+    if op is None:
+        op = normal_operation(case) if at is None else operating_at(case, at)
+    m = Model(case.network, case.controller, op)
+    sol = solve_equilibrium(m, tol=tol)
+    return Equilibrium(case=case, op=op, y=sol["y"], residual=sol["residual"],
+                       residual_scaled=sol["residual_scaled"], method=sol["method"],
+                       nfev=sol["nfev"], sigma_min=sol["sigma_min"])

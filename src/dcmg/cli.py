@@ -1,0 +1,197 @@
+"""Command line: parse, call the public function of the same name, print.
+
+Exit codes: 0 success; 1 a numerical answer that is not a result (non-unique equilibrium, solver
+failure); 2 bad input (one line on stderr naming the file, field, value and rule, no traceback).
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
+
+import click
+
+from . import __version__
+from .errors import DcmgError, InputError, NonUniqueEquilibrium
+
+SET_HELP = ("Override a parameter: dotted PATH=VALUE, e.g. controller.tau_p=20, scale.G=5, "
+            "dg.DG1.I_rated=10 (see docs/case-file.md). Repeatable.")
+
+
+def _fail(msg: str, code: int):
+    click.echo(f"dcmg: error: {msg}", err=True)
+    sys.exit(code)
+
+
+def _guard(fn):
+    """Turn dcmg errors into one-line messages with the right exit code."""
+
+    @functools.wraps(fn)
+    def wrapper(*a, **kw):
+        try:
+            return fn(*a, **kw)
+        except InputError as e:
+            _fail(str(e), 2)
+        except NonUniqueEquilibrium as e:
+            _fail(str(e), 1)
+        except DcmgError as e:
+            _fail(str(e), 1)
+
+    return wrapper
+
+
+def _overrides(pairs: tuple[str, ...]) -> dict[str, str]:
+    out = {}
+    for p in pairs:
+        if "=" not in p:
+            raise InputError(f"--set {p!r}: expected PATH=VALUE (for example controller.tau_p=20)")
+        k, v = p.split("=", 1)
+        out[k.strip()] = v
+    return out
+
+
+def _load(case, scheme, sets):
+    from .casefile import load_case
+
+    return load_case(case, scheme=scheme, overrides=_overrides(sets))
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="dcmg")
+def cli():
+    """dcmg: cyber-physical DC microgrids with nested nonlinear distributed control."""
+
+
+@cli.command("cases")
+@_guard
+def cases_cmd():
+    """List the built-in cases."""
+    from . import cases
+
+    for name, desc in cases().items():
+        click.echo(f"{name:10s} {desc}")
+
+
+@cli.command("simulate")
+@click.argument("case")
+@click.option("--scheme", "-s", default=None, help="Variant of the case (paper4: 1..5, pi).")
+@click.option("--set", "sets", multiple=True, metavar="PATH=VALUE", help=SET_HELP)
+@click.option("--t-end", type=float, default=None, help="Stop time [s] (default: the scenario's).")
+@click.option("--out", "out", default=None, type=click.Path(file_okay=False),
+              help="Output directory (default: out/<case>-<scheme>).")
+@click.option("--format", "fmt", type=click.Choice(["csv", "parquet"]), default="csv",
+              show_default=True, help="Time-series table format.")
+@click.option("--rtol", type=float, default=1e-6, show_default=True)
+@click.option("--atol", type=float, default=1e-6, show_default=True)
+@click.option("--no-figures", is_flag=True, help="Skip the PNG panels.")
+@click.option("--json", "as_json", is_flag=True, help="Print summary.json to stdout.")
+@_guard
+def simulate_cmd(case, scheme, sets, t_end, out, fmt, rtol, atol, no_figures, as_json):
+    """Simulate CASE (built-in name or TOML file) through its event scenario."""
+    from pathlib import Path
+
+    from .io import to_json
+    from .simulate import simulate
+
+    c = _load(case, scheme, sets)
+    progress = _progress_bar(c.scenario.t_end if t_end is None else t_end)
+    with progress as cb:
+        traj = simulate(c, t_end=t_end, rtol=rtol, atol=atol, progress=cb)
+    out = Path(out) if out else Path("out") / (c.name + (f"-{c.variant}" if c.variant else ""))
+    traj.save(out, fmt=fmt, figures=not no_figures)
+    s = traj.summary()
+    if as_json:
+        click.echo(to_json(s))
+        return
+    st = s["stats"]
+    click.echo(f"{c.label}: simulated 0-{s['t_end']:g} s in {st['wall_s']:.2f} s "
+               f"({st['steps']} steps, {st['rhs_evals']} RHS, {st['jac_evals']} Jacobians)")
+    click.echo(f"voltage containment: {'yes' if s['voltage_containment'] else 'NO'} "
+               f"(u in [{s['u_min']:.3f}, {s['u_max']:.3f}] V, band "
+               f"[{s['V_min']:.3f}, {s['V_max']:.3f}] V)")
+    click.echo(f"{'window [s]':>16s}  {'events':32s} {'sharing spread':>14s} {'lambda spread':>13s}"
+               "  saturated")
+    for w in s["windows"]:
+        ev = "; ".join(w["events"]) or "-"
+        click.echo(f"{w['start']:7g}-{w['end']:<8g}  {ev[:32]:32s} {w['sharing_spread_end']:14.3e} "
+                   f"{w['lambda_spread_end']:13.3e}  {','.join(w['saturated_end']) or '-'}")
+    click.echo(f"results in {out}/ (timeseries.{fmt}, summary.json"
+               + (", dg_voltages.png, dg_currents.png, integration_errors.png)" if not no_figures
+                  else ")"))
+
+
+@cli.command("equilibrium")
+@click.argument("case")
+@click.option("--scheme", "-s", default=None, help="Variant of the case (paper4: 1..5, pi).")
+@click.option("--set", "sets", multiple=True, metavar="PATH=VALUE", help=SET_HELP)
+@click.option("--at", type=float, default=None,
+              help="Operating state of the scenario at this time [s] (default: normal operation).")
+@click.option("--json", "as_json", is_flag=True, help="One JSON object on stdout.")
+@click.option("--out", default=None, type=click.Path(file_okay=False),
+              help="Also write equilibrium.json and equilibrium.csv here.")
+@_guard
+def equilibrium_cmd(case, scheme, sets, at, as_json, out):
+    """Equilibrium of CASE by a Newton-type solve of the full model."""
+    from .analysis.equilibrium import equilibrium
+    from .io import to_json
+
+    c = _load(case, scheme, sets)
+    try:
+        eq = equilibrium(c, at=at)
+    except NonUniqueEquilibrium as e:
+        if as_json:
+            click.echo(to_json({"case": c.name, "scheme": c.variant, "unique": False,
+                                "message": str(e)}))
+        raise
+    if out:
+        eq.save(out)
+    d = eq.to_dict()
+    if as_json:
+        click.echo(to_json(d))
+        return
+    df = eq.to_frame()
+    click.echo(f"{c.label}: equilibrium ({'normal operation' if at is None else f't = {at:g} s'}); "
+               f"residual {d['residual']:.2e} (max abs RHS), solver {d['solver']['method']}")
+    click.echo(df.to_string(float_format=lambda x: f"{x:.6g}"))
+    click.echo(f"sharing spread {d['sharing_spread']:.3e}, lambda spread {d['lambda_spread']:.3e}, "
+               f"voltages within band: {'yes' if d['voltage_ok'] else 'NO'}")
+
+
+class _NoBar:
+    def __enter__(self):
+        return None
+
+    def __exit__(self, *exc):
+        return False
+
+
+class _RichBar:
+    def __init__(self, total):
+        from rich.console import Console
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self.total = total
+        self.p = Progress(TextColumn("simulating"), BarColumn(), TextColumn("{task.completed:.0f}/"
+                          "{task.total:.0f} s"), TimeElapsedColumn(), transient=True,
+                          console=Console(stderr=True))
+
+    def __enter__(self):
+        self.p.__enter__()
+        self.task = self.p.add_task("sim", total=self.total)
+        return lambda t, T: self.p.update(self.task, completed=t)
+
+    def __exit__(self, *exc):
+        return self.p.__exit__(*exc)
+
+
+def _progress_bar(total):
+    return _RichBar(total) if sys.stderr.isatty() else _NoBar()
+
+
+def main(argv=None):
+    """Entry point of the ``dcmg`` console script."""
+    cli.main(args=argv, prog_name="dcmg")
+
+
+if __name__ == "__main__":
+    main()

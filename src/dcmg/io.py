@@ -1,0 +1,95 @@
+"""Writing results: tables (CSV or Parquet), JSON summaries and figures, each written atomically
+(to a temporary file in the same directory, then renamed), so an interrupted run never leaves a
+half-written file behind."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+
+def _clean(obj):
+    """JSON-safe copy: numpy scalars to Python, NaN/inf to None."""
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _clean(obj.tolist())
+    if isinstance(obj, np.bool_ | bool):
+        return bool(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    return obj
+
+
+def to_json(obj, indent: int | None = 2) -> str:
+    return json.dumps(_clean(obj), indent=indent)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def atomic_write(path: Path, write) -> Path:
+    """Call ``write(tmp_path)`` and move the result onto ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_text(path: Path, text: str) -> Path:
+    return atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"))
+
+
+def write_frame(df, path: Path, fmt: str = "csv") -> Path:
+    if fmt == "csv":
+        return atomic_write(path, lambda p: df.to_csv(p, float_format="%.10g"))
+    if fmt == "parquet":
+        return atomic_write(path, lambda p: df.to_parquet(p))
+    raise ValueError(f"unknown table format {fmt!r} (csv or parquet)")
+
+
+def save_figure(fig, path: Path, dpi: int = 130) -> Path:
+    out = atomic_write(path, lambda p: fig.savefig(p, dpi=dpi, format=path.suffix[1:]))
+    return out
+
+
+def save_trajectory(traj, out: Path, fmt: str = "csv", figures: bool = True) -> list[Path]:
+    """``timeseries.<fmt>``, ``summary.json`` and the three PNG panels of the paper's figure."""
+    paths = [write_frame(traj.to_frame(), out / f"timeseries.{fmt}", fmt),
+             write_text(out / "summary.json", to_json(traj.summary()))]
+    if figures:
+        import matplotlib.pyplot as plt
+
+        from .plotting import PANELS
+
+        for key in PANELS:
+            fig = traj.plot(which=key)
+            paths.append(save_figure(fig, out / f"{key}.png"))
+            plt.close(fig)
+    return paths
+
+
+def save_equilibrium(eq, out: Path) -> list[Path]:
+    return [write_text(out / "equilibrium.json", to_json(eq.to_dict())),
+            write_frame(eq.to_frame(), out / "equilibrium.csv")]

@@ -1,0 +1,44 @@
+"""Performance metrics of the paper's two control objectives (pure functions on arrays)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def sharing_spread(I_G: np.ndarray, I_rated: np.ndarray, on: np.ndarray) -> float:
+    """Proportional current sharing spread ``max_i(I_i / I_rated,i) - min_i(...)`` over connected DGs."""
+    on = np.asarray(on, bool)
+    if not on.any():
+        return float("nan")
+    r = np.asarray(I_G)[..., on] / I_rated[on]
+    return float(np.max(r) - np.min(r))
+
+
+def consensus_spread(x: np.ndarray, on: np.ndarray) -> float:
+    """``max - min`` of a consensus state over the connected DGs."""
+    on = np.asarray(on, bool)
+    if not on.any():
+        return float("nan")
+    xs = np.asarray(x)[..., on]
+    return float(np.max(xs) - np.min(xs))
+
+
+def voltage_containment(u: np.ndarray, on: np.ndarray, V_min: float, V_max: float
+                        ) -> tuple[bool, float, float]:
+    """Whether every connected DG voltage lies in ``[V_min, V_max]`` at every sample.
+
+    ``u`` is (T, n_dg), ``on`` the matching (T, n_dg) connection mask. Returns
+    ``(contained, u_min, u_max)`` over connected samples.
+    """
+    on = np.asarray(on, bool)
+    if not on.any():
+        return True, float("nan"), float("nan")
+    vals = np.asarray(u)[on]
+    lo, hi = float(vals.min()), float(vals.max())
+    return bool(lo >= V_min and hi <= V_max), lo, hi
+
+
+def saturated(v: np.ndarray, v_pos: float, v_neg: float) -> np.ndarray:
+    """DGs whose anti-windup leakage is active (``v`` beyond the knees ``v_pos`` / ``v_neg``)."""
+    v = np.asarray(v)
+    return (v > v_pos) | (v < v_neg)

@@ -1,0 +1,110 @@
+"""Time-domain simulation through the scenario's event windows.
+
+The run starts from the steady state of the network under ``u = V*`` with the controller states at
+zero (NOTES 2). Between events the model is autonomous and integrated by :mod:`dcmg.integrate`; at an
+event the integrator restarts cleanly from the state left by the previous window, after the event's
+state changes (currents of DGs and lines that are out are forced to zero).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from .analysis.equilibrium import network_steady_state, with_lambda_star
+from .case import Case
+from .errors import InputError, SolverError
+from .events import Scenario, windows
+from .integrate import STATUS, Options, integrate_window
+from .model import Model
+from .results import Trajectory
+
+
+def default_times(scenario: Scenario, n: int = 8001, per_event: int = 60) -> np.ndarray:
+    """Output grid: ``n`` uniform points on ``[0, t_end]`` plus ``per_event`` log-spaced points in
+    the 2 s after each event (1e-4 s onwards), so that fast transients are visible."""
+    t_end = scenario.t_end
+    ts = [np.linspace(0.0, t_end, n)]
+    for t_ev in sorted({e.t for e in scenario.events}):
+        ts.append(t_ev + np.logspace(-4, np.log10(2.0), per_event))
+    t = np.unique(np.concatenate(ts))
+    return t[t <= t_end]
+
+
+def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None = None,
+             rtol: float = 1e-6, atol: float = 1e-6, h_max: float = np.inf,
+             progress: Callable[[float, float], None] | None = None) -> Trajectory:
+    """Simulate ``case`` through its scenario.
+
+    Parameters
+    ----------
+    case : Case
+    t_end : float, optional
+        Stop time [s] (default: the scenario's); events after it are dropped.
+    t_eval : array, optional
+        Output times (default :func:`default_times`).
+    rtol, atol : float
+        Integrator tolerances (``atol`` in SI units of each state).
+    h_max : float
+        Largest step [s].
+    progress : callable, optional
+        Called as ``progress(t, t_end)`` after each event window.
+
+    Returns
+    -------
+    Trajectory
+    """
+    scen = case.scenario
+    if t_end is not None:
+        if not (np.isfinite(t_end) and t_end > 0):
+            raise InputError(f"{case.source}: t_end = {t_end!r}: must be a positive number")
+        scen = Scenario(t_end=float(t_end), events=tuple(e for e in scen.events if e.t <= t_end))
+        case = case.replace(scenario=scen)
+    for name, val in (("rtol", rtol), ("atol", atol)):
+        if not (np.all(np.isfinite(val)) and np.all(np.asarray(val) > 0)):
+            raise InputError(f"{name} = {val!r}: must be > 0")
+    case = with_lambda_star(case)
+    t0_wall = time.perf_counter()
+    net, ctrl = case.network, case.controller
+    wins = windows(net, scen)
+    t_out = default_times(scen) if t_eval is None else np.unique(np.asarray(t_eval, float))
+    if t_out.size and (t_out[0] < 0 or t_out[-1] > scen.t_end):
+        raise InputError(f"t_eval must lie within [0, {scen.t_end:g}] s")
+    opts = Options(rtol=rtol, atol=atol, h_max=h_max)
+    m0 = Model(net, ctrl, wins[0].op.replace(control_on=False))
+    y = network_steady_state(m0)
+    Ys, us, win_of, ends = [], [], [], []
+    stats = np.zeros(5, np.int64)
+    for k, w in enumerate(wins):
+        m = Model(net, ctrl, w.op)
+        lay = m.layout
+        y = y.copy()
+        y[lay.I_G][~w.op.dg_on] = 0.0     # breaker open: current forced to zero and held
+        y[lay.I_E][~w.op.line_on] = 0.0
+        last = k == len(wins) - 1
+        sel = (t_out >= w.start) & ((t_out <= w.end) if last else (t_out < w.end))
+        y, Y, st, status = integrate_window(m, y, w.start, w.end, t_out[sel], opts)
+        stats += st
+        if status != 0:
+            raise SolverError(f"integration stopped in [{w.start:g}, {w.end:g}] s: "
+                              f"{STATUS.get(int(status), status)}")
+        Ys.append(Y)
+        us.append(m.u(Y))
+        win_of.append(np.full(Y.shape[0], k))
+        ends.append(y.copy())
+        if progress is not None:
+            progress(w.end, scen.t_end)
+    wall = time.perf_counter() - t0_wall
+    n = net.n_dg
+    return Trajectory(
+        case=case, t=t_out, y=np.concatenate(Ys) if Ys else np.zeros((0, m0.layout.n)),
+        u=np.concatenate(us) if us else np.zeros((0, n)),
+        window_index=np.concatenate(win_of).astype(int) if win_of else np.zeros(0, int),
+        windows=wins, window_end_states=np.array(ends),
+        stats={"steps": int(stats[0]), "rejected_steps": int(stats[1]),
+               "rhs_evals": int(stats[2]), "jac_evals": int(stats[3]),
+               "lu_decompositions": int(stats[4]), "wall_s": wall,
+               "rtol": rtol, "atol": float(np.max(atol)), "method": "Rodas3 (L-stable Rosenbrock)"},
+    )
