@@ -30,7 +30,7 @@ PerDG = Value | list[Value]
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+    model_config = ConfigDict(extra="forbid", populate_by_name=True, strict=True)
 
 
 class CaseMeta(_Strict):
@@ -77,7 +77,7 @@ class LoadIn(_Strict):
 
 
 class CommIn(_Strict):
-    links: list[tuple[str, str]] | None = None
+    links: list[Annotated[list[str], Field(min_length=2, max_length=2)]] | None = None
     weights: list[Pos] | None = None
     adjacency: list[list[NonNeg]] | None = None
 
@@ -464,8 +464,9 @@ def _build_links(comm: CommIn, dgs: list[str], source: str):
         if not np.allclose(A, A.T, rtol=1e-12, atol=0):
             i, j = np.argwhere(~np.isclose(A, A.T, rtol=1e-12, atol=0))[0]
             raise InputError(
-                f"{source}: communication.adjacency[{i}][{j}] = {A[i, j]!r}: the communication "
-                f"graph must be undirected (a_ij = a_ji, but a_ji = {A[j, i]!r}; Assumption 1)")
+                f"{source}: communication.adjacency[{i}][{j}] = {float(A[i, j])!r}: the "
+                f"communication graph must be undirected (a_ij = a_ji, but a_ji = {float(A[j, i])!r};"
+                " Assumption 1)")
         if np.any(np.diag(A) != 0):
             raise InputError(f"{source}: communication.adjacency: diagonal must be zero")
         for i, j in zip(*np.nonzero(np.triu(A)), strict=True):
@@ -527,8 +528,8 @@ def _build_controller(c: CaseIn, net: Network, source: str) -> Controller:
     if not np.allclose(s, D, rtol=1e-9, atol=1e-12):
         i = int(np.argmax(np.abs(s - D)))
         raise InputError(
-            f"{source}: controller.D1 + controller.D2 = {s[i]!r} (DG {net.dgs[i]}): must equal "
-            f"D = (V_max - V_min)/2 = {D!r} V")
+            f"{source}: controller.D1 + controller.D2 = {float(s[i]):.6g} V (DG {net.dgs[i]}): must "
+            f"equal D = (V_max - V_min)/2 = {D:.6g} V")
     v_tol = 0.1 * V_n / 48.0 if ci.v_tol is None else _resolve(ci.v_tol, sym, source,
                                                                 "controller.v_tol")
     _require(0 < v_tol < D and math.isfinite(v_tol), source, "controller.v_tol", ci.v_tol,

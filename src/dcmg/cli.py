@@ -12,7 +12,7 @@ import sys
 import click
 
 from . import __version__
-from .errors import DcmgError, InputError, NonUniqueEquilibrium
+from .errors import DcmgError, InputError, ModelError, NonUniqueEquilibrium
 
 SET_HELP = ("Override a parameter: dotted PATH=VALUE, e.g. controller.tau_p=20, scale.G=5, "
             "dg.DG1.I_rated=10 (see docs/case-file.md). Repeatable.")
@@ -30,7 +30,7 @@ def _guard(fn):
     def wrapper(*a, **kw):
         try:
             return fn(*a, **kw)
-        except InputError as e:
+        except (InputError, ModelError) as e:
             _fail(str(e), 2)
         except NonUniqueEquilibrium as e:
             _fail(str(e), 1)

@@ -155,8 +155,8 @@ def _wrms(e, y, ynew, rtol, atol):
 def _hermite(y0, f0, y1, f1, h, th):
     t2 = th * th
     t3 = t2 * th
-    return ((2 * t3 - 3 * t2 + 1) * y0 + (t3 - 2 * t2 + th) * h * f0
-            + (-2 * t3 + 3 * t2) * y1 + (t3 - t2) * h * f1)
+    # increment form: exact for states that do not move (held units)
+    return y0 + (3 * t2 - 2 * t3) * (y1 - y0) + h * ((t3 - 2 * t2 + th) * f0 + (t3 - t2) * f1)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -347,8 +347,7 @@ def rodas3_sparse(y0, t0, t1, t_out, rtol, atol, h_max, max_steps,
 def _hermite_rows(y0, f0, y1, f1, h, th):
     th = th[:, None]
     t2, t3 = th * th, th * th * th
-    return ((2 * t3 - 3 * t2 + 1) * y0 + (t3 - 2 * t2 + th) * h * f0
-            + (-2 * t3 + 3 * t2) * y1 + (t3 - t2) * h * f1)
+    return y0 + (3 * t2 - 2 * t3) * (y1 - y0) + h * ((t3 - 2 * t2 + th) * f0 + (t3 - t2) * f1)
 
 
 def integrate_window(model, y0: np.ndarray, t0: float, t1: float, t_out: np.ndarray,

@@ -1,0 +1,54 @@
+"""Shared helpers: small hand-made and random grids as raw case dictionaries."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from dcmg.casefile import build_case, load_case
+from dcmg.cases import builtin_raw
+
+SCHEMES = ["1", "2", "3", "4", "5", "pi"]
+
+
+def grid_raw(n_bus: int, lines: list[tuple[int, int]], dg_buses: list[int],
+             comm: list[tuple[int, int]] | None = None, seed: int = 0, controller=None,
+             events=None, t_end: float = 5.0) -> dict:
+    """A raw case: buses B0.., lines L0.., DGs G0.. on ``dg_buses``, one ZI load per bus."""
+    rng = np.random.default_rng(seed)
+    n_dg = len(dg_buses)
+    if comm is None:
+        comm = [(i, i + 1) for i in range(n_dg - 1)]
+    raw = {
+        "case": {"name": "grid", "description": "test grid", "V_n": 48.0},
+        "bus": [{"name": f"B{k}", "C": float(rng.uniform(1e-3, 3e-3))} for k in range(n_bus)],
+        "line": [{"name": f"L{j}", "from": f"B{a}", "to": f"B{b}",
+                  "R": float(rng.uniform(0.05, 0.4)), "L": float(rng.uniform(1e-4, 6e-4))}
+                 for j, (a, b) in enumerate(lines)],
+        "dg": [{"name": f"G{i}", "bus": f"B{k}", "I_rated": float(rng.uniform(4, 15)),
+                "R": float(rng.uniform(0.05, 0.1)), "L": float(rng.uniform(5e-5, 2e-4))}
+               for i, k in enumerate(dg_buses)],
+        "load": [{"name": f"D{k}", "bus": f"B{k}", "G": float(rng.uniform(0.02, 0.2)),
+                  "I_cte": float(rng.uniform(0.0, 1.5))} for k in range(n_bus)],
+        "communication": {"links": [[f"G{a}", f"G{b}"] for a, b in comm]},
+        "controller": {"alpha": 1e-11, "B_v": 1e-5, "B_zeta": 1e-3, **(controller or {})},
+        "scenario": {"t_end": t_end},
+        "event": events or [],
+    }
+    return raw
+
+
+def case_of(raw: dict, **kw):
+    return build_case(copy.deepcopy(raw), "<test>", **kw)
+
+
+@pytest.fixture(scope="session")
+def paper4_raw():
+    return builtin_raw("paper4")
+
+
+@pytest.fixture(scope="session")
+def paper4_cases():
+    return {s: load_case("paper4", scheme=s) for s in SCHEMES}

@@ -1,0 +1,86 @@
+"""Equilibrium: optimal sharing, saturation, uniqueness, lambda*, and stationarity under simulation."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import dcmg
+from dcmg.analysis.equilibrium import operating_at, p_of_v, v_of_p
+from dcmg.errors import NonUniqueEquilibrium
+from dcmg.integrate import Options, integrate_window
+from dcmg.model import Model
+
+
+def test_scheme4_optimal_sharing(paper4_cases):
+    eq = dcmg.equilibrium(paper4_cases["4"])
+    d = eq.to_dict()
+    assert d["residual"] < 1e-8
+    assert d["sharing_spread"] < 1e-6
+    assert d["lambda_spread"] < 1e-6
+    assert not any(d["saturated"]) and d["voltage_ok"]
+    # the paper's equilibrium table: lambda = -0.3100 in consensus, zeta = 0.00
+    assert np.allclose(d["lambda"], -0.31, atol=5e-4)
+    assert np.allclose(d["zeta"], 0.0, atol=5e-3)
+    # steady state of the v-equation: Lambda I_G = sigma(lambda) - B_v v / K_v
+    c = eq.case.controller
+    sig = c.K_I + c.D_I * np.tanh(eq.block("lambda") / c.D_I)
+    np.testing.assert_allclose(eq.block("I_G") / eq.case.network.I_rated,
+                               sig - c.B_v * eq.block("v") / c.K_v, atol=1e-12)
+
+
+def test_saturated_equilibrium_is_solved(paper4_cases):
+    # scheme 5 with DG1 out: a DG sits deep in saturation (v ~ -3e5)
+    case = paper4_cases["5"]
+    eq = dcmg.equilibrium(case, at=160.0)
+    assert eq.residual < 1e-8
+    assert eq.saturated.any()
+    assert np.max(np.abs(eq.block("v")[eq.saturated])) > 1e3
+    assert eq.voltage_ok
+    assert not eq.op.dg_on[0] and eq.block("I_G")[0] == 0.0
+
+
+def test_lambda_star_is_the_normal_operation_consensus(paper4_cases):
+    eq4 = dcmg.equilibrium(paper4_cases["4"])
+    eq5 = dcmg.equilibrium(paper4_cases["5"])
+    star = eq5.case.controller.lambda_star
+    assert np.allclose(star, np.mean(eq4.block("lambda")), atol=1e-9)
+    # under normal operation B_lambda (lambda - lambda*) vanishes: scheme 5 = scheme 4 there
+    np.testing.assert_allclose(eq5.block("lambda"), eq4.block("lambda"), atol=1e-8)
+
+
+@pytest.mark.parametrize("path,direction", [("controller.B_v", "v["), ("controller.B_zeta", "zeta[")])
+def test_non_unique_is_reported(path, direction):
+    case = dcmg.load_case("paper4", scheme="4", overrides={path: 0.0})
+    with pytest.raises(NonUniqueEquilibrium) as e:
+        dcmg.equilibrium(case)
+    assert direction in str(e.value) and path.split(".")[1] in str(e.value)
+
+
+@pytest.mark.parametrize("scheme,at", [("4", None), ("pi", None), ("4", 310.0), ("5", 160.0)])
+def test_equilibrium_is_stationary_under_simulation(paper4_cases, scheme, at):
+    eq = dcmg.equilibrium(paper4_cases[scheme], at=at)
+    m = Model(eq.case.network, eq.case.controller, eq.op)
+    y, _, _, status = integrate_window(m, eq.y, 0.0, 200.0, np.array([200.0]),
+                                       Options(rtol=1e-9, atol=1e-9))
+    assert status == 0
+    lay = m.layout
+    assert np.max(np.abs(y[lay.I_G] - eq.y[lay.I_G])) < 1e-6
+    assert np.max(np.abs(y[lay.lam] - eq.y[lay.lam])) < 1e-6
+
+
+def test_operating_at_applies_events(paper4_cases):
+    case = paper4_cases["4"]
+    op = operating_at(case, 310.0)
+    assert op.control_on and op.dg_on.all() and not op.load_on[3]
+    op = operating_at(case, 60.0)
+    assert np.isclose(op.I_load[0], 1.25)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(-5.0, 5.0), st.sampled_from(["1", "4", "pi"]))
+def test_p_v_map_inverts(p, scheme):
+    c = dcmg.load_case("paper4", scheme=scheme).controller
+    pp = np.full(4, p)
+    v = v_of_p(pp, c)
+    np.testing.assert_allclose(p_of_v(v, c), pp, rtol=0, atol=1e-12 * (1 + abs(p)))

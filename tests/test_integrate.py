@@ -1,0 +1,140 @@
+"""The Rodas3 integrator: its tableau, stability, a closed-form RLC circuit and convergence."""
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from dcmg import integrate as I
+from dcmg.integrate import Options, integrate_window, lu_factor, lu_solve, rodas3_tableau
+from dcmg.model import Model
+from dcmg.operating import Operating
+
+from .conftest import case_of
+
+
+def test_tableau_order_conditions():
+    """Order 3 (4 conditions) for the main solution, 2 for the embedded one (HW II, Table 7.1)."""
+    T = rodas3_tableau()
+    g = 0.5
+    alpha, Gam, b, bh = T["alpha"], T["Gamma"], T["b"], T["b_hat"]
+    beta = alpha + Gam - np.diag(np.diag(Gam))  # beta_ij = alpha_ij + gamma_ij, j < i
+    bp = beta.sum(1)
+    a = alpha.sum(1)
+    assert np.isclose(b.sum(), 1)
+    assert np.isclose(b @ bp, 0.5 - g)
+    assert np.isclose(b @ a**2, 1 / 3)
+    assert np.isclose(b @ beta @ bp, 1 / 6 - g + g * g)
+    assert np.isclose(bh.sum(), 1) and np.isclose(bh @ bp, 0.5 - g)
+    assert not np.isclose(bh @ a**2, 1 / 3)  # the embedded solution is only of order 2
+    # stiffly accurate: b is the last row of beta + gamma, b_hat the last stage argument
+    assert np.allclose(b, (alpha + Gam)[-1]) and np.allclose(bh, alpha[-1])
+    # the implementation constants are the transform of the tableau
+    assert np.allclose(T["a"][[2, 3, 3], [0, 0, 2]], [I.A31, I.A41, I.A43])
+    assert np.allclose(T["C"][[1, 2, 2, 3, 3, 3], [0, 0, 1, 0, 1, 2]],
+                       [I.C21, I.C31, I.C32, I.C41, I.C42, I.C43])
+
+
+def _R(z, main=True):
+    """Stability function of the transformed scheme applied to y' = z y, h = 1."""
+    T = rodas3_tableau()
+    W = 1 / 0.5 - z
+    U = []
+    for i in range(4):
+        yi = 1 + sum(T["a"][i, j] * U[j] for j in range(i))
+        r = z * yi + sum(T["C"][i, j] * U[j] for j in range(i))
+        U.append(r / W)
+    m = T["m"] if main else T["m_hat"]
+    return 1 + sum(m[i] * U[i] for i in range(4))
+
+
+def test_L_stability():
+    assert abs(_R(-1e12 + 0j)) < 1e-10 and abs(_R(-1e12 + 0j, main=False)) < 1e-10
+    w = np.logspace(-3, 5, 400)
+    assert max(abs(_R(1j * x)) for x in w) <= 1 + 1e-12  # A-stable on the imaginary axis
+    z = -np.logspace(-3, 4, 40)[:, None] + 1j * np.concatenate(
+        [-np.logspace(-3, 4, 40), np.logspace(-3, 4, 40)])[None, :]
+    assert np.max(np.abs(np.vectorize(_R)(z))) <= 1 + 1e-12
+
+
+def test_lu_matches_scipy():
+    rng = np.random.default_rng(3)
+    for n in (1, 5, 40):
+        M = rng.normal(size=(n, n)) + n * np.eye(n) * rng.choice([0, 1])
+        b = rng.normal(size=n)
+        LU, piv = lu_factor(M.copy())
+        np.testing.assert_allclose(lu_solve(LU, piv, b), sla.solve(M, b), rtol=1e-10, atol=1e-12)
+
+
+def rlc_case(R=0.01, L=1e-3, C=1e-3, G=1e-3):
+    raw = {
+        "case": {"name": "rlc", "V_n": 48.0},
+        "bus": [{"name": "B", "C": C}],
+        "dg": [{"name": "G", "bus": "B", "I_rated": 10.0, "R": R, "L": L}],
+        "load": [{"name": "D", "bus": "B", "G": G}],
+        "communication": {"links": []},
+        "scenario": {"t_end": 1.0},
+    }
+    return case_of(raw)
+
+
+def rlc_closed_form(t, R, L, C, G, V):
+    """Series R-L from a voltage source V into C || G, from rest: Putzer's formula for e^{At}."""
+    A = np.array([[-R / L, -1 / L], [1 / C, -G / C]])
+    x_ss = np.array([V * G / (1 + R * G), V / (1 + R * G)])
+    sig = -np.trace(A) / 2
+    om = np.sqrt(np.linalg.det(A) - sig**2)
+    x0 = -x_ss
+    out = []
+    for tt in t:
+        E = np.exp(-sig * tt) * (np.cos(om * tt) * np.eye(2) + np.sin(om * tt) / om * (A + sig * np.eye(2)))
+        out.append(x_ss + E @ x0)
+    return np.array(out), om
+
+
+@pytest.mark.parametrize("dense_max", [400, 0])
+def test_lightly_damped_rlc_closed_form(dense_max):
+    R, L, C, G = 0.01, 1e-3, 1e-3, 1e-3
+    case = rlc_case(R, L, C, G)
+    m = Model(case.network, case.controller, Operating.base(case.network, control_on=False))
+    t = np.linspace(0, 0.5, 2001)
+    _, Y, stats, status = integrate_window(m, np.zeros(m.layout.n), 0.0, 0.5, t,
+                                           Options(rtol=1e-9, atol=1e-9, dense_max=dense_max))
+    assert status == 0
+    ref, om = rlc_closed_form(t, R, L, C, G, 48.0)
+    assert om > 900  # ~160 Hz, damping ratio ~0.005: about 80 lightly damped periods
+    lay = m.layout
+    err_i = np.max(np.abs(Y[:, lay.I_G][:, 0] - ref[:, 0])) / np.max(np.abs(ref[:, 0]))
+    err_v = np.max(np.abs(Y[:, lay.V_N][:, 0] - ref[:, 1])) / np.max(np.abs(ref[:, 1]))
+    assert err_i < 1e-5 and err_v < 1e-5
+    # the controller is inactive: its states are held at zero
+    assert np.all(Y[:, lay.v] == 0) and np.all(Y[:, lay.lam] == 0)
+
+
+def test_fixed_step_convergence_order_is_three():
+    R, L, C, G = 0.5, 1e-3, 1e-3, 0.2
+    case = rlc_case(R, L, C, G)
+    m = Model(case.network, case.controller, Operating.base(case.network, control_on=False))
+    T = 0.02
+    ref, _ = rlc_closed_form([T], R, L, C, G, 48.0)
+    errs, hs = [], []
+    for N in (100, 200, 400, 800):
+        h = T / N
+        y, _, stats, _ = integrate_window(m, np.zeros(m.layout.n), 0.0, T, np.array([T]),
+                                          Options(rtol=1e6, atol=1e6, h_max=h))
+        errs.append(abs(y[m.layout.V_N][0] - ref[0, 1]))
+        hs.append(h)
+    slope = np.polyfit(np.log(hs), np.log(errs), 1)[0]
+    assert 2.7 < slope < 3.4, slope
+
+
+def test_steps_scale_like_tolerance_to_minus_one_third():
+    case = rlc_case(0.3, 1e-3, 1e-3, 0.05)
+    m = Model(case.network, case.controller, Operating.base(case.network, control_on=False))
+    steps = []
+    tols = [1e-5, 1e-7, 1e-9]
+    for tol in tols:
+        _, _, st, _ = integrate_window(m, np.zeros(m.layout.n), 0.0, 0.05, np.array([0.05]),
+                                       Options(rtol=tol, atol=tol))
+        steps.append(st[0])
+    slope = np.polyfit(np.log(tols), np.log(steps), 1)[0]
+    assert -0.42 < slope < -0.25, (steps, slope)

@@ -1,0 +1,93 @@
+"""Conservation laws: power balance (instantaneous and along a trajectory) and KCL."""
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.integrate import simpson
+
+import dcmg
+from dcmg.analysis.equilibrium import network_steady_state
+from dcmg.events import windows
+from dcmg.integrate import Options, integrate_window
+from dcmg.model import Model
+from dcmg.operating import Operating
+
+from .conftest import case_of, grid_raw
+from .test_jacobian import random_state
+
+
+def energy_terms(m, y):
+    """Stored energy, its rate from the RHS, supplied and dissipated power."""
+    net, lay, op = m.net, m.layout, m.op
+    IG, IE, V = y[..., lay.I_G], y[..., lay.I_E], y[..., lay.V_N]
+    E = 0.5 * (np.sum(net.L_dg * IG**2, -1) + np.sum(net.L_line * IE**2, -1)
+               + np.sum(net.C * V**2, -1))
+    P_in = np.sum(m.u(y) * IG * op.dg_on, -1)
+    P_loss = (np.sum(net.R_dg * IG**2, -1) + np.sum(net.R_line * IE**2, -1)
+              + np.sum(m.G_bus * V**2, -1) + np.sum(m.I_bus * V, -1))
+    return E, P_in, P_loss
+
+
+def stored_rate(m, y):
+    f = m.rhs(0, y)
+    net, lay = m.net, m.layout
+    return (np.sum(net.L_dg * y[lay.I_G] * f[lay.I_G]) + np.sum(net.L_line * y[lay.I_E] * f[lay.I_E])
+            + np.sum(net.C * y[lay.V_N] * f[lay.V_N]))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 8), st.integers(0, 4), st.integers(0, 10_000))
+def test_power_balance_identity_random_grids(n_bus, extra, seed):
+    """dE/dt = sum u I_G - losses at any state: checks every sign of the incidence matrices."""
+    rng = np.random.default_rng(seed)
+    lines = [(k, int(rng.integers(0, k))) for k in range(1, n_bus)]
+    for _ in range(extra if n_bus > 1 else 0):
+        a, b = rng.choice(n_bus, 2, replace=False)
+        lines.append((int(b), int(a)))
+    dg_buses = sorted(rng.choice(n_bus, int(rng.integers(1, n_bus + 1)), replace=False).tolist())
+    case = case_of(grid_raw(n_bus, lines, dg_buses, seed=seed))
+    m = Model(case.network, case.controller, Operating.base(case.network))
+    y = random_state(m, rng, saturated=bool(seed % 2))
+    _, P_in, P_loss = energy_terms(m, y)
+    dE = stored_rate(m, y)
+    assert np.isclose(dE, P_in - P_loss, rtol=1e-10, atol=1e-9 * (abs(P_in) + abs(P_loss)))
+
+
+def test_power_balance_along_trajectory():
+    """E(t1) - E(t0) = integral of (supplied - dissipated) over a transient window."""
+    case = dcmg.load_case("paper4", scheme="pi")
+    ws = windows(case.network, case.scenario)
+    w = ws[1]  # control activation: strong transient
+    m = Model(case.network, case.controller, w.op)
+    y0 = network_steady_state(Model(case.network, case.controller, ws[0].op))
+    t = np.linspace(w.start, w.start + 2.0, 40001)
+    _, Y, _, status = integrate_window(m, y0, w.start, t[-1], t, Options(rtol=1e-10, atol=1e-10))
+    assert status == 0
+    E, P_in, P_loss = energy_terms(m, Y)
+    supplied = simpson(P_in - P_loss, x=t)
+    assert abs(E[-1] - E[0]) > 0.1  # the stored energy really changes
+    assert np.isclose(E[-1] - E[0], supplied, rtol=1e-6, atol=1e-6)
+
+
+def test_kcl_at_equilibrium(paper4_cases):
+    for s in ("1", "4", "5", "pi"):
+        eq = dcmg.equilibrium(paper4_cases[s])
+        net = eq.case.network
+        V = eq.block("V_N")
+        load = np.sum(eq.op.G_bus * V + eq.op.I_bus)
+        assert np.isclose(np.sum(eq.block("I_G")), load, rtol=1e-10)
+        # and power: supplied = dissipated
+        m = Model(net, eq.case.controller, eq.op)
+        _, P_in, P_loss = energy_terms(m, eq.y)
+        assert np.isclose(P_in, P_loss, rtol=1e-10)
+
+
+def test_network_steady_state_closed_form():
+    """One DG feeding one resistive bus: I = V*/(R + 1/G)."""
+    raw = grid_raw(1, [], [0], seed=1)
+    raw["load"][0]["I_cte"] = 0.0
+    case = case_of(raw)
+    m = Model(case.network, case.controller, Operating.base(case.network, control_on=False))
+    y = network_steady_state(m)
+    R, G = case.network.R_dg[0], case.network.G_load[0]
+    assert np.isclose(y[m.layout.I_G][0], 48.0 / (R + 1 / G), rtol=1e-12)
