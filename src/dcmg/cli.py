@@ -104,8 +104,10 @@ def simulate_cmd(case, scheme, sets, t_end, out, fmt, rtol, atol, no_figures, as
         click.echo(to_json(s))
         return
     st = s["stats"]
+    extra = (f"; plus {st['compile_s']:.1f} s one-time compilation of the kernels"
+             if st.get("compile_s", 0) > 0.5 else "")
     click.echo(f"{c.label}: simulated 0-{s['t_end']:g} s in {st['wall_s']:.2f} s "
-               f"({st['steps']} steps, {st['rhs_evals']} RHS, {st['jac_evals']} Jacobians)")
+               f"({st['steps']} steps, {st['rhs_evals']} RHS, {st['jac_evals']} Jacobians{extra})")
     click.echo(f"voltage containment: {'yes' if s['voltage_containment'] else 'NO'} "
                f"(u in [{s['u_min']:.3f}, {s['u_max']:.3f}] V, band "
                f"[{s['V_min']:.3f}, {s['V_max']:.3f}] V)")

@@ -350,6 +350,25 @@ def _hermite_rows(y0, f0, y1, f1, h, th):
     return y0 + (3 * t2 - 2 * t3) * (y1 - y0) + h * ((t3 - 2 * t2 + th) * f0 + (t3 - t2) * f1)
 
 
+def warmup(model, opts: Options) -> float:
+    """Compile (or load from numba's on-disk cache) the kernels ``model`` will use; seconds spent."""
+    import time
+
+    t0 = time.perf_counter()
+    n = model.layout.n
+    y = np.zeros(n)
+    atol = np.ones(n)
+    a = model.kernel_args
+    if n <= opts.dense_max:
+        rodas3_dense(y, 0.0, 0.0, np.zeros(0), 1.0, atol, 1.0, 1, *a)
+    else:
+        f = K.rhs(y, *a[:7])
+        K.jac_data(y, a[7], a[10], a[4], a[5], a[6])
+        _initial_step(y, f, 1.0, 1.0, atol, 1.0, *a[:7])
+        _wrms(y, y, y, 1.0, atol)
+    return time.perf_counter() - t0
+
+
 def integrate_window(model, y0: np.ndarray, t0: float, t1: float, t_out: np.ndarray,
                      opts: Options):
     """Integrate ``model`` from ``(t0, y0)`` to ``t1``; states at the sorted times ``t_out``.

@@ -17,7 +17,7 @@ from .analysis.equilibrium import network_steady_state, with_lambda_star
 from .case import Case
 from .errors import InputError, SolverError
 from .events import Scenario, windows
-from .integrate import STATUS, Options, integrate_window
+from .integrate import STATUS, Options, integrate_window, warmup
 from .model import Model
 from .results import Trajectory
 
@@ -66,13 +66,14 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
         if not (np.all(np.isfinite(val)) and np.all(np.asarray(val) > 0)):
             raise InputError(f"{name} = {val!r}: must be > 0")
     case = with_lambda_star(case)
-    t0_wall = time.perf_counter()
     net, ctrl = case.network, case.controller
     wins = windows(net, scen)
+    opts = Options(rtol=rtol, atol=atol, h_max=h_max)
+    compile_s = warmup(Model(net, ctrl, wins[0].op), opts)
+    t0_wall = time.perf_counter()
     t_out = default_times(scen) if t_eval is None else np.unique(np.asarray(t_eval, float))
     if t_out.size and (t_out[0] < 0 or t_out[-1] > scen.t_end):
         raise InputError(f"t_eval must lie within [0, {scen.t_end:g}] s")
-    opts = Options(rtol=rtol, atol=atol, h_max=h_max)
     m0 = Model(net, ctrl, wins[0].op.replace(control_on=False))
     y = network_steady_state(m0)
     Ys, us, win_of, ends = [], [], [], []
@@ -105,6 +106,6 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
         windows=wins, window_end_states=np.array(ends),
         stats={"steps": int(stats[0]), "rejected_steps": int(stats[1]),
                "rhs_evals": int(stats[2]), "jac_evals": int(stats[3]),
-               "lu_decompositions": int(stats[4]), "wall_s": wall,
+               "lu_decompositions": int(stats[4]), "wall_s": wall, "compile_s": compile_s,
                "rtol": rtol, "atol": float(np.max(atol)), "method": "Rodas3 (L-stable Rosenbrock)"},
     )
