@@ -84,3 +84,50 @@ def test_p_v_map_inverts(p, scheme):
     pp = np.full(4, p)
     v = v_of_p(pp, c)
     np.testing.assert_allclose(p_of_v(v, c), pp, rtol=0, atol=1e-12 * (1 + abs(p)))
+
+
+def _feeder(n_bus=40, seed=3, **ctrl):
+    from .conftest import case_of, grid_raw
+
+    rng = np.random.default_rng(seed)
+    lines = [(k, int(rng.integers(max(0, k - 3), k))) for k in range(1, n_bus)]
+    dgs = list(range(0, n_bus, 8))
+    comm = [(i, i + 1) for i in range(len(dgs) - 1)]
+    if len(dgs) > 2:
+        comm.append((len(dgs) - 1, 0))
+    raw = grid_raw(n_bus, lines, dgs, comm=comm, seed=seed, controller=ctrl)
+    for ld in raw["load"]:
+        ld["G"] *= 0.1
+        ld["I_cte"] *= 0.1
+    for ln in raw["line"]:
+        ln["R"] *= 0.05
+    return case_of(raw)
+
+
+def test_sparse_newton_agrees_with_dense(monkeypatch):
+    from dcmg.analysis import equilibrium as E
+
+    case = _feeder()
+    dense = dcmg.equilibrium(case)
+    monkeypatch.setattr(E, "DENSE_MAX", 10)
+    sparse = dcmg.equilibrium(case)
+    assert sparse.method == "newton-splu" and dense.method != "newton-splu"
+    for b in ("I_G", "I_E", "V_N", "lambda", "zeta"):
+        np.testing.assert_allclose(sparse.block(b), dense.block(b), rtol=1e-7, atol=1e-8)
+    # v's common mode is pinned only by B_v (sigma_min ~ 1e-8): known to residual / sigma_min
+    np.testing.assert_allclose(sparse.block("v"), dense.block("v"), atol=1e-5)
+    assert np.isclose(sparse.sigma_min, dense.sigma_min, rtol=1e-3)
+    with pytest.raises(NonUniqueEquilibrium, match="v\\["):
+        dcmg.equilibrium(_feeder(B_v=0.0))
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(2, 12), st.integers(0, 1000))
+def test_random_grid_equilibria_satisfy_kcl(n_bus, seed):
+    case = _feeder(n_bus, seed)
+    eq = dcmg.equilibrium(case)
+    assert eq.residual < 1e-7
+    V = eq.block("V_N")
+    assert np.isclose(eq.block("I_G").sum(), np.sum(eq.op.G_bus * V + eq.op.I_bus), rtol=1e-9)
+    if not eq.saturated.any():  # unsaturated: proportional sharing up to the B_v leakage
+        assert eq.sharing_spread < 1e-5

@@ -38,6 +38,10 @@ from ..operating import Operating
 
 #: relative singular-value threshold below which the equilibrium is declared non-unique
 SINGULAR_RTOL = 1e-11
+#: leakage coefficients up to this value pin v only by "alpha-sized terms" (NOTES 1)
+ALPHA_WEAK = 1e-6
+#: above this many unknowns the solve and the uniqueness test use sparse linear algebra
+DENSE_MAX = 600
 
 
 def network_steady_state(model: Model) -> np.ndarray:
@@ -201,10 +205,54 @@ def solve_equilibrium(model: Model, y0: np.ndarray | None = None, tol: float = 1
     the largest) and ``direction`` (names of the states in the weakest direction).
     """
     sysm = _System(model)
+    if check_unique:
+        _structural_uniqueness(model)
     y0 = _initial_guess(model) if y0 is None else np.asarray(y0, float)
     z0 = sysm.z_of_state(y0)
-    best = None
-    nfev = 0
+    if z0.size > DENSE_MAX:
+        z, r_scaled, nfev, method = _newton_sparse(sysm, z0, tol)
+    else:
+        z, r_scaled, nfev, method = _root_dense(sysm, z0, tol)
+    y = sysm.state(z)
+    res = float(np.max(np.abs(model.rhs(0.0, y)[sysm.free]))) if sysm.free.any() else 0.0
+    if r_scaled > tol:
+        raise SolverError(
+            f"equilibrium solve did not converge: scaled residual {r_scaled:.3g} > {tol:g} "
+            f"(max abs RHS {res:.3g}) after {nfev} evaluations")
+    s_rel, direction = 1.0, []
+    if check_unique and z.size:
+        _, J = sysm.fun_jac(z)
+        s_rel, vec = _smallest_singular(J)
+        big = np.abs(vec) > 0.2 * np.abs(vec).max()
+        direction = [str(nm) for nm in sysm.names[big]]
+        if s_rel <= SINGULAR_RTOL:
+            raise NonUniqueEquilibrium(
+                "the equilibrium is not unique: the Jacobian is singular "
+                f"(sigma_min/sigma_max = {s_rel:.1e}) along "
+                f"{', '.join(direction)}; {_hint(direction, model)}")
+    return {"y": y, "residual": res, "residual_scaled": r_scaled, "nfev": nfev, "method": method,
+            "sigma_min": float(s_rel), "direction": direction}
+
+
+def _structural_uniqueness(model: Model) -> None:
+    """NOTES 1: without B_v the common mode of v is free and only alpha-sized terms pin it.
+
+    The local (Jacobian) test cannot see this when a solver drifts along the continuum of
+    equilibria to its end, where one DG saturates and a tiny alpha pins its v at ~1e12; so with
+    ``B_v = 0`` on every controlled DG and ``alpha <= ALPHA_WEAK`` the answer is "not unique"."""
+    on = model.op.dg_on & model.op.control_on
+    c = model.ctrl
+    if on.any() and np.all(c.B_v[on] == 0) and np.all(c.alpha[on] <= ALPHA_WEAK):
+        names = [f"v[{model.net.dgs[i]}]" for i in np.flatnonzero(on)]
+        raise NonUniqueEquilibrium(
+            f"the equilibrium is not unique: B_v = 0 and alpha = {float(np.max(c.alpha[on])):.3g} "
+            f"leave {', '.join(names)} pinned only by alpha-sized terms (the common mode of v is "
+            "free, NOTES 1): set B_v > 0")
+
+
+def _root_dense(sysm: _System, z0: np.ndarray, tol: float):
+    """scipy.optimize.root: Powell hybrid (MINPACK hybrj), then Levenberg-Marquardt."""
+    best, nfev = None, 0
     for method in ("hybr", "lm"):
         opts = {"xtol": 1e-14} if method == "hybr" else {"xtol": 1e-15, "ftol": 1e-15}
         sol = so.root(lambda z: _dense(sysm.fun_jac(z)), z0, jac=True, method=method,
@@ -217,29 +265,66 @@ def solve_equilibrium(model: Model, y0: np.ndarray | None = None, tol: float = 1
         if r <= tol:
             break
         z0 = best[0]
-    z, r_scaled, method = best
-    y = sysm.state(z)
-    res = float(np.max(np.abs(model.rhs(0.0, y)[sysm.free]))) if sysm.free.any() else 0.0
-    if r_scaled > tol:
-        raise SolverError(
-            f"equilibrium solve did not converge: scaled residual {r_scaled:.3g} > {tol:g} "
-            f"(max abs RHS {res:.3g}) after {nfev} evaluations")
-    _, J = sysm.fun_jac(z)
-    Jd = J.toarray()
-    s_min, s_max, direction = 1.0, 1.0, []
-    if Jd.size and check_unique:
-        U, sv, Vt = sla.svd(Jd)
-        s_max, s_min = sv[0], sv[-1]
-        vec = Vt[-1]
-        big = np.abs(vec) > 0.2 * np.abs(vec).max()
-        direction = [str(nm) for nm in sysm.names[big]]
-        if s_min <= SINGULAR_RTOL * s_max:
-            raise NonUniqueEquilibrium(
-                "the equilibrium is not unique: the Jacobian is singular "
-                f"(sigma_min/sigma_max = {s_min / s_max:.1e}) along "
-                f"{', '.join(direction)}; {_hint(direction, model)}")
-    return {"y": y, "residual": res, "residual_scaled": r_scaled, "nfev": nfev, "method": method,
-            "sigma_min": float(s_min / s_max), "direction": direction}
+    return best[0], best[1], nfev, best[2]
+
+
+def _newton_sparse(sysm: _System, z: np.ndarray, tol: float, max_iter: int = 100):
+    """Newton with a sparse LU (SuperLU) and a backtracking line search on ||F||_2.
+
+    scipy.optimize has no sparse direct Newton (its large-scale solvers are matrix-free Krylov
+    methods, which need a preconditioner for this stiff, badly scaled system); this is the textbook
+    damped Newton of Dennis & Schnabel (6.3) around ``scipy.sparse.linalg.splu``.
+    """
+    F, J = sysm.fun_jac(z)
+    nfev = 1
+    for _ in range(max_iter):
+        r = float(np.max(np.abs(F)))
+        if r <= tol:
+            break
+        dz = -spla.splu(J.tocsc()).solve(F)
+        f0 = float(F @ F)
+        step = 1.0
+        while True:
+            Fn, Jn = sysm.fun_jac(z + step * dz)
+            nfev += 1
+            if float(Fn @ Fn) <= (1 - 1e-4 * step) * f0 or step < 1e-6:
+                break
+            step *= 0.5
+        z, F, J = z + step * dz, Fn, Jn
+    return z, float(np.max(np.abs(F))), nfev, "newton-splu"
+
+
+def _smallest_singular(J) -> tuple[float, np.ndarray]:
+    """Smallest singular value relative to the largest, and its right singular vector.
+
+    Dense SVD for small systems; for large ones inverse iteration on ``J^T J`` through one sparse
+    LU (and power iteration for the largest)."""
+    n = J.shape[0]
+    if n <= DENSE_MAX:
+        _, sv, Vt = sla.svd(J.toarray())
+        return float(sv[-1] / sv[0]), Vt[-1]
+    J = J.tocsc()
+    try:
+        lu = spla.splu(J)
+    except RuntimeError:  # exactly singular
+        return 0.0, np.ones(n)
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=n)
+    x /= np.linalg.norm(x)
+    s_min = np.inf
+    for _ in range(60):
+        w = lu.solve(lu.solve(x, trans="T"))
+        nw = np.linalg.norm(w)
+        if not np.isfinite(nw) or nw == 0:
+            return 0.0, x
+        s_new = 1.0 / np.sqrt(nw)
+        x = w / nw
+        if abs(s_new - s_min) <= 1e-6 * s_new:
+            s_min = s_new
+            break
+        s_min = s_new
+    s_max = float(spla.svds(J, k=1, return_singular_vectors=False, random_state=0)[0])
+    return float(s_min / s_max), x
 
 
 def _dense(fj):
