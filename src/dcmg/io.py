@@ -65,6 +65,12 @@ def write_frame(df, path: Path, fmt: str = "csv") -> Path:
     if fmt == "csv":
         return atomic_write(path, lambda p: df.to_csv(p, float_format="%.10g"))
     if fmt == "parquet":
+        try:
+            import pyarrow  # noqa: F401
+        except ImportError:
+            from .errors import InputError
+
+            raise InputError("--format parquet needs pyarrow: pip install 'dcmg[parquet]'") from None
         return atomic_write(path, lambda p: df.to_parquet(p))
     raise ValueError(f"unknown table format {fmt!r} (csv or parquet)")
 
