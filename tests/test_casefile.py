@@ -100,6 +100,8 @@ BAD = [
     (lambda r: r["event"].append({"t": 50.0, "action": "explode", "target": "dg.DG1"}), "event[6].action"),
     (lambda r: r["event"].append({"t": 155.0, "until": 160.0, "action": "disconnect", "target": "dg.DG3"}),
      "communication graph is disconnected after the event(s) at t = 155 s"),
+    (lambda r: r["event"][0].update(until=20.0), "event[0].until = 20.0: the controller cannot be"),
+    (lambda r: r["event"][4].update(factor=2.0), "event[4].factor = 2.0: not used by action 'disconnect'"),
     (lambda r: r.pop("case"), "case: required field is missing"),
     (lambda r: r["case"].update(V_n="48"), "case.V_n = '48'"),
 ]

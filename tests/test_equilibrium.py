@@ -57,6 +57,13 @@ def test_non_unique_is_reported(path, direction):
     assert direction in str(e.value) and path.split(".")[1] in str(e.value)
 
 
+def test_small_positive_leakage_is_ill_conditioned_not_non_unique():
+    eq = dcmg.equilibrium(dcmg.load_case("paper4", scheme="4", overrides={"controller.B_v": 1e-8}))
+    assert eq.conditioning is not None and "ill-conditioned" in eq.conditioning
+    assert eq.sharing_spread < 1e-8 and eq.residual < 1e-8
+    assert dcmg.equilibrium(dcmg.load_case("paper4", scheme="4")).conditioning is None
+
+
 @pytest.mark.parametrize("scheme,at", [("4", None), ("pi", None), ("4", 310.0), ("5", 160.0)])
 def test_equilibrium_is_stationary_under_simulation(paper4_cases, scheme, at):
     eq = dcmg.equilibrium(paper4_cases[scheme], at=at)

@@ -121,3 +121,13 @@ def test_scale_until_restores():
     ws = windows(case.network, case.scenario)
     G0 = case.network.G_load[1]
     assert [round(w.op.G_load[1] / G0, 12) for w in ws] == [1.0, 1.25, 1.0]
+
+
+def test_set_until_restores_the_value_before_the_event():
+    raw = grid_raw(2, [(0, 1)], [0, 1], events=[
+        {"t": 1.0, "action": "scale", "target": "load.D1.G", "factor": 2.0},
+        {"t": 2.0, "until": 3.0, "action": "set", "target": "load.D1.G", "value": 0.5}], t_end=4.0)
+    case = case_of(raw)
+    G0 = case.network.G_load[1]
+    got = [w.op.G_load[1] for w in windows(case.network, case.scenario)]
+    np.testing.assert_allclose(got, [G0, 2 * G0, 0.5, 2 * G0])

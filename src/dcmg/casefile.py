@@ -573,10 +573,17 @@ def _build_scenario(c: CaseIn, net: Network, source: str) -> Scenario:
                                  f"[0, scenario.t_end = {t_end:g}] s")
         if e.until is not None and e.until <= e.t:
             raise InputError(f"{source}: {where}.until = {e.until!r}: must be after t = {e.t!r}")
+        for key, users in (("factor", ("scale",)), ("value", ("set",))):
+            if getattr(e, key) is not None and e.action not in users:
+                raise InputError(f"{source}: {where}.{key} = {getattr(e, key)!r}: not used by action "
+                                 f"'{e.action}' (only by {', '.join(users)})")
         if e.action == "activate":
             if e.target not in (None, "control"):
                 raise InputError(f"{source}: {where}.target = {e.target!r}: activate takes no "
                                  "target (or 'control')")
+            if e.until is not None:
+                raise InputError(f"{source}: {where}.until = {e.until!r}: the controller cannot be "
+                                 "deactivated (activate takes no until)")
             evs.append(Event(e.t, "activate", label="control activation"))
             continue
         kind, idx, fld = _target(e.target, net, source, where)
@@ -591,14 +598,18 @@ def _build_scenario(c: CaseIn, net: Network, source: str) -> Scenario:
                                  f"non-negative {key}")
             name = net.loads[idx]
             lab = f"{'x' if key == 'factor' else '= '}{val:g}"
-            evs.append(Event(e.t, e.action, kind, idx, fld, val, f"load {name} {fld} {lab}"))
+            pair = k if (e.action == "set" and e.until is not None) else -1
+            evs.append(Event(e.t, e.action, kind, idx, fld, val, f"load {name} {fld} {lab}",
+                             pair=pair))
             if e.until is not None:
                 if e.action == "scale" and val == 0:
                     raise InputError(f"{source}: {where}.factor = 0.0: cannot be undone at until")
-                back = ("scale", 1.0 / val) if e.action == "scale" else (
-                    "set", float((net.G_load if fld == "G" else net.I_load)[idx]))
-                evs.append(Event(e.until, back[0], kind, idx, fld, back[1],
-                                 f"load {name} {fld} restored"))
+                if e.action == "scale":
+                    evs.append(Event(e.until, "scale", kind, idx, fld, 1.0 / val,
+                                     f"load {name} {fld} restored"))
+                else:  # the value that held just before t (resolved when the events are applied)
+                    evs.append(Event(e.until, "set", kind, idx, fld, None,
+                                     f"load {name} {fld} restored", pair=pair))
         else:
             if fld is not None:
                 raise InputError(f"{source}: {where}.target = {e.target!r}: {e.action} takes "

@@ -157,6 +157,8 @@ def equilibrium_cmd(case, scheme, sets, at, as_json, out):
     click.echo(df.to_string(float_format=lambda x: f"{x:.6g}"))
     click.echo(f"sharing spread {d['sharing_spread']:.3e}, lambda spread {d['lambda_spread']:.3e}, "
                f"voltages within band: {'yes' if d['voltage_ok'] else 'NO'}")
+    if d["conditioning"]:
+        click.echo(f"note: {d['conditioning']}")
 
 
 class _NoBar:

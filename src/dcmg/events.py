@@ -42,6 +42,9 @@ class Event:
     field: str | None = None
     value: float | None = None
     label: str = ""
+    #: pairs a ``set`` with its ``until`` restore: the restore (``value=None``) puts back the value
+    #: that held just before the paired ``set``
+    pair: int = -1
 
     def describe(self) -> str:
         return self.label or f"{self.action} {self.kind or ''}".strip()
@@ -100,9 +103,16 @@ def windows(net: Network, scenario: Scenario) -> list[Window]:
     times = sorted({0.0, scenario.t_end, *(e.t for e in scenario.events)})
     times = [t for t in times if t <= scenario.t_end]
     out: list[Window] = []
+    saved: dict[int, float] = {}
     for a, b in zip(times[:-1], times[1:], strict=True):
         evs = tuple(e for e in scenario.events if e.t == a)
         for e in evs:
+            if e.action == "set" and e.pair >= 0:
+                arr = op.G_load if e.field == "G" else op.I_load
+                if e.value is None:
+                    e = Event(e.t, "set", e.kind, e.index, e.field, saved.pop(e.pair), e.label)
+                else:
+                    saved[e.pair] = float(arr[e.index])
             op = apply_event(op, e)
         if any(e.action in ("disconnect", "connect") for e in evs):
             check_topology(
@@ -122,5 +132,6 @@ def validate_event(net: Network, ev: Event, t_end: float) -> None:
     if ev.action in ("scale", "set"):
         if ev.kind != "load" or ev.field not in LOAD_FIELDS:
             raise ModelError(f"{ev.action} applies to load.<name>.G or load.<name>.I_cte")
-        if ev.value is None or not np.isfinite(ev.value) or ev.value < 0:
+        restore = ev.action == "set" and ev.value is None and ev.pair >= 0
+        if not restore and (ev.value is None or not np.isfinite(ev.value) or ev.value < 0):
             raise ModelError(f"{ev.action} needs a finite non-negative value, got {ev.value!r}")

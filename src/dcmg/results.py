@@ -164,6 +164,7 @@ class Equilibrium:
     method: str
     nfev: int
     sigma_min: float
+    conditioning: str | None = None
 
     @cached_property
     def layout(self) -> Layout:
@@ -214,7 +215,7 @@ class Equilibrium:
             "residual": self.residual, "residual_scaled": self.residual_scaled,
             "sharing_spread": self.sharing_spread, "lambda_spread": self.lambda_spread,
             "saturated": self.saturated.tolist(), "voltage_ok": self.voltage_ok,
-            "unique": True, "sigma_min_rel": self.sigma_min,
+            "unique": True, "sigma_min_rel": self.sigma_min, "conditioning": self.conditioning,
             "solver": {"method": self.method, "nfev": self.nfev},
             "lambda_star": (float(self.case.controller.lambda_star[0])
                             if np.any(self.case.controller.B_lambda > 0) else None),

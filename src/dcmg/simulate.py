@@ -64,7 +64,7 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
         case = case.replace(scenario=scen)
     for name, val in (("rtol", rtol), ("atol", atol)):
         if not (np.all(np.isfinite(val)) and np.all(np.asarray(val) > 0)):
-            raise InputError(f"{name} = {val!r}: must be > 0")
+            raise InputError(f"{case.source}: {name} = {val!r}: must be > 0")
     case = with_lambda_star(case)
     net, ctrl = case.network, case.controller
     wins = windows(net, scen)
@@ -73,7 +73,7 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
     t0_wall = time.perf_counter()
     t_out = default_times(scen) if t_eval is None else np.unique(np.asarray(t_eval, float))
     if t_out.size and (t_out[0] < 0 or t_out[-1] > scen.t_end):
-        raise InputError(f"t_eval must lie within [0, {scen.t_end:g}] s")
+        raise InputError(f"{case.source}: t_eval must lie within [0, {scen.t_end:g}] s")
     m0 = Model(net, ctrl, wins[0].op.replace(control_on=False))
     y = network_steady_state(m0)
     Ys, us, win_of, ends = [], [], [], []

@@ -32,12 +32,15 @@ import scipy.sparse.linalg as spla
 
 from .. import control as ctl
 from ..case import Case
-from ..errors import ModelError, NonUniqueEquilibrium, SolverError
+from ..errors import InputError, ModelError, NonUniqueEquilibrium, SolverError
 from ..model import Model
 from ..operating import Operating
 
-#: relative singular-value threshold below which the equilibrium is declared non-unique
+#: relative singular-value threshold below which the Jacobian counts as singular: the equilibrium is
+#: declared non-unique when a leakage that pins a common mode is zero, ill-conditioned otherwise
 SINGULAR_RTOL = 1e-11
+#: below this the Jacobian is singular to working precision whatever the leakages
+SINGULAR_EXACT = 1e-15
 #: leakage coefficients up to this value pin v only by "alpha-sized terms" (NOTES 1)
 ALPHA_WEAK = 1e-6
 #: above this many unknowns the solve and the uniqueness test use sparse linear algebra
@@ -219,19 +222,25 @@ def solve_equilibrium(model: Model, y0: np.ndarray | None = None, tol: float = 1
         raise SolverError(
             f"equilibrium solve did not converge: scaled residual {r_scaled:.3g} > {tol:g} "
             f"(max abs RHS {res:.3g}) after {nfev} evaluations")
-    s_rel, direction = 1.0, []
+    s_rel, direction, conditioning = 1.0, [], None
     if check_unique and z.size:
         _, J = sysm.fun_jac(z)
         s_rel, vec = _smallest_singular(J)
         big = np.abs(vec) > 0.2 * np.abs(vec).max()
         direction = [str(nm) for nm in sysm.names[big]]
         if s_rel <= SINGULAR_RTOL:
-            raise NonUniqueEquilibrium(
-                "the equilibrium is not unique: the Jacobian is singular "
-                f"(sigma_min/sigma_max = {s_rel:.1e}) along "
-                f"{', '.join(direction)}; {_hint(direction, model)}")
+            hint = _hint(direction, model)
+            if hint is not None or s_rel <= SINGULAR_EXACT:
+                raise NonUniqueEquilibrium(
+                    "the equilibrium is not unique: the Jacobian is singular "
+                    f"(sigma_min/sigma_max = {s_rel:.1e}) along "
+                    f"{', '.join(direction)}; {hint or 'singular to working precision'}")
+            conditioning = (f"ill-conditioned: sigma_min/sigma_max = {s_rel:.1e} along "
+                            f"{', '.join(direction)} (small leakages B_v, B_zeta pin the common "
+                            "modes only weakly; the states in that direction are known to about "
+                            "residual / sigma_min)")
     return {"y": y, "residual": res, "residual_scaled": r_scaled, "nfev": nfev, "method": method,
-            "sigma_min": float(s_rel), "direction": direction}
+            "sigma_min": float(s_rel), "direction": direction, "conditioning": conditioning}
 
 
 def _structural_uniqueness(model: Model) -> None:
@@ -332,13 +341,15 @@ def _dense(fj):
     return F, J.toarray()
 
 
-def _hint(direction: list[str], model: Model) -> str:
+def _hint(direction: list[str], model: Model) -> str | None:
+    """Why the singular direction is free, or None when every pinning leakage is positive."""
     c = model.ctrl
-    if any(d.startswith("v[") for d in direction) and np.any(c.B_v == 0):
+    on = model.op.dg_on & model.op.control_on
+    if any(d.startswith("v[") for d in direction) and np.any(c.B_v[on] == 0):
         return "B_v = 0 leaves the common mode of v free (only alpha-sized terms pin it): set B_v > 0"
-    if any(d.startswith("zeta[") for d in direction) and np.any(c.B_zeta == 0):
+    if any(d.startswith("zeta[") for d in direction) and np.any(c.B_zeta[on] == 0):
         return "B_zeta = 0 leaves the common mode of zeta free: set B_zeta > 0"
-    return "a leakage (B_v, B_zeta) > 0 makes it isolated"
+    return None
 
 
 def normal_operation(case: Case) -> Operating:
@@ -387,9 +398,13 @@ def equilibrium(case: Case, at: float | None = None, op: Operating | None = None
 
     case = with_lambda_star(case)
     if op is None:
-        op = normal_operation(case) if at is None else operating_at(case, at)
+        try:
+            op = normal_operation(case) if at is None else operating_at(case, at)
+        except ModelError as e:
+            raise InputError(f"{case.source}: --at {at!r}: {e}") from None
     m = Model(case.network, case.controller, op)
     sol = solve_equilibrium(m, tol=tol)
     return Equilibrium(case=case, op=op, y=sol["y"], residual=sol["residual"],
                        residual_scaled=sol["residual_scaled"], method=sol["method"],
-                       nfev=sol["nfev"], sigma_min=sol["sigma_min"])
+                       nfev=sol["nfev"], sigma_min=sol["sigma_min"],
+                       conditioning=sol["conditioning"])
