@@ -215,7 +215,6 @@ def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps,
     f0 = K.rhs(y, Aptr, Aind, Adat, c, P, S, off)
     h = _initial_step(y, f0, t1 - t0, rtol, atol, h_max, Aptr, Aind, Adat, c, P, S, off)
     stats[2] += 3
-    eye = np.eye(n)
     need_jac = True
     Jd = np.empty((n, n))
     last_rejected = False
@@ -233,7 +232,11 @@ def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps,
             Jd = K.csc_to_dense(K.jac_data(y, J0, nlpos, P, S, off), Jind, Jptr, n)
             stats[3] += 1
             need_jac = False
-        LU, piv = lu_factor(eye * (1.0 / (GAMMA * h)) - Jd)
+        W = -Jd
+        d = 1.0 / (GAMMA * h)
+        for i in range(n):
+            W[i, i] += d
+        LU, piv = lu_factor(W)
         stats[4] += 1
         u1 = lu_solve(LU, piv, f0)
         u2 = lu_solve(LU, piv, f0 + (C21 / h) * u1)

@@ -121,7 +121,8 @@ class Model:
         iLE = line_on / net.L_line
         iC = bus_on / net.C
         self.G_bus, self.I_bus = op.G_bus, op.I_bus
-        self.Lap = net.laplacian(op.link_on)
+        li, lj, lw = net.laplacian_triplets(op.link_on)
+        self.Lap = sp.csr_matrix((lw, (li, lj)), shape=(lay.n_dg, lay.n_dg))
 
         o = lay.offsets
         oI, oE, oV, ov, ol, oz = (o[b] for b in BLOCKS)
@@ -129,8 +130,6 @@ class Model:
         j = np.arange(lay.n_line)
         k = np.arange(lay.n_bus)
         fb, tb, gb = net.line_from, net.line_to, net.dg_bus
-        Lc = self.Lap.tocoo()
-        li, lj, lw = Lc.row, Lc.col, Lc.data
         B_lam_diag = ctrl.B_lambda
         # (row, col, value) triplets, one line per term of the equations in the module docstring
         T = [

@@ -121,17 +121,17 @@ class Network:
             shape=(self.n_load, self.n_bus),
         )
 
-    def laplacian(self, link_on: np.ndarray | None = None) -> sp.csr_matrix:
-        """Weighted Laplacian of the communication graph (n_dg x n_dg) over the active links."""
+    def laplacian_triplets(self, link_on: np.ndarray | None = None):
+        """``(rows, cols, values)`` of the weighted Laplacian over the active links."""
         on = np.ones(self.n_link, bool) if link_on is None else np.asarray(link_on, bool)
         a, b, w = self.links[on, 0], self.links[on, 1], self.link_weight[on]
-        n = self.n_dg
-        adj = sp.csr_matrix(
-            (np.concatenate([w, w]), (np.concatenate([a, b]), np.concatenate([b, a]))),
-            shape=(n, n),
-        )
-        deg = np.asarray(adj.sum(axis=1)).ravel()
-        return (sp.diags(deg) - adj).tocsr()
+        return (np.concatenate([a, b, a, b]), np.concatenate([b, a, a, b]),
+                np.concatenate([-w, -w, w, w]))
+
+    def laplacian(self, link_on: np.ndarray | None = None) -> sp.csr_matrix:
+        """Weighted Laplacian of the communication graph (n_dg x n_dg) over the active links."""
+        r, c, v = self.laplacian_triplets(link_on)
+        return sp.csr_matrix((v, (r, c)), shape=(self.n_dg, self.n_dg))
 
     # --- graph checks ------------------------------------------------------------------------
     def comm_graph(self, dg_on=None, link_on=None) -> nx.Graph:

@@ -75,9 +75,11 @@ class Operating:
     @property
     def G_bus(self) -> np.ndarray:
         """Constant conductance per bus [S] from the connected loads."""
-        return self.net.load_incidence().T @ (self.G_load * self.load_on)
+        return np.bincount(self.net.load_bus, weights=self.G_load * self.load_on,
+                           minlength=self.net.n_bus)
 
     @property
     def I_bus(self) -> np.ndarray:
         """Constant current per bus [A] from the connected loads."""
-        return self.net.load_incidence().T @ (self.I_load * self.load_on)
+        return np.bincount(self.net.load_bus, weights=self.I_load * self.load_on,
+                           minlength=self.net.n_bus)
