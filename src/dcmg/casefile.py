@@ -135,6 +135,9 @@ class CaseIn(_Strict):
     variants: dict[str, dict[str, Any]] = {}
 
 
+#: keys of a [variants.<name>] table that describe it rather than set a parameter
+VARIANT_META = ("description", "paper_assumption4", "paper_says")
+
 #: sections that are lists of named tables (addressed by name in dotted paths)
 _LISTS = {"bus": BusIn, "line": LineIn, "dg": DGIn, "load": LoadIn, "event": EventIn}
 _TABLES = {"case": CaseMeta, "per_unit": PerUnit, "communication": CommIn,
@@ -372,7 +375,7 @@ def build_case(raw: dict, source: str = "<case>", variant: str | None = None,
             known = ", ".join(variants) or "none"
             raise InputError(f"{source}: unknown scheme '{variant}' (known: {known})")
         for path, val in _flatten({k: v for k, v in variants[variant].items()
-                                   if k != "description"}).items():
+                                   if k not in VARIANT_META}).items():
             set_path(raw, path, val, source, origin=f"variants.{variant}:")
     for path, val in (overrides or {}).items():
         set_path(raw, path, val, source)
@@ -391,9 +394,11 @@ def build_case(raw: dict, source: str = "<case>", variant: str | None = None,
     desc = cin.case.description
     if variant is not None and variants[variant].get("description"):
         desc = f"{desc} -- {variants[variant]['description']}"
+    meta = {k: v for k, v in variants.get(variant, {}).items() if k in VARIANT_META} \
+        if variant is not None else {}
     return Case(
         name=cin.case.name, network=net, controller=ctrl, scenario=scenario, description=desc,
-        variant=variant, source=source, params=cin.model_dump(by_alias=True),
+        variant=variant, source=source, params={**cin.model_dump(by_alias=True), "variant_meta": meta},
     )
 
 
@@ -628,6 +633,14 @@ def _build_scenario(c: CaseIn, net: Network, source: str) -> Scenario:
             raise InputError(f"{source}: {ev.describe()}: {err}") from None
     evs.sort(key=lambda e: e.t)
     return Scenario(t_end=t_end, events=tuple(evs))
+
+
+def variant_names(case: str | Path) -> list[str]:
+    """Names of the variants a built-in case or case file defines."""
+    from .cases import builtin_names, builtin_raw
+
+    raw = builtin_raw(str(case)) if str(case) in builtin_names() else read_toml(case)
+    return [str(k) for k in (raw.get("variants") or {})]
 
 
 def load_case(case: str | Path, scheme: str | None = None,

@@ -161,6 +161,81 @@ def equilibrium_cmd(case, scheme, sets, at, as_json, out):
         click.echo(f"note: {d['conditioning']}")
 
 
+@cli.command("certify")
+@click.argument("case")
+@click.option("--scheme", "-s", default=None,
+              help="Variant of the case; 'all' runs every numbered scheme (Case Study 1).")
+@click.option("--set", "sets", multiple=True, metavar="PATH=VALUE", help=SET_HELP)
+@click.option("--lambda-min", type=float, default=-2.0, show_default=True)
+@click.option("--lambda-max", type=float, default=2.0, show_default=True)
+@click.option("--points", type=int, default=201, show_default=True,
+              help="Points on the consensus line and on each one-DG sweep.")
+@click.option("--samples", type=int, default=2000, show_default=True, help="Random points in the box.")
+@click.option("--no-search", is_flag=True, help="Skip the worst-case search.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--threshold", type=float, default=10.0, show_default=True,
+              help="Required min(tau_p, tau_d) / epsilon for Assumption 2.")
+@click.option("--json", "as_json", is_flag=True, help="One JSON object on stdout.")
+@click.option("--out", default=None, type=click.Path(file_okay=False),
+              help="Write certificate.json, points.csv and monotonicity.png here.")
+@_guard
+def certify_cmd(case, scheme, sets, lambda_min, lambda_max, points, samples, no_search, seed,
+                threshold, as_json, out):
+    """Check the stability certificate (Assumptions 1, 2, 4, Theorem 2 bounds) of CASE."""
+    from .analysis.certificate import case_study_1, certify
+    from .io import to_json
+
+    kw = dict(lambda_min=lambda_min, lambda_max=lambda_max, points=points, samples=samples,
+              search=not no_search, seed=seed, threshold=threshold)
+    if scheme == "all":
+        cs = case_study_1(case, overrides=_overrides(sets), **kw)
+        if out:
+            cs.save(out)
+        if as_json:
+            click.echo(to_json(cs.to_dict()))
+            return
+        df = cs.to_frame()
+        for s, r in df.iterrows():
+            click.echo(f"scheme {s}: Assumption 4 {r['assumption4']} (min eig {r['min_eig']:.3e}, "
+                       f"witness {_fmt_lam(r['witness_lambda'])}); Assumption 2 {r['assumption2']} "
+                       f"(epsilon {r['epsilon_s']:.3g} s)")
+            click.echo(f"          paper: {r['paper_says'] or '-'} -> {r['agreement']}")
+        return
+    c = _load(case, scheme, sets)
+    cert = certify(c, **kw)
+    if out:
+        cert.save(out)
+    d = cert.to_dict()
+    if as_json:
+        click.echo(to_json(d))
+        return
+    a1, a2, a4, b = d["assumption1"], d["assumption2"], d["assumption4"], d["bounds"]
+    yn = {True: "holds", False: "FAILS"}
+    click.echo(f"{c.label}: certificate {'PASSED' if d['passed'] else 'not passed'}")
+    click.echo(f"  Assumption 1 (graph undirected, connected): {yn[a1['passed']]} "
+               f"(min algebraic connectivity {a1['min_algebraic_connectivity']:.3g})")
+    click.echo(f"  Assumption 2 (time scales): {yn[a2['passed']]}: epsilon = {a2['epsilon_s']:.3g} s "
+               f"(worst over the lambda set; {a2['epsilon_at_equilibrium_s']:.3g} s at the "
+               f"equilibrium, paper's estimate {a2['epsilon_paper_estimate_s']:.3g} s), "
+               f"min(tau_p, tau_d)/epsilon = {a2['ratio']:.3g} vs {a2['threshold']:g}")
+    click.echo(f"  Assumption 4 (M monotone): {yn[a4['passed']]}: min eigenvalue of dM/dlambda|sym "
+               f"{a4['min_eig']:.3e} at {_fmt_lam(a4['min_lambda'])}, diagonal-dominance margin "
+               f"{a4['diag_dominance_margin']:.3e}, {a4['points']} points"
+               + (f", {a4['not_converged']} not converged" if a4["not_converged"] else ""))
+    for name, st in a4["sets"].items():
+        if "min_eig" in st:
+            click.echo(f"      {name:11s} {st['points']:6d} points, min eigenvalue {st['min_eig']:.3e}")
+    click.echo(f"  Theorem 2 bounds: nu = {b['nu']:.3g}, Phi = {b['Phi']:.3g}, gamma = {b['gamma']:.3g}, "
+               f"rate = {b['rate']:.3g} (at the equilibrium: nu = {b['at_equilibrium']['nu']:.3g}, "
+               f"Phi = {b['at_equilibrium']['Phi']:.3g}, rate = {b['at_equilibrium']['rate']:.3g})")
+
+
+def _fmt_lam(x):
+    if x is None or (isinstance(x, float) and x != x):
+        return "-"
+    return "[" + ", ".join(f"{v:.3f}" for v in x) + "]"
+
+
 class _NoBar:
     def __enter__(self):
         return None

@@ -99,3 +99,27 @@ def save_trajectory(traj, out: Path, fmt: str = "csv", figures: bool = True) -> 
 def save_equilibrium(eq, out: Path) -> list[Path]:
     return [write_text(out / "equilibrium.json", to_json(eq.to_dict())),
             write_frame(eq.to_frame(), out / "equilibrium.csv")]
+
+
+def save_certificate(cert, out: Path) -> list[Path]:
+    import matplotlib.pyplot as plt
+
+    paths = [write_text(out / "certificate.json", to_json(cert.to_dict())),
+             write_frame(cert.to_frame().set_index("set"), out / "points.csv")]
+    fig = cert.plot()
+    paths.append(save_figure(fig, out / "monotonicity.png"))
+    plt.close(fig)
+    return paths
+
+
+def save_case_study_1(cs, out: Path) -> list[Path]:
+    import matplotlib.pyplot as plt
+
+    paths = [write_text(out / "case_study_1.json", to_json(cs.to_dict())),
+             write_frame(cs.to_frame(), out / "case_study_1.csv")]
+    fig = cs.plot()
+    paths += [save_figure(fig, out / "case_study_1.png"), save_figure(fig, out / "case_study_1.pdf")]
+    plt.close(fig)
+    for s, c in cs.certificates.items():
+        paths += save_certificate(c, out / f"scheme-{s}")
+    return paths

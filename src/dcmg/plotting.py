@@ -72,3 +72,38 @@ def plot_equilibrium(eq):
     fig.suptitle(f"Equilibrium: {eq.case.label}", fontsize=10)
     fig.tight_layout()
     return fig
+
+
+def plot_certificate(cert, ax=None):
+    """Diagonal and off-diagonal entries of dM/dlambda|sym and its smallest eigenvalue along the
+    consensus line lambda = s 1."""
+    r = cert.results["consensus"]
+    s = r["lam"][:, 0]
+    S = r["S"]
+    m = S.shape[1]
+    own = ax is None
+    if own:
+        fig, ax = plt.subplots(figsize=(5.4, 3.8))
+    else:
+        fig = ax.figure
+    for i in range(m):
+        ax.plot(s, S[:, i, i], lw=1.2, label=f"diag {cert.dgs[i]}")
+    for i in range(m):
+        for j in range(i + 1, m):
+            ax.plot(s, S[:, i, j], lw=0.8, ls="--", label=f"off {cert.dgs[i]},{cert.dgs[j]}")
+    ax.plot(s, r["min_eig"], color="k", lw=1.6, label="min eigenvalue")
+    ax.axhline(0, color="0.5", lw=0.6)
+    bad = ~r["converged"]
+    if bad.any():
+        ax.plot(s[bad], np.zeros(bad.sum()), "rx", label="not converged")
+    a4 = cert.assumption4
+    verdict = "holds" if a4["passed"] else "fails"
+    ax.set_title(f"{cert.case.label}: Assumption 4 {verdict} (min eig {a4['min_eig']:.2e})",
+                 fontsize=9)
+    ax.set_xlabel(r"$s$ ($\lambda = s\,\mathbf{1}$)")
+    ax.set_ylabel(r"$\partial M/\partial\lambda|_{sym}$ entries")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=6, ncol=2)
+    if own:
+        fig.tight_layout()
+    return fig

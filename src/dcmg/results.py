@@ -243,3 +243,124 @@ class Equilibrium:
         from .plotting import plot_equilibrium
 
         return plot_equilibrium(self)
+
+
+@dataclass(eq=False)
+class Certificate:
+    """Result of :func:`dcmg.certify`: Assumptions 1, 2, 4 and the bounds of Theorem 2.
+
+    ``results`` maps each lambda set (``consensus``, ``sweeps``, ``random``, ``worst_case``) to its
+    points: ``lam`` (N, m), ``S`` (N, m, m) the symmetric part of dM/dlambda, ``min_eig``,
+    ``dd_margin``, ``converged``, ``residual``.
+    """
+
+    case: Case
+    results: dict
+    lam_eq: np.ndarray
+    dgs: list
+    assumption1: dict
+    assumption2: dict
+    assumption4: dict
+    bounds: dict
+    line_time_constants: np.ndarray
+    line_s: np.ndarray
+
+    @property
+    def passed(self) -> bool:
+        return bool(self.assumption1["passed"] and self.assumption2["passed"]
+                    and self.assumption4["passed"])
+
+    def to_dict(self) -> dict:
+        a1 = {k: v for k, v in self.assumption1.items()}
+        return {"case": self.case.name, "scheme": self.case.variant, "dgs": self.dgs,
+                "lambda_equilibrium": self.lam_eq.tolist(),
+                "assumption1": a1, "assumption2": self.assumption2,
+                "assumption4": self.assumption4, "bounds": self.bounds, "passed": self.passed}
+
+    def to_frame(self):
+        """One row per evaluated lambda point: set, lambda, smallest eigenvalue, margin, S entries."""
+        import pandas as pd
+
+        rows = []
+        m = len(self.dgs)
+        for name, r in self.results.items():
+            df = pd.DataFrame(r["lam"], columns=[f"lambda[{d}]" for d in self.dgs])
+            df.insert(0, "set", name)
+            df["converged"] = r["converged"]
+            df["residual"] = r["residual"]
+            df["min_eig"] = r["min_eig"]
+            df["dd_margin"] = r["dd_margin"]
+            for i in range(m):
+                for j in range(i, m):
+                    df[f"S[{self.dgs[i]},{self.dgs[j]}]"] = r["S"][:, i, j]
+            rows.append(df)
+        return pd.concat(rows, ignore_index=True)
+
+    def save(self, out: str | Path) -> list[Path]:
+        """``certificate.json``, ``points.csv`` and ``monotonicity.png`` into ``out``."""
+        from .io import save_certificate
+
+        return save_certificate(self, Path(out))
+
+    def plot(self, ax=None):
+        """Selected entries of dM/dlambda|sym on the consensus line (the Case Study 1 panel)."""
+        from .plotting import plot_certificate
+
+        return plot_certificate(self, ax=ax)
+
+
+def _agreement(ours: bool, paper: str | None) -> str:
+    if not paper:
+        return "no statement"
+    if paper == "inconclusive":
+        return "paper inconclusive"
+    paper_holds = paper in ("holds", "likely holds")
+    return "agrees" if paper_holds == ours else "differs"
+
+
+@dataclass(eq=False)
+class CaseStudy1:
+    """Certificates of several schemes of one case (the paper's Case Study 1)."""
+
+    certificates: dict
+
+    def to_frame(self):
+        """Verdict table: one row per scheme, ours beside the paper's."""
+        import pandas as pd
+
+        rows = []
+        for s, c in self.certificates.items():
+            a4, a2 = c.assumption4, c.assumption2
+            meta = c.case.params.get("variant_meta", {})
+            rows.append({
+                "scheme": s, "assumption4": "holds" if a4["passed"] else "fails",
+                "min_eig": a4["min_eig"], "diag_dominance_margin": a4["diag_dominance_margin"],
+                "witness_lambda": a4["witness_lambda"], "not_converged": a4["not_converged"],
+                "consensus_min_eig": a4["sets"]["consensus"].get("min_eig"),
+                "assumption2": "holds" if a2["passed"] else "fails", "epsilon_s": a2["epsilon_s"],
+                "epsilon_at_equilibrium_s": a2["epsilon_at_equilibrium_s"],
+                "paper_assumption4": meta.get("paper_assumption4"),
+                "agreement": _agreement(a4["passed"], meta.get("paper_assumption4")),
+                "paper_says": meta.get("paper_says"),
+            })
+        return pd.DataFrame(rows).set_index("scheme")
+
+    def to_dict(self) -> dict:
+        return {"schemes": {s: c.to_dict() for s, c in self.certificates.items()},
+                "table": self.to_frame().reset_index().to_dict(orient="records")}
+
+    def plot(self):
+        """One panel per scheme: entries of dM/dlambda|sym on the consensus line."""
+        import matplotlib.pyplot as plt
+
+        n = len(self.certificates)
+        fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.8), squeeze=False)
+        for ax, c in zip(axes[0], self.certificates.values(), strict=True):
+            c.plot(ax=ax)
+        fig.tight_layout()
+        return fig
+
+    def save(self, out: str | Path) -> list[Path]:
+        from .io import save_case_study_1
+
+        return save_case_study_1(self, Path(out))

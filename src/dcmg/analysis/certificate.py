@@ -1,0 +1,313 @@
+"""Stability certificate: Assumptions 1, 2 and 4 of the paper and the bounds of Theorem 2.
+
+- Assumption 1: the communication graph is undirected and connected, in the base topology and
+  after every scheduled disconnection (margin: the algebraic connectivity lambda_2).
+- Assumption 4: ``M(lambda) = sigma(lambda) - Lambda h^{I_G}(lambda) + B_lambda (lambda - lambda*)``
+  is strictly monotone, checked through the symmetric part ``S`` of ``dM/dlambda`` (smallest
+  eigenvalue and diagonal-dominance margin) on (a) the consensus line ``lambda = s 1``, (b)
+  one-DG-at-a-time sweeps around the equilibrium, (c) random samples in the box and (d) a worst-case
+  search (``scipy.optimize.differential_evolution``) minimizing the smallest eigenvalue over the box.
+  A point where h(lambda) did not converge is *not evaluated*: it never counts as a pass.
+- Assumption 2: epsilon is the slowest time constant of the fast subsystem linearized about
+  h(lambda), worst case over the consensus line, the sweeps and the equilibrium; the paper's
+  inertia/damping estimates (L/R, C/G, tau) are reported beside it; the test is
+  ``min(tau_p, tau_d) / epsilon >= threshold``.
+- Theorem 2: ``nu`` (slope of omega2 in I_G), ``Phi`` (product of the slopes of omega1 and of the
+  leakage, scaled by ``(K_v Lambda)^-1``), ``gamma`` (the monotonicity constant of M) and the
+  boundary-layer rate ``2 Upsilon_min(P_f*) / Upsilon_max(Q_f*)``, evaluated at the quasi-steady
+  states of the lambda set (local slopes: globally the secant slopes of the bounded tanh tend to 0).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.optimize as so
+
+from .. import control as ctl
+from ..case import Case
+from ..errors import InputError
+from ..events import windows
+from ..model import Model
+from .equilibrium import equilibrium, normal_operation, with_lambda_star
+from .quasi_steady import FastSolution, FastSubsystem
+
+# --- Assumption 1 ---------------------------------------------------------------------------------
+
+def graph_check(adjacency: np.ndarray) -> dict:
+    """Undirectedness, connectivity and algebraic connectivity of a weighted adjacency matrix."""
+    A = np.asarray(adjacency, float)
+    n = A.shape[0]
+    undirected = bool(np.allclose(A, A.T, rtol=1e-12, atol=0))
+    Asym = 0.5 * (A + A.T)
+    L = np.diag(Asym.sum(1)) - Asym
+    ev = np.sort(np.linalg.eigvalsh(L)) if n else np.zeros(0)
+    lam2 = float(ev[1]) if n > 1 else 0.0
+    tol = 1e-10 * max(1.0, float(np.abs(ev).max()) if n else 1.0)
+    connected = bool(n == 1 or lam2 > tol)
+    return {"undirected": undirected, "connected": connected, "algebraic_connectivity": lam2,
+            "passed": undirected and connected}
+
+
+def assumption1(case: Case) -> dict:
+    """Assumption 1 in the base topology and in every event window of the scenario."""
+    net = case.network
+    out = []
+    for w in windows(net, case.scenario):
+        d = np.flatnonzero(w.op.dg_on)
+        L = net.laplacian(w.op.link_on).toarray()[np.ix_(d, d)]
+        A = np.diag(np.diag(L)) - L
+        r = graph_check(A)
+        r.update(start=w.start, end=w.end, dgs=[net.dgs[i] for i in d])
+        out.append(r)
+    return {"passed": all(r["passed"] for r in out), "base": out[0],
+            "min_algebraic_connectivity": min(r["algebraic_connectivity"] for r in out),
+            "windows": out}
+
+
+# --- Assumption 4 ---------------------------------------------------------------------------------
+
+def dM_sym(fs: FastSubsystem, sol: FastSolution) -> np.ndarray:
+    """Symmetric part of dM/dlambda at the solved points, (N, m, m)."""
+    c = fs.c
+    d = fs.dgs
+    dsig = ctl.d_sigma(sol.lam, fs.D_I)
+    dM = -fs.Lam[None, :, None] * sol.dI_dlam
+    ii = np.arange(fs.m)
+    dM[:, ii, ii] += dsig + np.asarray(c.B_lambda)[d]
+    return 0.5 * (dM + np.swapaxes(dM, 1, 2))
+
+
+def _stats(S: np.ndarray):
+    ev = np.linalg.eigvalsh(S)
+    diag = np.diagonal(S, axis1=1, axis2=2)
+    off = np.sum(np.abs(S), axis=2) - np.abs(diag)
+    return ev[:, 0], np.min(diag - off, axis=1)
+
+
+def evaluate(fs: FastSubsystem, lam: np.ndarray, lam_eq: np.ndarray, tol: float = 1e-10) -> dict:
+    """h(lambda), S, its smallest eigenvalue and diagonal-dominance margin at the rows of ``lam``."""
+    sol = fs.solve(lam, tol=tol, continuation_from=lam_eq)
+    S = dM_sym(fs, sol)
+    min_eig, dd = _stats(S)
+    min_eig = np.where(sol.converged, min_eig, np.nan)
+    dd = np.where(sol.converged, dd, np.nan)
+    return {"lam": sol.lam, "S": S, "min_eig": min_eig, "dd_margin": dd,
+            "converged": sol.converged, "residual": sol.residual, "sol": sol}
+
+
+def worst_case(objective, bounds: list[tuple[float, float]], seed: int = 0, maxiter: int = 60,
+               popsize: int = 15) -> tuple[np.ndarray, float, int]:
+    """Minimize a vectorized objective (``f(X)`` with X of shape (m, S) -> (S,)) over a box with
+    differential evolution. Returns ``(x_best, f_best, evaluations)``."""
+    res = so.differential_evolution(objective, bounds, seed=seed, maxiter=maxiter,
+                                    popsize=popsize, tol=1e-8, polish=False, vectorized=True,
+                                    updating="deferred", init="sobol")
+    return np.asarray(res.x), float(res.fun), int(res.nfev)
+
+
+# --- Assumption 2 and Theorem 2 ---------------------------------------------------------------
+
+def _fast_mask(model: Model) -> np.ndarray:
+    lay = model.layout
+    fast = np.zeros(lay.n, bool)
+    fast[: lay.lam.start] = True
+    return fast & ~model.held
+
+
+def slowest_fast_time_constant(fs: FastSubsystem, sol: FastSolution) -> np.ndarray:
+    """Slowest time constant [s] of the fast subsystem linearized about each h(lambda_k)."""
+    m = fs.model
+    fast = _fast_mask(m)
+    out = np.full(sol.lam.shape[0], np.nan)
+    for k in np.flatnonzero(sol.converged):
+        J = m.jac(0.0, fs.full_state(sol, k)).toarray()[np.ix_(fast, fast)]
+        re = np.linalg.eigvals(J).real
+        out[k] = np.inf if np.max(re) >= 0 else 1.0 / np.min(-re)
+    return out
+
+
+def paper_time_constants(case: Case, model: Model) -> dict:
+    """The paper's inertia/damping estimates of the fast time constants."""
+    net, c, op = case.network, case.controller, model.op
+    d, ln, b = op.dg_on, op.line_on, op.bus_on
+    G = model.G_bus
+    cg = np.where(G[b] > 0, net.C[b] / np.where(G[b] > 0, G[b], 1.0), np.inf)
+    return {"L_G/R_G": float(np.max(net.L_dg[d] / net.R_dg[d])),
+            "L_E/R_E": float(np.max(net.L_line[ln] / net.R_line[ln])) if ln.any() else 0.0,
+            "C/G": float(np.max(cg)) if cg.size else 0.0,
+            "tau": float(np.max(c.tau[d]))}
+
+
+def theorem2_bounds(fs: FastSubsystem, sol: FastSolution) -> dict:
+    """Local values of nu, Phi and the boundary-layer rate at each converged point."""
+    c = fs.c
+    ok = sol.converged
+    arg = fs.k_p * (fs.Lam * sol.I_G - sol.lam)
+    t2 = np.tanh(arg)
+    nu = np.min(fs.D2 * fs.k_p * (1 - t2 * t2) * fs.Lam, axis=1)
+    dw1 = ctl.d_omega1(sol.v, fs.D1)
+    dg = ctl.d_gamma(sol.v, fs.alpha, c.b, c.v_pos, c.v_neg) + fs.B_v
+    Phi = np.min(dw1 * dg / (fs.K_v * fs.Lam), axis=1)
+    m = fs.model
+    net, op = m.net, m.op
+    d, ln, b = op.dg_on, op.line_on, op.bus_on
+    q_const = np.concatenate([net.L_dg[d], net.L_line[ln], net.C[b]])
+    q_int = np.asarray(c.tau)[fs.dgs] / (fs.K_v * fs.Lam)   # Lipschitz(Omega1) = 1
+    Qmax = max(float(q_const.max()), float(q_int.max()))
+    p_const = np.concatenate([net.R_line[ln], m.G_bus[b]])
+    Pmin = np.minimum(np.min(net.R_dg[d]) + nu, np.minimum(p_const.min() if p_const.size else
+                                                            np.inf, Phi))
+    rate = 2 * Pmin / Qmax
+    nan = np.where(ok, 1.0, np.nan)
+    return {"nu": nu * nan, "Phi": Phi * nan, "rate": rate * nan}
+
+
+# --- the certificate --------------------------------------------------------------------------
+
+def certify(case: Case, lambda_min: float = -2.0, lambda_max: float = 2.0, points: int = 201,
+            samples: int = 2000, search: bool = True, seed: int = 0, threshold: float = 10.0,
+            maxiter: int = 60, tol: float = 1e-10):
+    """Check Assumptions 1, 2 and 4 and evaluate the bounds of Theorem 2 (normal operation).
+
+    Parameters
+    ----------
+    case : Case
+    lambda_min, lambda_max : float
+        The lambda box (same bounds for every DG).
+    points : int
+        Points on the consensus line and on each one-DG sweep.
+    samples : int
+        Random points in the box.
+    search : bool
+        Run the worst-case search (differential evolution) for the smallest eigenvalue.
+    seed : int
+        Seed of the random samples and of the search (deterministic results).
+    threshold : float
+        Required ``min(tau_p, tau_d) / epsilon`` for Assumption 2.
+
+    Returns
+    -------
+    Certificate
+    """
+    from ..results import Certificate
+
+    if not (np.isfinite(lambda_min) and np.isfinite(lambda_max) and lambda_min < lambda_max):
+        raise InputError(f"{case.source}: --lambda-min {lambda_min!r} / --lambda-max {lambda_max!r}:"
+                         " need a finite interval with lambda_min < lambda_max")
+    if points < 2 or samples < 0:
+        raise InputError(f"{case.source}: --points {points!r} / --samples {samples!r}: need points"
+                         " >= 2 and samples >= 0")
+    case = with_lambda_star(case)
+    eq = equilibrium(case)
+    op = normal_operation(case)
+    model = Model(case.network, case.controller, op)
+    fs = FastSubsystem(model)
+    m = fs.m
+    lam_eq = eq.block("lambda")[fs.dgs]
+    rng = np.random.default_rng(seed)
+    s = np.linspace(lambda_min, lambda_max, points)
+    sets = {"consensus": np.repeat(s[:, None], m, axis=1)}
+    sweeps = []
+    for i in range(m):
+        L = np.tile(np.clip(lam_eq, lambda_min, lambda_max), (points, 1))
+        L[:, i] = s
+        sweeps.append(L)
+    sets["sweeps"] = np.concatenate(sweeps)
+    if samples:
+        sets["random"] = rng.uniform(lambda_min, lambda_max, (samples, m))
+    results = {k: evaluate(fs, v, lam_eq, tol) for k, v in sets.items()}
+
+    worst = None
+    if search:
+        not_eval = {"n": 0}
+        evals = {"n": 0}
+
+        def obj(X):
+            r = evaluate(fs, np.asarray(X).T, lam_eq, tol)
+            not_eval["n"] += int(np.sum(~r["converged"]))
+            evals["n"] += r["converged"].size
+            return np.where(r["converged"], r["min_eig"], 1e3)
+
+        x, f, nfev = worst_case(obj, [(lambda_min, lambda_max)] * m, seed=seed, maxiter=maxiter)
+        r = evaluate(fs, x[None], lam_eq, tol)
+        results["worst_case"] = r
+        worst = {"lambda": x.tolist(), "min_eig": float(r["min_eig"][0]),
+                 "evaluations": evals["n"], "not_converged": not_eval["n"]}
+
+    allv = np.concatenate([r["min_eig"] for r in results.values()])
+    conv = np.concatenate([r["converged"] for r in results.values()])
+    lam_all = np.concatenate([r["lam"] for r in results.values()])
+    n_bad = int(np.sum(~conv)) + (worst["not_converged"] if worst else 0)
+    k = int(np.nanargmin(allv)) if np.any(conv) else 0
+    min_eig = float(allv[k]) if np.any(conv) else float("nan")
+    a4_pass = bool(np.any(conv) and n_bad == 0 and min_eig > 0)
+    dd_all = np.concatenate([r["dd_margin"] for r in results.values()])
+    a4 = {
+        "passed": a4_pass, "min_eig": min_eig,
+        "witness_lambda": None if a4_pass else lam_all[k].tolist(),
+        "min_lambda": lam_all[k].tolist(),
+        "diag_dominance_margin": float(np.nanmin(dd_all)) if np.any(conv) else float("nan"),
+        "points": int(np.sum(conv)), "not_converged": n_bad,
+        "max_residual": float(np.nanmax(np.concatenate([r["residual"] for r in results.values()]))),
+        "sets": {name: _set_summary(r) for name, r in results.items()},
+        "box": [lambda_min, lambda_max], "worst_case_search": worst,
+    }
+    if n_bad:
+        a4["note"] = (f"{n_bad} point(s) where h(lambda) did not converge are not evaluated; the "
+                      "assumption is not certified over the box")
+
+    # Assumption 2 and Theorem 2 on the consensus line, the sweeps and the equilibrium
+    line_sol = fs.solve(np.concatenate([sets["consensus"], sets["sweeps"], lam_eq[None]]), tol=tol,
+                        continuation_from=lam_eq, sensitivity=False)
+    tc = slowest_fast_time_constant(fs, line_sol)
+    eps = float(np.nanmax(tc))
+    eps_eq = float(tc[-1])
+    paper = paper_time_constants(case, model)
+    eps_paper = max(v for v in paper.values() if np.isfinite(v))
+    c = case.controller
+    d = fs.dgs
+    slow = float(min(np.min(c.tau_p[d]), np.min(c.tau_d[d])))
+    a2 = {"passed": bool(slow / eps >= threshold), "epsilon_s": eps, "ratio": slow / eps,
+          "threshold": threshold, "min_tau_p_tau_d": slow,
+          "epsilon_at_equilibrium_s": eps_eq, "ratio_at_equilibrium": slow / eps_eq,
+          "epsilon_paper_estimate_s": eps_paper, "ratio_paper_estimate": slow / eps_paper,
+          "paper_estimates_s": paper,
+          "lambda_at_worst": line_sol.lam[int(np.nanargmax(tc))].tolist()}
+    b = theorem2_bounds(fs, line_sol)
+    bounds = {"nu": float(np.nanmin(b["nu"])), "Phi": float(np.nanmin(b["Phi"])),
+              "gamma": min_eig, "rate": float(np.nanmin(b["rate"])),
+              "at_equilibrium": {"nu": float(b["nu"][-1]), "Phi": float(b["Phi"][-1]),
+                                 "rate": float(b["rate"][-1])}}
+    a1 = assumption1(case)
+    return Certificate(case=case, results=results, lam_eq=lam_eq, dgs=[case.network.dgs[i] for i in d],
+                       assumption1=a1, assumption2=a2, assumption4=a4, bounds=bounds,
+                       line_time_constants=tc[:points], line_s=s)
+
+
+def _set_summary(r: dict) -> dict:
+    conv = r["converged"]
+    if not conv.any():
+        return {"points": int(conv.size), "not_converged": int(conv.size)}
+    k = int(np.nanargmin(r["min_eig"]))
+    return {"points": int(conv.size), "not_converged": int(np.sum(~conv)),
+            "min_eig": float(r["min_eig"][k]), "at": r["lam"][k].tolist(),
+            "max_eig_min": float(np.nanmax(r["min_eig"])),
+            "diag_dominance_margin": float(np.nanmin(r["dd_margin"]))}
+
+
+def case_study_1(case: str = "paper4", schemes: list[str] | None = None,
+                 overrides: dict | None = None, **kw):
+    """The paper's Case Study 1: the certificate for each parameter scheme, side by side with what
+    the paper says of it (``paper_says`` / ``paper_assumption4`` of the case's variants).
+
+    ``schemes`` defaults to the variants named ``1``..``9`` of the case (paper4: 1-5).
+    """
+    from ..casefile import load_case, variant_names
+    from ..results import CaseStudy1
+
+    names = schemes or [v for v in variant_names(case) if v.isdigit()]
+    if not names:
+        raise InputError(f"{case}: no numbered schemes to compare (variants: "
+                         f"{', '.join(variant_names(case)) or 'none'})")
+    certs = {s: certify(load_case(case, scheme=s, overrides=overrides), **kw) for s in names}
+    return CaseStudy1(certs)
