@@ -123,7 +123,7 @@ def test_one_dg_closed_forms():
             assert np.isclose(S[k], dsig[k], rtol=1e-9)
         else:  # in the band: v from the scalar steady-state equation, dM from its derivative
 
-            def f(x):
+            def f(x, k=k):
                 u = c.V_star + c.D1[0] * np.tanh(x / c.D1[0])
                 g = (C.rho(x, 1e-11, c.b, c.v_pos, c.v_neg) + 1e-5) * x
                 return g / c.K_v[0] - (sig[k] - Lam * (G * u + Ic) / (1 + R * G))
