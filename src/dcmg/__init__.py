@@ -5,14 +5,16 @@ Public API::
     case = dcmg.load_case("paper4", scheme="4", overrides={"controller.tau_p": 20})
     traj = dcmg.simulate(case)           # Trajectory: .summary() .to_frame() .save() .plot()
     eq = dcmg.equilibrium(case)          # Equilibrium: .to_dict() .to_frame() .save() .plot()
+    cert = dcmg.certify(case)            # Certificate: Assumptions 1, 2, 4 and Theorem 2 bounds
 """
 
+from .analysis.certificate import case_study_1, certify
 from .analysis.equilibrium import equilibrium
 from .case import Case
 from .casefile import load_case
 from .cases import builtin_names
 from .errors import DcmgError, InputError, ModelError, NonUniqueEquilibrium, SolverError
-from .results import Equilibrium, Trajectory
+from .results import CaseStudy1, Certificate, Equilibrium, Trajectory
 from .simulate import simulate
 
 __version__ = "0.1.0"
@@ -26,6 +28,7 @@ def cases() -> dict[str, str]:
 
 
 __all__ = [
-    "Case", "DcmgError", "Equilibrium", "InputError", "ModelError", "NonUniqueEquilibrium",
-    "SolverError", "Trajectory", "cases", "equilibrium", "load_case", "simulate", "__version__",
+    "Case", "CaseStudy1", "Certificate", "DcmgError", "Equilibrium", "InputError", "ModelError",
+    "NonUniqueEquilibrium", "SolverError", "Trajectory", "__version__", "case_study_1", "cases",
+    "certify", "equilibrium", "load_case", "simulate",
 ]
