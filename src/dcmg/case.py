@@ -24,6 +24,11 @@ class Case:
     variant: str | None = None
     source: str = ""
     params: dict = field(default_factory=dict, compare=False)
+    #: how the case was made (raw TOML dict, variant, overrides), so it can be rebuilt with more
+    #: overrides (parameter sweeps)
+    origin: dict = field(default_factory=dict, compare=False, repr=False)
+    #: named operating points: name -> {"description", "disconnect": [(kind, index), ...]}
+    operating_points: dict = field(default_factory=dict, compare=False)
 
     def replace(self, **kw) -> Case:
         return replace(self, **kw)

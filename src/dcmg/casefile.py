@@ -120,6 +120,11 @@ class EventIn(_Strict):
     value: Num | None = None
 
 
+class OperatingPointIn(_Strict):
+    description: str = ""
+    disconnect: list[str] = []
+
+
 class CaseIn(_Strict):
     case: CaseMeta
     per_unit: PerUnit = PerUnit()
@@ -133,6 +138,7 @@ class CaseIn(_Strict):
     scenario: ScenarioIn = ScenarioIn()
     event: list[EventIn] = []
     variants: dict[str, dict[str, Any]] = {}
+    operating_points: dict[str, OperatingPointIn] = {}
 
 
 #: keys of a [variants.<name>] table that describe it rather than set a parameter
@@ -365,6 +371,8 @@ def build_case(raw: dict, source: str = "<case>", variant: str | None = None,
     overrides : dict, optional
         Dotted path -> value, applied after the variant (``--set``).
     """
+    # the caller's dict is kept as the origin (never mutated here: the build works on a copy)
+    origin = {"raw": raw, "source": source, "variant": variant, "overrides": dict(overrides or {})}
     raw = copy.deepcopy(raw)
     variants = raw.get("variants", {}) if isinstance(raw.get("variants", {}), dict) else {}
     if variant is None:
@@ -394,12 +402,51 @@ def build_case(raw: dict, source: str = "<case>", variant: str | None = None,
     desc = cin.case.description
     if variant is not None and variants[variant].get("description"):
         desc = f"{desc} -- {variants[variant]['description']}"
+    ops = {}
+    for name, opi in cin.operating_points.items():
+        units = []
+        for k, t in enumerate(opi.disconnect):
+            kind, idx, fld = _target(t, net, source, f"operating_points.{name}.disconnect[{k}]")
+            if fld is not None:
+                raise InputError(f"{source}: operating_points.{name}.disconnect[{k}] = {t!r}: "
+                                 "needs a unit (dg.<name>, load.<name>, bus.<name>, line.<name>, link)")
+            units.append((kind, idx))
+        ops[name] = {"description": opi.description, "disconnect": units}
+        try:
+            operating_point_of(net, units)
+        except ModelError as e:
+            raise InputError(f"{source}: operating_points.{name}: {e}") from None
     meta = {k: v for k, v in variants.get(variant, {}).items() if k in VARIANT_META} \
         if variant is not None else {}
     return Case(
         name=cin.case.name, network=net, controller=ctrl, scenario=scenario, description=desc,
         variant=variant, source=source, params={**cin.model_dump(by_alias=True), "variant_meta": meta},
+        origin=origin, operating_points=ops,
     )
+
+
+def operating_point_of(net: Network, units: list[tuple[str, int]]):
+    """Base operating state (control active) with ``units`` disconnected; topology checked."""
+    from .network import check_topology
+    from .operating import Operating
+
+    op = Operating.base(net, control_on=True)
+    for kind, idx in units:
+        arr = getattr(op, f"{kind}_off").copy()
+        arr[idx] = True
+        op = op.replace(**{f"{kind}_off": arr})
+    check_topology(net, op.dg_on, op.line_on, op.bus_on, op.link_on)
+    return op
+
+
+def rebuild(case: Case, overrides: dict[str, Any]) -> Case:
+    """The case built again from its origin with extra dotted-path overrides (validated)."""
+    o = case.origin
+    if not o:
+        raise InputError(f"{case.source}: this case cannot be rebuilt (it was not made from a case "
+                         "file)")
+    merged = {**o["overrides"], **overrides}
+    return build_case(o["raw"], o["source"], o["variant"], merged)
 
 
 def _names(items, kind, source):

@@ -10,6 +10,7 @@ import functools
 import sys
 
 import click
+import numpy as np
 
 from . import __version__
 from .errors import DcmgError, InputError, ModelError, NonUniqueEquilibrium
@@ -228,6 +229,72 @@ def certify_cmd(case, scheme, sets, lambda_min, lambda_max, points, samples, no_
     click.echo(f"  Theorem 2 bounds: nu = {b['nu']:.3g}, Phi = {b['Phi']:.3g}, gamma = {b['gamma']:.3g}, "
                f"rate = {b['rate']:.3g} (at the equilibrium: nu = {b['at_equilibrium']['nu']:.3g}, "
                f"Phi = {b['at_equilibrium']['Phi']:.3g}, rate = {b['at_equilibrium']['rate']:.3g})")
+
+
+@cli.command("eig")
+@click.argument("case")
+@click.option("--scheme", "-s", default=None, help="Variant of the case (paper4: 1..5, pi).")
+@click.option("--set", "sets", multiple=True, metavar="PATH=VALUE", help=SET_HELP)
+@click.option("--sweep", "sweep_spec", default=None, metavar="PATH=START:STOP:N[:log]",
+              help="Sweep a parameter (any --set path), e.g. controller.tau_p=0.1:100:200:log.")
+@click.option("--tie", multiple=True, metavar="PATH",
+              help="Set this path to the swept value too (e.g. controller.tau_d). Repeatable.")
+@click.option("--operating-point", "opname", default="normal", show_default=True,
+              help="normal, or a named operating point of the case (paper4: saturated).")
+@click.option("--at", type=float, default=None, help="Use the scenario's operating state at t [s].")
+@click.option("--json", "as_json", is_flag=True, help="One JSON object on stdout.")
+@click.option("--out", default=None, type=click.Path(file_okay=False),
+              help="Write eigen.json, modes.csv, participation.csv, linear_model.npz/.mat and plots.")
+@_guard
+def eig_cmd(case, scheme, sets, sweep_spec, tie, opname, at, as_json, out):
+    """Small-signal analysis of CASE: modes at the equilibrium, or eigenvalue loci of a sweep."""
+    from .analysis.eigen import eig, sweep, sweep_values
+    from .io import to_json
+
+    c = _load(case, scheme, sets)
+    er = eig(c, operating_point=opname, at=at)
+    sw = None
+    if sweep_spec:
+        path, values = sweep_values(sweep_spec, c.source)
+        from .casefile import rebuild
+
+        for p in (path, *tie):  # validate the paths and the range ends before the sweep
+            for v in (values[0], values[-1]):
+                rebuild(c, {p: float(v)})
+        with _progress_bar(values.size) as cb:
+            sw = sweep(c, path, values, tie=list(tie), operating_point=opname, at=at,
+                       progress=(lambda k, n: cb(k, n)) if cb else None)
+    if out:
+        er.save(out)
+        if sw is not None:
+            sw.save(out)
+    d = er.to_dict()
+    if sw is not None:
+        d.update({k: v for k, v in sw.to_dict().items() if k in ("sweep", "paths", "all_stable")})
+    if as_json:
+        click.echo(to_json(d))
+        return
+    click.echo(f"{c.label}, {er.operating_point} operating point: {len(er.names)} states, "
+               f"max Re = {er.max_real:.4g} 1/s -> {'stable' if er.stable else 'UNSTABLE'} "
+               f"(equilibrium residual {er.residual:.1e})")
+    eqt = er.equilibrium_table
+    click.echo("equilibrium:  " + "  ".join(f"lambda[{k}] = {v:.4f}" for k, v in eqt["lambda"].items()))
+    click.echo("              " + "  ".join(f"zeta[{k}] = {v:.2f}" for k, v in eqt["zeta"].items()))
+    ms = er.modes(top=3)
+    for label, i in (("slowest mode", er.slowest), ("least damped", er.least_damped)):
+        if i is None:
+            click.echo(f"{label}: none oscillatory")
+            continue
+        mo = ms[i]
+        part = ", ".join(f"{k} {v:.2f}" for k, v in mo["participation"].items())
+        click.echo(f"{label}: {mo['re']:.4g} {mo['im']:+.4g}j 1/s, {mo['freq_hz']:.4g} Hz, damping "
+                   f"{mo['damping']:.3g}; participation: {part}")
+    if sw is not None:
+        i = int(np.argmax(sw.max_real))
+        click.echo(f"sweep of {' = '.join(sw.paths)} over {sw.values.size} points "
+                   f"[{sw.values[0]:g}, {sw.values[-1]:g}]: "
+                   f"{'stable at every point' if sw.stable.all() else 'UNSTABLE at some points'}; "
+                   f"largest max Re = {sw.max_real[i]:.4g} 1/s at {sw.values[i]:g}")
 
 
 def _fmt_lam(x):

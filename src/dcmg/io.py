@@ -123,3 +123,33 @@ def save_case_study_1(cs, out: Path) -> list[Path]:
     for s, c in cs.certificates.items():
         paths += save_certificate(c, out / f"scheme-{s}")
     return paths
+
+
+def save_eigen(er, out: Path) -> list[Path]:
+    import matplotlib.pyplot as plt
+    import scipy.io
+
+    data = {"A": er.A, "B": er.B, "states": np.array(er.names, dtype=object),
+            "inputs": np.array(er.input_names, dtype=object), "eigenvalues": er.eigenvalues}
+    paths = [write_text(out / "eigen.json", to_json(er.to_dict())),
+             write_frame(er.to_frame(), out / "modes.csv"),
+             write_frame(er.participation_frame(), out / "participation.csv"),
+             atomic_write(out / "linear_model.npz",
+                          lambda p: np.savez(open(p, "wb"), **{k: (v.astype(str) if v.dtype == object
+                                                                    else v) for k, v in data.items()})),
+             atomic_write(out / "linear_model.mat", lambda p: scipy.io.savemat(p, data))]
+    fig = er.plot()
+    paths.append(save_figure(fig, out / "eigenvalues.png"))
+    plt.close(fig)
+    return paths
+
+
+def save_sweep(sw, out: Path) -> list[Path]:
+    import matplotlib.pyplot as plt
+
+    paths = [write_text(out / "sweep.json", to_json(sw.to_dict())),
+             write_frame(sw.to_frame().set_index("value"), out / "sweep.csv")]
+    fig = sw.plot()
+    paths += [save_figure(fig, out / "sweep_loci.png"), save_figure(fig, out / "sweep_loci.pdf")]
+    plt.close(fig)
+    return paths

@@ -107,3 +107,51 @@ def plot_certificate(cert, ax=None):
     if own:
         fig.tight_layout()
     return fig
+
+
+#: default half-width [1/s] of the zoom near the imaginary axis (the controller modes of paper4)
+ZOOM = 2.0
+
+
+def plot_eigen(er, zoom: float | None = None):
+    ev = er.eigenvalues
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.8), layout="constrained")
+    for ax in (a1, a2):
+        ax.scatter(ev.real, ev.imag, s=14, c="C0")
+        ax.axvline(0, color="k", lw=0.6)
+        ax.set_xlabel("Re [1/s]")
+        ax.set_ylabel("Im [rad/s]")
+        ax.grid(alpha=0.3)
+    z = ZOOM if zoom is None else zoom
+    sel = ev.real >= -z
+    a2.set_xlim(-z, 0.05 * z)
+    if sel.any():
+        lim = max(1e-3, 1.1 * np.abs(ev.imag[sel]).max())
+        a2.set_ylim(-lim, lim)
+    a1.set_title(f"{er.case.label}, {er.operating_point}: all modes", fontsize=9)
+    a2.set_title(f"zoom: Re > -{z:g} 1/s", fontsize=9)
+    return fig
+
+
+def plot_sweep(sw, zoom: float | None = None):
+    ev = sw.eigenvalues
+    vals = np.repeat(sw.values, ev.shape[1])
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4), layout="constrained")
+    logc = sw.values.min() > 0 and sw.values.max() / sw.values.min() > 50
+    norm = matplotlib.colors.LogNorm() if logc else None
+    for ax in (a1, a2):
+        sc = ax.scatter(ev.real.ravel(), ev.imag.ravel(), c=vals, s=6, cmap="viridis", norm=norm)
+        ax.axvline(0, color="k", lw=0.6)
+        ax.set_xlabel("Re [1/s]")
+        ax.set_ylabel("Im [rad/s]")
+        ax.grid(alpha=0.3)
+    z = ZOOM if zoom is None else zoom
+    a2.set_xlim(-z, 0.05 * z)
+    sel = ev.real.ravel() >= -z
+    if sel.any():
+        lim = max(1e-3, 1.1 * np.abs(ev.imag.ravel()[sel]).max())
+        a2.set_ylim(-lim, lim)
+    fig.colorbar(sc, ax=[a1, a2], label=" = ".join(sw.paths))
+    a1.set_title(f"{sw.case.label}, {sw.operating_point}: eigenvalue loci", fontsize=9)
+    a2.set_title(f"zoom: Re > -{z:g} 1/s", fontsize=9)
+    return fig

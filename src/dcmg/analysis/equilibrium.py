@@ -172,6 +172,10 @@ class _System:
                                    c.alpha[self.v_dg], c.B_v[self.v_dg])
         return x / self.col
 
+    def fun(self, z: np.ndarray) -> np.ndarray:
+        """Scaled residual only."""
+        return self.m.rhs(0.0, self.state(z))[self.free] * self.row
+
     def fun_jac(self, z: np.ndarray):
         y = self.state(z)
         m = self.m

@@ -1,0 +1,201 @@
+"""Small-signal analysis: linearization at an equilibrium, modes, participation factors, sweeps.
+
+The linear model is the analytic Jacobian at the equilibrium with the held states of disconnected
+units removed. Modes come from ``scipy.linalg.eig`` with left and right eigenvectors, normalized so
+that ``w_i^H v_i = 1``; the participation factor of state k in mode i is ``p_ki = v_ki conj(w_ki)``
+(Perez-Arriaga et al. 1982), the sensitivity of eigenvalue i to the k-th diagonal entry of A. The
+complex factors of a mode sum to one; dcmg reports their magnitudes normalized to sum to one.
+
+Sweeps re-solve the equilibrium by continuation: each point starts from the previous equilibrium and
+skips the Newton solve when that state already satisfies the new model to tolerance (time constants
+such as tau_p do not move the equilibrium).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+
+from ..case import Case
+from ..errors import InputError
+from ..model import Model
+from ..operating import Operating
+from .equilibrium import _System, normal_operation, operating_at, solve_equilibrium, with_lambda_star
+
+
+def operating_state(case: Case, operating_point: str = "normal", at: float | None = None) -> Operating:
+    """``normal`` operation, a named operating point of the case, or the scenario at time ``at``."""
+    from ..casefile import operating_point_of
+
+    if at is not None:
+        try:
+            return operating_at(case, at)
+        except ValueError as e:
+            raise InputError(f"{case.source}: --at {at!r}: {e}") from None
+    if operating_point == "normal":
+        return normal_operation(case)
+    if operating_point not in case.operating_points:
+        known = ", ".join(["normal", *case.operating_points])
+        raise InputError(f"{case.source}: unknown operating point {operating_point!r} (known: {known})")
+    return operating_point_of(case.network, case.operating_points[operating_point]["disconnect"])
+
+
+def linear_model(model: Model, y: np.ndarray) -> tuple[np.ndarray, list[str], np.ndarray]:
+    """Dense A (held states removed), the state names, and the kept-state mask."""
+    keep = ~model.held
+    A = model.jac(0.0, y).toarray()[np.ix_(keep, keep)]
+    names = [n for n, k in zip(model.layout.names(model.net), keep, strict=True) if k]
+    return A, names, keep
+
+
+def modes_of(A: np.ndarray):
+    """Eigenvalues (sorted by decreasing real part), right and left eigenvectors (w_i^H v_i = 1)
+    and the complex participation factors (n_states x n_modes)."""
+    lam, W, V = sla.eig(A, left=True, right=True)
+    order = np.lexsort((-np.abs(lam.imag), -lam.real))
+    lam, W, V = lam[order], W[:, order], V[:, order]
+    s = np.einsum("ki,ki->i", W.conj(), V)
+    W = W / s.conj()
+    P = V * W.conj()
+    return lam, V, W, P
+
+
+def eig(case: Case, operating_point: str = "normal", at: float | None = None):
+    """Linearize ``case`` at its equilibrium (normal operation, a named operating point, or the
+    scenario's operating state at ``at``) and compute its modes.
+
+    Returns
+    -------
+    EigenResult
+    """
+    from ..results import EigenResult
+
+    case = with_lambda_star(case)
+    op = operating_state(case, operating_point, at)
+    m = Model(case.network, case.controller, op)
+    sol = solve_equilibrium(m)
+    A, names, keep = linear_model(m, sol["y"])
+    lam, V, W, P = modes_of(A)
+    label = operating_point if at is None else f"t = {at:g} s"
+    return EigenResult(case=case, op=op, operating_point=label, y=sol["y"], A=A, names=names,
+                       eigenvalues=lam, right=V, left=W, participation_complex=P,
+                       residual=sol["residual"], keep=keep,
+                       B=_input_matrix(m, keep), input_names=[f"I_cte[{b}]" for b in m.net.buses])
+
+
+def _input_matrix(model: Model, keep: np.ndarray) -> np.ndarray:
+    """d(rhs)/d(I_cte per bus): the load-current disturbance inputs (-1/C on the bus rows)."""
+    lay, net, op = model.layout, model.net, model.op
+    B = np.zeros((lay.n, net.n_bus))
+    k = np.arange(net.n_bus)
+    B[lay.V_N.start + k, k] = -(op.bus_on / net.C)
+    return B[keep]
+
+
+def sweep_values(spec: str, source: str = "") -> tuple[str, np.ndarray]:
+    """Parse ``PATH=START:STOP:N[:log]`` into ``(path, values)``."""
+    where = f"{source}: --sweep {spec!r}" if source else f"--sweep {spec!r}"
+    if "=" not in spec:
+        raise InputError(f"{where}: expected PATH=START:STOP:N[:log]")
+    path, rng = spec.split("=", 1)
+    parts = rng.split(":")
+    if len(parts) not in (3, 4) or (len(parts) == 4 and parts[3] not in ("log", "lin")):
+        raise InputError(f"{where}: expected PATH=START:STOP:N[:log]")
+    try:
+        a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
+    except ValueError:
+        raise InputError(f"{where}: START and STOP must be numbers and N an integer") from None
+    if n < 1 or not (np.isfinite(a) and np.isfinite(b)):
+        raise InputError(f"{where}: need finite START, STOP and N >= 1")
+    if len(parts) == 4 and parts[3] == "log":
+        if a <= 0 or b <= 0:
+            raise InputError(f"{where}: a log sweep needs START > 0 and STOP > 0")
+        return path.strip(), np.geomspace(a, b, n)
+    return path.strip(), np.linspace(a, b, n)
+
+
+#: controller fields a sweep may set directly (per-DG arrays or scalars), after validating the ends
+_DIRECT = ("tau", "tau_p", "tau_d", "K_v", "alpha", "k_p", "B_v", "B_zeta", "B_lambda", "k", "b")
+
+
+def _fast_paths(case: Case, paths: list[str], values: np.ndarray):
+    """For sweeps of simple controller fields: validate the range's ends through the case builder
+    (the rules are bounds, so the values in between pass too) and return a cheap setter."""
+    from ..casefile import rebuild
+
+    fields = [p.split(".", 1)[1] for p in paths if p.startswith("controller.")]
+    if len(fields) != len(paths) or any(f not in _DIRECT for f in fields) or not values.size:
+        return None
+    for v in (values.min(), values.max()):
+        rebuild(case, {p: float(v) for p in paths})
+    n = case.network.n_dg
+
+    def setter(val):
+        kw = {f: (float(val) if f in ("k", "b") else np.full(n, float(val))) for f in fields}
+        return case.replace(controller=case.controller.replace(**kw))
+
+    return setter
+
+
+def sweep(case: Case, path: str, values, tie: tuple[str, ...] | list[str] = (),
+          operating_point: str = "normal", at: float | None = None, tol: float = 1e-9,
+          progress=None):
+    """Eigenvalues along a parameter sweep.
+
+    Parameters
+    ----------
+    case : Case
+    path : str
+        Dotted parameter path (any ``--set`` path), e.g. ``controller.tau_p``.
+    values : array
+        Values of the parameter.
+    tie : list of str
+        Further paths set to the same value at every point (e.g. ``controller.tau_d``).
+    operating_point, at
+        As in :func:`eig`.
+    progress : callable, optional
+        ``progress(k, n)`` after each point.
+
+    Returns
+    -------
+    SweepResult
+    """
+    from ..casefile import rebuild
+    from ..results import SweepResult
+
+    values = np.asarray(values, float)
+    paths = [path, *tie]
+    fast = _fast_paths(case, paths, values)
+    eigs, maxr, lams, zetas, res, newton = [], [], [], [], [], []
+    y_prev = None
+    for k, val in enumerate(values):
+        ck = fast(val) if fast else rebuild(case, {p: float(val) for p in paths})
+        ck = with_lambda_star(ck)
+        op = operating_state(ck, operating_point, at)
+        m = Model(ck.network, ck.controller, op)
+        solved = False
+        if y_prev is not None:
+            sysm = _System(m)
+            F = sysm.fun(sysm.z_of_state(y_prev))
+            if F.size == 0 or np.max(np.abs(F)) <= tol:
+                y, r = y_prev, float(np.max(np.abs(m.rhs(0.0, y_prev)[~m.held])))
+                solved = True
+        if not solved:
+            sol = solve_equilibrium(m, y0=y_prev, tol=tol, check_unique=y_prev is None)
+            y, r = sol["y"], sol["residual"]
+        newton.append(not solved)
+        A, names, _ = linear_model(m, y)
+        ev = np.linalg.eigvals(A)
+        ev = ev[np.lexsort((-np.abs(ev.imag), -ev.real))]
+        eigs.append(ev)
+        maxr.append(float(ev.real.max()))
+        lams.append(y[m.layout.lam].copy())
+        zetas.append(y[m.layout.zeta].copy())
+        res.append(r)
+        y_prev = y
+        if progress is not None:
+            progress(k + 1, values.size)
+    return SweepResult(case=case, paths=paths, values=values, eigenvalues=np.array(eigs),
+                       max_real=np.array(maxr), lam=np.array(lams), zeta=np.array(zetas),
+                       residual=np.array(res), newton=np.array(newton),
+                       operating_point=operating_point if at is None else f"t = {at:g} s")
