@@ -9,12 +9,13 @@ Public API::
 """
 
 from .analysis.certificate import case_study_1, certify
+from .analysis.eigen import eig, sweep
 from .analysis.equilibrium import equilibrium
 from .case import Case
 from .casefile import load_case
 from .cases import builtin_names
 from .errors import DcmgError, InputError, ModelError, NonUniqueEquilibrium, SolverError
-from .results import CaseStudy1, Certificate, Equilibrium, Trajectory
+from .results import CaseStudy1, Certificate, EigenResult, Equilibrium, SweepResult, Trajectory
 from .simulate import simulate
 
 __version__ = "0.1.0"
@@ -28,7 +29,7 @@ def cases() -> dict[str, str]:
 
 
 __all__ = [
-    "Case", "CaseStudy1", "Certificate", "DcmgError", "Equilibrium", "InputError", "ModelError",
-    "NonUniqueEquilibrium", "SolverError", "Trajectory", "__version__", "case_study_1", "cases",
-    "certify", "equilibrium", "load_case", "simulate",
+    "Case", "CaseStudy1", "Certificate", "DcmgError", "EigenResult", "Equilibrium", "InputError",
+    "ModelError", "NonUniqueEquilibrium", "SolverError", "SweepResult", "Trajectory", "__version__",
+    "case_study_1", "cases", "certify", "eig", "equilibrium", "load_case", "simulate", "sweep",
 ]
