@@ -208,6 +208,11 @@ def test_not_converged_points_are_never_a_pass(paper4_cases, monkeypatch):
         B_lambda=np.full(4, 50.0))), points=21, samples=20, search=False)
     a4 = c.assumption4
     assert a4["not_converged"] > 0 and not a4["passed"] and "not evaluated" in a4["note"]
+    # B_lambda = 50 makes every evaluated point pass: only the unevaluated ones block the verdict
+    assert a4["min_eig"] > 0 and a4["verdict"] == "not evaluated" and a4["witness_lambda"] is not None
+    a2 = c.assumption2
+    assert a2["not_converged"] > 0 and not a2["passed"] and "not evaluated" in a2["note"]
+    assert c.bounds["not_converged"] > 0 and not c.passed
 
 
 def test_strong_virtual_leakage_makes_M_monotone(paper4_cases):
@@ -225,8 +230,11 @@ def test_cli_certify(tmp_path):
     assert d["passed"] is False and d["assumption4"]["points"] == 21 + 4 * 21 + 50
     for f in ("certificate.json", "points.csv", "monotonicity.png"):
         assert (tmp_path / f).stat().st_size > 0
-    r = CliRunner().invoke(cli, ["certify", "paper4", "--lambda-min", "1", "--lambda-max", "0"])
-    assert r.exit_code == 2
+    for bad in (["--lambda-min", "1", "--lambda-max", "0"], ["--seed", "-1"],
+                ["--threshold", "nan"], ["--threshold", "-1"], ["--points", "1"]):
+        r = CliRunner().invoke(cli, ["certify", "paper4", *bad])
+        assert r.exit_code == 2, (bad, r.output)
+        assert "Traceback" not in r.output
 
 
 def test_case_study_1_table(tmp_path):

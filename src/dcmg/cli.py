@@ -219,7 +219,8 @@ def certify_cmd(case, scheme, sets, lambda_min, lambda_max, points, samples, no_
                f"(worst over the lambda set; {a2['epsilon_at_equilibrium_s']:.3g} s at the "
                f"equilibrium, paper's estimate {a2['epsilon_paper_estimate_s']:.3g} s), "
                f"min(tau_p, tau_d)/epsilon = {a2['ratio']:.3g} vs {a2['threshold']:g}")
-    click.echo(f"  Assumption 4 (M monotone): {yn[a4['passed']]}: min eigenvalue of dM/dlambda|sym "
+    a4v = {"holds": "holds", "fails": "FAILS", "not evaluated": "NOT EVALUATED"}[a4["verdict"]]
+    click.echo(f"  Assumption 4 (M monotone): {a4v}: min eigenvalue of dM/dlambda|sym "
                f"{a4['min_eig']:.3e} at {_fmt_lam(a4['min_lambda'])}, diagonal-dominance margin "
                f"{a4['diag_dominance_margin']:.3e}, {a4['points']} points"
                + (f", {a4['not_converged']} not converged" if a4["not_converged"] else ""))
@@ -228,7 +229,11 @@ def certify_cmd(case, scheme, sets, lambda_min, lambda_max, points, samples, no_
             click.echo(f"      {name:11s} {st['points']:6d} points, min eigenvalue {st['min_eig']:.3e}")
     click.echo(f"  Theorem 2 bounds: nu = {b['nu']:.3g}, Phi = {b['Phi']:.3g}, gamma = {b['gamma']:.3g}, "
                f"rate = {b['rate']:.3g} (at the equilibrium: nu = {b['at_equilibrium']['nu']:.3g}, "
-               f"Phi = {b['at_equilibrium']['Phi']:.3g}, rate = {b['at_equilibrium']['rate']:.3g})")
+               f"Phi = {b['at_equilibrium']['Phi']:.3g}, rate = {b['at_equilibrium']['rate']:.3g}); "
+               "the verdict covers Assumptions 1, 2 and 4, the bounds are reported beside it")
+    for note in (a2.get("note"), a4.get("note")):
+        if note:
+            click.echo(f"  note: {note}")
 
 
 @cli.command("eig")

@@ -333,14 +333,15 @@ class CaseStudy1:
             a4, a2 = c.assumption4, c.assumption2
             meta = c.case.params.get("variant_meta", {})
             rows.append({
-                "scheme": s, "assumption4": "holds" if a4["passed"] else "fails",
+                "scheme": s, "assumption4": a4["verdict"],
                 "min_eig": a4["min_eig"], "diag_dominance_margin": a4["diag_dominance_margin"],
                 "witness_lambda": a4["witness_lambda"], "not_converged": a4["not_converged"],
                 "consensus_min_eig": a4["sets"]["consensus"].get("min_eig"),
                 "assumption2": "holds" if a2["passed"] else "fails", "epsilon_s": a2["epsilon_s"],
                 "epsilon_at_equilibrium_s": a2["epsilon_at_equilibrium_s"],
                 "paper_assumption4": meta.get("paper_assumption4"),
-                "agreement": _agreement(a4["passed"], meta.get("paper_assumption4")),
+                "agreement": (_agreement(a4["passed"], meta.get("paper_assumption4"))
+                              if a4["verdict"] != "not evaluated" else "not evaluated"),
                 "paper_says": meta.get("paper_says"),
             })
         return pd.DataFrame(rows).set_index("scheme")

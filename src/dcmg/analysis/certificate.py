@@ -197,6 +197,10 @@ def certify(case: Case, lambda_min: float = -2.0, lambda_max: float = 2.0, point
     if points < 2 or samples < 0:
         raise InputError(f"{case.source}: --points {points!r} / --samples {samples!r}: need points"
                          " >= 2 and samples >= 0")
+    if not (isinstance(seed, int | np.integer) and seed >= 0):
+        raise InputError(f"{case.source}: --seed {seed!r}: must be an integer >= 0")
+    if not (np.isfinite(threshold) and threshold > 0):
+        raise InputError(f"{case.source}: --threshold {threshold!r}: must be a finite number > 0")
     case = with_lambda_star(case)
     eq = equilibrium(case)
     op = normal_operation(case)
@@ -238,14 +242,24 @@ def certify(case: Case, lambda_min: float = -2.0, lambda_max: float = 2.0, point
     conv = np.concatenate([r["converged"] for r in results.values()])
     lam_all = np.concatenate([r["lam"] for r in results.values()])
     n_bad = int(np.sum(~conv)) + (worst["not_converged"] if worst else 0)
-    k = int(np.nanargmin(allv)) if np.any(conv) else 0
-    min_eig = float(allv[k]) if np.any(conv) else float("nan")
-    a4_pass = bool(np.any(conv) and n_bad == 0 and min_eig > 0)
+    k = int(np.nanargmin(allv)) if np.any(conv) else None
+    min_eig = float(allv[k]) if k is not None else float("nan")
+    a4_pass = bool(k is not None and n_bad == 0 and min_eig > 0)
     dd_all = np.concatenate([r["dd_margin"] for r in results.values()])
+    if a4_pass:
+        witness = None
+    elif k is not None and min_eig <= 0:
+        witness = lam_all[k].tolist()          # a point where S is not positive definite
+    elif np.any(~conv):
+        witness = lam_all[int(np.flatnonzero(~conv)[0])].tolist()  # a point not evaluated
+    else:
+        witness = None
     a4 = {
         "passed": a4_pass, "min_eig": min_eig,
-        "witness_lambda": None if a4_pass else lam_all[k].tolist(),
-        "min_lambda": lam_all[k].tolist(),
+        "verdict": ("holds" if a4_pass else "fails" if (k is not None and min_eig <= 0)
+                    else "not evaluated"),
+        "witness_lambda": witness,
+        "min_lambda": lam_all[k].tolist() if k is not None else None,
         "diag_dominance_margin": float(np.nanmin(dd_all)) if np.any(conv) else float("nan"),
         "points": int(np.sum(conv)), "not_converged": n_bad,
         "max_residual": float(np.nanmax(np.concatenate([r["residual"] for r in results.values()]))),
@@ -260,24 +274,37 @@ def certify(case: Case, lambda_min: float = -2.0, lambda_max: float = 2.0, point
     line_sol = fs.solve(np.concatenate([sets["consensus"], sets["sweeps"], lam_eq[None]]), tol=tol,
                         continuation_from=lam_eq, sensitivity=False)
     tc = slowest_fast_time_constant(fs, line_sol)
-    eps = float(np.nanmax(tc))
+    a2_bad = int(np.sum(~line_sol.converged))
+    eps = float(np.nanmax(tc)) if np.any(line_sol.converged) else float("nan")
     eps_eq = float(tc[-1])
     paper = paper_time_constants(case, model)
     eps_paper = max(v for v in paper.values() if np.isfinite(v))
     c = case.controller
     d = fs.dgs
     slow = float(min(np.min(c.tau_p[d]), np.min(c.tau_d[d])))
-    a2 = {"passed": bool(slow / eps >= threshold), "epsilon_s": eps, "ratio": slow / eps,
+    a2 = {"passed": bool(a2_bad == 0 and slow / eps >= threshold), "epsilon_s": eps,
+          "ratio": slow / eps, "not_converged": a2_bad,
           "threshold": threshold, "min_tau_p_tau_d": slow,
           "epsilon_at_equilibrium_s": eps_eq, "ratio_at_equilibrium": slow / eps_eq,
           "epsilon_paper_estimate_s": eps_paper, "ratio_paper_estimate": slow / eps_paper,
           "paper_estimates_s": paper,
-          "lambda_at_worst": line_sol.lam[int(np.nanargmax(tc))].tolist()}
+          "lambda_at_worst": (line_sol.lam[int(np.nanargmax(tc))].tolist()
+                              if np.any(line_sol.converged) else None)}
+    if a2_bad:
+        a2["note"] = (f"{a2_bad} point(s) where h(lambda) did not converge are not evaluated: "
+                      "epsilon is not certified over the lambda set")
     b = theorem2_bounds(fs, line_sol)
-    bounds = {"nu": float(np.nanmin(b["nu"])), "Phi": float(np.nanmin(b["Phi"])),
-              "gamma": min_eig, "rate": float(np.nanmin(b["rate"])),
+    nanmin = lambda x: float(np.nanmin(x)) if np.any(np.isfinite(x)) else float("nan")  # noqa: E731
+    bounds = {"nu": nanmin(b["nu"]), "Phi": nanmin(b["Phi"]),
+              "gamma": min_eig, "rate": nanmin(b["rate"]),
+              "positive": {"nu": nanmin(b["nu"]) > 0, "Phi": nanmin(b["Phi"]) > 0,
+                           "gamma": bool(min_eig > 0)},
+              "not_converged": a2_bad,
               "at_equilibrium": {"nu": float(b["nu"][-1]), "Phi": float(b["Phi"][-1]),
-                                 "rate": float(b["rate"][-1])}}
+                                 "rate": float(b["rate"][-1])},
+              "note": ("local slopes at the quasi-steady states of the consensus line, the sweeps "
+                       "and the equilibrium; 'passed' covers Assumptions 1, 2 and 4, the bounds are "
+                       "reported beside it (globally the secant slopes of the bounded tanh tend to 0)")}
     a1 = assumption1(case)
     return Certificate(case=case, results=results, lam_eq=lam_eq, dgs=[case.network.dgs[i] for i in d],
                        assumption1=a1, assumption2=a2, assumption4=a4, bounds=bounds,

@@ -150,8 +150,8 @@ class FastSubsystem:
             a = np.flatnonzero(act)
             try:
                 dx = -np.linalg.solve(J[a], F[a][..., None])[..., 0]
-            except np.linalg.LinAlgError:
-                dx = -np.linalg.lstsq(J[a][0], F[a][0], rcond=None)[0][None]
+            except np.linalg.LinAlgError:  # a singular point: least squares, point by point
+                dx = -np.stack([np.linalg.lstsq(J[i], F[i], rcond=None)[0] for i in a])
             f0 = np.sum(F[a] ** 2, axis=1)
             step = np.ones(a.size)
             pending = np.ones(a.size, bool)
