@@ -80,19 +80,30 @@ def save_figure(fig, path: Path, dpi: int = 130) -> Path:
     return out
 
 
+def save_figures(fig, *paths: Path) -> list[Path]:
+    """Save one figure under each path (format from the suffix), then close it."""
+    import matplotlib.pyplot as plt
+
+    try:
+        return [save_figure(fig, p) for p in paths]
+    finally:
+        plt.close(fig)
+
+
+def _savez(path: Path, data: dict) -> None:
+    with open(path, "wb") as f:
+        np.savez(f, **{k: (v.astype(str) if v.dtype == object else v) for k, v in data.items()})
+
+
 def save_trajectory(traj, out: Path, fmt: str = "csv", figures: bool = True) -> list[Path]:
     """``timeseries.<fmt>``, ``summary.json`` and the three PNG panels of the paper's figure."""
     paths = [write_frame(traj.to_frame(), out / f"timeseries.{fmt}", fmt),
              write_text(out / "summary.json", to_json(traj.summary()))]
     if figures:
-        import matplotlib.pyplot as plt
-
         from .plotting import PANELS
 
         for key in PANELS:
-            fig = traj.plot(which=key)
-            paths.append(save_figure(fig, out / f"{key}.png"))
-            plt.close(fig)
+            paths += save_figures(traj.plot(which=key), out / f"{key}.png")
     return paths
 
 
@@ -102,31 +113,21 @@ def save_equilibrium(eq, out: Path) -> list[Path]:
 
 
 def save_certificate(cert, out: Path) -> list[Path]:
-    import matplotlib.pyplot as plt
-
-    paths = [write_text(out / "certificate.json", to_json(cert.to_dict())),
-             write_frame(cert.to_frame().set_index("set"), out / "points.csv")]
-    fig = cert.plot()
-    paths.append(save_figure(fig, out / "monotonicity.png"))
-    plt.close(fig)
-    return paths
+    return [write_text(out / "certificate.json", to_json(cert.to_dict())),
+            write_frame(cert.to_frame().set_index("set"), out / "points.csv"),
+            *save_figures(cert.plot(), out / "monotonicity.png")]
 
 
 def save_case_study_1(cs, out: Path) -> list[Path]:
-    import matplotlib.pyplot as plt
-
     paths = [write_text(out / "case_study_1.json", to_json(cs.to_dict())),
-             write_frame(cs.to_frame(), out / "case_study_1.csv")]
-    fig = cs.plot()
-    paths += [save_figure(fig, out / "case_study_1.png"), save_figure(fig, out / "case_study_1.pdf")]
-    plt.close(fig)
+             write_frame(cs.to_frame(), out / "case_study_1.csv"),
+             *save_figures(cs.plot(), out / "case_study_1.png", out / "case_study_1.pdf")]
     for s, c in cs.certificates.items():
         paths += save_certificate(c, out / f"scheme-{s}")
     return paths
 
 
 def save_eigen(er, out: Path) -> list[Path]:
-    import matplotlib.pyplot as plt
     import scipy.io
 
     data = {"A": er.A, "B": er.B, "states": np.array(er.names, dtype=object),
@@ -134,22 +135,13 @@ def save_eigen(er, out: Path) -> list[Path]:
     paths = [write_text(out / "eigen.json", to_json(er.to_dict())),
              write_frame(er.to_frame(), out / "modes.csv"),
              write_frame(er.participation_frame(), out / "participation.csv"),
-             atomic_write(out / "linear_model.npz",
-                          lambda p: np.savez(open(p, "wb"), **{k: (v.astype(str) if v.dtype == object
-                                                                    else v) for k, v in data.items()})),
-             atomic_write(out / "linear_model.mat", lambda p: scipy.io.savemat(p, data))]
-    fig = er.plot()
-    paths.append(save_figure(fig, out / "eigenvalues.png"))
-    plt.close(fig)
+             atomic_write(out / "linear_model.npz", lambda p: _savez(p, data)),
+             atomic_write(out / "linear_model.mat", lambda p: scipy.io.savemat(p, data)),
+             *save_figures(er.plot(), out / "eigenvalues.png")]
     return paths
 
 
 def save_sweep(sw, out: Path) -> list[Path]:
-    import matplotlib.pyplot as plt
-
-    paths = [write_text(out / "sweep.json", to_json(sw.to_dict())),
-             write_frame(sw.to_frame().set_index("value"), out / "sweep.csv")]
-    fig = sw.plot()
-    paths += [save_figure(fig, out / "sweep_loci.png"), save_figure(fig, out / "sweep_loci.pdf")]
-    plt.close(fig)
-    return paths
+    return [write_text(out / "sweep.json", to_json(sw.to_dict())),
+            write_frame(sw.to_frame().set_index("value"), out / "sweep.csv"),
+            *save_figures(sw.plot(), out / "sweep_loci.png", out / "sweep_loci.pdf")]
