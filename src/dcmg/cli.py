@@ -119,8 +119,8 @@ def simulate_cmd(case, scheme, sets, t_end, out, fmt, rtol, atol, no_figures, as
         click.echo(f"{w['start']:7g}-{w['end']:<8g}  {ev[:32]:32s} {w['sharing_spread_end']:14.3e} "
                    f"{w['lambda_spread_end']:13.3e}  {','.join(w['saturated_end']) or '-'}")
     click.echo(f"results in {out}/ (timeseries.{fmt}, summary.json"
-               + (", dg_voltages.png, dg_currents.png, integration_errors.png)" if not no_figures
-                  else ")"))
+               + (", dg_voltages.png, dg_currents.png, integration_errors.png, bus_voltages.png)"
+                  if not no_figures else ")"))
 
 
 @cli.command("equilibrium")

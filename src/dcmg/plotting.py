@@ -18,18 +18,24 @@ PANELS = {
     "dg_voltages": ("DG voltages u", "u [V]"),
     "dg_currents": ("DG currents", "I_G [A]"),
     "integration_errors": ("Integration errors", r"$\Lambda I_G - \sigma(\lambda)$ [p.u.]"),
+    "bus_voltages": ("Bus voltages", "V_N [V]"),
 }
 
 
 def _panel(ax, traj, key):
     net, c = traj.case.network, traj.case.controller
-    data = {"dg_voltages": traj.u, "dg_currents": traj.I_G,
-            "integration_errors": traj.integration_error}[key]
-    on = traj.dg_on
-    for i, name in enumerate(net.dgs):
-        yv = np.where(on[:, i], data[:, i], np.nan)
-        ax.plot(traj.t, yv, lw=1.0, label=name)
-    if key == "dg_voltages":
+    if key == "bus_voltages":
+        V = traj.V_N
+        for k, name in enumerate(net.buses):
+            ax.plot(traj.t, V[:, k], lw=0.7, label=name if net.n_bus <= 8 else None)
+    else:
+        data = {"dg_voltages": traj.u, "dg_currents": traj.I_G,
+                "integration_errors": traj.integration_error}[key]
+        on = traj.dg_on
+        for i, name in enumerate(net.dgs):
+            yv = np.where(on[:, i], data[:, i], np.nan)
+            ax.plot(traj.t, yv, lw=1.0, label=name)
+    if key in ("dg_voltages", "bus_voltages"):
         for lim in (c.V_min, c.V_max):
             ax.axhline(lim, color="k", ls="--", lw=0.7)
     for w in traj.windows[1:]:
@@ -39,12 +45,13 @@ def _panel(ax, traj, key):
     ax.set_ylabel(ylabel)
     ax.set_xlabel("t [s]")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, ncol=min(4, net.n_dg), loc="best")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7, ncol=min(4, net.n_dg), loc="best")
 
 
 def plot_trajectory(traj, which: str = "all"):
     """One panel (``which`` in :data:`PANELS`) or all three side by side."""
-    keys = list(PANELS) if which == "all" else [which]
+    keys = ["dg_voltages", "dg_currents", "integration_errors"] if which == "all" else [which]
     if which != "all" and which not in PANELS:
         raise ValueError(f"unknown panel {which!r} (known: all, {', '.join(PANELS)})")
     fig, axes = plt.subplots(1, len(keys), figsize=(5.2 * len(keys), 3.6), squeeze=False)
