@@ -15,6 +15,8 @@ from .case import Case
 from .casefile import load_case
 from .cases import builtin_names
 from .errors import DcmgError, InputError, ModelError, NonUniqueEquilibrium, SolverError
+from .generate import generate
+from .importers import import_case
 from .results import CaseStudy1, Certificate, EigenResult, Equilibrium, SweepResult, Trajectory
 from .simulate import simulate
 
@@ -31,5 +33,6 @@ def cases() -> dict[str, str]:
 __all__ = [
     "Case", "CaseStudy1", "Certificate", "DcmgError", "EigenResult", "Equilibrium", "InputError",
     "ModelError", "NonUniqueEquilibrium", "SolverError", "SweepResult", "Trajectory", "__version__",
-    "case_study_1", "cases", "certify", "eig", "equilibrium", "load_case", "simulate", "sweep",
+    "case_study_1", "cases", "certify", "eig", "equilibrium", "generate", "import_case", "load_case",
+    "simulate", "sweep",
 ]

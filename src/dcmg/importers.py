@@ -96,8 +96,8 @@ def read_matpower(path: str | Path, branch_units: str | None = None,
     for k, line in enumerate(rest.splitlines(), 1):
         s = line.strip()
         if re.match(r"mpc\.\w+\s*\(", s) or (re.match(r"mpc\.(bus|branch|gen)\b", s)):
-            raise InputError(f"{src}: unrecognized statement modifying mpc: {s!r} (dcmg reads data "
-                             "only; give branch_units / load_units)")
+            raise InputError(f"{src}:{k}: unrecognized statement modifying mpc: {s!r} (dcmg reads "
+                             "data only; give branch_units / load_units)")
     branch_units = branch_units or ("ohm" if ohm else "pu")
     load_units = load_units or ("kW" if kw else "MW")
     if branch_units not in ("pu", "ohm") or load_units not in ("MW", "kW"):
@@ -244,3 +244,32 @@ def write_case(raw: dict, path: str | Path, header: str = "") -> Path:
 
     text = tomli_w.dumps(raw)
     return write_text(Path(path), (header + "\n" if header else "") + text)
+
+
+def import_case(path: str | Path, dgs: list[tuple[int, float]], comm: str = "ring",
+                out: str | Path | None = None, **kw) -> dict:
+    """Import a MATPOWER ``.m`` file (or a pandapower ``.json`` network) as a dcmg case.
+
+    ``dgs`` lists ``(bus, rating_VA)``; ``kw`` are the options of :func:`feeder_to_raw` plus
+    ``branch_units`` / ``load_units`` for MATPOWER files. Writes ``out`` (TOML) when given and
+    returns the raw case (validated by building it once).
+    """
+    from .casefile import build_case
+
+    p = Path(path)
+    units = {k: kw.pop(k) for k in ("branch_units", "load_units") if k in kw}
+    if p.suffix == ".json":
+        try:
+            import pandapower as pp
+        except ImportError:
+            raise InputError(f"{p}: importing pandapower networks needs pandapower: "
+                             "pip install 'dcmg[pandapower]'") from None
+        feeder = from_pandapower(pp.from_json(str(p)), name=p.stem)
+    else:
+        feeder = read_matpower(p, **units)
+    raw = feeder_to_raw(feeder, dgs, comm=comm, **kw)
+    raw.setdefault("scenario", {"t_end": 10.0})
+    build_case(raw, str(out or p))
+    if out is not None:
+        write_case(raw, out, f"# Imported by dcmg from {p.name} ({'; '.join(feeder.notes)})")
+    return raw

@@ -1,0 +1,183 @@
+"""IEEE 33-bus data, MATPOWER / pandapower import, synthetic feeders, sparse paths."""
+
+from importlib import resources
+
+import networkx as nx
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import dcmg
+from dcmg.casefile import build_case, load_case
+from dcmg.cli import cli
+from dcmg.errors import InputError
+from dcmg.events import windows
+from dcmg.generate import generate
+from dcmg.importers import feeder_to_raw, from_pandapower, read_matpower
+from dcmg.integrate import Options, integrate_window
+from dcmg.model import Model
+from dcmg.operating import Operating
+
+from .test_jacobian import fd_jacobian, random_state
+
+M_FILE = resources.files("dcmg.cases").joinpath("data/case33bw.m")
+DGS = [(1, 3e6), (9, 1e6), (18, 0.75e6), (22, 0.75e6), (25, 0.75e6), (33, 1e6)]
+
+
+@pytest.fixture(scope="module")
+def ieee33():
+    return load_case("ieee33")
+
+
+def test_shipped_data_matches_published_totals():
+    f = read_matpower(M_FILE)
+    assert np.isclose(f.P.sum(), 3715e3) and np.isclose(f.Q.sum(), 2300e3)
+    assert f.V_n == 12.66e3 and len(f.bus_ids) == 33
+    assert len(f.branches) == 32 and f.open_branches == 5
+    assert nx.is_tree(nx.Graph(f.branches))
+
+
+def _same_network(a, b):
+    na, nb = a.network, b.network
+    assert na.buses == nb.buses and na.lines == nb.lines and na.dgs == nb.dgs
+    for attr in ("C", "R_line", "L_line", "R_dg", "L_dg", "I_rated", "line_from", "line_to",
+                 "dg_bus", "links"):
+        np.testing.assert_allclose(getattr(na, attr), getattr(nb, attr), rtol=1e-12, err_msg=attr)
+    np.testing.assert_allclose(Operating.base(na).G_bus, Operating.base(nb).G_bus, rtol=1e-12)
+
+
+def test_import_gives_the_builtin_grid(ieee33, tmp_path):
+    out = tmp_path / "imp.toml"
+    r = CliRunner().invoke(cli, ["import", str(M_FILE), *sum((["--dg", f"{b}:{s:g}"] for b, s in DGS),
+                                                          []), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    _same_network(load_case(out), ieee33)
+
+
+def test_independent_pandapower_data_gives_the_same_grid(ieee33):
+    pn = pytest.importorskip("pandapower.networks")
+    raw = feeder_to_raw(from_pandapower(pn.case33bw(), name="pp33"), DGS)
+    _same_network(build_case(raw, "pp33"), ieee33)
+
+
+def test_dc_conversion_and_settings(ieee33):
+    net, c = ieee33.network, ieee33.controller
+    f = read_matpower(M_FILE)
+    Vn = 12.66e3
+    np.testing.assert_allclose(Operating.base(net).G_bus, np.hypot(f.P, f.Q) / Vn**2, rtol=1e-12)
+    np.testing.assert_allclose(net.L_line, f.X / (2 * np.pi * 60), rtol=1e-12)
+    np.testing.assert_allclose(net.R_line, f.R, rtol=1e-12)
+    np.testing.assert_allclose(net.I_rated, [s / Vn for _, s in DGS], rtol=1e-12)
+    assert [net.buses[k] for k in net.dg_bus] == ["B1", "B9", "B18", "B22", "B25", "B33"]
+    assert np.allclose(net.I_load, 0) and np.allclose(net.C, 10e-6)
+    assert np.allclose(net.R_dg, 0.5) and np.allclose(net.L_dg, 1e-3)
+    assert np.isclose(c.v_tol, 0.1 * Vn / 48) and np.allclose(c.tau, 0.1)
+    assert np.allclose(c.tau_p, 1) and np.allclose(c.tau_d, 1) and np.allclose(c.alpha, 1e-11)
+    assert np.allclose(c.B_v, 1e-5) and np.allclose(c.B_zeta, 1e-3)
+    ring = sorted(tuple(sorted(p)) for p in net.links.tolist())
+    assert ring == [(0, 1), (0, 5), (1, 2), (2, 3), (3, 4), (4, 5)]
+
+
+def test_ieee33_events(ieee33):
+    ws = {w.start: w for w in windows(ieee33.network, ieee33.scenario)}
+    net = ieee33.network
+    assert not ws[0.0].op.control_on and ws[5.0].op.control_on
+    G0 = net.G_load
+    k12 = net.loads.index("Load12")
+    assert np.isclose(ws[20.0].op.G_load[k12], 1.25 * G0[k12]) and np.isclose(ws[30.0].op.G_load[k12],
+                                                                            G0[k12])
+    assert not ws[55.0].op.dg_on[2] and ws[65.0].op.dg_on[2]
+    op = ws[80.0].op
+    assert not op.dg_on[3] and not op.bus_on[20] and not op.bus_on[21]  # DG4 sits on bus 22
+    assert op.line_on.sum() == 32 - 2
+
+
+def test_matpower_parsing_units_and_errors(tmp_path):
+    text = M_FILE.read_text()
+    p = tmp_path / "pu.m"
+    # the same feeder in MATPOWER's standard units (p.u. on 10 MVA / 12.66 kV, MW): no idioms
+    zb = 12.66e3**2 / 10e6
+    f0 = read_matpower(M_FILE)
+    body = text.split("%%-----  OPF Data")[0]
+    import re
+
+    def conv_branch(m):
+        cols = m.group(0).split("\t")
+        cols[3], cols[4] = f"{float(cols[3]) / zb:.12g}", f"{float(cols[4]) / zb:.12g}"
+        return "\t".join(cols)
+
+    body = re.sub(r"^\t\d+\t\d+\t[0-9.]+\t[0-9.]+\t.*$", conv_branch, body, flags=re.M)
+    p.write_text(body)
+    f1 = read_matpower(p, load_units="kW")
+    np.testing.assert_allclose(f1.R, f0.R, rtol=1e-9)
+    assert f1.notes == ["branch impedances in pu, loads in kW"]
+    bad = tmp_path / "bad.m"
+    bad.write_text(body + "\nmpc.bus(:, 3) = 2 * mpc.bus(:, 3);\n")
+    with pytest.raises(InputError, match="unrecognized statement modifying mpc"):
+        read_matpower(bad)
+    nob = tmp_path / "nob.m"
+    nob.write_text("mpc.baseMVA = 10;\n")
+    with pytest.raises(InputError, match="no mpc.bus table"):
+        read_matpower(nob)
+
+
+@pytest.mark.parametrize("buses,dgs,meshed", [(33, 3, 0), (100, 10, 0), (60, 6, 5), (1, 1, 0)])
+def test_generated_grids_validate(buses, dgs, meshed):
+    raw = generate(buses, dgs, meshed=meshed, seed=3)
+    case = build_case(raw, "gen")
+    net = case.network
+    assert net.n_bus == buses and net.n_dg == dgs and net.n_line == buses - 1 + meshed
+    g = nx.Graph(list(zip(net.line_from.tolist(), net.line_to.tolist(), strict=True)))
+    if buses > 1:
+        assert nx.is_connected(g) and (nx.is_tree(g) if meshed == 0 else not nx.is_tree(g))
+    assert raw == generate(buses, dgs, meshed=meshed, seed=3)     # deterministic
+    if buses > 1:
+        assert raw != generate(buses, dgs, meshed=meshed, seed=4)
+    with pytest.raises(InputError):
+        generate(5, 6)
+
+
+def test_sparse_and_dense_paths_agree(ieee33, monkeypatch):
+    m = Model(ieee33.network, ieee33.controller, Operating.base(ieee33.network))
+    y = random_state(m, np.random.default_rng(0))
+    J = m.jac(0, y)
+    Jn = fd_jacobian(m, y)
+    np.testing.assert_allclose(J.toarray(), Jn, atol=2e-7 * np.abs(Jn).max())
+    ws = windows(ieee33.network, ieee33.scenario)
+    w = ws[1]
+    m = Model(ieee33.network, ieee33.controller, w.op)
+    y0 = dcmg.analysis.equilibrium.network_steady_state(
+        Model(ieee33.network, ieee33.controller, ws[0].op))
+    t = np.linspace(5, 6, 11)
+    yd, Yd, sd, _ = integrate_window(m, y0, 5.0, 6.0, t, Options(rtol=1e-8, atol=1e-8))
+    ys, Ys, ss, _ = integrate_window(m, y0, 5.0, 6.0, t, Options(rtol=1e-8, atol=1e-8, dense_max=0))
+    assert sd[0] == ss[0]  # same steps: the two loops are one method
+    np.testing.assert_allclose(Ys, Yd, rtol=1e-8, atol=1e-6)
+    from dcmg.analysis import equilibrium as E
+
+    dense = dcmg.equilibrium(ieee33)
+    monkeypatch.setattr(E, "DENSE_MAX", 10)
+    sparse = dcmg.equilibrium(ieee33)
+    np.testing.assert_allclose(sparse.block("I_G"), dense.block("I_G"), rtol=1e-8)
+
+
+def test_ieee33_simulation_contains_and_shares(ieee33):
+    traj = dcmg.simulate(ieee33, t_eval=np.linspace(0, 100, 1001))
+    s = traj.summary()
+    assert s["voltage_containment"]
+    # after the activation transient (its window ends with DG1 still unwinding) every event window
+    # ends in near-optimal sharing and consensus
+    assert s["windows"][1]["sharing_spread_end"] > 0.05
+    for w in s["windows"][2:]:
+        assert w["sharing_spread_end"] < 0.01 and w["lambda_spread_end"] < 0.01
+    assert traj.V_N.shape == (1001, 33)
+
+
+def test_cli_generate(tmp_path):
+    out = tmp_path / "g.toml"
+    r = CliRunner().invoke(cli, ["generate", "--buses", "40", "--dgs", "4", "--meshed", "2",
+                                 "--out", str(out)])
+    assert r.exit_code == 0
+    assert load_case(out).network.n_line == 41
+    r = CliRunner().invoke(cli, ["generate", "--buses", "4", "--dgs", "9", "--out", str(out)])
+    assert r.exit_code == 2
