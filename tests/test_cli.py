@@ -16,7 +16,9 @@ def run(*args):
 
 def test_cases():
     r = run("cases")
-    assert r.exit_code == 0 and r.output.startswith("paper4")
+    assert r.exit_code == 0
+    names = [line.split()[0] for line in r.output.splitlines()]
+    assert names == ["ieee33", "paper4"]
 
 
 def test_simulate_writes_results(tmp_path):

@@ -8,8 +8,8 @@ Jacobian we have. A Rosenbrock method does exactly that: each step is linearly i
 Newton iteration (no convergence failures when a tanh saturates) and costs one Jacobian, one LU and
 three right-hand sides. scipy ships no Rosenbrock method and runs its step loop in Python (about
 0.1-0.3 ms per step); here the loop is compiled with numba for grids small enough for dense linear
-algebra, and runs in Python around a sparse LU (SuperLU) for large grids, where the factorization
-dominates anyway.
+algebra (up to 200 states, the measured crossover), and runs in Python around a sparse LU (SuperLU,
+minimum-degree ordering) for large grids, where the factorization dominates anyway.
 
 Method: Rodas3 (Sandu et al., Atmos. Environ. 31, 1997), 4 stages, order 3 with an embedded order-2
 solution, stiffly accurate, L-stable, gamma = 1/2. In standard form::
@@ -84,7 +84,7 @@ class Options:
     atol: float | np.ndarray = 1e-8
     h_max: float = np.inf
     max_steps: int = 1_000_000
-    dense_max: int = 400
+    dense_max: int = 200
 
 
 @nb.njit(cache=True, nogil=True)
@@ -310,7 +310,8 @@ def rodas3_sparse(y0, t0, t1, t_out, rtol, atol, h_max, max_steps,
         if J is None:
             J = sp.csc_matrix((K.jac_data(y, J0, nlpos, P, S, off), Jind, Jptr), shape=(n, n))
             stats[3] += 1
-        lu = spla.splu((eye / (GAMMA * h) - J).tocsc())
+        # minimum-degree ordering on A^T + A: about 25-50 % less fill than COLAMD on feeders
+        lu = spla.splu((eye / (GAMMA * h) - J).tocsc(), permc_spec="MMD_AT_PLUS_A")
         stats[4] += 1
         u1 = lu.solve(f0)
         u2 = lu.solve(f0 + (C21 / h) * u1)
