@@ -352,6 +352,34 @@ def generate_cmd(buses, dgs, meshed, seed, t_end, out):
     click.echo(f"wrote {out}: {buses} buses, {len(raw['line'])} lines, {dgs} DGs")
 
 
+@cli.command("reproduce")
+@click.option("--out", default="out/reproduce", show_default=True, type=click.Path(file_okay=False))
+@click.option("--only", default=None, help="Comma-separated case studies: CS1,CS2,CS3,CS4.")
+@click.option("--quick", is_flag=True, help="Coarser certificate grids and sweeps (under 2 minutes).")
+@_guard
+def reproduce_cmd(out, only, quick):
+    """Run the paper's case studies 1-4 and write the report (index.html, figures, tables)."""
+    from .reproduce import reproduce
+
+    names = only.split(",") if only else None
+    if sys.stderr.isatty():
+        from rich.console import Console
+
+        con = Console(stderr=True)
+        with con.status("reproducing") as status:
+            r = reproduce(out, only=names, quick=quick,
+                          progress=lambda name, k, n: status.update(f"[{k + 1}/{n}] {name}"))
+    else:
+        r = reproduce(out, only=names, quick=quick,
+                      progress=lambda name, k, n: click.echo(f"[{min(k + 1, n)}/{n}] {name}", err=True))
+    df = r.claims_frame()
+    for _, c in df.iterrows():
+        click.echo(f"{c['verdict']:15s} {c['id']:24s} {c['measured'][:90]}")
+    counts = df.verdict.value_counts().to_dict()
+    click.echo(f"{len(df)} claims: " + ", ".join(f"{v} {k}" for k, v in counts.items())
+               + f"; {r.timings['total']:.0f} s; report: {out}/index.html")
+
+
 def _fmt_lam(x):
     if x is None or (isinstance(x, float) and x != x):
         return "-"
