@@ -281,10 +281,9 @@ def _loc_value(loc: tuple, raw: Any) -> Any:
 
 def _first_error(e: ValidationError, raw: dict, source: str) -> InputError:
     err = e.errors()[0]
-    loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p in (
-        "float", "str", "list[union[float,str]]", "function-after[...]")))
-    # drop union-branch tags pydantic appends (e.g. 'float', 'str', 'list[...]')
-    loc = tuple(p for p in loc if not (isinstance(p, str) and ("[" in p or p in ("float", "str"))))
+    # drop the union-branch tags pydantic appends to a location ('float', 'str', 'list[...]')
+    loc = tuple(p for p in err["loc"]
+                if not (isinstance(p, str) and ("[" in p or p in ("float", "str"))))
     path = _loc_text(loc, raw)
     msg = err["msg"]
     if err["type"] == "missing":
