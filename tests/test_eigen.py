@@ -8,8 +8,8 @@ import scipy.io
 from click.testing import CliRunner
 
 import dcmg
-from dcmg.analysis.eigen import eig, linear_model, modes_of, sweep, sweep_values
-from dcmg.cli import cli
+from dcmg.analysis.eigen import eig, linear_model, modes_of, sweep
+from dcmg.cli import cli, sweep_values
 from dcmg.errors import InputError
 from dcmg.model import Model
 from dcmg.operating import Operating
@@ -192,7 +192,7 @@ def test_frozen_state_sweep_keeps_the_state():
     assert np.allclose(sw.lam, sw.lam[0]) and "not an equilibrium" in sw.operating_point
     for a, ev in zip(alphas, sw.eigenvalues, strict=True):
         assert np.min(np.abs(ev + (a + 1e-5))) <= 1e-9 * max(1.0, a)
-    with pytest.raises(InputError, match="state-at"):
+    with pytest.raises(InputError, match="state_at"):
         eig(case, state_at=5.0, at=1.0)
-    with pytest.raises(InputError, match="state-at"):
+    with pytest.raises(InputError, match="state_at"):
         eig(case, state_at=50.0)

@@ -97,6 +97,31 @@ def cli():
     """dcmg: cyber-physical DC microgrids with nested nonlinear distributed control."""
 
 
+def sweep_values(spec: str, source: str = "") -> tuple[str, np.ndarray]:
+    """Parse ``PATH=START:STOP:N[:log]`` into ``(path, values)``."""
+    where = f"{source}: --sweep {spec!r}" if source else f"--sweep {spec!r}"
+    if "=" not in spec:
+        raise InputError(f"{where}: expected PATH=START:STOP:N[:log]")
+    path, rng = spec.split("=", 1)
+    parts = rng.split(":")
+    if len(parts) not in (3, 4) or (len(parts) == 4 and parts[3] not in ("log", "lin")):
+        raise InputError(f"{where}: expected PATH=START:STOP:N[:log]")
+    try:
+        a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
+    except ValueError:
+        raise InputError(f"{where}: START and STOP must be numbers and N an integer") from None
+    if n < 1 or not (np.isfinite(a) and np.isfinite(b)):
+        raise InputError(f"{where}: need finite START, STOP and N >= 1")
+    if len(parts) == 4 and parts[3] == "log":
+        if a <= 0 or b <= 0:
+            raise InputError(f"{where}: a log sweep needs START > 0 and STOP > 0")
+        return path.strip(), np.geomspace(a, b, n)
+    return path.strip(), np.linspace(a, b, n)
+
+
+
+
+
 @cli.command("cases")
 @_guard
 def cases_cmd():
@@ -384,7 +409,7 @@ def certify_cmd(case, scheme, sets, lambda_min, lambda_max, points, samples, no_
 @_guard
 def eig_cmd(case, scheme, sets, sweep_spec, tie, opname, at, state_at, as_json, out):
     """Small-signal analysis of CASE: modes at the equilibrium, or eigenvalue loci of a sweep."""
-    from .analysis.eigen import eig, sweep, sweep_values
+    from .analysis.eigen import eig, sweep
     from .io import check_output_dir, save, to_json, write_eigen, write_sweep
 
     c = _load(case, scheme, sets)

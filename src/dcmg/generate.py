@@ -30,15 +30,15 @@ def generate(buses: int, dgs: int, meshed: int = 0, seed: int = 0, t_end: float 
     require_number(t_end, "t_end", "generate")
     require_number(V_n, "V_n", "generate")
     if not (1 <= buses <= MAX_BUSES) or not (1 <= dgs <= buses) or meshed < 0:
-        raise InputError(f"--buses {buses} --dgs {dgs} --meshed {meshed}: need 1 <= buses <= "
+        raise InputError(f"buses = {buses}, dgs = {dgs}, meshed = {meshed}: need 1 <= buses <= "
                          f"{MAX_BUSES}, 1 <= dgs <= buses and meshed >= 0")
     if meshed > max(0, buses * (buses - 1) // 2 - (buses - 1)):
-        raise InputError(f"--meshed {meshed}: a {buses}-bus feeder has room for at most "
+        raise InputError(f"meshed = {meshed}: a {buses}-bus feeder has room for at most "
                          f"{max(0, buses * (buses - 1) // 2 - (buses - 1))} tie lines")
     if meshed > MAX_TIES:
-        raise InputError(f"--meshed {meshed}: at most {MAX_TIES} tie lines")
+        raise InputError(f"meshed = {meshed}: at most {MAX_TIES} tie lines")
     if seed < 0:
-        raise InputError(f"--seed {seed}: must be >= 0")
+        raise InputError(f"seed = {seed}: must be >= 0")
     if not (2 < t_end <= 1e6) or not (1.0 <= V_n <= 1e6):
         raise InputError(f"t_end = {t_end!r}, V_n = {V_n!r}: need 2 s < t_end <= 1e6 s (control "
                          "starts at 1 s) and 1 V <= V_n <= 1 MV")
@@ -66,7 +66,7 @@ def generate(buses: int, dgs: int, meshed: int = 0, seed: int = 0, t_end: float 
         X.append(r)
         added += 1
     if added < meshed:
-        raise InputError(f"--meshed {meshed}: only {added} extra lines fit in {buses} buses")
+        raise InputError(f"meshed = {meshed}: only {added} extra lines fit in {buses} buses")
     P = rng.uniform(30e3, 420e3, buses)
     if buses > 1:
         P[0] = 0.0  # the root (substation) bus carries no load, as in Baran & Wu

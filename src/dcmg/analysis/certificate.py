@@ -150,9 +150,7 @@ def theorem2_bounds(fs: FastSubsystem, sol: FastSolution) -> dict:
     """Local values of nu, Phi and the boundary-layer rate at each converged point."""
     c = fs.c
     ok = sol.converged
-    arg = fs.k_p * (fs.Lam * sol.I_G - sol.lam)
-    t2 = np.tanh(arg)
-    nu = np.min(fs.D2 * fs.k_p * (1 - t2 * t2) * fs.Lam, axis=1)
+    nu = np.min(ctl.d_omega2_dI(sol.lam, sol.I_G, fs.Lam, fs.D2, fs.k_p), axis=1)
     dw1 = ctl.d_omega1(sol.v, fs.D1)
     dg = ctl.d_gamma(sol.v, fs.alpha, c.b, c.v_pos, c.v_neg) + fs.B_v
     Phi = np.min(dw1 * dg / (fs.K_v * fs.Lam), axis=1)
@@ -230,18 +228,18 @@ def certify(case: Case, lambda_min: float = -2.0, lambda_max: float = 2.0, point
                       ("maxiter", maxiter)):
         require_number(val, name, "certify", integer=True)
     if points > MAX_POINTS or samples > MAX_POINTS or maxiter > 10_000:
-        raise InputError(f"{case.source}: --points {points!r} / --samples {samples!r} / maxiter "
+        raise InputError(f"{case.source}: points = {points!r} / samples = {samples!r} / maxiter = "
                          f"{maxiter!r}: at most {MAX_POINTS} points and 10000 iterations")
     if not (np.isfinite(lambda_min) and np.isfinite(lambda_max) and lambda_min < lambda_max):
-        raise InputError(f"{case.source}: --lambda-min {lambda_min!r} / --lambda-max {lambda_max!r}:"
+        raise InputError(f"{case.source}: lambda_min = {lambda_min!r} / lambda_max = {lambda_max!r}:"
                          " need a finite interval with lambda_min < lambda_max")
     if points < 2 or samples < 0:
-        raise InputError(f"{case.source}: --points {points!r} / --samples {samples!r}: need points"
+        raise InputError(f"{case.source}: points = {points!r} / samples = {samples!r}: need points"
                          " >= 2 and samples >= 0")
     if not (isinstance(seed, int | np.integer) and seed >= 0):
-        raise InputError(f"{case.source}: --seed {seed!r}: must be an integer >= 0")
+        raise InputError(f"{case.source}: seed = {seed!r}: must be an integer >= 0")
     if not (np.isfinite(threshold) and threshold > 0):
-        raise InputError(f"{case.source}: --threshold {threshold!r}: must be a finite number > 0")
+        raise InputError(f"{case.source}: threshold = {threshold!r}: must be a finite number > 0")
     reason = not_applicable(case)
     if reason:
         from ..results import NotApplicable

@@ -41,15 +41,15 @@ def fleet(case: Case, spec: str) -> Case:
         return case
     names = spec.split("/") if "/" in spec else [spec] * n
     if len(names) != n:
-        raise InputError(f"{case.source}: --controllers {spec!r}: a per-DG assignment needs {n} "
+        raise InputError(f"{case.source}: controllers = {spec!r}: a per-DG assignment needs {n} "
                          f"names joined by '/', got {len(names)}")
     bad = [x for x in names if x not in CONTROLLERS]
     if bad:
-        raise InputError(f"{case.source}: --controllers {spec!r}: unknown controller {bad[0]!r} "
+        raise InputError(f"{case.source}: controllers = {spec!r}: unknown controller {bad[0]!r} "
                          f"(known: {', '.join(CONTROLLERS)}, or 'case')")
     ctrl = case.controller.replace(types=tuple(names))
     if any(CONTROLLERS[x].communicates for x in names) and case.network.n_link == 0:
-        raise InputError(f"{case.source}: --controllers {spec!r}: the case has no communication "
+        raise InputError(f"{case.source}: controllers = {spec!r}: the case has no communication "
                          "links for the controllers that communicate")
     from ..errors import ModelError
     from ..events import case_windows
@@ -58,7 +58,7 @@ def fleet(case: Case, spec: str) -> Case:
     try:
         case_windows(out)
     except ModelError as e:
-        raise InputError(f"{case.source}: --controllers {spec!r}: {e}") from None
+        raise InputError(f"{case.source}: controllers = {spec!r}: {e}") from None
     return out
 
 
@@ -139,9 +139,9 @@ def compare(case: Case, controllers: Sequence[str] = DEFAULT, t_end: float | Non
         controllers = [x.strip() for x in controllers.split(",") if x.strip()]
     controllers = list(controllers)
     if not controllers:
-        raise InputError(f"{case.source}: --controllers: name at least one controller")
+        raise InputError(f"{case.source}: controllers: name at least one controller")
     if len(set(controllers)) != len(controllers):
-        raise InputError(f"{case.source}: --controllers {','.join(controllers)}: each controller "
+        raise InputError(f"{case.source}: controllers = {','.join(controllers)}: each controller "
                          "once")
     cases = {spec: fleet(case, spec) for spec in controllers}
     runs, errors, walls = {}, {}, {}

@@ -37,7 +37,7 @@ def operating_state(case: Case, operating_point: str = "normal", at: float | Non
         try:
             return events.operating_at(case, at)
         except ValueError as e:
-            raise InputError(f"{case.source}: --at {at!r}: {e}") from None
+            raise InputError(f"{case.source}: at = {at!r}: {e}") from None
     if operating_point == "normal":
         return events.normal_operation(case)
     if operating_point not in case.operating_points:
@@ -51,7 +51,7 @@ def simulated_state(case: Case, t: float) -> tuple[np.ndarray, Operating]:
     from ..simulate import simulate
 
     if not (np.isfinite(t) and 0 < t <= case.scenario.t_end):
-        raise InputError(f"{case.source}: --state-at {t!r}: must be in (0, {case.scenario.t_end:g}] s")
+        raise InputError(f"{case.source}: state_at = {t!r}: must be in (0, {case.scenario.t_end:g}] s")
     tr = simulate(case, t_end=t, t_eval=np.array([t]))
     return tr.y[-1], events.window_at(case, t).op
 
@@ -102,7 +102,7 @@ def eig(case: Case, operating_point: str = "normal", at: float | None = None,
     case = with_lambda_star(case)
     if state_at is not None:
         if at is not None or operating_point != "normal":
-            raise InputError(f"{case.source}: --state-at takes neither --at nor --operating-point")
+            raise InputError(f"{case.source}: state_at takes neither at nor operating_point")
         y, op = simulated_state(case, state_at)
         m = Model(case.network, case.controller, op)
         residual = float(np.max(np.abs(m.rhs(0.0, y)[~m.held])))
@@ -129,30 +129,6 @@ def _input_matrix(model: Model, keep: np.ndarray) -> np.ndarray:
     k = np.arange(net.n_bus)
     B[lay.V_N.start + k, k] = -(op.bus_on / net.C)
     return B[keep]
-
-
-def sweep_values(spec: str, source: str = "") -> tuple[str, np.ndarray]:
-    """Parse ``PATH=START:STOP:N[:log]`` into ``(path, values)``."""
-    where = f"{source}: --sweep {spec!r}" if source else f"--sweep {spec!r}"
-    if "=" not in spec:
-        raise InputError(f"{where}: expected PATH=START:STOP:N[:log]")
-    path, rng = spec.split("=", 1)
-    parts = rng.split(":")
-    if len(parts) not in (3, 4) or (len(parts) == 4 and parts[3] not in ("log", "lin")):
-        raise InputError(f"{where}: expected PATH=START:STOP:N[:log]")
-    try:
-        a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
-    except ValueError:
-        raise InputError(f"{where}: START and STOP must be numbers and N an integer") from None
-    if n < 1 or not (np.isfinite(a) and np.isfinite(b)):
-        raise InputError(f"{where}: need finite START, STOP and N >= 1")
-    if len(parts) == 4 and parts[3] == "log":
-        if a <= 0 or b <= 0:
-            raise InputError(f"{where}: a log sweep needs START > 0 and STOP > 0")
-        return path.strip(), np.geomspace(a, b, n)
-    return path.strip(), np.linspace(a, b, n)
-
-
 
 
 def _fast_paths(case: Case, paths: list[str], values: np.ndarray):
@@ -215,7 +191,7 @@ def sweep(case: Case, path: str, values, tie: tuple[str, ...] | list[str] = (),
     frozen = None
     if state_at is not None:
         if at is not None or operating_point != "normal":
-            raise InputError(f"{case.source}: --state-at takes neither --at nor --operating-point")
+            raise InputError(f"{case.source}: state_at takes neither at nor operating_point")
         frozen = simulated_state(with_lambda_star(case), state_at)
     for k, val in enumerate(values):
         ck = fast(val) if fast else case.with_overrides({p: float(val) for p in paths})

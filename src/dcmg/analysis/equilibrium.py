@@ -39,7 +39,7 @@ def equilibrium(case: Case, at: float | None = None, op: Operating | None = None
         try:
             op = normal_operation(case) if at is None else operating_at(case, at)
         except ModelError as e:
-            raise InputError(f"{case.source}: --at {at!r}: {e}") from None
+            raise InputError(f"{case.source}: at = {at!r}: {e}") from None
     m = Model(case.network, case.controller, op)
     sol = solve_equilibrium(m, tol=tol)
     return Equilibrium(case=case, op=op, y=sol["y"], residual=sol["residual"],

@@ -83,7 +83,7 @@ class FastSubsystem:
     def _w_e(self, p):
         v = v_of_p(p, self.c, self.dgs)
         d, w1, de = _dphi(v, self._sub, self.K_v, self.alpha, self.B_v)
-        w = np.tanh(v / self.D1)
+        w = (ctl.omega1(v, 0.0, self.D1)) / self.D1       # the normalized omega1, tanh(v / D1)
         e = p - w
         return v, w, e, w1 / d, de / d   # v, w(p), e(p), dw/dp, de/dp
 
@@ -92,10 +92,8 @@ class FastSubsystem:
         m = self.m
         v, w, e, dw, de = self._w_e(p)
         Lam = self.Lam
-        arg = self.k_p * (Lam * I - lam)
-        t2 = np.tanh(arg)
-        s2 = self.D2 * self.k_p * (1.0 - t2 * t2)            # d omega2 / d arg
-        u = self.c.V_star + self.D1 * w - self.D2 * t2
+        s2 = ctl.d_omega2_dI(lam, I, Lam, self.D2, self.k_p) / Lam   # d omega2 / d(Lambda I)
+        u = self.c.V_star + self.D1 * w - ctl.omega2(lam, I, Lam, self.D2, self.k_p)
         sig = ctl.sigma(lam, self.K_I, self.D_I)
         dsig = ctl.d_sigma(lam, self.D_I)
         F1 = e - sig + Lam * I

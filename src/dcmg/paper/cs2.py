@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import control as ctl
+from ..controllers import current_set_point
 from ..simulate import simulate
 from .claims import (
     NEGLIGIBLE,
@@ -293,8 +295,8 @@ def _both_saturated(traj) -> tuple[list[str], float, float]:
         return [], nan, nan
     tol = c.v_tol / c.D
     v, lam = traj.y[:, lay.v], traj.y[:, lay.lam]
-    w1 = np.tanh(v / c.D1)
-    w2 = np.tanh(c.k_p * (traj.I_G / net.I_rated - lam))
+    w1 = ctl.omega1(v, 0.0, c.D1) / c.D1                          # omega1 - V*, normalized
+    w2 = ctl.omega2(lam, traj.I_G, 1.0 / net.I_rated, 1.0, c.k_p)  # omega2 / D2
     both = (traj.dg_on & (np.abs(w1) >= 1 - tol) & (np.abs(w2) >= 1 - tol)
             & (np.sign(w1) == -np.sign(w2)) & (c.D2 > 0))
     if not both.any():
@@ -345,8 +347,8 @@ def _omega2_saturation(traj, peaks) -> str:
         pk = peaks[t]
         k = int(np.argmin(np.abs(traj.t - (t + pk.time))))
         i = pk.dg
-        arg = c.k_p[i] * (traj.I_G[k, i] / traj.case.network.I_rated[i] - traj.y[k, lay.lam][i])
-        vals.append(abs(float(np.tanh(arg))))
+        vals.append(abs(float(ctl.omega2(traj.y[k, lay.lam][i], traj.I_G[k, i],
+                                         1.0 / traj.case.network.I_rated[i], 1.0, c.k_p[i]))))
     if min(vals) < 0.96:
         return ""
     return (f"; at the peaks the proportional channel is saturated (|tanh(k_p (Lambda I_G - "
@@ -391,8 +393,7 @@ def _activation(traj) -> float:
 
 
 def _sigma_at_activation(traj) -> float:
-    c = traj.case.controller
-    return float(np.mean(1.0 + c.phi * np.tanh(_lambda_at_activation(traj) / c.phi)))
+    return float(np.mean(current_set_point(traj.case.controller, _lambda_at_activation(traj))))
 
 
 def _lambda_at_activation(traj) -> float:
