@@ -280,6 +280,11 @@ def plot_comparison(cmp, quantity: str):
         for ax, spec in zip(axes.flat, specs, strict=False):
             _panel(ax, cmp.runs[spec], quantity, legend=ax is axes.flat[0])
             ax.set_title(spec + (" (failed)" if spec in cmp.errors else ""), fontsize=10)
+        for i, ax in enumerate(list(axes.flat)[:len(specs)]):
+            if i + ncol < len(specs):       # a panel below shares this x axis: label it once
+                ax.set_xlabel("")
+            if i % ncol:                    # shared y axis: label the first column only
+                ax.set_ylabel("")
         for ax in list(axes.flat)[len(specs):]:
             ax.axis("off")
         fig.suptitle(f"{title}: {cmp.case.label}", fontsize=11)
