@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import os
 
 import numpy as np
 import pytest
@@ -11,6 +12,15 @@ from dcmg.casefile import build_case, load_case
 from dcmg.cases import builtin_raw
 
 SCHEMES = ["1", "2", "3", "4", "5", "pi"]
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _working_directory_untouched():
+    """No test may leave files in the directory the suite runs from (outputs go to tmp_path)."""
+    before = set(os.listdir("."))
+    yield
+    new = sorted(set(os.listdir(".")) - before - {".pytest_cache", ".hypothesis", "__pycache__"})
+    assert not new, f"tests wrote into the working directory: {new}"
 
 
 def grid_raw(n_bus: int, lines: list[tuple[int, int]], dg_buses: list[int],

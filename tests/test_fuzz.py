@@ -274,8 +274,9 @@ ARG_JUNK = ["nan", "inf", "-inf", "1e300", "-1e300", "1e-300", "-1", "0", "", "x
             "\x00", "..", "scale.G=-1", "controller.alpha=1e300", "load.Load1.G=1e6"]
 
 
-def test_fuzz_cli_vectors(tmp_path):
+def test_fuzz_cli_vectors(tmp_path, monkeypatch):
     """Mutated command lines: exit 0-3 with at most a one-line error, never 4 or a traceback."""
+    monkeypatch.chdir(tmp_path)          # junk --out values are relative paths: keep them here
     rng = random.Random(11)
     runner = CliRunner()
     failures = []
@@ -309,9 +310,10 @@ def test_fuzz_cli_vectors(tmp_path):
     assert not failures, failures[:10]
 
 
-def test_api_misuse_raises_typed_errors(tmp_path):
+def test_api_misuse_raises_typed_errors(tmp_path, monkeypatch):
     """The public Python API called with wrong types and values, argument by argument: a result
     or a typed dcmg error (InputError, InputTypeError, ...), never a raw TypeError/AttributeError."""
+    monkeypatch.chdir(tmp_path)          # junk output paths are relative: keep them here
     case = dcmg.load_case("paper4", scheme="4")
     calls = {
         "load_case": (dcmg.load_case, {"case": "paper4", "scheme": "4", "overrides": {}}),
