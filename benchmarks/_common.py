@@ -1,5 +1,6 @@
-"""Shared pieces of the benchmarks: run a case's scenario with scipy's solve_ivp on dcmg's model
-(same windows, same state resets at events) for baselines and references."""
+"""Shared pieces of the benchmarks: run a case's scenario with scipy's solve_ivp or with SUNDIALS
+CVODE (through scikit-sundae) on dcmg's model (same windows, same state resets at events) for
+baselines, peers and references."""
 
 from __future__ import annotations
 
@@ -20,13 +21,36 @@ def run_solve_ivp(case, t_eval, method="BDF", rtol=1e-6, atol=1e-6, analytic_jac
     Returns ``(Y at t_eval, stats dict)``. Without ``analytic_jac`` scipy builds the Jacobian by
     finite differences (its default).
     """
+    def solve(m, y0, start, end, t_out):
+        kw = {"jac": m.jac} if analytic_jac else {}
+        sol = solve_ivp(m.rhs, (start, end), y0, method=method, rtol=rtol, atol=atol,
+                        dense_output=True, **kw)
+        if not sol.success:
+            raise RuntimeError(f"solve_ivp {method} failed in [{start}, {end}]: {sol.message}")
+        Y = sol.sol(t_out).T if t_out.size else np.zeros((0, y0.size))
+        return Y, sol.y[:, -1], {"steps": sol.t.size - 1, "rhs_evals": sol.nfev,
+                                 "jac_evals": sol.njev, "lu_decompositions": sol.nlu}
+    return _window_loop(case, t_eval, t_end, solve)
+
+
+def cvode_available() -> bool:
+    """Whether SUNDIALS (the ``scikit-sundae`` binding) can be imported."""
+    try:
+        import sksundae  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _window_loop(case, t_eval, t_end, solve):
+    """The scenario window by window; ``solve(model, y0, start, end, t_out)`` returns
+    ``(Y at t_out, y at end, stats)``. Returns ``(Y at t_eval, stats summed, wall time)``."""
     case = with_lambda_star(case)
     net, ctrl = case.network, case.controller
     wins = case_windows(case)
     t_end = case.scenario.t_end if t_end is None else t_end
     y = network_steady_state(Model(net, ctrl, wins[0].op.replace(control_on=False)))
-    Ys = []
-    st = {"steps": 0, "rhs_evals": 0, "jac_evals": 0, "lu_decompositions": 0}
+    Ys, st = [], {}
     t0 = time.perf_counter()
     for w in wins:
         if w.start >= t_end:
@@ -39,19 +63,56 @@ def run_solve_ivp(case, t_eval, method="BDF", rtol=1e-6, atol=1e-6, analytic_jac
         y[lay.I_E][~w.op.line_on] = 0.0
         last = end >= t_end
         sel = (t_eval >= w.start) & ((t_eval <= end) if last else (t_eval < end))
-        kw = {"jac": m.jac} if analytic_jac else {}
-        sol = solve_ivp(m.rhs, (w.start, end), y, method=method, rtol=rtol, atol=atol,
-                        dense_output=True, **kw)
-        if not sol.success:
-            raise RuntimeError(f"solve_ivp {method} failed in [{w.start}, {end}]: {sol.message}")
-        Ys.append(sol.sol(t_eval[sel]).T if sel.any() else np.zeros((0, y.size)))
-        y = sol.y[:, -1]
-        st["steps"] += sol.t.size - 1
-        st["rhs_evals"] += sol.nfev
-        st["jac_evals"] += sol.njev
-        st["lu_decompositions"] += sol.nlu
+        Yw, y, s = solve(m, y, w.start, end, t_eval[sel])
+        Ys.append(Yw)
+        for k, v in s.items():
+            st[k] = st.get(k, 0) + v
     st["wall_s"] = time.perf_counter() - t0
     return np.concatenate(Ys), st
+
+
+def run_cvode(case, t_eval, rtol=1e-6, atol=1e-6, linsolver="auto", t_end=None):
+    """Integrate the scenario window by window with SUNDIALS CVODE (variable-order BDF, Newton)
+    given dcmg's analytic Jacobian.
+
+    ``linsolver``: ``"dense"``, ``"sparse"`` (SuperLU_MT on the Jacobian's pattern) or ``"auto"``
+    (dense below 200 states, as SUNDIALS' own guidance for small systems). Returns
+    ``(Y at t_eval, stats dict)``; stats count steps as the right-hand-side and Jacobian evaluations
+    the binding reports.
+    """
+    import scipy.sparse as sp
+    from sksundae.cvode import CVODE
+
+    def solve(m, y0, start, end, t_out):
+        n = m.layout.n
+        kind = linsolver if linsolver != "auto" else ("dense" if n < 200 else "sparse")
+        rhs = m.rhs
+
+        def f(t, y, yp):
+            yp[:] = rhs(t, y)
+
+        opts = {"method": "BDF", "rtol": rtol, "atol": atol, "max_num_steps": 1_000_000}
+        if kind == "dense":
+            def jac(t, y, yp, JJ):
+                JJ[:, :] = m.jac(t, y).toarray()
+        else:
+            J = m.jac(start, y0)
+            pat = sp.csc_matrix((np.arange(1, J.nnz + 1, dtype=float), J.indices, J.indptr),
+                                shape=J.shape)
+            pat.sort_indices()
+            perm = pat.data.astype(np.int64) - 1          # CVODE's CSC order -> dcmg's data order
+            opts.update(sparsity=sp.csc_matrix((np.ones(J.nnz), pat.indices, pat.indptr),
+                                               shape=J.shape))
+
+            def jac(t, y, yp, JJ):
+                JJ[:] = m.jac(t, y).data[perm]
+        tspan = np.unique(np.concatenate([[start], t_out, [end]]))
+        sol = CVODE(f, jacfn=jac, linsolver=kind, **opts).solve(tspan, y0)
+        if not sol.success:
+            raise RuntimeError(f"CVODE failed in [{start}, {end}]: {sol.message}")
+        Y = sol.y[np.searchsorted(tspan, t_out)] if t_out.size else np.zeros((0, n))
+        return Y, sol.y[-1].copy(), {"rhs_evals": sol.nfev, "jac_evals": sol.njev}
+    return _window_loop(case, t_eval, t_end, solve)
 
 
 def deviation(Y, Yref, layout):

@@ -2,11 +2,12 @@
 
 Prints, side by side in one run: the time of one nested-controller run (``dcmg.simulate``), of the
 whole comparison (four runs and their metrics), and of the same four runs with the strongest peers,
-scipy's ``solve_ivp`` Radau and BDF given dcmg's analytic Jacobian (same model, windows, event
-resets and output grid). Accuracy: every integrator's largest deviation from a tight reference
-(scipy Radau, rtol = atol = 1e-10) per controller. Compilation is excluded (a warm-up run first).
-SUNDIALS (scikits.odes) is not in the comparison: PyPI has no wheel for it (source builds need a
-system SUNDIALS), so it cannot be installed here.
+scipy's ``solve_ivp`` Radau and BDF and SUNDIALS CVODE (variable-order BDF, through the
+scikit-sundae binding, dense direct solver at this size), all given dcmg's analytic Jacobian (same
+model, windows, event resets and output grid). Accuracy: every integrator's largest deviation from a
+tight reference (scipy Radau, rtol = atol = 1e-10) per controller. Compilation is excluded (a
+warm-up run first). Without scikit-sundae installed (``pip install scikit-sundae``) the CVODE column
+says so and the rest runs.
 
 Run:  python benchmarks/bench_compare_paper4.py [--repeat 3] [--no-reference]
 Target (issue 11): the comparison under 1 s in total after compilation.
@@ -19,9 +20,11 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).parent))
 
-from _common import deviation, run_solve_ivp  # noqa: E402
+from _common import cvode_available, deviation, run_cvode, run_solve_ivp  # noqa: E402
 
 import dcmg  # noqa: E402
 from dcmg.analysis.compare import DEFAULT, fleet  # noqa: E402
@@ -57,34 +60,46 @@ def main():
     print(f"  dcmg.compare, four controllers + metrics:          {t_cmp:8.3f} s"
           f"   {'under' if t_cmp < 1.0 else 'OVER'} the 1 s target")
 
+    have_cvode = cvode_available()
     rows = []
     for spec in DEFAULT:
         ck = fleet(case, spec)
         tr = cmp.runs[spec]
-        r_radau, t_radau = best(lambda ck=ck: run_solve_ivp(ck, t, "Radau", analytic_jac=True), 1)
-        r_bdf, t_bdf = best(lambda ck=ck: run_solve_ivp(ck, t, "BDF", analytic_jac=True), 1)
+        peers = {"Radau+J": lambda ck=ck: run_solve_ivp(ck, t, "Radau", analytic_jac=True),
+                 "BDF+J": lambda ck=ck: run_solve_ivp(ck, t, "BDF", analytic_jac=True)}
+        if have_cvode:
+            peers["CVODE+J"] = lambda ck=ck: run_cvode(ck, t)
+        res = {k: best(f, 1) for k, f in peers.items()}       # (Y, stats), time
         ref = None
         if not a.no_reference:
             ref = run_solve_ivp(ck, t, "Radau", rtol=1e-10, atol=1e-10, analytic_jac=True)[0]
-        rows.append((spec, cmp.wall_s[spec], tr.stats["steps"], tr.y, t_radau, r_radau, t_bdf,
-                     r_bdf, ref))
-    print(f"\n  {'controller':12s} {'dcmg [s]':>9s} {'Radau+J [s]':>12s} {'BDF+J [s]':>10s}"
-          f" {'Radau/dcmg':>11s} {'BDF/dcmg':>9s}" + ("" if a.no_reference else
-                                                    f" {'dev dcmg':>9s} {'dev Radau':>10s} {'dev BDF':>9s}"))
-    tot = [0.0, 0.0, 0.0]
-    for spec, td, _steps, Y, tr_, rr, tb, rb, ref in rows:
-        tot[0] += td
-        tot[1] += tr_
-        tot[2] += tb
-        line = (f"  {spec:12s} {td:9.3f} {tr_:12.3f} {tb:10.3f} {tr_ / td:10.1f}x {tb / td:8.1f}x")
+        rows.append((spec, cmp.wall_s[spec], tr.y, res, ref))
+    names = ["Radau+J", "BDF+J", "CVODE+J"]
+    head = f"  {'controller':12s} {'dcmg [s]':>9s}" + "".join(f" {k + ' [s]':>12s}" for k in names)
+    head += "".join(f" {k + '/dcmg':>13s}" for k in names)
+    if not a.no_reference:
+        head += f" {'dev dcmg':>9s}" + "".join(f" {'dev ' + k:>12s}" for k in names)
+    print("\n" + head)
+    tot = dict.fromkeys(["dcmg", *names], 0.0)
+    for spec, td, Y, res, ref in rows:
+        tot["dcmg"] += td
+        line = f"  {spec:12s} {td:9.3f}"
+        for k in names:
+            line += f" {res[k][1]:12.3f}" if k in res else f" {'n/a':>12s}"
+            tot[k] += res[k][1] if k in res else np.nan
+        for k in names:
+            line += f" {res[k][1] / td:12.1f}x" if k in res else f" {'n/a':>13s}"
         if ref is not None:
             lay = cmp.runs[spec].layout
-            line += (f" {deviation(Y, ref, lay)['normalized']:9.1e} "
-                     f"{deviation(rr[0], ref, lay)['normalized']:10.1e} "
-                     f"{deviation(rb[0], ref, lay)['normalized']:9.1e}")
+            line += f" {deviation(Y, ref, lay)['normalized']:9.1e}"
+            for k in names:
+                line += (f" {deviation(res[k][0][0], ref, lay)['normalized']:12.1e}" if k in res
+                         else f" {'n/a':>12s}")
         print(line)
-    print(f"  {'all four':12s} {tot[0]:9.3f} {tot[1]:12.3f} {tot[2]:10.3f} {tot[1] / tot[0]:10.1f}x "
-          f"{tot[2] / tot[0]:8.1f}x")
+    print(f"  {'all four':12s} {tot['dcmg']:9.3f}" + "".join(f" {tot[k]:12.3f}" for k in names)
+          + "".join(f" {tot[k] / tot['dcmg']:12.1f}x" for k in names))
+    if not have_cvode:
+        print("  CVODE: n/a, scikit-sundae is not installed (pip install scikit-sundae)")
     print("  (dev: largest deviation from the tight reference, each state normalized by its largest "
           "magnitude; all at rtol = atol = 1e-6)")
 

@@ -5,7 +5,9 @@ dcmg's simulator (Rodas3, analytic Jacobian, compiled step loop) against
 tolerances, on the same model (both call dcmg's compiled right-hand side, so the comparison is of the
 integrators), the same event windows and the same output grid. Accuracy of both is measured against a
 tight reference: scipy's Radau (a different method and implementation) at rtol = atol = 1e-10, whose
-own accuracy is checked against dcmg at 1e-11.
+own accuracy is checked against dcmg at 1e-11. Beside the baseline, the strongest peers given the
+same analytic Jacobian: scipy BDF and Radau, and SUNDIALS CVODE (scikit-sundae; its column says n/a
+when the binding is not installed).
 
 Run:  python benchmarks/bench_simulate_paper4.py [--rtol 1e-6] [--atol 1e-6] [--repeat 3]
 Target (issue 2): dcmg >= 10x faster than the baseline at the same or better accuracy.
@@ -20,7 +22,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from _common import deviation, run_solve_ivp  # noqa: E402
+from _common import cvode_available, deviation, run_cvode, run_solve_ivp  # noqa: E402
 
 import dcmg  # noqa: E402
 from dcmg.simulate import default_times  # noqa: E402
@@ -46,8 +48,17 @@ def main():
     Yref, sref = run_solve_ivp(case, t, method="Radau", rtol=1e-10, atol=1e-10, analytic_jac=True)
     tight = dcmg.simulate(case, t_eval=t, rtol=1e-11, atol=1e-11)
 
+    peers = {"scipy BDF+J": lambda: run_solve_ivp(case, t, "BDF", a.rtol, a.atol, analytic_jac=True),
+             "scipy Radau+J": lambda: run_solve_ivp(case, t, "Radau", a.rtol, a.atol,
+                                                   analytic_jac=True)}
+    if cvode_available():
+        peers["CVODE+J"] = lambda: run_cvode(case, t, a.rtol, a.atol)
+    peer = {k: min((f() for _ in range(a.repeat)), key=lambda r: r[1]["wall_s"])
+            for k, f in peers.items()}
+
     lay = ours.layout
     d_ours, d_base = deviation(ours.y, Yref, lay), deviation(Yb, Yref, lay)
+    d_peer = {k: deviation(Y, Yref, lay) for k, (Y, _) in peer.items()}
     d_refcheck = deviation(tight.y, Yref, lay)
     so = ours.stats
     ratio = sb["wall_s"] / so["wall_s"]
@@ -57,23 +68,34 @@ def main():
     print(f"reference: scipy Radau, analytic Jacobian, rtol = atol = 1e-10 ({sref['wall_s']:.1f} s); "
           f"it agrees with dcmg at 1e-11 to {d_refcheck['normalized']:.1e} (normalized)")
     print()
-    w = 28
-    print(f"{'':{w}s}{'dcmg Rodas3':>16s}{'scipy BDF (FD jac)':>20s}{'ratio':>10s}")
-    print(f"{'wall time [s]':{w}s}{so['wall_s']:16.4f}{sb['wall_s']:20.4f}{ratio:9.1f}x")
+    cols = ["dcmg Rodas3", "scipy BDF (FD jac)", *peers, *(() if "CVODE+J" in peers else ("CVODE+J",))]
+    stats = {"dcmg Rodas3": so, "scipy BDF (FD jac)": sb} | {k: v[1] for k, v in peer.items()}
+    devs = {"dcmg Rodas3": d_ours, "scipy BDF (FD jac)": d_base} | d_peer
+    w, cw = 28, 20
+    print(f"{'':{w}s}" + "".join(f"{c:>{cw}s}" for c in cols))
+
+    def row(label, get, fmt):
+        vals = [get(c) if c in stats else None for c in cols]
+        print(f"{label:{w}s}" + "".join(f"{'n/a':>{cw}s}" if v is None else f"{v:{cw}{fmt}}"
+                                        for v in vals))
+    row("wall time [s]", lambda c: stats[c]["wall_s"], ".4f")
+    row("time / dcmg", lambda c: stats[c]["wall_s"] / so["wall_s"], ".1f")
     for k in ("steps", "rhs_evals", "jac_evals", "lu_decompositions"):
-        print(f"{k:{w}s}{so[k]:16d}{sb[k]:20d}{sb[k] / max(so[k], 1):9.2f}x")
+        row(k, lambda c, k=k: stats[c].get(k, float("nan")), ".0f")
     units = {"I_G": "A", "I_E": "A", "V_N": "V", "v": "V", "lambda": "p.u.", "zeta": "p.u."}
     for b in ("I_G", "I_E", "V_N", "v", "lambda", "zeta"):
-        print(f"{'max |dev| ' + b + ' [' + units[b] + ']':{w}s}{d_ours[b]:16.2e}{d_base[b]:20.2e}"
-              f"{d_base[b] / max(d_ours[b], 1e-300):9.1f}x")
-    print(f"{'max normalized deviation':{w}s}{d_ours['normalized']:16.2e}{d_base['normalized']:20.2e}"
-          f"{d_base['normalized'] / max(d_ours['normalized'], 1e-300):9.1f}x")
+        row(f"max |dev| {b} [{units[b]}]", lambda c, b=b: devs[c][b], ".2e")
+    row("max normalized deviation", lambda c: devs[c]["normalized"], ".2e")
+    print("(CVODE reports no step or factorization counts through its binding: nan)")
     print()
     print(f"numba kernels load/compile on first call: {compile_s:.2f} s (not included above)")
     fast = ratio >= 10
     acc = d_ours["normalized"] <= d_base["normalized"]
-    print(f"target >= 10x faster: {'met' if fast else 'NOT met'} ({ratio:.1f}x); "
+    print(f"target >= 10x faster than the baseline: {'met' if fast else 'NOT met'} ({ratio:.1f}x); "
           f"same or better accuracy: {'met' if acc else 'NOT met'}")
+    fastest = min(peer, key=lambda k: peer[k][1]["wall_s"]) if peer else None
+    if fastest:
+        print(f"strongest peer: {fastest}, {peer[fastest][1]['wall_s'] / so['wall_s']:.1f}x dcmg's time")
 
 
 if __name__ == "__main__":
