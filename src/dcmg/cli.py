@@ -225,8 +225,8 @@ def simulate_cmd(case, scheme, sets, t_end, out, fmt, rtol, atol, no_figures, as
 def compare_cmd(case, controllers, scheme, sets, t_end, out, rtol, atol, no_figures, as_json):
     """Simulate CASE under each controller (same grid, same events) and tabulate the metrics:
     DG-voltage and bus-voltage containment, sharing spread, settling, current peaks and the
-    average-voltage error. Four controllers over paper4's 400 s take about 0.4 s after the
-    one-time compilation."""
+    average-voltage error. Four controllers over paper4's 400 s take about 0.2 s after the
+    one-time compilation (about 6 s from the shell, figures included)."""
     from pathlib import Path
 
     from .analysis.compare import compare
@@ -524,7 +524,7 @@ def generate_cmd(buses, dgs, meshed, seed, t_end, out):
 @click.option("--only", default=None, help="Comma-separated case studies: CS1,CS2,CS3,CS4,INTRO.")
 @click.option("--quick", is_flag=True,
               help="Coarser certificate grids and sweeps (measured on a 2-core machine, warm: "
-                   "31 s instead of 44 s).")
+                   "about 45 s instead of 60 s).")
 @click.option("--no-sensitivity", is_flag=True,
               help="Skip rerunning the unreproduced claims under the alternative completions.")
 @_guard
