@@ -23,15 +23,21 @@ from . import _jit  # noqa: F401  (sets numba's cache directory before anything 
 
 
 @register_jitable
+def omega1_unit(v, D1):
+    """The normalized ``omega1``: ``(omega1(v) - V*) / D1 = tanh(v / D1)``."""
+    return np.tanh(v / D1)
+
+
+@register_jitable
 def omega1(v, V_star, D1):
     """``omega1(v) = V* + D1 tanh(v / D1)``."""
-    return V_star + D1 * np.tanh(v / D1)
+    return V_star + D1 * omega1_unit(v, D1)
 
 
 @register_jitable
 def d_omega1(v, D1):
     """``d omega1 / dv = sech^2(v / D1)``."""
-    t = np.tanh(v / D1)
+    t = omega1_unit(v, D1)
     return 1.0 - t * t
 
 

@@ -76,7 +76,7 @@ def network_steady_state(model: Model) -> np.ndarray:
 
 def _phi(v, c, K_v, alpha, B_v):
     g = ctl.gamma(v, alpha, c.b, c.v_pos, c.v_neg) + B_v * v
-    return np.tanh(v / c.D1) + g / K_v
+    return ctl.omega1_unit(v, c.D1) + g / K_v
 
 
 def _dphi(v, c, K_v, alpha, B_v):

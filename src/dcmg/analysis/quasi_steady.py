@@ -83,7 +83,7 @@ class FastSubsystem:
     def _w_e(self, p):
         v = v_of_p(p, self.c, self.dgs)
         d, w1, de = _dphi(v, self._sub, self.K_v, self.alpha, self.B_v)
-        w = (ctl.omega1(v, 0.0, self.D1)) / self.D1       # the normalized omega1, tanh(v / D1)
+        w = ctl.omega1_unit(v, self.D1)
         e = p - w
         return v, w, e, w1 / d, de / d   # v, w(p), e(p), dw/dp, de/dp
 

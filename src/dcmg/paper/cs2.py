@@ -295,7 +295,7 @@ def _both_saturated(traj) -> tuple[list[str], float, float]:
         return [], nan, nan
     tol = c.v_tol / c.D
     v, lam = traj.y[:, lay.v], traj.y[:, lay.lam]
-    w1 = ctl.omega1(v, 0.0, c.D1) / c.D1                          # omega1 - V*, normalized
+    w1 = ctl.omega1_unit(v, c.D1)
     w2 = ctl.omega2(lam, traj.I_G, 1.0 / net.I_rated, 1.0, c.k_p)  # omega2 / D2
     both = (traj.dg_on & (np.abs(w1) >= 1 - tol) & (np.abs(w2) >= 1 - tol)
             & (np.sign(w1) == -np.sign(w2)) & (c.D2 > 0))
