@@ -2,10 +2,11 @@
 
 numba invalidates a cached function when *its own* source file changes, not when a function it
 calls from another file does: the compiled integrator loop (:mod:`dcmg.integrate`) inlines the
-kernels (:mod:`dcmg.kernels`) and the controller functions (:mod:`dcmg.control`), so after an edit
-of those it would keep running the old kernels. Keying the cache directory on a hash of all three
-sources makes every version compile (or load) its own consistent set. Must run before numba
-decorates them (this module is imported first by :mod:`dcmg.control`).
+kernels (:mod:`dcmg.kernels`), the controller functions (:mod:`dcmg.control`) and the load
+characteristics (:mod:`dcmg.loads`), so after an edit of those it would keep running the old
+kernels. Keying the cache directory on a hash of all these sources makes every version compile
+(or load) its own consistent set. Must run before numba decorates them (this module is imported
+first by :mod:`dcmg.control`).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from pathlib import Path
 
 import numba
 
-SOURCES = ("control.py", "kernels.py", "integrate.py", "_jit.py")
+SOURCES = ("control.py", "loads.py", "kernels.py", "integrate.py", "_jit.py")
 
 
 def cache_dir() -> Path:

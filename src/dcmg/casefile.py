@@ -21,7 +21,8 @@ from .case import Case
 from .controllers import CONTROLLERS, Controller, make_controller
 from .controllers.registry import PARAMS, TYPE_DEFAULT, TYPE_FIELD, Band
 from .errors import InputError, InputTypeError, ModelError
-from .events import Event, Scenario, operating_point, validate_event, windows
+from .events import LOAD_FIELDS, Event, Scenario, operating_point, validate_event, windows
+from .loads import V_P_DEFAULT
 from .network import Network
 
 Num = Annotated[float, Field(allow_inf_nan=False)]
@@ -52,6 +53,8 @@ Farads = Range(1e-12, 1e3, "F")
 Amps = Range(1e-6, 1e7, "A")
 AmpsOrZero = Range(0.0, 1e7, "A")
 Siemens = Range(0.0, 1e6, "S")
+WattsOrZero = Range(0.0, 1e12, "W")
+Threshold = Range(0.01, 1e7, "V")
 PerUnitValue = Range(1e-9, 1e9, "p.u.", lo_open=True)
 Factor = Range(0.0, 1e6, "(a factor)")
 PosFactor = Range(0.0, 1e6, "(a factor)", lo_open=True)
@@ -124,6 +127,10 @@ class LoadIn(_Strict):
     bus: str
     G: Siemens = Field(0.0, description="constant conductance [S]")
     I_cte: AmpsOrZero = Field(0.0, description="constant current [A]")
+    P: WattsOrZero = Field(0.0, description="constant power [W] (P / V above V_P, a conductance "
+                                             "below it)")
+    V_P: Threshold | None = Field(None, description="threshold of the constant-power part [V] "
+                                                     "(default 0.7 V_n)")
 
 
 class CommIn(_Strict):
@@ -157,6 +164,7 @@ class ScaleIn(_Strict):
     I_rated: PosFactor = 1.0
     G: Factor = 1.0
     I_cte: Factor = 1.0
+    P: Factor = 1.0
 
 
 class ScenarioIn(_Strict):
@@ -571,6 +579,12 @@ def _build_network(c: CaseIn, source: str) -> Network:
     lb = [bus_of(ld.bus, f"load[{ld.name}].bus") for ld in c.load]
     G = [ld.G * c.scale.G for ld in c.load]
     Ic = [ld.I_cte * c.scale.I_cte for ld in c.load]
+    Pc = [ld.P * c.scale.P for ld in c.load]
+    VP = [V_P_DEFAULT * c.case.V_n if ld.V_P is None else ld.V_P for ld in c.load]
+    for ld, v in zip(c.load, VP, strict=True):
+        if ld.P > 0 and not v < c.case.V_n:
+            raise InputError(f"{source}: load[{ld.name}].V_P = {v!r}: the constant-power threshold "
+                             f"must be below case.V_n = {c.case.V_n:g} V")
     links, weights = _build_links(c.communication, dgs, source)
     f = np.array
     return Network(
@@ -579,7 +593,7 @@ def _build_network(c: CaseIn, source: str) -> Network:
         R_line=f(R_E, float), L_line=f(L_E, float),
         dgs=tuple(dgs), dg_bus=f(dbus, int), R_dg=f(R_G, float), L_dg=f(L_G, float),
         I_rated=f(Ir, float), loads=tuple(loads), load_bus=f(lb, int),
-        G_load=f(G, float), I_load=f(Ic, float),
+        G_load=f(G, float), I_load=f(Ic, float), P_load=f(Pc, float), V_P_load=f(VP, float),
         links=f(links, int).reshape(-1, 2), link_weight=f(weights, float),
     )
 
@@ -709,7 +723,7 @@ def _target(t: str | None, net: Network, source: str, where: str):
                          f"(known: {', '.join(net.link_names)})")
     if parts[0] not in kinds or len(parts) not in (2, 3):
         raise InputError(f"{source}: {where}.target = {t!r}: must be dg.<name>, load.<name>, "
-                         "bus.<name>, line.<name>, link.<dg>-<dg> or load.<name>.<G|I_cte>")
+                         "bus.<name>, line.<name>, link.<dg>-<dg> or load.<name>.<G|I_cte|P>")
     names = kinds[parts[0]]
     if parts[1] not in names:
         raise InputError(f"{source}: {where}.target = {t!r}: unknown {parts[0]} '{parts[1]}' "
@@ -743,9 +757,9 @@ def _build_scenario(c: CaseIn, net: Network, source: str) -> Scenario:
             continue
         kind, idx, fld = _target(e.target, net, source, where)
         if e.action in ("scale", "set"):
-            if kind != "load" or fld not in ("G", "I_cte"):
+            if kind != "load" or fld not in LOAD_FIELDS:
                 raise InputError(f"{source}: {where}.target = {e.target!r}: {e.action} needs "
-                                 "load.<name>.G or load.<name>.I_cte")
+                                 "load.<name>.G, load.<name>.I_cte or load.<name>.P")
             key = "factor" if e.action == "scale" else "value"
             val = getattr(e, key)
             if val is None or val < 0:

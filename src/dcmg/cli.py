@@ -306,6 +306,13 @@ def equilibrium_cmd(case, scheme, sets, at, as_json, out):
                f"{'yes' if d['bus_voltage_ok'] else 'NO'}")
     if d["conditioning"]:
         click.echo(f"note: {d['conditioning']}")
+    if d["branch"]:
+        lim = d["loadability"]
+        click.echo(f"constant-power loads {d['constant_power_W']:.6g} W: {d['branch']}; "
+                   + ("loadability limit: not computed" if lim is None else
+                      "loadability limit: beyond 100x the constant power" if lim == float("inf")
+                      else f"loadability limit {lim:.4g}x the constant power (margin "
+                           f"{100 * (lim - 1):.3g} %)"))
 
 
 @cli.command("certify")
@@ -481,8 +488,12 @@ def eig_cmd(case, scheme, sets, sweep_spec, tie, opname, at, state_at, as_json, 
               help="MATPOWER branch R, X units (default: detected, else pu).")
 @click.option("--load-units", type=click.Choice(["MW", "kW"]), default=None,
               help="MATPOWER load units (default: detected, else MW).")
+@click.option("--zip", "zip_", default="1,0,0", show_default=True, metavar="Z,I,P",
+              help="Shares of each load's |S| at V_n drawn as constant conductance, constant "
+                   "current and constant power (>= 0, summing to 1).")
 @_guard
-def import_cmd(file, dgs, comm, out, name, f_hz, r_dg, l_dg, c_bus, branch_units, load_units):
+def import_cmd(file, dgs, comm, out, name, f_hz, r_dg, l_dg, c_bus, branch_units, load_units,
+               zip_):
     """Import a MATPOWER case (.m, parsed as data) or a pandapower network (.json) as a DC case."""
     from .importers import import_case, parse_dg
 
@@ -490,8 +501,15 @@ def import_cmd(file, dgs, comm, out, name, f_hz, r_dg, l_dg, c_bus, branch_units
     from .io import check_output_file
 
     check_output_file(out)
+    parts = zip_.split(",")
+    try:
+        shares = tuple(float(x) for x in parts)
+    except ValueError:
+        raise InputError(f"--zip {zip_!r}: expected three numbers Z,I,P") from None
+    if len(shares) != 3:
+        raise InputError(f"--zip {zip_!r}: expected three numbers Z,I,P")
     raw = import_case(file, [parse_dg(d) for d in dgs], comm=comm, out=out, name=name, f_hz=f_hz,
-                      R_dg=r_dg, L_dg=l_dg, C_bus=c_bus, **kw)
+                      R_dg=r_dg, L_dg=l_dg, C_bus=c_bus, zip_shares=shares, **kw)
     click.echo(f"wrote {out}: {len(raw['bus'])} buses, {len(raw['line'])} lines, {len(raw['dg'])} "
                f"DGs, V_n = {raw['case']['V_n']:g} V")
 

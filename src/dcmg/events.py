@@ -4,11 +4,12 @@ Actions:
 
 - ``activate``: the controller starts. Before it every converter holds ``u = V*`` and the controller
   states stay at zero.
-- ``scale`` / ``set``: multiply / set a load's ``G`` or ``I_cte`` (a scale multiplies the present value).
+- ``scale`` / ``set``: multiply / set a load's ``G``, ``I_cte`` or ``P`` (a scale multiplies the present
+  value).
 - ``disconnect`` / ``connect``: open / close a DG, load, bus, line or communication link. A
   disconnected DG's current is forced to zero and held, its links leave the communication graph and
   its controller states are held until it reconnects, when they resume. A disconnected load has
-  ``G = I_cte = 0`` (bus and capacitor stay). A disconnected bus removes its loads, the DGs on it and
+  ``G = I_cte = P = 0`` (bus and capacitor stay). A disconnected bus removes its loads, the DGs on it and
   every line touching it.
 """
 
@@ -24,7 +25,9 @@ from .operating import Operating
 
 ACTIONS = ("activate", "scale", "set", "disconnect", "connect")
 SWITCHABLE = ("dg", "load", "bus", "line", "link")
-LOAD_FIELDS = ("G", "I_cte")
+LOAD_FIELDS = ("G", "I_cte", "P")
+#: the operating-state array of each load field
+LOAD_ATTR = {"G": "G_load", "I_cte": "I_load", "P": "P_load"}
 
 
 @dataclass(frozen=True)
@@ -78,7 +81,7 @@ def apply_event(op: Operating, ev: Event) -> Operating:
     if ev.action == "activate":
         return op.replace(control_on=True)
     if ev.action in ("scale", "set"):
-        attr = {"G": "G_load", "I_cte": "I_load"}[ev.field]
+        attr = LOAD_ATTR[ev.field]
         arr = getattr(op, attr).copy()
         arr[ev.index] = arr[ev.index] * ev.value if ev.action == "scale" else ev.value
         return op.replace(**{attr: arr})
@@ -118,7 +121,7 @@ def windows(net: Network, scenario: Scenario, groups: list[np.ndarray] | None = 
         evs = tuple(e for e in scenario.events if e.t == a)
         for e in evs:
             if e.action == "set" and e.pair >= 0:
-                arr = op.G_load if e.field == "G" else op.I_load
+                arr = getattr(op, LOAD_ATTR[e.field])
                 if e.value is None:
                     e = Event(e.t, "set", e.kind, e.index, e.field, saved.pop(e.pair), e.label)
                 else:
@@ -142,7 +145,8 @@ def validate_event(net: Network, ev: Event, t_end: float) -> None:
         raise ModelError(f"event time {ev.t!r} is outside the run [0, {t_end:g}] s")
     if ev.action in ("scale", "set"):
         if ev.kind != "load" or ev.field not in LOAD_FIELDS:
-            raise ModelError(f"{ev.action} applies to load.<name>.G or load.<name>.I_cte")
+            raise ModelError(f"{ev.action} applies to load.<name>.G, load.<name>.I_cte or "
+                             "load.<name>.P")
         restore = ev.action == "set" and ev.value is None and ev.pair >= 0
         if not restore and (ev.value is None or not np.isfinite(ev.value) or ev.value < 0):
             raise ModelError(f"{ev.action} needs a finite non-negative value, got {ev.value!r}")

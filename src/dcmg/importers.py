@@ -378,12 +378,17 @@ def comm_links(kind: str, n: int, source: str = "--comm") -> list[tuple[int, int
 def feeder_to_raw(f: Feeder, dgs: list[tuple[int, float]], comm: str = "ring", f_hz: float = 60.0,
                   R_dg: float = 0.5, L_dg: float = 1e-3, C_bus: float = 10e-6,
                   loads_on_every_bus: bool = True, name: str | None = None,
-                  description: str | None = None, controller: dict | None = None) -> dict:
+                  description: str | None = None, controller: dict | None = None,
+                  zip_shares: tuple[float, float, float] = (1.0, 0.0, 0.0)) -> dict:
     """A raw dcmg case (TOML-ready dict) from a feeder, with the paper's DC conversion.
 
     Every bus gets a load entry (zero where the feeder has none), so events can name any bus's
     load. ``controller`` defaults to the paper's case-study-4 settings (:data:`FEEDER_CONTROLLER`).
+    ``zip_shares = (z, i, p)`` splits each load's apparent power ``|S|`` at ``V_n`` into a
+    constant conductance ``z |S| / V_n^2``, a constant current ``i |S| / V_n`` and a constant power
+    ``p |S|`` (shares >= 0 summing to 1; the default is the paper's conversion, all conductance).
     """
+    z_s, i_s, p_s = check_zip_shares(zip_shares, f.source)
     if not dgs:
         raise InputError(f"{f.source}: at least one --dg BUS:RATING_VA is required")
     idset = set(f.bus_ids)
@@ -408,7 +413,7 @@ def feeder_to_raw(f: Feeder, dgs: list[tuple[int, float]], comm: str = "ring", f
                  for (a, b), r, x in zip(f.branches, f.R, f.X, strict=True)],
         "dg": [{"name": f"DG{k + 1}", "bus": f"B{b}", "I_rated": s / Vn, "R": R_dg, "L": L_dg}
                for k, (b, s) in enumerate(dgs)],
-        "load": [{"name": f"Load{b}", "bus": f"B{b}", "G": float(g), "I_cte": 0.0}
+        "load": [_zip_load(b, g, Vn, z_s, i_s, p_s)
                  for b, g in zip(f.bus_ids, G, strict=True) if g > 0 or loads_on_every_bus],
         "communication": {"links": [[f"DG{a + 1}", f"DG{b + 1}"]
                                     for a, b in comm_links(comm, len(dgs))]},
@@ -419,6 +424,29 @@ def feeder_to_raw(f: Feeder, dgs: list[tuple[int, float]], comm: str = "ring", f
             raise InputError(f"{f.source}: branch {ln['name']}: R and X must be > 0 for an RL line "
                              f"(got R = {ln['R']!r} ohm)")
     return raw
+
+
+def _zip_load(bus: int, g: float, Vn: float, z: float, i: float, p: float) -> dict:
+    """One load entry whose parts draw the shares z, i, p of ``g V_n^2`` at ``V_n``."""
+    d = {"name": f"Load{bus}", "bus": f"B{bus}", "G": float(z * g), "I_cte": float(i * g * Vn)}
+    if p:
+        d["P"] = float(p * g * Vn * Vn)
+    return d
+
+
+def check_zip_shares(shares, source: str = "zip_shares") -> tuple[float, float, float]:
+    """Validate ``(z, i, p)``: three finite shares >= 0 summing to 1 (within 1e-9)."""
+    from .errors import InputTypeError
+
+    try:
+        z, i, p = (float(x) for x in shares)
+    except (TypeError, ValueError):
+        raise InputTypeError(f"{source}: zip_shares = {shares!r:.60}: must be three numbers "
+                             "(Z, I, P)") from None
+    if not all(math.isfinite(x) and x >= 0 for x in (z, i, p)) or abs(z + i + p - 1.0) > 1e-9:
+        raise InputError(f"{source}: zip_shares = {shares!r:.60}: the Z, I and P shares must be "
+                         ">= 0 and sum to 1")
+    return z, i, p
 
 
 def write_case(raw: dict, path: str | Path, header: str = "") -> Path:

@@ -82,12 +82,18 @@ def check_output_dir(path) -> Path:
 
 
 def _probe_writable(parent: Path, path) -> None:
-    """Create ``parent`` if needed and write a test file there (one-line InputError if not)."""
+    """Write a test file into ``parent``, or into its nearest existing ancestor when it does not
+    exist yet (nothing is created: a command refused later leaves no directory behind); one-line
+    InputError if that fails."""
     from .errors import InputError
 
     try:
-        parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".dcmg-write-test.", dir=parent)
+        base = parent
+        while not base.exists() and base != base.parent:
+            base = base.parent
+        if not base.is_dir():
+            raise NotADirectoryError(20, "not a directory", str(base))
+        fd, tmp = tempfile.mkstemp(prefix=".dcmg-write-test.", dir=base)
         os.close(fd)
         os.unlink(tmp)
     except OSError as e:
@@ -139,6 +145,7 @@ def output_dir(path, complete: bool = True):
 
     out = check_output_dir(path).resolve()
     parent = out.parent
+    parent.mkdir(parents=True, exist_ok=True)
     _clean_stale(parent, out.name)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}{_PARTIAL}{os.getpid()}-", dir=parent))
     try:

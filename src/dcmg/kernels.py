@@ -11,7 +11,10 @@ for the numpy post-processing and for the kernels). The model packs its data int
   ``fam`` marks the DGs of the nested family (the only ones with nonlinear terms) and ``sat``
   those whose lambda enters through sigma (the paper's controller; the predecessor uses lambda);
 - ``S``: ``V*, b, v_pos, v_neg, control_on, has_omega2``;
-- ``off``: offsets of the ``I_G``, ``v``, ``lambda`` blocks and ``n_dg``.
+- ``off``: offsets of the ``I_G``, ``v``, ``lambda`` blocks and ``n_dg``;
+- the constant-power loads (:mod:`dcmg.loads`), one column per connected load with ``P != 0``:
+  ``Qi`` (2 x n_q, int) its bus-voltage state and the position of that state's diagonal in the
+  Jacobian's data, ``Qf`` (3 x n_q) ``P / C`` of its bus, its threshold ``V_P`` and width ``w``.
 """
 
 from __future__ import annotations
@@ -20,18 +23,20 @@ import numba as nb
 import numpy as np
 
 from . import control as C
+from . import loads as LD
 
 _jit = nb.njit(cache=True, nogil=True)
 
 omega1, d_omega1, omega2, d_omega2_dI = C.omega1, C.d_omega1, C.omega2, C.d_omega2_dI
 sigma, d_sigma, gamma, d_gamma = C.sigma, C.d_sigma, C.gamma, C.d_gamma
+cpl_current, d_cpl_current = LD.cpl_current, LD.d_cpl_current
 
 P_ROWS = ("iLG", "itau", "itaup", "Lam", "D1", "D2", "k_p", "K_I", "D_I", "K_v", "alpha", "fam",
           "sat")
 
 
 @_jit
-def rhs(y, Aptr, Aind, Adat, c, P, S, off):
+def rhs(y, Aptr, Aind, Adat, c, P, S, off, Qi, Qf):
     """``A y + c + N(y)``."""
     n = y.size
     f = np.empty(n)
@@ -40,6 +45,9 @@ def rhs(y, Aptr, Aind, Adat, c, P, S, off):
         for k in range(Aptr[r], Aptr[r + 1]):
             s += Adat[k] * y[Aind[k]]
         f[r] = s
+    for q in range(Qi.shape[1]):
+        r = Qi[0, q]
+        f[r] -= cpl_current(y[r], Qf[0, q], Qf[1, q], Qf[2, q])
     if S[4] != 0.0:
         oI, ov, ol, ni = off[0], off[1], off[2], off[3]
         Vs, b, vp, vn = S[0], S[1], S[2], S[3]
@@ -60,9 +68,11 @@ def rhs(y, Aptr, Aind, Adat, c, P, S, off):
 
 
 @_jit
-def jac_data(y, J0, nlpos, P, S, off):
+def jac_data(y, J0, nlpos, P, S, off, Qi, Qf):
     """Values of the Jacobian on its fixed CSC pattern (``J0`` holds the constant part)."""
     data = J0.copy()
+    for q in range(Qi.shape[1]):
+        data[Qi[1, q]] -= d_cpl_current(y[Qi[0, q]], Qf[0, q], Qf[1, q], Qf[2, q])
     if S[4] != 0.0:
         oI, ov, ol, ni = off[0], off[1], off[2], off[3]
         b, vp, vn = S[1], S[2], S[3]

@@ -2,11 +2,12 @@
 
 States, in this order: ``I_G`` (DG currents), ``I_E`` (line currents), ``V_N`` (bus voltages), then
 three controller-state slots per DG (the blocks ``v``, ``lambda``, ``zeta``, named after the paper's
-controller; each controller names the slots it uses, :mod:`dcmg.controllers`)::
+controller; each controller names the slots it uses, :mod:`dcmg.controllers`). ``I_P`` is the
+current of the loads' constant-power parts (:mod:`dcmg.loads`)::
 
     L_G dI_G/dt = u - beta_G V_N - R_G I_G             u: the DG's controller
     L_E dI_E/dt = -beta_E V_N - R_E I_E
-    C   dV_N/dt = beta_E^T I_E + beta_G^T I_G - G V_N - I_cte
+    C   dV_N/dt = beta_E^T I_E + beta_G^T I_G - G V_N - I_cte - I_P(V_N)    (ZIP loads)
     controller states: the DG's controller (the paper's, for example:
     tau   dv/dt = -rho(v) v + K_v (sigma(lambda) - Lambda I_G) - B_v v
     tau_p dlambda/dt = Lambda I_G - sigma(lambda) - Lap zeta - k Lap lambda - B_lambda (lambda - lambda*)
@@ -16,8 +17,9 @@ The model composes the network with one controller per DG: each controller write
 (its state rows and the linear part of its set-points, :meth:`ControllerType.assemble`) and the
 DGs of the nested family add their DG-local nonlinearities in the compiled kernels. The right-hand
 side is ``A y + c + N(y)``: ``A`` a constant sparse matrix (the whole network and every linear
-controller term), ``N`` the nonlinearities of the nested-family DGs. The Jacobian is ``A + dN/dy``,
-where ``dN/dy`` has six diagonal blocks over those DGs; it is assembled into a fixed CSC pattern,
+controller term), ``N`` the nonlinearities of the nested-family DGs and of the constant-power
+loads. The Jacobian is ``A + dN/dy``, where ``dN/dy`` has six diagonal blocks over those DGs and
+the bus-voltage diagonal of the constant-power loads; it is assembled into a fixed CSC pattern,
 so one Jacobian costs a few vector operations whatever the grid size.
 
 States of units that are out (a disconnected DG's current and controller, an open line's current, an
@@ -36,6 +38,7 @@ import scipy.sparse as sp
 from . import control as ctl
 from . import kernels as K
 from .controllers import CONTROLLERS, Assembly, Controller
+from .loads import W_P
 from .network import Network
 from .operating import Operating
 
@@ -202,15 +205,24 @@ class Model:
         ov, ol = o["v"], o["lambda"]
         nl_r = np.concatenate([oI + fam, oI + fam, oI + fam, ov + fam, ov + fam, ol + fam])
         nl_c = np.concatenate([ov + fam, oI + fam, ol + fam, ov + fam, ol + fam, ol + fam])
+        # constant-power loads: -I_P(V_N) / C on their bus rows (diagonal Jacobian entries)
+        q = np.flatnonzero((op.P_on != 0) & bus_on[net.load_bus])
+        qrow = oV + net.load_bus[q]
         Acoo = A.tocoo()
         key_A = Acoo.col.astype(np.int64) * n + Acoo.row
         key_nl = nl_c.astype(np.int64) * n + nl_r
-        keys = np.union1d(key_A, key_nl)                             # sorted = CSC order
+        key_q = qrow.astype(np.int64) * (n + 1)
+        keys = np.union1d(np.union1d(key_A, key_nl), key_q)          # sorted = CSC order
         self._jac_data0 = np.zeros(keys.size)
         self._jac_data0[np.searchsorted(keys, key_A)] = Acoo.data
         nl_pos = np.zeros((6, lay.n_dg), np.int64)
         nl_pos[:, fam] = np.searchsorted(keys, key_nl).reshape(6, -1)
         self._nl_pos = nl_pos
+        V_P = net.V_P_load[q]
+        self._Qi = np.ascontiguousarray(np.vstack([qrow, np.searchsorted(keys, key_q)]),
+                                        dtype=np.int64).reshape(2, -1)
+        self._Qf = np.ascontiguousarray(np.vstack([iC[net.load_bus[q]] * op.P_on[q], V_P,
+                                                   W_P * V_P]), dtype=float).reshape(3, -1)
         self._jac_indices = (keys % n).astype(np.int64)
         self._jac_indptr = np.searchsorted(keys // n, np.arange(n + 1)).astype(np.int64)
         self._pack()
@@ -261,19 +273,19 @@ class Model:
     # --- right-hand side -----------------------------------------------------------------------
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
         """Time derivative ``dy/dt`` (``t`` unused: the model is autonomous within a window)."""
-        return K.rhs(np.asarray(y, float), *self.kernel_args[:7])
+        return K.rhs(np.asarray(y, float), *self.rhs_args)
 
     # --- Jacobian ------------------------------------------------------------------------------
     def jac(self, t: float, y: np.ndarray) -> sp.csc_matrix:
         """Analytic Jacobian ``d(rhs)/dy`` as a CSC matrix with a fixed sparsity pattern."""
         a = self.kernel_args
-        data = K.jac_data(np.asarray(y, float), a[7], a[10], a[4], a[5], a[6])
+        data = K.jac_data(np.asarray(y, float), *self.jac_args)
         n = self.layout.n
-        return sp.csc_matrix((data, a[8], a[9]), shape=(n, n))
+        return sp.csc_matrix((data, a[10], a[11]), shape=(n, n))
 
     def _pack(self) -> None:
-        """Flat arrays for :mod:`dcmg.kernels`: ``(Aptr, Aind, Adat, c, P, S, off, J0, Jind, Jptr,
-        nlpos)``."""
+        """Flat arrays for :mod:`dcmg.kernels`: ``(Aptr, Aind, Adat, c, P, S, off, Qi, Qf, J0, Jind,
+        Jptr, nlpos)``; :attr:`rhs_args` and :attr:`jac_args` are the kernels' argument lists."""
         c, lay = self.ctrl, self.layout
         fam = c.nested_family
         on = self.active & fam
@@ -288,10 +300,13 @@ class Model:
         A = self.A
         self.kernel_args = (
             A.indptr.astype(np.int64), A.indices.astype(np.int64), A.data.astype(float),
-            self.c.astype(float), P, S, off,
+            self.c.astype(float), P, S, off, self._Qi, self._Qf,
             self._jac_data0, self._jac_indices.astype(np.int64),
             self._jac_indptr.astype(np.int64), self._nl_pos,
         )
+        a = self.kernel_args
+        self.rhs_args = a[:9]
+        self.jac_args = (a[9], a[12], P, S, off, self._Qi, self._Qf)
 
     @property
     def jac_sparsity(self) -> sp.csc_matrix:

@@ -1,6 +1,6 @@
 """Physical and communication layers of a DC microgrid.
 
-A :class:`Network` holds buses (shunt capacitors), RL lines, DGs behind RL filters, ZI loads and the
+A :class:`Network` holds buses (shunt capacitors), RL lines, DGs behind RL filters, ZIP loads and the
 communication graph between DGs, all in SI units. Incidence matrices follow docs/model.md, Equations: a line j
 from bus a to bus b has ``beta_E[j, a] = -1`` and ``beta_E[j, b] = +1``; ``beta_G[i, k] = 1`` when DG i
 feeds bus k.
@@ -32,7 +32,9 @@ class Network:
     dgs : tuple of str
         DG names; ``dg_bus`` bus index, ``R_dg`` [ohm], ``L_dg`` [H] (filter), ``I_rated`` [A].
     loads : tuple of str
-        Load names; ``load_bus`` bus index, ``G_load`` [S], ``I_load`` [A] (constant current).
+        Load names; ``load_bus`` bus index, ``G_load`` [S], ``I_load`` [A] (constant current),
+        ``P_load`` [W] (constant power, :mod:`dcmg.loads`) and ``V_P_load`` [V] (its threshold; by
+        default ``0.7 V_n``).
     links : ndarray of shape (m, 2)
         Communication links as pairs of DG indices; ``link_weight`` the adjacency weights a_ij.
     """
@@ -57,6 +59,16 @@ class Network:
     links: np.ndarray
     link_weight: np.ndarray
     _index: dict = field(default_factory=dict, repr=False, compare=False)
+    P_load: np.ndarray | None = None
+    V_P_load: np.ndarray | None = None
+
+    def __post_init__(self):
+        from .loads import V_P_DEFAULT
+
+        if self.P_load is None:
+            object.__setattr__(self, "P_load", np.zeros(len(self.loads)))
+        if self.V_P_load is None:
+            object.__setattr__(self, "V_P_load", np.full(len(self.loads), V_P_DEFAULT * self.V_n))
 
     @property
     def n_dg(self) -> int:

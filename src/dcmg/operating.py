@@ -29,6 +29,11 @@ class Operating:
     G_load: np.ndarray
     I_load: np.ndarray
     control_on: bool
+    P_load: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.P_load is None:
+            object.__setattr__(self, "P_load", self.net.P_load.astype(float).copy())
 
     @classmethod
     def base(cls, net: Network, control_on: bool = True) -> Operating:
@@ -43,6 +48,7 @@ class Operating:
             G_load=net.G_load.astype(float).copy(),
             I_load=net.I_load.astype(float).copy(),
             control_on=control_on,
+            P_load=net.P_load.astype(float).copy(),
         )
 
     def replace(self, **kw) -> Operating:
@@ -78,6 +84,11 @@ class Operating:
         """Constant conductance per bus [S] from the connected loads."""
         return np.bincount(self.net.load_bus, weights=self.G_load * self.load_on,
                            minlength=self.net.n_bus)
+
+    @property
+    def P_on(self) -> np.ndarray:
+        """Constant power per load [W] (zero for disconnected loads)."""
+        return self.P_load * self.load_on
 
     @property
     def I_bus(self) -> np.ndarray:

@@ -178,6 +178,9 @@ class Equilibrium:
 
     ``residual`` is the max abs of the right-hand side at ``y`` (SI units per second);
     ``sigma_min`` the smallest singular value of the scaled Jacobian relative to the largest.
+    With constant-power loads, ``loadability`` is the factor on every load's constant power at
+    which the equilibrium branch through ``y`` ends (``inf`` beyond the search range, None when not
+    computed) and ``branch`` says which equilibrium ``y`` is.
     """
 
     case: Case
@@ -189,6 +192,8 @@ class Equilibrium:
     nfev: int
     sigma_min: float
     conditioning: str | None = None
+    loadability: float | None = None
+    branch: str | None = None
 
     @cached_property
     def layout(self) -> Layout:
@@ -260,6 +265,8 @@ class Equilibrium:
                                    lay.lam.start + i, lay.zeta.start + i]].tolist(), strict=True))
                        for i, d in enumerate(net.dgs)},
             "lambda_star": _lambda_star(self.case.controller),
+            "constant_power_W": float(np.sum(self.op.P_on)),
+            "loadability": self.loadability, "branch": self.branch,
         }
 
     def to_frame(self):

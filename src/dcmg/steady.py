@@ -58,9 +58,14 @@ DENSE_MAX = 600
 
 
 def network_steady_state(model: Model) -> np.ndarray:
-    """Steady state of the (linear) network with the controller inactive (``u = V*``).
+    """Steady state of the network with the controller inactive (``u = V*``).
 
-    Solves ``A y + c = 0`` over the states that are not held; controller states are zero.
+    Without constant-power loads the network is linear: ``A y + c = 0`` over the states that are
+    not held (controller states are zero). With them, the steady state is continued in the scale
+    ``s`` of every constant-power part from ``s = 0`` (the linear solution) to ``s = 1``
+    (:func:`continue_power`), which selects the high-voltage (operable) solution; raises
+    :class:`SolverError` when the branch ends before ``s = 1`` (the loads exceed the network's
+    loadability limit).
     """
     if model.op.control_on:
         raise ModelError("network_steady_state needs a model with the controller inactive")
@@ -68,7 +73,74 @@ def network_steady_state(model: Model) -> np.ndarray:
     y = np.zeros(model.layout.n)
     A = model.A.tocsc()[free][:, free]
     y[free] = spla.spsolve(A.tocsc(), -model.c[free])
-    return y
+    if not has_constant_power(model):
+        return y
+    s, y1, done = continue_power(model, y, 1.0, _solve_network, h0=1.0)
+    if not done:
+        raise SolverError(
+            "no steady state of the network with the controller inactive (u = V*): continued "
+            f"from zero constant power, the solution branch ends at {s:.4g} times the loads' "
+            "constant power (their loadability limit with u = V*)")
+    return y1
+
+
+def has_constant_power(model) -> bool:
+    """Whether ``model`` has a connected load with a constant-power part."""
+    return getattr(model, "_Qi", np.zeros((2, 0))).shape[1] > 0
+
+
+def scaled_power(model: Model, s: float) -> Model:
+    """``model`` with every load's constant power multiplied by ``s``."""
+    return Model(model.net, model.ctrl, model.op.replace(P_load=s * model.op.P_load))
+
+
+def _solve_network(model: Model, y0: np.ndarray, tol: float = 1e-10) -> np.ndarray | None:
+    """Newton on the free states of a model from ``y0`` (no uniqueness test); None when it
+    fails."""
+    sysm = _System(model)
+    z = sysm.z_of_state(y0)
+    try:
+        with np.errstate(all="ignore"):
+            F, J = sysm.fun_jac(z)
+            r0 = r = float(np.max(np.abs(F), initial=0.0))
+            for _ in range(15):        # plain Newton: from a close guess it converges fast, and a
+                if not r > tol:        # failure (at a fold) must be cheap
+                    break
+                z = z - spla.splu(J.tocsc()).solve(F)
+                F, J = sysm.fun_jac(z)
+                r = float(np.max(np.abs(F)))
+                if not r < 10.0 * r0:
+                    return None
+    except (RuntimeError, ValueError, ArithmeticError):     # a singular Jacobian (at a fold)
+        return None
+    return sysm.state(z) if np.isfinite(r) and r <= tol else None
+
+
+def continue_power(model: Model, y0: np.ndarray, s_end: float, solve, s0: float = 0.0,
+                   h0: float = 0.25, rel_tol: float = 1e-4, dv_max: float = 0.05):
+    """Natural-parameter continuation of a steady state in the scale ``s`` of every load's
+    constant power, from ``(s0, y0)`` towards ``s_end``.
+
+    ``solve(model_at_s, y_guess)`` returns the steady state or None. A step is accepted when the
+    solve converges and no bus voltage moves by more than ``dv_max V_n`` (a larger jump means the
+    solve left the branch); the step halves on failure and grows after success. Returns ``(s, y,
+    reached)``: the last point on the branch and whether it is ``s_end``; when not, the branch
+    ends (a fold: the loadability limit) within ``rel_tol s`` above ``s``.
+    """
+    lay, Vn = model.layout, model.net.V_n
+    s, y, h = s0, y0, h0
+    while s < s_end:
+        s1 = min(s + h, s_end)
+        y1 = solve(scaled_power(model, s1), y)
+        ok = y1 is not None and np.all(np.isfinite(y1)) and \
+            float(np.max(np.abs(y1[lay.V_N] - y[lay.V_N]), initial=0.0)) <= dv_max * Vn
+        if ok:
+            s, y, h = s1, y1, min(2.0 * h, 4.0 * h0 * max(1.0, s1))
+        else:
+            h *= 0.5
+            if h <= rel_tol * max(s, 1e-3):
+                return s, y, False
+    return s, y, True
 
 
 # --- the p <-> v map -----------------------------------------------------------------------------
@@ -254,8 +326,9 @@ def _initial_guess(model: Model) -> np.ndarray:
 
 
 def solve_equilibrium(model: Model, y0: np.ndarray | None = None, tol: float = 1e-9,
-                      check_unique: bool = True) -> dict:
-    """Solve ``rhs(y) = 0`` over the free states of ``model``.
+                      check_unique: bool = True, settle: bool = True) -> dict:
+    """Solve ``rhs(y) = 0`` over the free states of ``model`` (``settle``: when Newton stalls,
+    retry from the state the closed loop settles to, a time integration).
 
     Returns a dict with ``y``, ``residual`` (max abs unscaled RHS), ``residual_scaled``,
     ``nfev``, ``method``, ``sigma_min`` (smallest singular value of the scaled Jacobian relative to
@@ -268,7 +341,7 @@ def solve_equilibrium(model: Model, y0: np.ndarray | None = None, tol: float = 1
     z0 = sysm.z_of_state(y0)
     solve = _newton_sparse if z0.size > DENSE_MAX else _root_dense
     z, r_scaled, nfev, method = solve(sysm, z0, tol)
-    if not r_scaled <= tol and model.op.control_on:
+    if not r_scaled <= tol and model.op.control_on and settle:
         # near the edge of feasibility (a set-point at the steep end of sigma, a DG deep in
         # saturation) Newton may stall: let the closed loop itself settle, then solve from there
         y1 = _settled_state(model, sysm.state(z) if np.all(np.isfinite(z)) else y0)
@@ -314,6 +387,44 @@ def solve_equilibrium(model: Model, y0: np.ndarray | None = None, tol: float = 1
                             "residual / sigma_min)")
     return {"y": y, "residual": res, "residual_scaled": r_scaled, "nfev": nfev, "method": method,
             "sigma_min": float(s_rel), "direction": direction, "conditioning": conditioning}
+
+
+#: the loadability search stops at this many times the constant power
+LOADABILITY_MAX = 100.0
+
+
+def solve_equilibrium_cpl(model: Model, tol: float = 1e-9, margin: bool = True) -> dict:
+    """:func:`solve_equilibrium` for a model with constant-power loads, on the branch continued from
+    zero constant power (the high-voltage, operable equilibrium; the nose curve's lower branch is
+    another equilibrium, generally unstable, that this does not return).
+
+    Adds to the result ``loadability``: the factor on every load's constant power at which that
+    branch ends (a fold of the network's nose curve, or the end of the controllers' set-point
+    range, where lambda runs off to infinity; to a relative 1e-4; ``inf`` when it continues beyond
+    :data:`LOADABILITY_MAX`), or None with ``margin=False``; and ``branch``, a sentence saying
+    which equilibrium was returned. Raises :class:`SolverError` when the branch ends before the
+    loads' nominal power.
+    """
+    def solve(m, y):            # Newton from the previous point of the branch (a close guess)
+        return _solve_network(m, y, tol)
+
+    base = scaled_power(model, 0.0)
+    y0 = solve_equilibrium(base, tol=tol, check_unique=False)["y"]
+    s, y, done = continue_power(model, y0, 1.0, solve)
+    if not done:
+        raise SolverError(
+            f"no equilibrium at the loads' nominal constant power: continued from zero constant "
+            f"power, the equilibrium branch ends at {s:.4g} times the constant power (the "
+            f"loadability limit of this operating state: a fold of the network, or the DGs' "
+            f"current set-point range exhausted)")
+    sol = solve_equilibrium(model, y0=y, tol=tol)
+    sol["loadability"] = None
+    if margin:
+        s_star, _, reached = continue_power(model, sol["y"], LOADABILITY_MAX, solve, s0=1.0)
+        sol["loadability"] = float("inf") if reached else float(s_star)
+    sol["branch"] = ("the high-voltage equilibrium, continued from zero constant power (with "
+                     "constant-power loads a lower-voltage equilibrium generally exists too)")
+    return sol
 
 
 def _settled_state(model: Model, y0: np.ndarray) -> np.ndarray | None:

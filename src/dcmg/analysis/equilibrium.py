@@ -10,16 +10,22 @@ from ..errors import InputError, ModelError
 from ..events import normal_operation, operating_at
 from ..model import Model
 from ..operating import Operating
-from ..steady import solve_equilibrium, with_lambda_star
+from ..steady import has_constant_power, solve_equilibrium, solve_equilibrium_cpl, with_lambda_star
 
 
 def equilibrium(case: Case, at: float | None = None, op: Operating | None = None,
-                tol: float = 1e-9):
+                tol: float = 1e-9, loadability: bool = True):
     """Equilibrium of ``case`` under normal operation (default), at the scenario's operating state
     at time ``at`` (control active), or under an explicit :class:`Operating` state.
 
+    With constant-power loads the equilibrium is the one continued from zero constant power (the
+    high-voltage branch; a lower-voltage equilibrium generally exists too), and with
+    ``loadability`` the result carries the loadability limit: the factor on every load's constant
+    power at which that branch ends (:func:`dcmg.steady.solve_equilibrium_cpl`).
+
     Raises :class:`~dcmg.errors.NonUniqueEquilibrium` when the equilibrium is not isolated and
-    :class:`~dcmg.errors.SolverError` when the scaled residual stays above ``tol``.
+    :class:`~dcmg.errors.SolverError` when the scaled residual stays above ``tol`` (or, with
+    constant-power loads, when no equilibrium branch reaches the loads' nominal power).
 
     Returns
     -------
@@ -40,9 +46,18 @@ def equilibrium(case: Case, at: float | None = None, op: Operating | None = None
             op = normal_operation(case) if at is None else operating_at(case, at)
         except ModelError as e:
             raise InputError(f"{case.source}: at = {at!r}: {e}") from None
+    if not isinstance(loadability, bool):
+        from ..errors import InputTypeError
+
+        raise InputTypeError(f"equilibrium: loadability = {loadability!r:.60}: must be True or "
+                             "False")
     m = Model(case.network, case.controller, op)
-    sol = solve_equilibrium(m, tol=tol)
+    if has_constant_power(m):
+        sol = solve_equilibrium_cpl(m, tol=tol, margin=loadability)
+    else:
+        sol = solve_equilibrium(m, tol=tol)
     return Equilibrium(case=case, op=op, y=sol["y"], residual=sol["residual"],
                        residual_scaled=sol["residual_scaled"], method=sol["method"],
                        nfev=sol["nfev"], sigma_min=sol["sigma_min"],
-                       conditioning=sol["conditioning"])
+                       conditioning=sol["conditioning"], loadability=sol.get("loadability"),
+                       branch=sol.get("branch"))

@@ -1,0 +1,54 @@
+"""Static load characteristics: the constant-power part of a ZIP load (docs/model.md, Loads).
+
+A load draws ``I(V) = G V + I_cte + I_P(V)`` from its bus. The constant-power part draws ``P / V``
+in the normal voltage range and turns into a constant conductance ``P / V_P^2`` below the threshold
+``V_P``, as power-system simulators do (the "PQ break point" of PSS/E-style load models), so that a
+deep voltage dip or a start from zero voltage has a well-defined current. The transition is smooth
+(C-infinity): with the smooth maximum ``m(V) = V_P + w softplus((V - V_P) / w)`` of ``V`` and
+``V_P``,
+
+    I_P(V) = P V / m(V)^2,      w = W_P V_P,
+
+which is ``P / V`` to within a relative ``2 (w / V) exp(-(V - V_P) / w)`` above the threshold
+(below 1e-7 from ``0.9 V_n`` up with the defaults ``V_P = 0.7 V_n``, ``W_P = 0.02``) and
+``P V / V_P^2`` well below it.
+Its incremental conductance ``dI_P/dV`` is ``-P / V^2`` in the normal range: the negative
+resistance that destabilizes DC grids.
+
+The functions take numbers or arrays and compile inside the kernels (``register_jitable``), like
+:mod:`dcmg.control`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba.extending import register_jitable
+
+from . import _jit  # noqa: F401  (numba's cache directory is set before anything is compiled)
+
+#: default threshold of the constant-power part, as a fraction of the nominal voltage
+V_P_DEFAULT = 0.7
+#: width of the smooth transition, as a fraction of the threshold
+W_P = 0.02
+
+
+@register_jitable
+def _smooth_max(V, V_P, w):
+    x = (V - V_P) / w
+    return V_P + w * (np.maximum(x, 0.0) + np.log1p(np.exp(-np.abs(x))))
+
+
+@register_jitable
+def cpl_current(V, P, V_P, w):
+    """Current [A] of constant power ``P`` [W] at bus voltage ``V`` [V] (threshold ``V_P``, width
+    ``w``, both [V])."""
+    m = _smooth_max(V, V_P, w)
+    return P * V / (m * m)
+
+
+@register_jitable
+def d_cpl_current(V, P, V_P, w):
+    """``d cpl_current / dV`` [S]."""
+    m = _smooth_max(V, V_P, w)
+    s = 0.5 * (1.0 + np.tanh(0.5 * (V - V_P) / w))       # dm/dV, the logistic function
+    return P * (1.0 / (m * m) - 2.0 * V * s / (m * m * m))

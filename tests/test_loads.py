@@ -1,0 +1,205 @@
+"""ZIP loads: the constant-power characteristic, its Jacobian, and known results of constant-power
+loads (the existence limit on a resistive line, the LC-filter stability condition)."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import dcmg
+from dcmg.errors import InputError, SolverError
+from dcmg.events import normal_operation
+from dcmg.loads import V_P_DEFAULT, W_P, cpl_current, d_cpl_current
+from dcmg.model import Layout, Model
+from dcmg.steady import network_steady_state
+
+from .conftest import case_of, grid_raw
+
+
+def one_dg(P: float, G: float = 0.0, R_dg: float = 0.1, L_dg: float = 1e-3, C: float = 2e-3,
+           R_line: float | None = None, V_P: float = 4.8, m_d: float = 0.0,
+           controller: str = "droop") -> dict:
+    """One DG (an ideal source V* behind R_dg, L_dg under droop with slope m_d) feeding a load
+    with constant power P and conductance G, on its own bus or at the end of one line."""
+    buses = [{"name": "B0", "C": C}]
+    lines = []
+    load_bus = "B0"
+    if R_line is not None:
+        buses.append({"name": "B1", "C": C})
+        lines = [{"name": "L0", "from": "B0", "to": "B1", "R": R_line, "L": 1e-4}]
+        load_bus = "B1"
+    return {
+        "case": {"name": "cpl", "description": "one DG and a constant-power load", "V_n": 48.0},
+        "bus": buses, "line": lines,
+        "dg": [{"name": "G0", "bus": "B0", "I_rated": 10.0, "R": R_dg, "L": L_dg}],
+        "load": [{"name": "D0", "bus": load_bus, "G": G, "P": P, "V_P": V_P}],
+        "controller": {"type": controller, "m_d": m_d},
+        "scenario": {"t_end": 1.0},
+    }
+
+
+# --- the characteristic ----------------------------------------------------------------------
+
+
+@given(V=st.floats(0.71, 2.0), P=st.floats(0.0, 1e4))
+@settings(max_examples=200, deadline=None)
+def test_constant_power_above_threshold(V, P):
+    """Above the threshold the part draws P / V (power P) to within the stated bound
+    2 (w / V) exp(-(V - V_P) / w), which is below 1e-7 from 0.9 V_n up."""
+    Vn = 48.0
+    V_P = V_P_DEFAULT * Vn
+    w = W_P * V_P
+    v = V * Vn
+    bound = 2 * (w / v) * np.exp(-(v - V_P) / w) + 1e-14
+    assert abs(cpl_current(v, P, V_P, w) - P / v) <= bound * P / v + 1e-300
+    if V >= 0.9:
+        assert bound < 1e-7
+        assert d_cpl_current(v, P, V_P, w) == pytest.approx(-P / v**2, rel=1e-5, abs=1e-300)
+
+
+@given(V=st.floats(-1.0, 0.6), P=st.floats(1.0, 1e4))
+@settings(max_examples=200, deadline=None)
+def test_constant_conductance_below_threshold(V, P):
+    """Below the threshold the part is the conductance P / V_P^2, to within a relative
+    2 (w / V_P) exp(-(V_P - V) / w)."""
+    V_P = 33.6
+    w = W_P * V_P
+    v = V * 48.0
+    bound = 2 * (w / V_P) * np.exp(-(V_P - v) / w) + 1e-14
+    assert abs(cpl_current(v, P, V_P, w) - P * v / V_P**2) <= bound * abs(P * v / V_P**2) + 1e-300
+
+
+def test_characteristic_derivative_and_smoothness():
+    """The analytic derivative matches central differences everywhere, through the transition."""
+    V_P, P = 33.6, 500.0
+    w = W_P * V_P
+    v = np.linspace(-10.0, 80.0, 2001)
+    h = 1e-6
+    fd = (cpl_current(v + h, P, V_P, w) - cpl_current(v - h, P, V_P, w)) / (2 * h)
+    assert np.max(np.abs(fd - d_cpl_current(v, P, V_P, w))) <= 1e-6 * np.max(np.abs(fd))
+    # continuous and bounded: the largest current is near the threshold, about P / V_P
+    i = cpl_current(v, P, V_P, w)
+    assert np.max(i) == pytest.approx(P / V_P, rel=0.05)
+
+
+# --- the model -------------------------------------------------------------------------------
+
+
+@given(seed=st.integers(0, 10_000), share=st.floats(0.05, 1.0))
+@settings(max_examples=20, deadline=None)
+def test_jacobian_with_constant_power_matches_fd(seed, share):
+    """The analytic Jacobian of a random grid whose loads are partly constant power matches central
+    differences (bus voltages around V_n and below the threshold)."""
+    raw = grid_raw(5, [(0, 1), (1, 2), (2, 3), (1, 4)], [0, 3], seed=seed)
+    for ld in raw["load"]:
+        ld["P"] = share * ld["G"] * 48.0**2
+    case = case_of(raw)
+    m = Model(case.network, case.controller, normal_operation(case))
+    rng = np.random.default_rng(seed)
+    y = rng.normal(size=m.layout.n)
+    y[m.layout.V_N] = rng.uniform(20.0, 55.0, case.network.n_bus)
+    J = m.jac(0.0, y).toarray()
+    eps = 1e-6 * np.maximum(1.0, np.abs(y))
+    Jfd = np.column_stack([(m.rhs(0, y + e) - m.rhs(0, y - e)) / (2 * e[k])
+                           for k, e in enumerate(np.diag(eps))])
+    assert np.max(np.abs(J - Jfd)) <= 1e-6 * np.max(np.abs(J))
+
+
+def test_power_balance_at_equilibrium():
+    """At a steady state with ZIP loads the DGs deliver exactly the line and filter losses plus
+    every load's G V^2 + I_cte V + P (V above the threshold)."""
+    raw = grid_raw(4, [(0, 1), (1, 2), (2, 3)], [0, 3], seed=3)
+    for ld in raw["load"]:
+        ld["P"] = 0.5 * ld["G"] * 48.0**2
+    case = case_of(raw)
+    eq = dcmg.equilibrium(case, loadability=False)
+    net = case.network
+    IG, IE, V = eq.block("I_G"), eq.block("I_E"), eq.block("V_N")
+    delivered = float(np.sum(eq.u * IG))
+    losses = float(np.sum(net.R_dg * IG**2) + np.sum(net.R_line * IE**2))
+    Vl = V[net.load_bus]
+    loads = float(np.sum(net.G_load * Vl**2 + net.I_load * Vl + net.P_load))
+    assert delivered == pytest.approx(losses + loads, rel=1e-9)
+
+
+# --- known results ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("factor", [0.5, 0.9, 0.99])
+def test_resistive_line_steady_state_closed_form(factor):
+    """A constant-power load P behind a resistance R from a source E: V = (E + sqrt(E^2 - 4PR)) / 2
+    (the high-voltage solution) for P below P_max = E^2 / (4R)."""
+    R = 0.1 + 0.3
+    E = 48.0
+    P = factor * E**2 / (4 * R)
+    case = case_of(one_dg(P, R_dg=0.1, R_line=0.3))
+    m = Model(case.network, case.controller, normal_operation(case).replace(control_on=False))
+    y = network_steady_state(m)
+    assert y[m.layout.V_N][1] == pytest.approx((E + np.sqrt(E * E - 4 * P * R)) / 2, rel=1e-9)
+
+
+def test_resistive_line_existence_limit():
+    """Above P_max = E^2 / (4R) the high-voltage solution does not exist: the steady-state solve
+    says so (the branch ends), and the equilibrium's loadability limit is P_max / P."""
+    R, E = 0.4, 48.0
+    P_max = E**2 / (4 * R)
+    case = case_of(one_dg(1.02 * P_max, R_dg=0.1, R_line=0.3))
+    m = Model(case.network, case.controller, normal_operation(case).replace(control_on=False))
+    with pytest.raises(SolverError, match="branch ends"):
+        network_steady_state(m)
+    # with droop (m_d = 0: u = V_ref = E) the closed loop's limit is the same circuit's
+    P = 0.5 * P_max
+    eq = dcmg.equilibrium(case_of(one_dg(P, R_dg=0.1, R_line=0.3)))
+    assert eq.loadability * P == pytest.approx(P_max, rel=2e-3)
+    # with a droop slope the Thevenin resistance grows by m_d / I_rated
+    eq = dcmg.equilibrium(case_of(one_dg(P / 2, R_dg=0.1, R_line=0.3, m_d=2.0)))
+    assert eq.loadability * P / 2 == pytest.approx(E**2 / (4 * (R + 2.0 / 10.0)), rel=2e-3)
+
+
+@pytest.mark.parametrize("P", [100.0, 400.0, 700.0, 900.0, 1100.0])
+def test_lc_filter_constant_power_stability(P):
+    """A source behind R, L feeding a capacitor C with a constant-power load P and conductance G:
+    the linearization has the characteristic polynomial s^2 + (R/L + g/C) s + (1 + R g)/(L C) with
+    g = G - P / V0^2 (the load's incremental conductance), so it is stable exactly when
+    R/L + g/C > 0 and 1 + R g > 0. dcmg's eigenvalues are its roots."""
+    R, L, C, G = 0.1, 1e-3, 2e-3, 0.05
+    case = case_of(one_dg(P, G=G, R_dg=R, L_dg=L, C=C))
+    er = dcmg.eig(case)
+    net = case.network
+    V0 = float(er.y[Layout(net.n_dg, net.n_line, net.n_bus).V_N][0])
+    g = G - P / V0**2
+    roots = np.roots([1.0, R / L + g / C, (1 + R * g) / (L * C)])
+    lam = er.eigenvalues[np.abs(er.eigenvalues) > 1e-9]
+    assert np.sort_complex(lam) == pytest.approx(np.sort_complex(roots), rel=1e-8)
+    assert er.stable == bool(R / L + g / C > 0 and 1 + R * g > 0)
+
+
+def test_events_and_shares():
+    """scale / set act on P; disconnecting a load removes its constant power; ZIP shares of an
+    import are validated."""
+    from dcmg.importers import check_zip_shares
+
+    raw = one_dg(200.0, G=0.1)
+    raw["scenario"] = {"t_end": 2.0}
+    raw["event"] = [{"t": 0.5, "action": "scale", "target": "load.D0.P", "factor": 2.0},
+                    {"t": 1.0, "action": "set", "target": "load.D0.P", "value": 50.0},
+                    {"t": 1.5, "action": "disconnect", "target": "load.D0"}]
+    tr = dcmg.simulate(case_of(raw))
+    V, IG = tr.V_N[:, 0], tr.I_G[:, 0]
+    u = 48.0
+    for t, G, P in ((0.45, 0.1, 200.0), (0.95, 0.1, 400.0), (1.45, 0.1, 50.0), (1.95, 0.0, 0.0)):
+        k = int(np.argmin(np.abs(tr.t - t)))
+        # steady state in each window: the source delivers G V^2 + P plus the filter loss
+        assert u * IG[k] == pytest.approx(G * V[k] ** 2 + P + 0.1 * IG[k] ** 2, rel=1e-5,
+                                          abs=1e-4)
+    assert check_zip_shares((0.5, 0.0, 0.5)) == (0.5, 0.0, 0.5)
+    with pytest.raises(InputError, match="sum to 1"):
+        check_zip_shares((0.5, 0.5, 0.5))
+    bad = copy.deepcopy(raw)
+    bad["load"][0]["V_P"] = 60.0
+    with pytest.raises(InputError, match="below case.V_n"):
+        case_of(bad)
