@@ -203,3 +203,65 @@ def test_events_and_shares():
     bad["load"][0]["V_P"] = 60.0
     with pytest.raises(InputError, match="below case.V_n"):
         case_of(bad)
+
+
+# --- the constant-power study ----------------------------------------------------------------
+
+
+def test_with_constant_power_keeps_the_demand_at_nominal_voltage():
+    """Turning a share into constant power keeps every load's demand at V_n."""
+    case = dcmg.load_case("paper4")
+    net = case.network
+    before = net.G_load * net.V_n**2 + net.I_load * net.V_n + net.P_load
+    for s in (0.0, 0.3, 1.0):
+        n2 = dcmg.with_constant_power(case, s).network
+        assert n2.G_load * n2.V_n**2 + n2.I_load * n2.V_n + n2.P_load == pytest.approx(before)
+        assert n2.P_load == pytest.approx(s * before)
+    with pytest.raises(InputError, match="in \\[0, 1\\]"):
+        dcmg.with_constant_power(case, 1.5)
+
+
+def test_stability_limit_matches_the_lc_closed_form():
+    """One source E behind R, L; a bus C with the load G (1 - s) + constant power s G V_n^2: the
+    steady state solves (1 + R G') V^2 - E V + R P = 0 and the loop is stable while
+    R/L + (G' - P / V^2) / C > 0. The critical share from that closed form (a scalar root, no dcmg
+    code involved) and dcmg's bisection on its eigenvalues agree."""
+    from scipy.optimize import brentq
+
+    R, L, C, G, E = 0.1, 1e-3, 2e-3, 1.0, 48.0
+
+    def margin(s):
+        Gs, P = (1 - s) * G, s * G * E**2
+        V = (E + np.sqrt(E * E - 4 * (1 + R * Gs) * R * P)) / (2 * (1 + R * Gs))
+        return R / L + (Gs - P / V**2) / C
+
+    s_crit = brentq(margin, 0.0, 1.0, xtol=1e-12)
+    case = case_of(one_dg(0.0, G=G, R_dg=R, L_dg=L, C=C))
+    lim = dcmg.stability_limit(case, tol=1e-4)
+    assert lim["cause"] == "unstable"
+    assert lim["share"] == pytest.approx(s_crit, abs=2e-4)
+
+
+def test_cpl_sweep_result_and_cli(tmp_path):
+    """The sweep's verdicts agree with the simulation cross-check, and the result and the CLI
+    write their files."""
+    from click.testing import CliRunner
+
+    from dcmg.cli import cli
+
+    case = case_of(one_dg(0.0, G=1.0, R_dg=0.1, L_dg=1e-3, C=2e-3))
+    sw = dcmg.cpl_sweep(case, shares=[0.0, 0.3, 0.8])
+    df = sw.to_frame()
+    assert list(df.index) == [0.0, 0.3, 0.8]
+    assert df["stable"].tolist() == [True, True, False]
+    assert (df["departs"] == ~df["stable"]).all()              # eigenvalues vs simulation
+    assert sw.limit["share"] == pytest.approx(0.53, abs=0.05)
+    files = {p.name for p in sw.save(tmp_path / "sw")}
+    assert {"cpl_sweep.csv", "cpl_sweep.json", "cpl_sweep.png"} <= files
+    r = CliRunner().invoke(cli, ["cpl-sweep", "paper4", "--shares", "0:0.2:2", "--no-simulate",
+                                 "--no-limit", "--out", str(tmp_path / "cli")])
+    assert r.exit_code == 0, r.output
+    assert "loadability" in r.output and (tmp_path / "cli" / "cpl_sweep.csv").exists()
+    r = CliRunner().invoke(cli, ["cpl-sweep", "paper4", "--shares", "0:2:3", "--out",
+                                 str(tmp_path / "bad")])
+    assert r.exit_code == 2 and "in [0, 1]" in r.output and "Traceback" not in r.output

@@ -181,3 +181,17 @@ def test_report_renders_in_a_headless_browser(report, tmp_path):
     n = len(r.figures)
     assert f'data-figures="{n}/{n}"' in dom, dom[:300]
     assert not re.search(r"<body[^>]*data-errors=", dom)
+
+
+def test_beyond_the_paper_section(report):
+    """The constant-power section reports measurements, not claims: a figure and a table per
+    scheme and share, and the stability verdicts it shows agree with its own nudged runs."""
+    r, out = report
+    assert not [c for c in r.claims if c.case_study == "BEYOND"]
+    figs = [f for f in r.figures if f.case_study == "BEYOND"]
+    tabs = [t for t in r.tables if t.case_study == "BEYOND"]
+    assert figs and tabs
+    df = tabs[0].frame
+    assert set(df["scheme"]) == {"4", "5", "pi"}
+    assert (df["stable"] == ~df["departs when nudged"].astype(bool)).all()
+    assert "Beyond the paper" in (out / "index.html").read_text()

@@ -7,10 +7,12 @@ Public API::
     eq = dcmg.equilibrium(case)          # Equilibrium: .to_dict() .to_frame() .save() .plot()
     cert = dcmg.certify(case)            # Certificate: Assumptions 1, 2, 4 and Theorem 2 bounds
     cmp = dcmg.compare(case, ["nested", "droop", "secondary"])   # Comparison: controllers side by side
+    cps = dcmg.cpl_sweep(case)           # ConstantPowerSweep: a growing constant-power share
 """
 
 from .analysis.certificate import certify
 from .analysis.compare import compare
+from .analysis.constant_power import cpl_sweep, stability_limit, with_constant_power
 from .analysis.eigen import eig, sweep
 from .analysis.equilibrium import equilibrium
 from .case import Case
@@ -23,6 +25,7 @@ from .results import (
     CaseStudy1,
     Certificate,
     Comparison,
+    ConstantPowerSweep,
     EigenResult,
     Equilibrium,
     NotApplicable,
@@ -51,8 +54,10 @@ def cases() -> dict[str, str]:
 
 
 __all__ = [
-    "Case", "CaseStudy1", "Certificate", "Comparison", "DcmgError", "EigenResult", "Equilibrium",
+    "Case", "CaseStudy1", "Certificate", "Comparison", "ConstantPowerSweep", "DcmgError",
+    "EigenResult", "Equilibrium",
     "InputError", "ModelError", "NonUniqueEquilibrium", "NotApplicable", "SolverError",
     "SweepResult", "Trajectory", "__version__", "case_study_1", "cases", "certify", "compare",
-    "eig", "equilibrium", "generate", "import_case", "load_case", "simulate", "sweep",
+    "cpl_sweep", "eig", "equilibrium", "generate", "import_case", "load_case", "simulate",
+    "stability_limit", "sweep", "with_constant_power",
 ]

@@ -203,6 +203,53 @@ def simulate_cmd(case, scheme, sets, t_end, out, fmt, rtol, atol, no_figures, as
                + ("".join(f", {k}.png" for k in PANELS) + ")" if not no_figures else ")"))
 
 
+@cli.command("cpl-sweep")
+@click.argument("case")
+@click.option("--scheme", "-s", default=None, help="Variant of the case (paper4: 1..5, pi).")
+@click.option("--set", "sets", multiple=True, metavar="PATH=VALUE", help=SET_HELP)
+@click.option("--shares", default="0:1:11", show_default=True, metavar="START:STOP:N",
+              help="Constant-power shares of every load's nominal demand, in [0, 1].")
+@click.option("--no-simulate", is_flag=True, help="Skip the scenario runs (equilibria and modes "
+                                                  "only).")
+@click.option("--no-limit", is_flag=True, help="Skip the bisection for the stability limit.")
+@click.option("--out", "out", default=None, type=click.Path(file_okay=False),
+              help="Output directory (default: out/cpl-<case>-<scheme>).")
+@click.option("--json", "as_json", is_flag=True, help="Print cpl_sweep.json to stdout.")
+@_guard
+def cpl_sweep_cmd(case, scheme, sets, shares, no_simulate, no_limit, out, as_json):
+    """Turn a growing share of every load of CASE into constant power (same demand at V_n) and
+    report, per share, the equilibrium's loadability limit, the rightmost mode and the scenario's
+    containment and sharing, and the share where small-signal stability is lost. paper4 Scheme 4
+    with 11 shares takes about 10 s."""
+    from pathlib import Path
+
+    from .analysis.constant_power import cpl_sweep
+    from .io import check_output_dir, to_json
+
+    c = _load(case, scheme, sets)
+    _, values = sweep_values(f"shares={shares}", "")
+    out = Path(out) if out else Path("out") / ("cpl-" + c.name
+                                                + (f"-{c.variant}" if c.variant else ""))
+    check_output_dir(out)
+    sw = cpl_sweep(c, values, simulate=not no_simulate, limit=not no_limit)
+    sw.save(out)
+    if as_json:
+        click.echo(to_json(sw.to_dict()))
+        return
+    df = sw.to_frame()
+    click.echo(f"{c.label}: constant-power share of every load's demand at V_n")
+    click.echo(df.drop(columns=["note"]).to_string(float_format=lambda x: f"{x:.4g}"))
+    for share, note in df["note"].items():
+        if note:
+            click.echo(f"  share {share:g}: {note}")
+    lim = sw.limit
+    if lim is not None:
+        click.echo("stability limit: " + ("none up to an all-constant-power load"
+                                          if lim["share"] is None else
+                                          f"{lim['cause']} from share {lim['share']:.4g}"))
+    click.echo(f"results in {out}/ (cpl_sweep.csv, cpl_sweep.json, cpl_sweep.png)")
+
+
 @cli.command("compare")
 @click.argument("case")
 @click.option("--controllers", "-c", default=",".join(("nested", "predecessor", "droop",
@@ -312,7 +359,7 @@ def equilibrium_cmd(case, scheme, sets, at, as_json, out):
                    + ("loadability limit: not computed" if lim is None else
                       "loadability limit: beyond 100x the constant power" if lim == float("inf")
                       else f"loadability limit {lim:.4g}x the constant power (margin "
-                           f"{100 * (lim - 1):.3g} %)"))
+                           f"{100 * (lim - 1):.3g} %; {d['loadability_end']})"))
 
 
 @cli.command("certify")
@@ -539,7 +586,7 @@ def generate_cmd(buses, dgs, meshed, seed, t_end, out):
 
 @cli.command("reproduce")
 @click.option("--out", default="out/reproduce", show_default=True, type=click.Path(file_okay=False))
-@click.option("--only", default=None, help="Comma-separated case studies: CS1,CS2,CS3,CS4,INTRO.")
+@click.option("--only", default=None, help="Comma-separated case studies: CS1,CS2,CS3,CS4,INTRO,BEYOND.")
 @click.option("--quick", is_flag=True,
               help="Coarser certificate grids and sweeps (measured on a 2-core machine, warm: "
                    "about 45 s instead of 60 s).")

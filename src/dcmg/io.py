@@ -272,6 +272,12 @@ def write_eigen(er, out: Path) -> list[Path]:
     return paths
 
 
+def write_cpl_sweep(sw, out: Path) -> list[Path]:
+    return [write_frame(sw.to_frame(), out / "cpl_sweep.csv"),
+            write_text(out / "cpl_sweep.json", to_json(sw.to_dict())),
+            *save_figures(sw.plot(), out / "cpl_sweep.png", out / "cpl_sweep.pdf")]
+
+
 def write_sweep(sw, out: Path) -> list[Path]:
     return [write_text(out / "sweep.json", to_json(sw.to_dict())),
             write_frame(sw.to_frame().set_index("value"), out / "sweep.csv"),

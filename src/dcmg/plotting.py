@@ -316,3 +316,40 @@ def plot_comparison(cmp, quantity: str):
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return fig
+
+
+def plot_cpl_sweep(sw):
+    """Three panels against the constant-power share: the rightmost non-conserved eigenvalue,
+    the loadability limit, and the lowest bus voltage in the scenario (when simulated)."""
+    df = sw.to_frame()
+    x = df.index.to_numpy(float)
+    sim = "bus_min_pu" in df and np.isfinite(df["bus_min_pu"].to_numpy(float)).any()
+    n = 3 if sim else 2
+    fig, axes = plt.subplots(n, 1, figsize=(7.5, 2.4 * n), sharex=True, layout="constrained")
+    ax = axes[0]
+    ax.plot(x, df["max_real"], "o-", lw=1.1, ms=3)
+    ax.axhline(0.0, color="k", lw=0.7)
+    ax.set_ylabel("max Re(s) [1/s]")
+    lim = sw.limit
+    if lim and lim.get("share") is not None:
+        for a in axes:
+            a.axvline(lim["share"], color="tab:red", ls="--", lw=0.9)
+        ax.annotate(f"{lim['cause']} at share {lim['share']:.3f}", (lim["share"], 0.0),
+                    xytext=(4, 6), textcoords="offset points", color="tab:red", fontsize=8)
+    ax = axes[1]
+    ld = df["loadability"].to_numpy(float)
+    ax.plot(x, np.where(np.isfinite(ld), ld, np.nan), "o-", lw=1.1, ms=3)
+    ax.axhline(1.0, color="k", lw=0.7)
+    ax.set_ylabel("loadability limit\n[x constant power]")
+    if sim:
+        ax = axes[2]
+        ax.plot(x, df["bus_min_pu"], "o-", lw=1.1, ms=3, label="lowest bus voltage")
+        c = sw.case.controller
+        ax.axhline(c.V_min / sw.case.network.V_n, color="k", ls="--", lw=0.7, label="V_min")
+        ax.set_ylabel("V_N min [p.u.]")
+        ax.legend(fontsize=8, loc="lower left")
+    for a in axes:
+        a.grid(alpha=0.3)
+    axes[-1].set_xlabel("constant-power share of every load")
+    fig.suptitle(f"Constant-power loads: {sw.case.label}", fontsize=11)
+    return fig

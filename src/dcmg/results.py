@@ -180,7 +180,8 @@ class Equilibrium:
     ``sigma_min`` the smallest singular value of the scaled Jacobian relative to the largest.
     With constant-power loads, ``loadability`` is the factor on every load's constant power at
     which the equilibrium branch through ``y`` ends (``inf`` beyond the search range, None when not
-    computed) and ``branch`` says which equilibrium ``y`` is.
+    computed), ``loadability_end`` what ends the branch there (a fold, or a solver stall that makes
+    the value a lower bound) and ``branch`` says which equilibrium ``y`` is.
     """
 
     case: Case
@@ -193,6 +194,7 @@ class Equilibrium:
     sigma_min: float
     conditioning: str | None = None
     loadability: float | None = None
+    loadability_end: str | None = None
     branch: str | None = None
 
     @cached_property
@@ -266,7 +268,8 @@ class Equilibrium:
                        for i, d in enumerate(net.dgs)},
             "lambda_star": _lambda_star(self.case.controller),
             "constant_power_W": float(np.sum(self.op.P_on)),
-            "loadability": self.loadability, "branch": self.branch,
+            "loadability": self.loadability, "loadability_end": self.loadability_end,
+            "branch": self.branch,
         }
 
     def to_frame(self):
@@ -293,6 +296,46 @@ class Equilibrium:
         from .plotting import plot_equilibrium
 
         return plot_equilibrium(self)
+
+
+@dataclass(eq=False)
+class ConstantPowerSweep:
+    """Result of :func:`dcmg.cpl_sweep`: one row per constant-power share (equilibrium,
+    loadability limit, rightmost mode, damping, and the scenario's containment and sharing) and
+    the share where stability or the equilibrium is lost (``limit``, or None)."""
+
+    case: Case
+    rows: list
+    limit: dict | None = None
+
+    def to_frame(self):
+        import pandas as pd
+
+        return pd.DataFrame(self.rows).set_index("share")
+
+    def to_dict(self) -> dict:
+        def clean(v):
+            if isinstance(v, float | np.floating):
+                return None if not np.isfinite(v) else float(v)
+            return v.item() if isinstance(v, np.generic) else v
+
+        return {"case": self.case.name, "scheme": self.case.variant,
+                "points": [{k: clean(v) for k, v in r.items()} for r in self.rows],
+                "limit": None if self.limit is None else {k: clean(v) for k, v in
+                                                          self.limit.items()}}
+
+    def save(self, out: str | Path) -> list[Path]:
+        """``cpl_sweep.csv``, ``cpl_sweep.json`` and ``cpl_sweep.png``."""
+        from .io import save, write_cpl_sweep
+
+        return save(out, lambda d: write_cpl_sweep(self, d))
+
+    def plot(self):
+        """Rightmost eigenvalue, loadability limit and (when simulated) the lowest bus voltage
+        against the constant-power share."""
+        from .plotting import plot_cpl_sweep
+
+        return plot_cpl_sweep(self)
 
 
 @dataclass(eq=False)

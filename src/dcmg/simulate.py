@@ -20,7 +20,7 @@ from .events import Scenario, case_windows, normal_operation
 from .integrate import STATUS, Options, integrate_window, warmup
 from .model import Model
 from .results import Trajectory
-from .steady import network_steady_state, solve_equilibrium, with_lambda_star
+from .steady import equilibrium_of, network_steady_state, with_lambda_star
 
 #: accepted integrator tolerances (relative; absolute in SI units of each state)
 RTOL_RANGE = (1e-12, 1e-2)
@@ -42,7 +42,7 @@ def _consensus_start(case: Case) -> tuple[np.ndarray, np.ndarray]:
     """lambda and zeta at the normal-operation equilibrium (``scenario.lambda0 = "equilibrium"``;
     applied to the DGs of the nested family, whose consensus states they are)."""
     m = Model(case.network, case.controller, normal_operation(case))
-    y = solve_equilibrium(m)["y"]
+    y = equilibrium_of(m)["y"]
     return y[m.layout.lam].copy(), y[m.layout.zeta].copy()
 
 
@@ -108,7 +108,7 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
         raise InputError(f"{case.source}: t_eval must lie within [0, {scen.t_end:g}] s")
     m0 = Model(net, ctrl, wins[0].op.replace(control_on=False))
     if scen.start == "equilibrium":      # the closed loop has been running: start at rest
-        y = solve_equilibrium(Model(net, ctrl, normal_operation(case)))["y"]
+        y = equilibrium_of(Model(net, ctrl, normal_operation(case)))["y"]
     else:
         y = network_steady_state(m0)
     start = _consensus_start(case) if scen.lambda0 == "equilibrium" else None

@@ -117,28 +117,55 @@ def _solve_network(model: Model, y0: np.ndarray, tol: float = 1e-10) -> np.ndarr
 
 
 def continue_power(model: Model, y0: np.ndarray, s_end: float, solve, s0: float = 0.0,
-                   h0: float = 0.25, rel_tol: float = 1e-4, dv_max: float = 0.05):
+                   h0: float = 0.25, rel_tol: float = 1e-4, dv_max: float = 0.05,
+                   fallback=None, leap: float = 0.0, info: dict | None = None):
     """Natural-parameter continuation of a steady state in the scale ``s`` of every load's
     constant power, from ``(s0, y0)`` towards ``s_end``.
 
     ``solve(model_at_s, y_guess)`` returns the steady state or None. A step is accepted when the
     solve converges and no bus voltage moves by more than ``dv_max V_n`` (a larger jump means the
-    solve left the branch); the step halves on failure and grows after success. Returns ``(s, y,
-    reached)``: the last point on the branch and whether it is ``s_end``; when not, the branch
-    ends (a fold: the loadability limit) within ``rel_tol s`` above ``s``.
+    solve left the branch); the step halves on failure and grows after success. ``fallback``, a
+    more robust (slower) solve with the same signature, is tried once the step has become small,
+    before a failure counts: a kink of the branch (a DG entering saturation) can stop a plain
+    Newton where the branch goes on. Where the branch seems to end, ``leap > 0`` tries
+    ``fallback`` once at ``s (1 + leap)``: next to a DG deep in saturation with a tiny alpha every
+    solve can stall in a narrow band of ``s`` on a branch that goes on, and a point beyond the band
+    within ``dv_max`` of the last one continues the branch (the leaps are counted in
+    ``info["leaps"]``). Returns ``(s, y, reached)``: the last point on the branch and whether it is
+    ``s_end``; when not, the branch ends (the loadability limit) within ``rel_tol s`` above ``s``
+    (or, with leaps, between ``s`` and ``s (1 + leap)``).
     """
     lay, Vn = model.layout, model.net.V_n
     s, y, h = s0, y0, h0
+    budget = 3                  # failed fallback solves allowed (each can be slow) per call
+
+    def accept(y1):
+        return y1 is not None and np.all(np.isfinite(y1)) and \
+            float(np.max(np.abs(y1[lay.V_N] - y[lay.V_N]), initial=0.0)) <= dv_max * Vn
+
     while s < s_end:
         s1 = min(s + h, s_end)
-        y1 = solve(scaled_power(model, s1), y)
-        ok = y1 is not None and np.all(np.isfinite(y1)) and \
-            float(np.max(np.abs(y1[lay.V_N] - y[lay.V_N]), initial=0.0)) <= dv_max * Vn
+        ms = scaled_power(model, s1)
+        y1 = solve(ms, y)
+        ok = accept(y1)
+        if not ok and fallback is not None and budget > 0 and h <= 1e-2 * max(s, 1e-3):
+            y1 = fallback(ms, y)
+            ok = accept(y1)
+            budget -= not ok
         if ok:
             s, y, h = s1, y1, min(2.0 * h, 4.0 * h0 * max(1.0, s1))
         else:
             h *= 0.5
             if h <= rel_tol * max(s, 1e-3):
+                if leap > 0 and fallback is not None and budget > 0 and s * (1 + leap) < s_end:
+                    budget -= 1
+                    s1 = s * (1 + leap)
+                    y1 = fallback(scaled_power(model, s1), y)
+                    if accept(y1):
+                        s, y, h = s1, y1, h0
+                        if info is not None:
+                            info["leaps"] = info.get("leaps", 0) + 1
+                        continue
                 return s, y, False
     return s, y, True
 
@@ -389,6 +416,15 @@ def solve_equilibrium(model: Model, y0: np.ndarray | None = None, tol: float = 1
             "sigma_min": float(s_rel), "direction": direction, "conditioning": conditioning}
 
 
+def equilibrium_of(model: Model, tol: float = 1e-9, margin: bool = False) -> dict:
+    """The equilibrium every analysis uses: :func:`solve_equilibrium`, or with constant-power loads
+    the high-voltage branch of :func:`solve_equilibrium_cpl` (the same one wherever it is
+    asked for: the start of a run, eigenvalues, the public equilibrium)."""
+    if has_constant_power(model):
+        return solve_equilibrium_cpl(model, tol=tol, margin=margin)
+    return solve_equilibrium(model, tol=tol)
+
+
 #: the loadability search stops at this many times the constant power
 LOADABILITY_MAX = 100.0
 
@@ -408,9 +444,15 @@ def solve_equilibrium_cpl(model: Model, tol: float = 1e-9, margin: bool = True) 
     def solve(m, y):            # Newton from the previous point of the branch (a close guess)
         return _solve_network(m, y, tol)
 
+    def robust(m, y):           # Powell hybrid / Levenberg-Marquardt from the same guess
+        try:
+            return solve_equilibrium(m, y0=y, tol=tol, check_unique=False, settle=False)["y"]
+        except SolverError:
+            return None
+
     base = scaled_power(model, 0.0)
     y0 = solve_equilibrium(base, tol=tol, check_unique=False)["y"]
-    s, y, done = continue_power(model, y0, 1.0, solve)
+    s, y, done = continue_power(model, y0, 1.0, solve, fallback=robust)
     if not done:
         raise SolverError(
             f"no equilibrium at the loads' nominal constant power: continued from zero constant "
@@ -420,11 +462,31 @@ def solve_equilibrium_cpl(model: Model, tol: float = 1e-9, margin: bool = True) 
     sol = solve_equilibrium(model, y0=y, tol=tol)
     sol["loadability"] = None
     if margin:
-        s_star, _, reached = continue_power(model, sol["y"], LOADABILITY_MAX, solve, s0=1.0)
+        info: dict = {}
+        s_star, y_star, reached = continue_power(model, sol["y"], LOADABILITY_MAX, solve, s0=1.0,
+                                                 fallback=robust, leap=0.01, info=info)
         sol["loadability"] = float("inf") if reached else float(s_star)
+        sol["loadability_end"] = None if reached else _branch_end(model, s_star, y_star, sol)
     sol["branch"] = ("the high-voltage equilibrium, continued from zero constant power (with "
                      "constant-power loads a lower-voltage equilibrium generally exists too)")
     return sol
+
+
+def _branch_end(model: Model, s: float, y: np.ndarray, sol: dict) -> str:
+    """What ends the branch at ``s``: a fold (the scaled Jacobian's smallest singular value falls
+    by two orders of magnitude from the nominal point, or the DGs' set-points at the end of their
+    range) or a solver stall (neither: ``s`` is then a lower bound of the limit)."""
+    sysm = _System(scaled_power(model, s))
+    _, J = sysm.fun_jac(sysm.z_of_state(y))
+    s_end, _ = _smallest_singular(J)
+    c, lay = model.ctrl, model.layout
+    on = model.op.dg_on & c.nested_family & model.op.control_on
+    sig = ctl.sigma(y[lay.lam], c.K_I, c.D_I)
+    edge = bool(on.any() and np.any(sig[on] >= (c.K_I + 0.98 * c.D_I)[on]))
+    if s_end <= 1e-2 * sol["sigma_min"] or edge:
+        return "fold" + (" (current set-points at the top of their range)" if edge else "")
+    return ("solver stall: the branch goes on but Newton-type solves stall (a DG deep in "
+            "saturation with a tiny alpha); the limit is above this value")
 
 
 def _settled_state(model: Model, y0: np.ndarray) -> np.ndarray | None:

@@ -28,7 +28,7 @@ from ..controllers.registry import PARAMS, sweepable
 from ..errors import InputError, InputTypeError
 from ..model import Model
 from ..operating import Operating
-from ..steady import _System, solve_equilibrium, with_lambda_star
+from ..steady import _System, equilibrium_of, solve_equilibrium, with_lambda_star
 
 
 def operating_state(case: Case, operating_point: str = "normal", at: float | None = None) -> Operating:
@@ -110,7 +110,7 @@ def eig(case: Case, operating_point: str = "normal", at: float | None = None,
     else:
         op = operating_state(case, operating_point, at)
         m = Model(case.network, case.controller, op)
-        sol = solve_equilibrium(m)
+        sol = equilibrium_of(m)
         y, residual = sol["y"], sol["residual"]
         label = operating_point if at is None else f"t = {at:g} s"
     A, names, keep = linear_model(m, y)

@@ -10,7 +10,7 @@ from ..errors import InputError, ModelError
 from ..events import normal_operation, operating_at
 from ..model import Model
 from ..operating import Operating
-from ..steady import has_constant_power, solve_equilibrium, solve_equilibrium_cpl, with_lambda_star
+from ..steady import equilibrium_of, with_lambda_star
 
 
 def equilibrium(case: Case, at: float | None = None, op: Operating | None = None,
@@ -52,12 +52,9 @@ def equilibrium(case: Case, at: float | None = None, op: Operating | None = None
         raise InputTypeError(f"equilibrium: loadability = {loadability!r:.60}: must be True or "
                              "False")
     m = Model(case.network, case.controller, op)
-    if has_constant_power(m):
-        sol = solve_equilibrium_cpl(m, tol=tol, margin=loadability)
-    else:
-        sol = solve_equilibrium(m, tol=tol)
+    sol = equilibrium_of(m, tol=tol, margin=loadability)
     return Equilibrium(case=case, op=op, y=sol["y"], residual=sol["residual"],
                        residual_scaled=sol["residual_scaled"], method=sol["method"],
                        nfev=sol["nfev"], sigma_min=sol["sigma_min"],
                        conditioning=sol["conditioning"], loadability=sol.get("loadability"),
-                       branch=sol.get("branch"))
+                       loadability_end=sol.get("loadability_end"), branch=sol.get("branch"))

@@ -13,17 +13,17 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from .. import __version__
-from . import cs1, cs2, cs3, cs4, exhibits, intro
+from . import beyond, cs1, cs2, cs3, cs4, exhibits, intro
 from .claims import NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED, Claim
 from .context import Context, alternatives
 from .headline import Headline, headline
 from .sensitivity import Sensitivity
 from .sensitivity import run as run_sensitivity
 
-CASE_STUDIES = ("CS1", "CS2", "CS3", "CS4", "INTRO")
-STUDIES = {"CS1": cs1, "CS2": cs2, "CS3": cs3, "CS4": cs4, "INTRO": intro}
+CASE_STUDIES = ("CS1", "CS2", "CS3", "CS4", "INTRO", "BEYOND")
+STUDIES = {"CS1": cs1, "CS2": cs2, "CS3": cs3, "CS4": cs4, "INTRO": intro, "BEYOND": beyond}
 EXHIBITS = {"CS1": exhibits.cs1, "CS2": exhibits.cs2, "CS3": exhibits.cs3, "CS4": exhibits.cs4,
-            "INTRO": exhibits.intro}
+            "INTRO": exhibits.intro, "BEYOND": exhibits.beyond}
 
 __all__ = ["CASE_STUDIES", "NOT_CHECKABLE", "NOT_REPRODUCED", "REPRODUCED", "Claim", "Report",
            "reproduce"]
@@ -47,7 +47,9 @@ class Report:
     def claims_frame(self):
         import pandas as pd
 
-        return pd.DataFrame([c.record() for c in self.claims])
+        from .claims import RECORD_COLUMNS
+
+        return pd.DataFrame([c.record() for c in self.claims], columns=list(RECORD_COLUMNS))
 
     def to_frame(self):
         return self.claims_frame()

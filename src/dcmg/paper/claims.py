@@ -59,6 +59,11 @@ class Check:
     counts: bool = True
 
 
+#: the columns of :meth:`Claim.record`
+RECORD_COLUMNS = ("id", "case_study", "where", "paper", "rule", "measured", "verdict", "reason",
+                  "finding", "key", "study", "sim", "checks")
+
+
 @dataclass
 class Claim:
     """One checkable statement of the paper and dcmg's verdict on it.
@@ -87,9 +92,7 @@ class Claim:
 
     def record(self) -> dict:
         """Flat form for tables (checks joined into one text column)."""
-        d = {k: getattr(self, k) for k in ("id", "case_study", "where", "paper", "rule", "measured",
-                                            "verdict", "reason", "finding", "key", "study",
-                                            "sim")}
+        d = {k: getattr(self, k) for k in RECORD_COLUMNS[:-1]}
         d["checks"] = "; ".join(f"{c.label}: {c.measured} ({'ok' if c.ok else 'fails'}"
                                 f"{'' if c.counts else ', not counted'})" for c in self.checks)
         return d

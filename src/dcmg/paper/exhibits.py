@@ -225,3 +225,57 @@ def intro(data: dict) -> tuple[list[Figure], list[Table]]:
                   "Per controller over the windows with the controller on (`dcmg compare`).",
                   tab[list(keep)].rename(columns=keep))]
     return figs, tabs
+
+
+def beyond(data: dict) -> tuple[list[Figure], list[Table]]:
+    """Constant-power loads on paper4 (not a claim of the paper: measurements only)."""
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    sweeps = data["sweeps"]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.6), layout="constrained")
+    for s, sw in sweeps.items():
+        df = sw.to_frame()
+        x = df.index.to_numpy(float)
+        axes[0].plot(x, df["max_real"], "o-", ms=3, lw=1.1, label=f"Scheme {s}")
+        ld = df["loadability"].to_numpy(float)
+        stall = df["limit_end"].astype(str).str.startswith("solver stall").to_numpy()
+        (ln,) = axes[1].plot(x, np.where(np.isfinite(ld) & ~stall, ld, np.nan), "o-", ms=3,
+                             lw=1.1, label=f"Scheme {s}")
+        if stall.any():
+            axes[1].plot(x[stall], ld[stall], "^", ms=6, mfc="none", color=ln.get_color(),
+                         label=f"Scheme {s}: lower bound (solver stall)")
+        if sw.limit and sw.limit.get("share") is not None:
+            axes[0].axvline(sw.limit["share"], color=axes[0].lines[-1].get_color(), ls=":",
+                            lw=0.9)
+    axes[0].axhline(0.0, color="k", lw=0.7)
+    axes[0].set_ylabel("rightmost eigenvalue, Re [1/s]")
+    axes[1].axhline(1.0, color="k", lw=0.7)
+    axes[1].set_ylabel("loadability limit [x constant power]")
+    for a in axes:
+        a.set_xlabel("constant-power share of every load")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    figs = [Figure("beyond_cpl", "BEYOND", "Beyond the paper: constant-power loads on paper4",
+                   "A share of every load's demand at V_n turned into constant power "
+                   "(`dcmg cpl-sweep paper4 -s S`). Left: the rightmost non-conserved eigenvalue "
+                   "(dotted: the share where stability is lost, by bisection to 1e-3). Right: the "
+                   "factor on the constant power where the equilibrium branch ends (missing: no "
+                   "end found up to 100; see the table for folds and solver stalls).", fig)]
+    rows = []
+    for s, sw in sweeps.items():
+        lim = sw.limit or {}
+        for share, r in sw.to_frame().iterrows():
+            rows.append({"scheme": s, "share": share, "stable": r["stable"],
+                         "max Re [1/s]": r["max_real"], "departs when nudged": r["departs"],
+                         "loadability [x P]": r["loadability"], "branch end": r["limit_end"],
+                         "u in band (scenario)": r["u_in_band"],
+                         "bus min [p.u.]": r["bus_min_pu"],
+                         "window-end spread, max": r["spread_end_max"],
+                         "stability lost at share": (lim.get("share") if lim.get("share")
+                                                     is not None else "not up to 1")})
+    tabs = [Table("beyond_cpl", "BEYOND", "Constant-power loads on paper4, Schemes 4, 5 and PI",
+                  "Per share: the small-signal verdict (checked by a nudged run from the "
+                  "equilibrium), the loadability limit, and the paper's event scenario run with "
+                  "that load (docs/beyond.md).", pd.DataFrame(rows))]
+    return figs, tabs

@@ -52,7 +52,9 @@ _TITLES = {"CS1": "Case Study 1 (Sec. V-A): parameter-setting schemes and Assump
            "CS2": "Case Study 2 (Sec. V-B): control performance under the stability constraints",
            "CS3": "Case Study 3 (Sec. V-C): small-signal stability analysis",
            "CS4": "Case Study 4 (Sec. V-D): the modified IEEE 33-bus feeder",
-           "INTRO": "Sec. I: the paper's controller beside the alternatives it argues with"}
+           "INTRO": "Sec. I: the paper's controller beside the alternatives it argues with",
+           "BEYOND": "Beyond the paper: constant-power loads (its future work; measurements, no "
+                     "claims)"}
 
 _e = html.escape
 

@@ -1,0 +1,156 @@
+"""Constant-power loads beyond the paper: how much of the load can be constant power before the
+closed loop loses small-signal stability, or its equilibrium, and what happens to containment and
+sharing in the scenario (docs/model.md, Loads; docs/beyond.md).
+
+The share ``s`` turns a fraction of every load into constant power at the same nominal demand:
+``G -> (1 - s) G``, ``I_cte -> (1 - s) I_cte`` and ``P -> P + s (G V_n^2 + I_cte V_n)``, so at
+``V = V_n`` every load still draws what it drew. ``s = 0`` is the case as given.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ..case import Case, require_case
+from ..errors import InputError, NonUniqueEquilibrium, SolverError
+
+
+def with_constant_power(case: Case, share: float) -> Case:
+    """``case`` with the fraction ``share`` (in [0, 1]) of every load's nominal demand at ``V_n``
+    turned into constant power."""
+    if not (isinstance(share, int | float | np.floating) and 0.0 <= float(share) <= 1.0):
+        raise InputError(f"{case.source}: share = {share!r}: the constant-power share must be "
+                         "in [0, 1]")
+    net, s = case.network, float(share)
+    extra = s * (net.G_load * net.V_n**2 + net.I_load * net.V_n)
+    return case.replace(network=replace(net, G_load=(1 - s) * net.G_load,
+                                        I_load=(1 - s) * net.I_load, P_load=net.P_load + extra))
+
+
+def _point(case: Case, share: float, simulate: bool, loadability: bool = True) -> dict:
+    """Equilibrium, loadability, rightmost mode and (optionally) the scenario at one share."""
+    from .eigen import eig
+    from .equilibrium import equilibrium
+
+    c = with_constant_power(case, share)
+    row = {"share": float(share), "equilibrium": True, "loadability": np.nan, "limit_end": "",
+           "max_real": np.nan,
+           "damping_min": np.nan, "stable": False, "u_in_band": np.nan, "bus_min_pu": np.nan,
+           "spread_end_max": np.nan, "departs": np.nan, "note": ""}
+    try:
+        eq = equilibrium(c, loadability=loadability)
+        er = eig(c)
+    except (SolverError, NonUniqueEquilibrium) as e:
+        row.update(equilibrium=False, note=str(e).split(":")[0])
+        return row
+    lam = er.eigenvalues[~er.conserved_modes]
+    k = int(np.argmax(lam.real))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        zeta = -lam.real / np.abs(lam)
+    row.update(loadability=eq.loadability if eq.loadability is not None else np.inf,
+               limit_end=(eq.loadability_end or "").split(":")[0],
+               max_real=float(lam.real[k]), stable=bool(er.stable),
+               damping_min=float(np.nanmin(zeta[np.abs(lam.imag) > 1e-9], initial=np.inf)))
+    if simulate:
+        from ..simulate import simulate as run
+
+        try:
+            tr = run(c)
+        except SolverError as e:
+            row["note"] = f"simulation failed: {str(e).split(';')[0]}"
+            return row
+        s = tr.summary()
+        spreads = [w["sharing_spread_end"] for w in s["windows"] if w["control_on"]]
+        row.update(u_in_band=bool(s["voltage_containment"]),
+                   bus_min_pu=s["bus_voltages"]["min"] / c.network.V_n,
+                   spread_end_max=float(np.nanmax(spreads)) if spreads else np.nan,
+                   departs=_departs(c, eq, row["max_real"]))
+    return row
+
+
+def _departs(case: Case, eq, max_real: float) -> bool:
+    """The eigenvalue verdict checked by simulation: a run started at the equilibrium (normal
+    operation, controller on) and nudged by a 1 % step of the largest constant-power load for 1 s
+    leaves the equilibrium for good (bus voltages more than 1 % of V_n away in the last quarter of
+    the run). The run lasts 30 time constants of the rightmost mode (at least 20 s, at most
+    2000 s)."""
+    from ..events import Event, Scenario
+    from ..simulate import simulate as run
+
+    net = case.network
+    k = int(np.argmax(net.P_load))
+    T = float(np.clip(30.0 / abs(max_real) if max_real else 2000.0, 20.0, 2000.0))
+    ev = (Event(1.0, "scale", "load", k, "P", 1.01, "nudge"),
+          Event(2.0, "scale", "load", k, "P", 1.0 / 1.01, "nudge back"))
+    c = case.replace(scenario=Scenario(t_end=T, events=ev, start="equilibrium"))
+    try:
+        tr = run(c)
+    except SolverError:
+        return True
+    late = tr.t >= 0.75 * T
+    dv = np.abs(tr.V_N[late] - eq.block("V_N")[None, :])[:, eq.op.bus_on]
+    return bool(np.max(dv, initial=0.0) > 0.01 * net.V_n)
+
+
+def stability_limit(case: Case, tol: float = 1e-3) -> dict:
+    """The smallest constant-power share at which the closed loop loses small-signal stability or
+    its equilibrium, by bisection on ``[0, 1]`` to ``tol``.
+
+    Returns ``{"share": s or None, "cause": "unstable" | "no equilibrium" | None,
+    "max_real_below": ..., "points": n}``: ``share`` None when the loop stays stable with an
+    equilibrium up to an all-constant-power load. Assumes the case is stable at share 0 (else
+    ``share = 0.0``).
+    """
+    require_case(case, "stability_limit")
+
+    def state(s):
+        r = _point(case, s, simulate=False, loadability=False)
+        return ("ok" if r["stable"] else "unstable" if r["equilibrium"] else "no equilibrium"), r
+
+    n = 0
+    st0, r0 = state(0.0)
+    n += 1
+    if st0 != "ok":
+        return {"share": 0.0, "cause": st0, "max_real_below": np.nan, "points": n}
+    st1, r1 = state(1.0)
+    n += 1
+    if st1 == "ok":
+        return {"share": None, "cause": None, "max_real_below": r1["max_real"], "points": n}
+    lo, hi, r_lo, cause = 0.0, 1.0, r0, st1
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        st, r = state(mid)
+        n += 1
+        if st == "ok":
+            lo, r_lo = mid, r
+        else:
+            hi, cause = mid, st
+    return {"share": hi, "cause": cause, "max_real_below": r_lo["max_real"], "points": n}
+
+
+def cpl_sweep(case: Case, shares=None, simulate: bool = True, limit: bool = True):
+    """The closed loop of ``case`` with a growing constant-power share of every load.
+
+    At each share: the equilibrium (continued from zero constant power) and its loadability limit,
+    the rightmost non-conserved eigenvalue and the smallest damping ratio, and with ``simulate``
+    the scenario's DG-voltage containment, lowest bus voltage and worst window-end sharing spread,
+    and the eigenvalue verdict checked by simulation (``departs``: a nudged run started at the
+    equilibrium leaves it).
+    With ``limit`` also the share where small-signal stability (or the equilibrium) is lost
+    (:func:`stability_limit`).
+
+    Returns
+    -------
+    ConstantPowerSweep
+    """
+    from ..results import ConstantPowerSweep
+
+    require_case(case, "cpl_sweep")
+    shares = np.linspace(0.0, 1.0, 11) if shares is None else np.asarray(shares, float).ravel()
+    if shares.size == 0 or not np.all(np.isfinite(shares)) or np.any((shares < 0) | (shares > 1)):
+        raise InputError(f"{case.source}: shares = {shares!r:.60}: need values in [0, 1]")
+    rows = [_point(case, float(s), simulate) for s in np.unique(shares)]
+    lim = stability_limit(case) if limit else None
+    return ConstantPowerSweep(case=case, rows=rows, limit=lim)
