@@ -265,3 +265,37 @@ def test_cpl_sweep_result_and_cli(tmp_path):
     r = CliRunner().invoke(cli, ["cpl-sweep", "paper4", "--shares", "0:2:3", "--out",
                                  str(tmp_path / "bad")])
     assert r.exit_code == 2 and "in [0, 1]" in r.output and "Traceback" not in r.output
+
+
+def test_quasi_steady_map_with_constant_power():
+    """With constant power the fast subsystem's unknowns include the bus voltages: its Jacobian and
+    lambda-derivative match central differences, and at the equilibrium's lambda the quasi-steady
+    state is the equilibrium's (currents and bus voltages)."""
+    from dcmg.analysis.quasi_steady import FastSubsystem
+    from dcmg.steady import with_lambda_star
+
+    case = with_lambda_star(dcmg.with_constant_power(dcmg.load_case("paper4"), 0.25))
+    fs = FastSubsystem(Model(case.network, case.controller, normal_operation(case)))
+    assert fs.cpl and fs.nx == 2 * fs.m + fs.nb
+    rng = np.random.default_rng(4)
+    lam = rng.uniform(-0.6, 0.2, (1, fs.m))
+    x = fs._guess(1)
+    x[:, :fs.m] = rng.normal(size=fs.m) * 0.3
+    x[:, 2 * fs.m:] += rng.normal(size=fs.nb)
+    F, J, dF, _ = fs.residual_jac(lam, x)
+    for k in range(fs.nx):
+        h = 1e-6 * max(1.0, abs(x[0, k]))
+        e = np.zeros_like(x)
+        e[0, k] = h
+        col = (fs.residual_jac(lam, x + e)[0] - fs.residual_jac(lam, x - e)[0])[0] / (2 * h)
+        assert col == pytest.approx(J[0, :, k], abs=1e-6 * np.max(np.abs(J)))
+    for k in range(fs.m):
+        e = np.zeros_like(lam)
+        e[0, k] = 1e-6
+        col = (fs.residual_jac(lam + e, x)[0] - fs.residual_jac(lam - e, x)[0])[0] / 2e-6
+        assert col == pytest.approx(dF[0, :, k], abs=1e-6 * np.max(np.abs(J)))
+    eq = dcmg.equilibrium(case, loadability=False)
+    sol = fs.solve(eq.block("lambda")[None, :], sensitivity=False)
+    assert sol.converged[0]
+    assert sol.I_G[0] == pytest.approx(eq.block("I_G"), rel=1e-6)
+    assert sol.V[0] == pytest.approx(eq.block("V_N"), rel=1e-8)

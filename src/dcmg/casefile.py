@@ -582,7 +582,7 @@ def _build_network(c: CaseIn, source: str) -> Network:
     Pc = [ld.P * c.scale.P for ld in c.load]
     VP = [V_P_DEFAULT * c.case.V_n if ld.V_P is None else ld.V_P for ld in c.load]
     for ld, v in zip(c.load, VP, strict=True):
-        if ld.P > 0 and not v < c.case.V_n:
+        if not v < c.case.V_n:
             raise InputError(f"{source}: load[{ld.name}].V_P = {v!r}: the constant-power threshold "
                              f"must be below case.V_n = {c.case.V_n:g} V")
     links, weights = _build_links(c.communication, dgs, source)

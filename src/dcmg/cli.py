@@ -246,7 +246,9 @@ def cpl_sweep_cmd(case, scheme, sets, shares, no_simulate, no_limit, out, as_jso
     if lim is not None:
         click.echo("stability limit: " + ("none up to an all-constant-power load"
                                           if lim["share"] is None else
-                                          f"{lim['cause']} from share {lim['share']:.4g}"))
+                                          f"{lim['cause']} from share {lim['share']:.4g}")
+                   + (f"; stable again at shares {', '.join(f'{x:g}' for x in lim['regained'])}"
+                      " (another branch of equilibria)" if lim.get("regained") else ""))
     click.echo(f"results in {out}/ (cpl_sweep.csv, cpl_sweep.json, cpl_sweep.png)")
 
 

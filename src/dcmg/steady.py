@@ -61,26 +61,29 @@ def network_steady_state(model: Model) -> np.ndarray:
     """Steady state of the network with the controller inactive (``u = V*``).
 
     Without constant-power loads the network is linear: ``A y + c = 0`` over the states that are
-    not held (controller states are zero). With them, the steady state is continued in the scale
-    ``s`` of every constant-power part from ``s = 0`` (the linear solution) to ``s = 1``
-    (:func:`continue_power`), which selects the high-voltage (operable) solution; raises
-    :class:`SolverError` when the branch ends before ``s = 1`` (the loads exceed the network's
-    loadability limit).
+    not held (controller states are zero). With them, the steady state is continued along
+    :func:`power_homotopy` from ``s = 0`` (each constant-power part replaced by its conductance at
+    V_n: a linear network) to ``s = 1`` (:func:`continue_power`), which selects the high-voltage
+    (operable) solution; raises :class:`SolverError` when the branch ends before ``s = 1`` (the
+    loads exceed the network's loadability limit).
     """
     if model.op.control_on:
         raise ModelError("network_steady_state needs a model with the controller inactive")
-    free = ~model.held
-    y = np.zeros(model.layout.n)
-    A = model.A.tocsc()[free][:, free]
-    y[free] = spla.spsolve(A.tocsc(), -model.c[free])
-    if not has_constant_power(model):
+    cpl = has_constant_power(model)
+    m0 = power_homotopy(model, 0.0) if cpl else model
+    free = ~m0.held
+    y = np.zeros(m0.layout.n)
+    A = m0.A.tocsc()[free][:, free]
+    y[free] = spla.spsolve(A.tocsc(), -m0.c[free])
+    if not cpl:
         return y
-    s, y1, done = continue_power(model, y, 1.0, _solve_network, h0=1.0)
+    s, y1, done = continue_power(model, y, 1.0, _solve_network, h0=1.0, model_at=power_homotopy)
     if not done:
         raise SolverError(
             "no steady state of the network with the controller inactive (u = V*): continued "
-            f"from zero constant power, the solution branch ends at {s:.4g} times the loads' "
-            "constant power (their loadability limit with u = V*)")
+            "from the loads' equivalent conductance at V_n towards their constant power, the "
+            f"solution branch ends at s = {s:.4g} (the loads exceed the loadability limit with "
+            "u = V*)")
     return y1
 
 
@@ -92,6 +95,15 @@ def has_constant_power(model) -> bool:
 def scaled_power(model: Model, s: float) -> Model:
     """``model`` with every load's constant power multiplied by ``s``."""
     return Model(model.net, model.ctrl, model.op.replace(P_load=s * model.op.P_load))
+
+
+def power_homotopy(model: Model, s: float) -> Model:
+    """``model`` with each constant-power part ``P`` replaced by ``(1 - s)`` of its conductance at
+    V_n, ``P / V_n^2``, plus ``s P`` of constant power: a linear network at ``s = 0`` with the same
+    demand at V_n, the model itself at ``s = 1``."""
+    op = model.op
+    G = op.G_load + (1.0 - s) * op.P_load / model.net.V_n**2
+    return Model(model.net, model.ctrl, op.replace(G_load=G, P_load=s * op.P_load))
 
 
 def _solve_network(model: Model, y0: np.ndarray, tol: float = 1e-10) -> np.ndarray | None:
@@ -118,11 +130,14 @@ def _solve_network(model: Model, y0: np.ndarray, tol: float = 1e-10) -> np.ndarr
 
 def continue_power(model: Model, y0: np.ndarray, s_end: float, solve, s0: float = 0.0,
                    h0: float = 0.25, rel_tol: float = 1e-4, dv_max: float = 0.05,
-                   fallback=None, leap: float = 0.0, info: dict | None = None):
+                   fallback=None, leap: float = 0.0, info: dict | None = None,
+                   model_at=scaled_power):
     """Natural-parameter continuation of a steady state in the scale ``s`` of every load's
     constant power, from ``(s0, y0)`` towards ``s_end``.
 
-    ``solve(model_at_s, y_guess)`` returns the steady state or None. A step is accepted when the
+    ``model_at(model, s)`` builds the model at ``s`` (:func:`scaled_power`, or
+    :func:`power_homotopy` from linear loads) and ``solve(model_at_s, y_guess)`` returns the
+    steady state or None. A step is accepted when the
     solve converges and no bus voltage moves by more than ``dv_max V_n`` (a larger jump means the
     solve left the branch); the step halves on failure and grows after success. ``fallback``, a
     more robust (slower) solve with the same signature, is tried once the step has become small,
@@ -145,7 +160,7 @@ def continue_power(model: Model, y0: np.ndarray, s_end: float, solve, s0: float 
 
     while s < s_end:
         s1 = min(s + h, s_end)
-        ms = scaled_power(model, s1)
+        ms = model_at(model, s1)
         y1 = solve(ms, y)
         ok = accept(y1)
         if not ok and fallback is not None and budget > 0 and h <= 1e-2 * max(s, 1e-3):
@@ -160,7 +175,7 @@ def continue_power(model: Model, y0: np.ndarray, s_end: float, solve, s0: float 
                 if leap > 0 and fallback is not None and budget > 0 and s * (1 + leap) < s_end:
                     budget -= 1
                     s1 = s * (1 + leap)
-                    y1 = fallback(scaled_power(model, s1), y)
+                    y1 = fallback(model_at(model, s1), y)
                     if accept(y1):
                         s, y, h = s1, y1, h0
                         if info is not None:
@@ -431,8 +446,9 @@ LOADABILITY_MAX = 100.0
 
 def solve_equilibrium_cpl(model: Model, tol: float = 1e-9, margin: bool = True) -> dict:
     """:func:`solve_equilibrium` for a model with constant-power loads, on the branch continued from
-    zero constant power (the high-voltage, operable equilibrium; the nose curve's lower branch is
-    another equilibrium, generally unstable, that this does not return).
+    the linear network with each constant-power part replaced by its conductance at V_n
+    (:func:`power_homotopy`; the high-voltage, operable equilibrium: the nose curve's lower
+    branch, and any equilibrium off this branch, are not returned).
 
     Adds to the result ``loadability``: the factor on every load's constant power at which that
     branch ends (a fold of the network's nose curve, or the end of the controllers' set-point
@@ -450,15 +466,15 @@ def solve_equilibrium_cpl(model: Model, tol: float = 1e-9, margin: bool = True) 
         except SolverError:
             return None
 
-    base = scaled_power(model, 0.0)
+    base = power_homotopy(model, 0.0)
     y0 = solve_equilibrium(base, tol=tol, check_unique=False)["y"]
-    s, y, done = continue_power(model, y0, 1.0, solve, fallback=robust)
+    s, y, done = continue_power(model, y0, 1.0, solve, fallback=robust, model_at=power_homotopy)
     if not done:
         raise SolverError(
-            f"no equilibrium at the loads' nominal constant power: continued from zero constant "
-            f"power, the equilibrium branch ends at {s:.4g} times the constant power (the "
-            f"loadability limit of this operating state: a fold of the network, or the DGs' "
-            f"current set-point range exhausted)")
+            f"no equilibrium at the loads' nominal constant power: continued from their "
+            f"equivalent conductance at V_n, the equilibrium branch ends at s = {s:.4g} of the "
+            f"way (the loadability limit of this operating state is below the nominal power: a "
+            f"fold of the network, or the DGs' current set-point range exhausted)")
     sol = solve_equilibrium(model, y0=y, tol=tol)
     sol["loadability"] = None
     if margin:
@@ -467,8 +483,9 @@ def solve_equilibrium_cpl(model: Model, tol: float = 1e-9, margin: bool = True) 
                                                  fallback=robust, leap=0.01, info=info)
         sol["loadability"] = float("inf") if reached else float(s_star)
         sol["loadability_end"] = None if reached else _branch_end(model, s_star, y_star, sol)
-    sol["branch"] = ("the high-voltage equilibrium, continued from zero constant power (with "
-                     "constant-power loads a lower-voltage equilibrium generally exists too)")
+    sol["branch"] = ("the high-voltage equilibrium, continued from the loads' equivalent "
+                     "conductance at V_n (with constant-power loads other equilibria generally "
+                     "exist too)")
     return sol
 
 
@@ -668,7 +685,7 @@ def with_lambda_star(case: Case) -> Case:
         return case
     c0 = c.replace(B_lambda=np.zeros_like(c.B_lambda), lambda_star=np.zeros_like(c.B_lambda))
     m = Model(case.network, c0, normal_operation(case))
-    sol = solve_equilibrium(m)
+    sol = equilibrium_of(m)
     lam = sol["y"][m.layout.lam]
     star = float(np.mean(lam[m.op.dg_on & nested]))
     return case.replace(controller=c.replace(lambda_star=np.where(nested, star, 0.0)))

@@ -246,10 +246,10 @@ def certify(case: Case, lambda_min: float = -2.0, lambda_max: float = 2.0, point
 
         return NotApplicable(case, reason)
     case = with_lambda_star(case)
-    eq = equilibrium(case)
+    eq = equilibrium(case, loadability=False)
     op = normal_operation(case)
     model = Model(case.network, case.controller, op)
-    fs = FastSubsystem(model)
+    fs = FastSubsystem(model, start=eq.y)
     m = fs.m
     lam_eq = eq.block("lambda")[fs.dgs]
     rng = np.random.default_rng(seed)

@@ -94,31 +94,35 @@ def _departs(case: Case, eq, max_real: float) -> bool:
     return bool(np.max(dv, initial=0.0) > 0.01 * net.V_n)
 
 
-def stability_limit(case: Case, tol: float = 1e-3) -> dict:
+def stability_limit(case: Case, tol: float = 1e-3, grid=None) -> dict:
     """The smallest constant-power share at which the closed loop loses small-signal stability or
-    its equilibrium, by bisection on ``[0, 1]`` to ``tol``.
+    its equilibrium: the verdict on ``grid`` (default 0, 0.1, ..., 1), then bisection to ``tol`` in
+    the first interval where it is lost (the verdict need not be monotone in the share: a loop can
+    regain stability on another branch of equilibria, which ``regained`` reports).
 
     Returns ``{"share": s or None, "cause": "unstable" | "no equilibrium" | None,
-    "max_real_below": ..., "points": n}``: ``share`` None when the loop stays stable with an
-    equilibrium up to an all-constant-power load. Assumes the case is stable at share 0 (else
-    ``share = 0.0``).
+    "max_real_below": ..., "regained": [shares on the grid past s with a stable equilibrium],
+    "points": n}``; ``share`` None when the loop is stable with an equilibrium at every grid point.
     """
     require_case(case, "stability_limit")
+    grid = np.linspace(0.0, 1.0, 11) if grid is None else np.unique(np.asarray(grid, float))
 
     def state(s):
         r = _point(case, s, simulate=False, loadability=False)
         return ("ok" if r["stable"] else "unstable" if r["equilibrium"] else "no equilibrium"), r
 
-    n = 0
-    st0, r0 = state(0.0)
-    n += 1
-    if st0 != "ok":
-        return {"share": 0.0, "cause": st0, "max_real_below": np.nan, "points": n}
-    st1, r1 = state(1.0)
-    n += 1
-    if st1 == "ok":
-        return {"share": None, "cause": None, "max_real_below": r1["max_real"], "points": n}
-    lo, hi, r_lo, cause = 0.0, 1.0, r0, st1
+    verdicts = [state(float(s)) for s in grid]
+    n = len(verdicts)
+    bad = [k for k, (st, _) in enumerate(verdicts) if st != "ok"]
+    if not bad:
+        return {"share": None, "cause": None, "max_real_below": verdicts[-1][1]["max_real"],
+                "regained": [], "points": n}
+    k = bad[0]
+    regained = [float(grid[q]) for q in range(k + 1, len(grid)) if verdicts[q][0] == "ok"]
+    if k == 0:
+        return {"share": float(grid[0]), "cause": verdicts[0][0], "max_real_below": np.nan,
+                "regained": regained, "points": n}
+    lo, hi, r_lo, cause = float(grid[k - 1]), float(grid[k]), verdicts[k - 1][1], verdicts[k][0]
     while hi - lo > tol:
         mid = 0.5 * (lo + hi)
         st, r = state(mid)
@@ -127,16 +131,17 @@ def stability_limit(case: Case, tol: float = 1e-3) -> dict:
             lo, r_lo = mid, r
         else:
             hi, cause = mid, st
-    return {"share": hi, "cause": cause, "max_real_below": r_lo["max_real"], "points": n}
+    return {"share": hi, "cause": cause, "max_real_below": r_lo["max_real"],
+            "regained": regained, "points": n}
 
 
 def cpl_sweep(case: Case, shares=None, simulate: bool = True, limit: bool = True):
     """The closed loop of ``case`` with a growing constant-power share of every load.
 
-    At each share: the equilibrium (continued from zero constant power) and its loadability limit,
-    the rightmost non-conserved eigenvalue and the smallest damping ratio, and with ``simulate``
-    the scenario's DG-voltage containment, lowest bus voltage and worst window-end sharing spread,
-    and the eigenvalue verdict checked by simulation (``departs``: a nudged run started at the
+    At each share: the equilibrium (continued from the loads' equivalent conductance) and its
+    loadability limit, the rightmost non-conserved eigenvalue and the smallest damping ratio, and
+    with ``simulate`` the scenario's DG-voltage containment, lowest bus voltage and worst window-end
+    sharing spread, and the eigenvalue verdict checked by simulation (``departs``: a nudged run started at the
     equilibrium leaves it).
     With ``limit`` also the share where small-signal stability (or the equilibrium) is lost
     (:func:`stability_limit`).

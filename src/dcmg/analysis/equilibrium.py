@@ -18,8 +18,8 @@ def equilibrium(case: Case, at: float | None = None, op: Operating | None = None
     """Equilibrium of ``case`` under normal operation (default), at the scenario's operating state
     at time ``at`` (control active), or under an explicit :class:`Operating` state.
 
-    With constant-power loads the equilibrium is the one continued from zero constant power (the
-    high-voltage branch; a lower-voltage equilibrium generally exists too), and with
+    With constant-power loads the equilibrium is the one continued from the loads' equivalent
+    conductance at V_n (the high-voltage branch; other equilibria generally exist too), and with
     ``loadability`` the result carries the loadability limit: the factor on every load's constant
     power at which that branch ends (:func:`dcmg.steady.solve_equilibrium_cpl`).
 

@@ -31,7 +31,7 @@ import scipy.sparse.linalg as spla
 from .. import control as ctl
 from ..loads import W_P, cpl_current, d_cpl_current
 from ..model import Model
-from ..steady import _dphi, _Sub, network_steady_state, v_of_p
+from ..steady import _dphi, _phi, _Sub, network_steady_state, v_of_p
 
 
 @dataclass
@@ -58,8 +58,9 @@ class FastSubsystem:
         Any model of the grid; only its network, controller and operating state are used.
     """
 
-    def __init__(self, model: Model):
+    def __init__(self, model: Model, start: np.ndarray | None = None):
         self.model = model
+        self._start = None if start is None else np.asarray(start, float)
         net, c, op = model.net, model.ctrl, model.op
         self.dgs = np.flatnonzero(op.dg_on)
         d = self.dgs
@@ -157,15 +158,22 @@ class FastSubsystem:
         return np.concatenate([F1, F2, F3], axis=1), J, dF, (v, u)
 
     # --- solve -----------------------------------------------------------------------------------
-    def _guess(self, N: int) -> np.ndarray:
-        """The start of Newton: p = 0 and the network's steady state under u = V*."""
+    def _guess(self, N: int, from_start: bool = False) -> np.ndarray:
+        """The start of Newton: p = 0 and the network's steady state under u = V*; with constant
+        power, ``from_start`` and a ``start`` state (the equilibrium), that state instead: the
+        continuation from the equilibrium's lambda then starts at its solution."""
         if not self.cpl:
             I0 = self.A_u @ np.full(self.m, self.c.V_star) + self.b
             return np.tile(np.concatenate([np.zeros(self.m), I0]), (N, 1))
         mdl = self.model
-        y = network_steady_state(Model(mdl.net, mdl.ctrl, mdl.op.replace(control_on=False)))
         lay = mdl.layout
-        x0 = np.concatenate([np.zeros(self.m), y[lay.I_G][self.dgs], y[lay.V_N][self._bus_idx]])
+        if from_start and self._start is not None:     # a closed-loop state (the equilibrium)
+            y = self._start
+            p0 = _phi(y[lay.v][self.dgs], self._sub, self.K_v, self.alpha, self.B_v)
+        else:
+            y = network_steady_state(Model(mdl.net, mdl.ctrl, mdl.op.replace(control_on=False)))
+            p0 = np.zeros(self.m)
+        x0 = np.concatenate([p0, y[lay.I_G][self.dgs], y[lay.V_N][self._bus_idx]])
         return np.tile(x0, (N, 1))
 
     def solve(self, lam: np.ndarray, tol: float = 1e-11, max_iter: int = 60,
@@ -234,7 +242,7 @@ class FastSubsystem:
     def _continue(self, lam, x, r, bad, lam0, tol, max_iter, steps):
         idx = np.flatnonzero(bad)
         L0 = np.broadcast_to(lam0, (idx.size, lam.shape[1]))
-        xc = self._guess(idx.size)
+        xc = self._guess(idx.size, from_start=True)
         rc = np.full(idx.size, np.inf)
         alive = np.ones(idx.size, bool)         # a point whose path breaks off is not pursued
         for s in np.linspace(0.0, 1.0, steps + 1):

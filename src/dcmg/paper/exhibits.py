@@ -273,7 +273,8 @@ def beyond(data: dict) -> tuple[list[Figure], list[Table]]:
                          "bus min [p.u.]": r["bus_min_pu"],
                          "window-end spread, max": r["spread_end_max"],
                          "stability lost at share": (lim.get("share") if lim.get("share")
-                                                     is not None else "not up to 1")})
+                                                     is not None else "not up to 1"),
+                         "stable again at": ", ".join(f"{x:g}" for x in lim.get("regained", []))})
     tabs = [Table("beyond_cpl", "BEYOND", "Constant-power loads on paper4, Schemes 4, 5 and PI",
                   "Per share: the small-signal verdict (checked by a nudged run from the "
                   "equilibrium), the loadability limit, and the paper's event scenario run with "
