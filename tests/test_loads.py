@@ -221,21 +221,26 @@ def test_with_constant_power_keeps_the_demand_at_nominal_voltage():
         dcmg.with_constant_power(case, 1.5)
 
 
-def test_stability_limit_matches_the_lc_closed_form():
-    """One source E behind R, L; a bus C with the load G (1 - s) + constant power s G V_n^2: the
+def lc_critical_share(R, L, C, G, E):
+    """One source E behind R, L; a bus C with the load G (1 - s) + constant power s G E^2: the
     steady state solves (1 + R G') V^2 - E V + R P = 0 and the loop is stable while
-    R/L + (G' - P / V^2) / C > 0. The critical share from that closed form (a scalar root, no dcmg
-    code involved) and dcmg's bisection on its eigenvalues agree."""
+    R/L + (G' - P / V^2) / C > 0. The critical share of that closed form (a scalar root, no dcmg
+    code involved)."""
     from scipy.optimize import brentq
-
-    R, L, C, G, E = 0.1, 1e-3, 2e-3, 1.0, 48.0
 
     def margin(s):
         Gs, P = (1 - s) * G, s * G * E**2
         V = (E + np.sqrt(E * E - 4 * (1 + R * Gs) * R * P)) / (2 * (1 + R * Gs))
         return R / L + (Gs - P / V**2) / C
 
-    s_crit = brentq(margin, 0.0, 1.0, xtol=1e-12)
+    return brentq(margin, 0.0, 1.0, xtol=1e-12)
+
+
+def test_stability_limit_matches_the_lc_closed_form():
+    """The critical share of :func:`lc_critical_share` and dcmg's bisection on its eigenvalues
+    agree."""
+    R, L, C, G, E = 0.1, 1e-3, 2e-3, 1.0, 48.0
+    s_crit = lc_critical_share(R, L, C, G, E)
     case = case_of(one_dg(0.0, G=G, R_dg=R, L_dg=L, C=C))
     lim = dcmg.stability_limit(case, tol=1e-4)
     assert lim["cause"] == "unstable"
@@ -250,12 +255,14 @@ def test_cpl_sweep_result_and_cli(tmp_path):
     from dcmg.cli import cli
 
     case = case_of(one_dg(0.0, G=1.0, R_dg=0.1, L_dg=1e-3, C=2e-3))
-    sw = dcmg.cpl_sweep(case, shares=[0.0, 0.3, 0.8])
+    s_crit = lc_critical_share(0.1, 1e-3, 2e-3, 1.0, 48.0)
+    shares = [0.0, 0.5 * s_crit, 0.5 * (1 + s_crit)]
+    sw = dcmg.cpl_sweep(case, shares=shares)
     df = sw.to_frame()
-    assert list(df.index) == [0.0, 0.3, 0.8]
-    assert df["stable"].tolist() == [True, True, False]
+    assert list(df.index) == pytest.approx(shares)
+    assert df["stable"].tolist() == [s < s_crit for s in shares]      # the closed form
     assert (df["departs"] == ~df["stable"]).all()              # eigenvalues vs simulation
-    assert sw.limit["share"] == pytest.approx(0.53, abs=0.05)
+    assert sw.limit["share"] == pytest.approx(s_crit, abs=2e-3)
     files = {p.name for p in sw.save(tmp_path / "sw")}
     assert {"cpl_sweep.csv", "cpl_sweep.json", "cpl_sweep.png"} <= files
     r = CliRunner().invoke(cli, ["cpl-sweep", "paper4", "--shares", "0:0.2:2", "--no-simulate",
