@@ -220,7 +220,7 @@ def cpl_sweep_cmd(case, scheme, sets, shares, no_simulate, no_limit, out, as_jso
     """Turn a growing share of every load of CASE into constant power (same demand at V_n) and
     report, per share, the equilibrium's loadability limit, the rightmost mode and the scenario's
     containment and sharing, and the share where small-signal stability is lost. paper4 Scheme 4
-    with 11 shares takes about 10 s."""
+    with 11 shares takes about 12 s."""
     from pathlib import Path
 
     from .analysis.constant_power import cpl_sweep
