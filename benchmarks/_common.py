@@ -33,6 +33,16 @@ def run_solve_ivp(case, t_eval, method="BDF", rtol=1e-6, atol=1e-6, analytic_jac
     return _window_loop(case, t_eval, t_end, solve)
 
 
+def best(f, repeat: int):
+    """``(result of the last call, best wall time)`` of ``repeat`` calls of ``f``."""
+    out, times = None, []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = f()
+        times.append(time.perf_counter() - t0)
+    return out, min(times)
+
+
 def cvode_available() -> bool:
     """Whether SUNDIALS (the ``scikit-sundae`` binding) can be imported."""
     try:

@@ -16,24 +16,14 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from _common import cvode_available, deviation, run_cvode, run_solve_ivp  # noqa: E402
+from _common import best, cvode_available, deviation, run_cvode, run_solve_ivp  # noqa: E402
 
 import dcmg  # noqa: E402
 from dcmg.simulate import default_times  # noqa: E402
-
-
-def best(f, repeat):
-    out, times = None, []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = f()
-        times.append(time.perf_counter() - t0)
-    return out, min(times)
 
 
 def main():
@@ -67,8 +57,9 @@ def main():
     print(f"  {'integrator':16s} {'wall [s]':>9s} {'x dcmg':>8s}" + ("" if ref is None else
                                                                   f" {'deviation':>10s}"))
     rows = [("dcmg Rodas3", t1, tr1.y)]
-    for name, f in peers.items():
-        (Y, st), _ = best(f, 1)
+    for name, f in peers.items():             # best of 2 (the first call also warms caches)
+        runs = [f() for _ in range(2)]
+        Y, st = min(runs, key=lambda r: r[1]["wall_s"])
         rows.append((name, st["wall_s"], Y))
     for name, w, Y in rows:
         line = f"  {name:16s} {w:9.4f} {w / t1:7.1f}x"

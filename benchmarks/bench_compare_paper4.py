@@ -24,20 +24,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from _common import cvode_available, deviation, run_cvode, run_solve_ivp  # noqa: E402
+from _common import best, cvode_available, deviation, run_cvode, run_solve_ivp  # noqa: E402
 
 import dcmg  # noqa: E402
 from dcmg.analysis.compare import DEFAULT, fleet  # noqa: E402
 from dcmg.simulate import default_times  # noqa: E402
-
-
-def best(f, repeat):
-    out, times = None, []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = f()
-        times.append(time.perf_counter() - t0)
-    return out, min(times)
 
 
 def main():

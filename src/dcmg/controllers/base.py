@@ -18,6 +18,7 @@ A new linear controller is a subclass implementing :meth:`assemble` (and :meth:`
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -57,7 +58,7 @@ class Part:
     u0: list = field(default_factory=list)       # [(dg_rows, vals)]
 
 
-class ControllerType:
+class ControllerType(ABC):
     """Base class of the controllers (see the module docstring).
 
     Class attributes
@@ -85,9 +86,9 @@ class ControllerType:
     fixed: dict = {}
     certificate = "the paper's certificate is for its nested controller only"
 
+    @abstractmethod
     def assemble(self, asm: Assembly) -> Part:
         """The constant part of this controller's equations for the DGs ``asm.idx``."""
-        raise NotImplementedError
 
     def row_scale(self, ctrl, idx: np.ndarray, net) -> tuple[np.ndarray, np.ndarray]:
         """Per-slot ``(row, column)`` scales of the steady-state solve, shape (3, len(idx)):
