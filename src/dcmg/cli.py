@@ -122,6 +122,15 @@ def sweep_values(spec: str, source: str = "") -> tuple[str, np.ndarray]:
 
 
 
+def _tolerances(f):
+    """The integrator's ``--rtol`` / ``--atol`` options (one declaration for every command that
+    simulates)."""
+    f = click.option("--atol", type=float, default=1e-6, show_default=True,
+                     help="Absolute tolerance [SI units of each state], in [1e-15, 1].")(f)
+    return click.option("--rtol", type=float, default=1e-6, show_default=True,
+                        help="Relative tolerance, in [1e-12, 1e-2].")(f)
+
+
 @cli.command("cases")
 @_guard
 def cases_cmd():
@@ -141,10 +150,7 @@ def cases_cmd():
               help="Output directory (default: out/<case>-<scheme>).")
 @click.option("--format", "fmt", type=click.Choice(["csv", "parquet"]), default="csv",
               show_default=True, help="Time-series table format.")
-@click.option("--rtol", type=float, default=1e-6, show_default=True,
-              help="Relative tolerance, in [1e-12, 1e-2].")
-@click.option("--atol", type=float, default=1e-6, show_default=True,
-              help="Absolute tolerance [SI units of each state], in [1e-15, 1].")
+@_tolerances
 @click.option("--no-figures", is_flag=True, help="Skip the PNG panels.")
 @click.option("--json", "as_json", is_flag=True, help="Print summary.json to stdout.")
 @_guard
@@ -264,10 +270,7 @@ def cpl_sweep_cmd(case, scheme, sets, shares, no_simulate, no_limit, out, as_jso
 @click.option("--t-end", type=float, default=None, help="Stop time [s] (default: the scenario's).")
 @click.option("--out", "out", default=None, type=click.Path(file_okay=False),
               help="Output directory (default: out/compare-<case>-<scheme>).")
-@click.option("--rtol", type=float, default=1e-6, show_default=True,
-              help="Relative tolerance, in [1e-12, 1e-2].")
-@click.option("--atol", type=float, default=1e-6, show_default=True,
-              help="Absolute tolerance [SI units of each state], in [1e-15, 1].")
+@_tolerances
 @click.option("--no-figures", is_flag=True, help="Skip the figures.")
 @click.option("--json", "as_json", is_flag=True, help="Print comparison.json to stdout.")
 @_guard
