@@ -20,6 +20,9 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationErr
 from .case import Case
 from .controllers import CONTROLLERS, Controller, make_controller
 from .controllers.registry import PARAMS, TYPE_DEFAULT, TYPE_FIELD, Band
+from .converter import MODELS as CONVERTER_MODELS
+from .converter import PARAMS as CONVERTER_PARAMS
+from .converter import Converter
 from .errors import InputError, InputTypeError, ModelError
 from .events import LOAD_FIELDS, Event, Scenario, operating_point, validate_event, windows
 from .loads import V_P_DEFAULT
@@ -160,6 +163,21 @@ def _controller_model():
 ControllerIn = _controller_model()
 
 
+def _converter_model():
+    """The ``[converter]`` schema, generated from :data:`dcmg.converter.PARAMS`: ``model`` (one
+    name or one per DG) and each parameter as a number or a per-DG list (bounds checked after)."""
+    from pydantic import create_model
+
+    fields: dict[str, Any] = {"model": (str | list[str], CONVERTER_MODELS[0])}
+    for p in CONVERTER_PARAMS.values():
+        kind = float | list[float]
+        fields[p.name] = ((kind | None), p.default)
+    return create_model("ConverterIn", __base__=_Strict, **fields)
+
+
+ConverterIn = _converter_model()
+
+
 class ScaleIn(_Strict):
     I_rated: PosFactor = 1.0
     G: Factor = 1.0
@@ -196,6 +214,7 @@ class CaseIn(_Strict):
     load: list[LoadIn] = []
     communication: CommIn = CommIn()
     controller: ControllerIn = ControllerIn()
+    converter: ConverterIn = ConverterIn()
     scale: ScaleIn = ScaleIn()
     scenario: ScenarioIn = ScenarioIn()
     event: list[EventIn] = []
@@ -209,7 +228,8 @@ VARIANT_META = ("description", "paper_assumption4", "paper_says")
 #: sections that are lists of named tables (addressed by name in dotted paths)
 _LISTS = {"bus": BusIn, "line": LineIn, "dg": DGIn, "load": LoadIn, "event": EventIn}
 _TABLES = {"case": CaseMeta, "per_unit": PerUnit, "communication": CommIn,
-           "controller": ControllerIn, "scale": ScaleIn, "scenario": ScenarioIn}
+           "controller": ControllerIn, "converter": ConverterIn, "scale": ScaleIn,
+           "scenario": ScenarioIn}
 
 # --- reading -------------------------------------------------------------------------------------
 
@@ -587,6 +607,7 @@ def _build_network(c: CaseIn, source: str) -> Network:
                              f"must be below case.V_n = {c.case.V_n:g} V")
     links, weights = _build_links(c.communication, dgs, source)
     f = np.array
+    conv = _build_converter(c, dgs, source)
     return Network(
         V_n=c.case.V_n, buses=tuple(buses), C=f([b.C for b in c.bus], float),
         lines=tuple(lines), line_from=f(lf, int), line_to=f(lt, int),
@@ -594,8 +615,46 @@ def _build_network(c: CaseIn, source: str) -> Network:
         dgs=tuple(dgs), dg_bus=f(dbus, int), R_dg=f(R_G, float), L_dg=f(L_G, float),
         I_rated=f(Ir, float), loads=tuple(loads), load_bus=f(lb, int),
         G_load=f(G, float), I_load=f(Ic, float), P_load=f(Pc, float), V_P_load=f(VP, float),
-        links=f(links, int).reshape(-1, 2), link_weight=f(weights, float),
+        links=f(links, int).reshape(-1, 2), link_weight=f(weights, float), converter=conv,
     )
+
+
+def _build_converter(c: CaseIn, dgs: list[str], source: str) -> Converter:
+    """``[converter]``: the model per DG and its parameters (bounds and the loops' rules)."""
+    ci, n = c.converter, len(dgs)
+    models = ci.model if isinstance(ci.model, list) else [ci.model] * n
+    if len(models) != n:
+        raise InputError(f"{source}: converter.model = {ci.model!r}: a per-DG list needs {n} "
+                         f"entries, got {len(models)}")
+    for m in models:
+        if m not in CONVERTER_MODELS:
+            raise InputError(f"{source}: converter.model = {m!r}: unknown converter model (known: "
+                             f"{', '.join(CONVERTER_MODELS)})")
+    vals = {}
+    for name, p in CONVERTER_PARAMS.items():
+        raw, path = getattr(ci, name), f"converter.{name}"
+        if raw is None:
+            vals[name] = np.full(n, -np.inf if name == "d_min" else np.inf)
+            continue
+        arr = _per_dg(raw, n, {}, source, path)
+        ok = np.array([p.check(x) for x in arr])
+        bad = raw if not isinstance(raw, list) else raw[int(np.argmin(ok))]
+        _require(ok, source, path, bad, f"must be in {p.bounds_text} {p.unit}".rstrip())
+        vals[name] = arr
+    conv = Converter(averaged=np.array([m == "averaged" for m in models]), **vals)
+    av = conv.averaged
+    for i in np.flatnonzero(av):
+        where = f" (DG {dgs[i]})"
+        if not conv.f_v[i] < conv.f_i[i]:
+            raise InputError(f"{source}: converter.f_v = {conv.f_v[i]:g} Hz{where}: the voltage "
+                             f"loop must be slower than the current loop (f_i = {conv.f_i[i]:g} Hz)")
+        if not conv.d_min[i] < conv.d_max[i]:
+            raise InputError(f"{source}: converter.d_min = {conv.d_min[i]:g}{where}: must be "
+                             f"below converter.d_max = {conv.d_max[i]:g}")
+        if not conv.V_dc[i] > c.case.V_n:
+            raise InputError(f"{source}: converter.V_dc = {conv.V_dc[i]:g} V{where}: a buck "
+                             f"converter needs an input voltage above case.V_n = {c.case.V_n:g} V")
+    return conv
 
 
 def _build_links(comm: CommIn, dgs: list[str], source: str):

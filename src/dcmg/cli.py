@@ -190,6 +190,12 @@ def simulate_cmd(case, scheme, sets, t_end, out, fmt, rtol, atol, no_figures, as
     click.echo(f"DG voltage containment: {'yes' if s['voltage_containment'] else 'NO'} "
                f"(u in [{s['u_min']:.3f}, {s['u_max']:.3f}] V, band "
                f"[{s['V_min']:.3f}, {s['V_max']:.3f}] V)")
+    cs = s.get("converters")
+    if cs:
+        click.echo(f"converter outputs (averaged: {', '.join(cs['dgs'])}) within the band: "
+                   f"{'yes' if cs['voltage_containment'] else 'NO'} (v_C in [{cs['v_C_min']:.3f}, "
+                   f"{cs['v_C_max']:.3f}] V; duty cycle in [{cs['duty_min']:.3f}, "
+                   f"{cs['duty_max']:.3f}])")
     bv = s["bus_voltages"]
     click.echo(f"bus voltages within the band: {'yes' if bv['within_band'] else 'NO'} "
                f"(V_N in [{bv['min']:.3f}, {bv['max']:.3f}] V"
@@ -443,6 +449,15 @@ def certify_cmd(case, scheme, sets, lambda_min, lambda_max, points, samples, no_
                f"rate = {b['rate']:.3g} (at the equilibrium: nu = {b['at_equilibrium']['nu']:.3g}, "
                f"Phi = {b['at_equilibrium']['Phi']:.3g}, rate = {b['at_equilibrium']['rate']:.3g}); "
                "the verdict covers Assumptions 1, 2 and 4, the bounds are reported beside it")
+    cv = d.get("converter")
+    if cv:
+        dr = cv["duty_range"]
+        click.echo(f"  averaged converters ({', '.join(cv['averaged_dgs'])}): Assumption 4 "
+                   + cv["assumption4"] + (f" (duty cycle needed: {dr[0]:.3f} to {dr[1]:.3f})"
+                                          if dr else ""))
+        click.echo(f"      Assumption 2: {cv['assumption2']}: epsilon = {cv['epsilon_s']:.3g} s "
+                   f"against {cv['epsilon_zero_order_s']:.3g} s with zero-order converters")
+        click.echo(f"      Theorem 2: {cv['theorem2']}")
     for note in (a2.get("note"), a4.get("note")):
         if note:
             click.echo(f"  note: {note}")

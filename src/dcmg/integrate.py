@@ -161,7 +161,8 @@ def _hermite(y0, f0, y1, f1, h, th):
 
 
 @nb.njit(cache=True, nogil=True)
-def _initial_step(y, f0, t_span, rtol, atol, h_max, Aptr, Aind, Adat, c, P, S, off, Qi, Qf):
+def _initial_step(y, f0, t_span, rtol, atol, h_max, Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci,
+                  Cf, Dptr, Di, Dc):
     """Hairer-Wanner starting step for a method of order 3."""
     n = y.size
     d0 = 0.0
@@ -174,7 +175,7 @@ def _initial_step(y, f0, t_span, rtol, atol, h_max, Aptr, Aind, Adat, c, P, S, o
     d1 = np.sqrt(d1 / n)
     h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
     h0 = min(h0, t_span)
-    f1 = K.rhs(y + h0 * f0, Aptr, Aind, Adat, c, P, S, off, Qi, Qf)
+    f1 = K.rhs(y + h0 * f0, Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
     d2 = 0.0
     for i in range(n):
         sc = atol[i] + rtol * abs(y[i])
@@ -196,7 +197,8 @@ def _step_factor(err):
 
 @nb.njit(cache=True, nogil=True)
 def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps,
-                 Aptr, Aind, Adat, c, P, S, off, Qi, Qf, J0, Jind, Jptr, nlpos):
+                 Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc, J0, Jind, Jptr,
+                 nlpos):
     """Integrate one window with the compiled dense loop.
 
     Returns ``(y_end, Y_out, stats, status, t_reached)``; ``Y_out[k]`` is the state at
@@ -214,8 +216,9 @@ def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps,
         k += 1
     if t1 <= t0:
         return y, Y, stats, 0, t
-    f0 = K.rhs(y, Aptr, Aind, Adat, c, P, S, off, Qi, Qf)
-    h = _initial_step(y, f0, t1 - t0, rtol, atol, h_max, Aptr, Aind, Adat, c, P, S, off, Qi, Qf)
+    f0 = K.rhs(y, Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
+    h = _initial_step(y, f0, t1 - t0, rtol, atol, h_max, Aptr, Aind, Adat, c, P, S, off, Qi, Qf,
+                      Ci, Cf, Dptr, Di, Dc)
     stats[2] += 3
     need_jac = True
     Jd = np.empty((n, n))
@@ -231,7 +234,8 @@ def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps,
             status = -2
             break
         if need_jac:
-            Jd = K.csc_to_dense(K.jac_data(y, J0, nlpos, P, S, off, Qi, Qf), Jind, Jptr, n)
+            Jd = K.csc_to_dense(K.jac_data(y, J0, nlpos, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc),
+                                Jind, Jptr, n)
             stats[3] += 1
             need_jac = False
         W = -Jd
@@ -243,17 +247,17 @@ def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps,
         u1 = lu_solve(LU, piv, f0)
         u2 = lu_solve(LU, piv, f0 + (C21 / h) * u1)
         y3 = y + A31 * u1
-        u3 = lu_solve(LU, piv, K.rhs(y3, Aptr, Aind, Adat, c, P, S, off, Qi, Qf)
+        u3 = lu_solve(LU, piv, K.rhs(y3, Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
                       + (C31 * u1 + C32 * u2) / h)
         y4 = y + A41 * u1 + A43 * u3
-        u4 = lu_solve(LU, piv, K.rhs(y4, Aptr, Aind, Adat, c, P, S, off, Qi, Qf)
+        u4 = lu_solve(LU, piv, K.rhs(y4, Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
                       + (C41 * u1 + C42 * u2 + C43 * u3) / h)
         stats[2] += 2
         ynew = y4 + u4
         err = _wrms(u4, y, ynew, rtol, atol)
         fac = _step_factor(err)
         if err <= 1.0:
-            f1 = K.rhs(ynew, Aptr, Aind, Adat, c, P, S, off, Qi, Qf)
+            f1 = K.rhs(ynew, Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
             stats[2] += 1
             if not np.all(np.isfinite(f1)):
                 status = -3
@@ -281,7 +285,8 @@ def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps,
 
 
 def rodas3_sparse(y0, t0, t1, t_out, rtol, atol, h_max, max_steps,
-                  Aptr, Aind, Adat, c, P, S, off, Qi, Qf, J0, Jind, Jptr, nlpos):
+                  Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc, J0, Jind, Jptr,
+                 nlpos):
     """Same method and control as :func:`rodas3_dense`, around a sparse LU (SuperLU)."""
     n = y0.size
     Y = np.empty((t_out.size, n))
@@ -292,7 +297,7 @@ def rodas3_sparse(y0, t0, t1, t_out, rtol, atol, h_max, max_steps,
     Y[:k] = y
     if t1 <= t0:
         return y, Y, stats, 0, t
-    args = (Aptr, Aind, Adat, c, P, S, off, Qi, Qf)
+    args = (Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
     f0 = K.rhs(y, *args)
     h = _initial_step(y, f0, t1 - t0, rtol, atol, h_max, *args)
     stats[2] += 3
@@ -310,7 +315,8 @@ def rodas3_sparse(y0, t0, t1, t_out, rtol, atol, h_max, max_steps,
             status = -2
             break
         if J is None:
-            J = sp.csc_matrix((K.jac_data(y, J0, nlpos, P, S, off, Qi, Qf), Jind, Jptr), shape=(n, n))
+            J = sp.csc_matrix((K.jac_data(y, J0, nlpos, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc),
+                               Jind, Jptr), shape=(n, n))
             stats[3] += 1
         # minimum-degree ordering on A^T + A: about 25-50 % less fill than COLAMD on feeders
         lu = spla.splu((eye / (GAMMA * h) - J).tocsc(), permc_spec="MMD_AT_PLUS_A")

@@ -14,7 +14,11 @@ for the numpy post-processing and for the kernels). The model packs its data int
 - ``off``: offsets of the ``I_G``, ``v``, ``lambda`` blocks and ``n_dg``;
 - the constant-power loads (:mod:`dcmg.loads`), one column per connected load with ``P != 0``:
   ``Qi`` (2 x n_q, int) its bus-voltage state and the position of that state's diagonal in the
-  Jacobian's data, ``Qf`` (3 x n_q) ``P / C`` of its bus, its threshold ``V_P`` and width ``w``.
+  Jacobian's data, ``Qf`` (3 x n_q) ``P / C`` of its bus, its threshold ``V_P`` and width ``w``;
+- the averaged converters' nonlinear terms (:mod:`dcmg.converter`; their linear terms are in ``A``):
+  ``Ci``, ``Cf``, ``Dptr``, ``Di``, ``Dc`` as documented in ``Model._converter_terms``. A
+  converter's inner loops receive the nested set-point's nonlinear part, and with duty-cycle
+  limits the correction ``clip(m) - m`` of its inductor and current-integrator rows.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ import numba as nb
 import numpy as np
 
 from . import control as C
+from . import converter as CV
 from . import loads as LD
 
 _jit = nb.njit(cache=True, nogil=True)
@@ -30,13 +35,14 @@ _jit = nb.njit(cache=True, nogil=True)
 omega1, d_omega1, omega2, d_omega2_dI = C.omega1, C.d_omega1, C.omega2, C.d_omega2_dI
 sigma, d_sigma, gamma, d_gamma = C.sigma, C.d_sigma, C.gamma, C.d_gamma
 cpl_current, d_cpl_current = LD.cpl_current, LD.d_cpl_current
+duty_clip, d_duty_clip = CV.clip, CV.d_clip
 
 P_ROWS = ("iLG", "itau", "itaup", "Lam", "D1", "D2", "k_p", "K_I", "D_I", "K_v", "alpha", "fam",
           "sat")
 
 
 @_jit
-def rhs(y, Aptr, Aind, Adat, c, P, S, off, Qi, Qf):
+def rhs(y, Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc):
     """``A y + c + N(y)``."""
     n = y.size
     f = np.empty(n)
@@ -48,6 +54,8 @@ def rhs(y, Aptr, Aind, Adat, c, P, S, off, Qi, Qf):
     for q in range(Qi.shape[1]):
         r = Qi[0, q]
         f[r] -= cpl_current(y[r], Qf[0, q], Qf[1, q], Qf[2, q])
+    ncv = Ci.shape[1]
+    unl = np.zeros(off[3] if ncv else 0)      # the nested set-points, for the converters' loops
     if S[4] != 0.0:
         oI, ov, ol, ni = off[0], off[1], off[2], off[3]
         Vs, b, vp, vn = S[0], S[1], S[2], S[3]
@@ -64,33 +72,77 @@ def rhs(y, Aptr, Aind, Adat, c, P, S, off, Qi, Qf):
             f[oI + i] += P[0, i] * u
             f[ov + i] += P[1, i] * (P[9, i] * sg - gamma(v, P[10, i], b, vp, vn))
             f[ol + i] -= P[2, i] * sg
+            if ncv:
+                unl[i] = u
+    for q in range(ncv):
+        if Ci[4, q] == 0:
+            continue
+        Nu = unl[Ci[0, q]]
+        f[Ci[1, q]] += Cf[0, q] * Nu
+        f[Ci[2, q]] += Cf[1, q] * Nu
+        f[Ci[3, q]] += Cf[2, q] * Nu
+        if Ci[5, q] != 0:
+            m = Cf[9, q] + Cf[3, q] * Nu
+            for k in range(Dptr[q], Dptr[q + 1]):
+                m += Dc[k] * y[Di[0, k]]
+            ex = duty_clip(m, Cf[6, q], Cf[7, q], Cf[8, q]) - m
+            f[Ci[2, q]] += Cf[4, q] * ex
+            f[Ci[3, q]] += Cf[5, q] * ex
     return f
 
 
 @_jit
-def jac_data(y, J0, nlpos, P, S, off, Qi, Qf):
+def jac_data(y, J0, nlpos, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc):
     """Values of the Jacobian on its fixed CSC pattern (``J0`` holds the constant part)."""
     data = J0.copy()
     for q in range(Qi.shape[1]):
         data[Qi[1, q]] -= d_cpl_current(y[Qi[0, q]], Qf[0, q], Qf[1, q], Qf[2, q])
+    ncv = Ci.shape[1]
+    nd = off[3] if ncv else 0
+    unl = np.zeros(nd)
+    dNu = np.zeros((3, nd))                   # d(set-point) / d(v, lambda, I_G)
     if S[4] != 0.0:
         oI, ov, ol, ni = off[0], off[1], off[2], off[3]
-        b, vp, vn = S[1], S[2], S[3]
+        Vs, b, vp, vn = S[0], S[1], S[2], S[3]
         has2 = S[5] != 0.0
         for i in range(ni):
             if P[11, i] == 0.0:
                 continue
             v = y[ov + i]
             lam = y[ol + i]
-            data[nlpos[0, i]] += P[0, i] * d_omega1(v, P[4, i])
+            d1 = d_omega1(v, P[4, i])
+            data[nlpos[0, i]] += P[0, i] * d1
+            if ncv:
+                dNu[0, i] = d1
+                unl[i] = omega1(v, Vs, P[4, i])
             if has2:
                 g = d_omega2_dI(lam, y[oI + i], P[3, i], P[5, i], P[6, i])
                 data[nlpos[1, i]] -= P[0, i] * g
                 data[nlpos[2, i]] += P[0, i] * g / P[3, i]
+                if ncv:
+                    dNu[1, i] = g / P[3, i]
+                    dNu[2, i] = -g
+                    unl[i] -= omega2(lam, y[oI + i], P[3, i], P[5, i], P[6, i])
             data[nlpos[3, i]] -= P[1, i] * d_gamma(v, P[10, i], b, vp, vn)
             ds = d_sigma(lam, P[8, i]) if P[12, i] != 0.0 else 1.0
             data[nlpos[4, i]] += P[1, i] * P[9, i] * ds
             data[nlpos[5, i]] -= P[2, i] * ds
+    for q in range(ncv):
+        if Ci[4, q] == 0:
+            continue
+        i = Ci[0, q]
+        dc = 0.0                              # d clip / dm - 1
+        if Ci[5, q] != 0:
+            m = Cf[9, q] + Cf[3, q] * unl[i]
+            for k in range(Dptr[q], Dptr[q + 1]):
+                m += Dc[k] * y[Di[0, k]]
+            dc = d_duty_clip(m, Cf[6, q], Cf[7, q], Cf[8, q]) - 1.0
+        for k in range(Dptr[q], Dptr[q + 1]):
+            dN = dNu[Di[1, k], i] if Di[1, k] >= 0 else 0.0
+            dm = Dc[k] + Cf[3, q] * dN
+            data[Di[2, k]] += Cf[0, q] * dN
+            data[Di[3, k]] += Cf[1, q] * dN + Cf[4, q] * dc * dm
+            data[Di[4, k]] += Cf[2, q] * dN + Cf[5, q] * dc * dm
     return data
 
 

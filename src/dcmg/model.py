@@ -38,25 +38,39 @@ import scipy.sparse as sp
 from . import control as ctl
 from . import kernels as K
 from .controllers import CONTROLLERS, Assembly, Controller
+from .converter import STATES
 from .loads import W_P
 from .network import Network
 from .operating import Operating
 
 BLOCKS = ("I_G", "I_E", "V_N", "v", "lambda", "zeta")
+#: the blocks of the averaged converters' states (:mod:`dcmg.converter`)
+CONVERTER_BLOCKS = STATES
 
 
 @dataclass(frozen=True)
 class Layout:
-    """Named slices of the state vector."""
+    """Named slices of the state vector; ``n_cv`` DGs with the averaged converter model add the
+    blocks ``i_L, v_C, x_v, x_c`` (:data:`CONVERTER_BLOCKS`) at the end, one entry per such DG."""
 
     n_dg: int
     n_line: int
     n_bus: int
+    n_cv: int = 0
+
+    @classmethod
+    def of(cls, net: Network) -> Layout:
+        """The layout of ``net``'s state vector."""
+        return cls(net.n_dg, net.n_line, net.n_bus, net.n_cv)
+
+    @property
+    def blocks(self) -> tuple[str, ...]:
+        return BLOCKS + (CONVERTER_BLOCKS if self.n_cv else ())
 
     @property
     def sizes(self) -> tuple[int, ...]:
         i, j, k = self.n_dg, self.n_line, self.n_bus
-        return (i, j, k, i, i, i)
+        return (i, j, k, i, i, i) + ((self.n_cv,) * 4 if self.n_cv else ())
 
     @property
     def n(self) -> int:
@@ -65,11 +79,11 @@ class Layout:
     @cached_property
     def offsets(self) -> dict[str, int]:
         off = np.concatenate([[0], np.cumsum(self.sizes)])
-        return {b: int(o) for b, o in zip(BLOCKS, off[:-1], strict=True)}
+        return {b: int(o) for b, o in zip(self.blocks, off[:-1], strict=True)}
 
     def slice(self, block: str) -> slice:
         o = self.offsets[block]
-        return slice(o, o + self.sizes[BLOCKS.index(block)])
+        return slice(o, o + self.sizes[self.blocks.index(block)])
 
     @property
     def I_G(self) -> slice:
@@ -108,6 +122,9 @@ class Layout:
         for q, b in enumerate(BLOCKS[3:]):
             for i, d in enumerate(net.dgs):
                 out.append(f"{slot_name(ctrl, i, q) if ctrl is not None else b}[{d}]")
+        if self.n_cv:
+            cv = net.converter.idx
+            out += [f"{b}[{net.dgs[i]}]" for b in CONVERTER_BLOCKS for i in cv]
         return out
 
 
@@ -131,7 +148,7 @@ class Model:
 
     def __init__(self, net: Network, ctrl: Controller, op: Operating):
         self.net, self.ctrl, self.op = net, ctrl, op
-        self.layout = lay = Layout(net.n_dg, net.n_line, net.n_bus)
+        self.layout = lay = Layout.of(net)
         self.Lam = 1.0 / net.I_rated
         dg_on, line_on, bus_on = op.dg_on, op.line_on, op.bus_on
         self.active = active = dg_on & op.control_on
@@ -186,11 +203,17 @@ class Model:
                 for r, v in part.u0:
                     np.add.at(u0, r, v)
                 self.invariants += ct.invariants(asm)
+        # u drives the RL filter of a zero-order DG directly; an averaged converter's inner loops
+        # track it instead (and its capacitor voltage drives the filter, _converter_terms)
+        uI = self._iLG.copy()
+        uI[net.converter.idx] = 0.0
+        self._uI = uI
         for r, col, v in U:                                         # L_G dI_G: +u (linear part)
-            T.append((oI + r, col, self._iLG[r] * v))
-        c[lay.I_G] += self._iLG * u0
+            T.append((oI + r, col, uI[r] * v))
+        c[lay.I_G] += uI * u0
         self._U = U
         self._u0 = u0
+        cv_keys = self._converter_terms(T, c, U, u0)
         rows = np.concatenate([t[0] for t in T])
         cols = np.concatenate([t[1] for t in T])
         vals = np.concatenate([np.broadcast_to(t[2], t[0].shape) for t in T])
@@ -212,7 +235,7 @@ class Model:
         key_A = Acoo.col.astype(np.int64) * n + Acoo.row
         key_nl = nl_c.astype(np.int64) * n + nl_r
         key_q = qrow.astype(np.int64) * (n + 1)
-        keys = np.union1d(np.union1d(key_A, key_nl), key_q)          # sorted = CSC order
+        keys = np.union1d(np.union1d(np.union1d(key_A, key_nl), key_q), cv_keys)  # = CSC order
         self._jac_data0 = np.zeros(keys.size)
         self._jac_data0[np.searchsorted(keys, key_A)] = Acoo.data
         nl_pos = np.zeros((6, lay.n_dg), np.int64)
@@ -223,9 +246,155 @@ class Model:
                                         dtype=np.int64).reshape(2, -1)
         self._Qf = np.ascontiguousarray(np.vstack([iC[net.load_bus[q]] * op.P_on[q], V_P,
                                                    W_P * V_P]), dtype=float).reshape(3, -1)
+        if self._Di.shape[1]:            # the converters' nonlinear entries: their positions
+            self._Di[2:] = np.searchsorted(keys, self._cv_keys3)
         self._jac_indices = (keys % n).astype(np.int64)
         self._jac_indptr = np.searchsorted(keys // n, np.arange(n + 1)).astype(np.int64)
         self._pack()
+
+    # --- averaged converters ------------------------------------------------------------------
+    def _converter_terms(self, T: list, c: np.ndarray, U: list, u0: np.ndarray) -> np.ndarray:
+        """Append the averaged converters' linear terms (:mod:`dcmg.converter`) to ``T`` and ``c``
+        (with ``clip`` taken as the identity) and pack their nonlinear terms for the kernels.
+
+        ``Ci`` (6 x n_cv, int): DG index, rows of x_v, i_L, x_c, nonlinear flag, limits flag;
+        ``Cf`` (10 x n_cv): K_iv, K_pc K_pv / L_f, K_ic K_pv, K_pc K_pv, 1 / L_f, K_aw, the clip
+        bounds and width, m0 (the constant of m); ``Dptr`` (n_cv + 1) delimits each converter's
+        entries of ``m``'s gradient: ``Di`` (5 x n_D, int) column, component of the set-point's
+        nonlinear part it carries (-1 none, 0 v, 1 lambda, 2 I_G) and the Jacobian positions of
+        the x_v, i_L, x_c rows there, ``Dc`` (n_D) the linear coefficient. Returns the Jacobian
+        keys (col * n + row) of those positions."""
+        net, lay, op = self.net, self.layout, self.op
+        conv = net.converter
+        cv = conv.idx
+        q = np.arange(cv.size)
+        n = lay.n
+        if not cv.size:
+            self._Ci = np.zeros((6, 0), np.int64)
+            self._Cf = np.zeros((10, 0))
+            self._Dptr = np.zeros(1, np.int64)
+            self._Di = np.zeros((5, 0), np.int64)
+            self._Dc = np.zeros(0)
+            self._cv_keys3 = np.zeros((3, 0), np.int64)
+            return np.zeros(0, np.int64)
+        o = lay.offsets
+        oI = o["I_G"]
+        iL, vC, xv, xc = (o[b] + q for b in CONVERTER_BLOCKS)
+        on = op.dg_on[cv].astype(float)
+        g = {k: v[cv] for k, v in conv.gains().items()}
+        Kpc, Kic, Kpv, Kiv, Kaw = g["K_pc"], g["K_ic"], g["K_pv"], g["K_iv"], g["K_aw"]
+        gm = Kpc * Kpv
+        iLf, iCf = on / conv.L_f[cv], on / conv.C_f[cv]
+        Rf, kff = conv.R_f[cv], conv.k_ff[cv]
+        T += [
+            (oI + cv, vC, self._iLG[cv]),                  # L_G dI_G: +v_C
+            (vC, iL, iCf), (vC, oI + cv, -iCf),            # C_f dv_C: i_L - I_G
+            (xv, vC, -on * Kiv),                           # dx_v: K_iv (u - v_C)
+            # L_f di_L: m - R_f i_L - v_C,  m = K_pc e_i + x_c + v_C with e_i as below
+            (iL, vC, -iLf * gm), (iL, xv, iLf * Kpc), (iL, iL, -iLf * (Kpc + Rf)), (iL, xc, iLf),
+            (xc, vC, -on * Kic * Kpv), (xc, xv, on * Kic), (xc, iL, -on * Kic),  # dx_c: K_ic e_i
+            (iL, oI + cv, iLf * Kpc * kff), (xc, oI + cv, on * Kic * kff),    # + k_ff I_G in e_i
+        ]
+        # m's linear part without u (the kernels need m itself when the duty cycle is limited)
+        mc = [(q, vC, 1.0 - gm), (q, xv, Kpc), (q, iL, -Kpc), (q, xc, np.ones(cv.size)),
+              (q, oI + cv, Kpc * kff)]
+        pos = np.full(net.n_dg, -1)
+        pos[cv] = q
+        for r, col, v in U:                                # u's linear part, into the loops
+            v = np.broadcast_to(v, r.shape)
+            sel = pos[r] >= 0
+            if not sel.any():
+                continue
+            k, cl, vv = pos[r[sel]], col[sel], v[sel]
+            T += [(xv[k], cl, on[k] * Kiv[k] * vv), (iL[k], cl, iLf[k] * gm[k] * vv),
+                  (xc[k], cl, on[k] * Kic[k] * Kpv[k] * vv)]
+            mc.append((k, cl, gm[k] * vv))
+        u0c = u0[cv]
+        np.add.at(c, xv, on * Kiv * u0c)
+        np.add.at(c, iL, iLf * gm * u0c)
+        np.add.at(c, xc, on * Kic * Kpv * u0c)
+        # nonlinear parts: the nested family's set-point (when its controller runs) and the clip
+        nested = self.ctrl.nested_family[cv] & bool(op.control_on)
+        limited = conv.limited[cv]
+        nl = (nested | limited) & (on > 0)
+        rows_c = [np.asarray(t[0]) for t in mc]
+        cols_c = [np.asarray(t[1]) for t in mc]
+        coef_c = [np.broadcast_to(t[2], np.shape(t[0])) for t in mc]
+        comp_c = [np.full(np.size(t[0]), -1) for t in mc]
+        ov, ol = o["v"], o["lambda"]
+        for comp, base in ((0, ov), (1, ol), (2, oI)):
+            kk = q[nested]
+            rows_c.append(kk)
+            cols_c.append(base + cv[kk])
+            coef_c.append(np.zeros(kk.size))
+            comp_c.append(np.full(kk.size, comp))
+        R = np.concatenate(rows_c)
+        Cc = np.concatenate(cols_c).astype(np.int64)
+        V = np.concatenate(coef_c).astype(float)
+        Q = np.concatenate(comp_c)
+        keep = nl[R]
+        R, Cc, V, Q = R[keep], Cc[keep], V[keep], Q[keep]
+        key = R.astype(np.int64) * n + Cc
+        uk, inv = np.unique(key, return_inverse=True)
+        coef = np.zeros(uk.size)
+        np.add.at(coef, inv, V)
+        comp = np.full(uk.size, -1)
+        np.maximum.at(comp, inv, Q)
+        Rk, Ck = uk // n, uk % n
+        self._Dptr = np.searchsorted(Rk, np.arange(cv.size + 1)).astype(np.int64)
+        self._Dc = coef
+        self._cv_keys3 = np.vstack([Ck * n + xv[Rk], Ck * n + iL[Rk], Ck * n + xc[Rk]])
+        self._Di = np.vstack([Ck, comp, np.zeros((3, Ck.size), np.int64)]).astype(np.int64)
+        lo, hi, w = (a[cv] for a in conv.clip_bounds())
+        m0 = gm * u0c
+        self._Ci = np.ascontiguousarray(np.vstack([cv, xv, iL, xc, nl, limited & (on > 0)]),
+                                        dtype=np.int64)
+        self._Cf = np.ascontiguousarray(np.vstack([on * Kiv, iLf * gm, on * Kic * Kpv, gm, iLf,
+                                                   on * Kaw, lo, hi, w, m0]), dtype=float)
+        return self._cv_keys3.ravel()
+
+    def converter_steady(self, y: np.ndarray) -> np.ndarray:
+        """``y`` with the averaged converters' states at their steady state for its DG currents
+        and set-points (:meth:`dcmg.converter.Converter.steady`; disconnected DGs' untouched)."""
+        y = np.array(y, float, copy=True)
+        lay, conv = self.layout, self.net.converter
+        cv = conv.idx
+        if not cv.size:
+            return y
+        st = conv.steady(y[lay.I_G][cv], self.u(y)[cv])
+        on = self.op.dg_on[cv]
+        for b in CONVERTER_BLOCKS:
+            s = lay.slice(b)
+            y[s] = np.where(on, st[b], y[s])
+        return y
+
+    def output_voltage(self, y: np.ndarray) -> np.ndarray:
+        """Each DG's converter output voltage (any leading axes): ``u`` for a zero-order DG, the
+        filter capacitor's ``v_C`` for an averaged converter."""
+        out = self.u(y)
+        cv = self.net.converter.idx
+        if cv.size:
+            out = np.array(out, copy=True)
+            out[..., cv] = np.asarray(y, float)[..., self.layout.slice("v_C")]
+        return out
+
+    def duty(self, y: np.ndarray) -> np.ndarray:
+        """Duty cycles of the averaged converters (any leading axes; columns in DG order of
+        ``net.converter.idx``)."""
+        y = np.asarray(y, float)
+        cv = self.net.converter.idx
+        if not cv.size:
+            return np.zeros(y.shape[:-1] + (0,))
+        from .converter import clip_vec
+
+        lay = self.layout
+        g = {k: v[cv] for k, v in self.net.converter.gains().items()}
+        vC, xv, iL, xc = (y[..., lay.slice(b)] for b in ("v_C", "x_v", "i_L", "x_c"))
+        IG = y[..., lay.I_G][..., cv]
+        e_i = g["K_pv"] * (self.u(y)[..., cv] - vC) + xv + self.net.converter.k_ff[cv] * IG - iL
+        m = g["K_pc"] * e_i + xc + vC
+        lo, hi, w = (a[cv] for a in self.net.converter.clip_bounds())
+        return clip_vec(m, lo, hi, w) / self.net.converter.V_dc[cv]
 
     # --- held states ---------------------------------------------------------------------------
     @cached_property
@@ -239,6 +408,10 @@ class Model:
         used = np.array([len(CONTROLLERS[t].slots) for t in self.ctrl.types])
         for q, s in enumerate((lay.v, lay.lam, lay.zeta)):
             h[s] = ~self.active | (used <= q)
+        if lay.n_cv:                    # a disconnected DG's converter is off
+            off = ~op.dg_on[self.net.converter.idx]
+            for b in CONVERTER_BLOCKS:
+                h[lay.slice(b)] = off
         return h
 
     # --- outputs -------------------------------------------------------------------------------
@@ -278,18 +451,18 @@ class Model:
     # --- Jacobian ------------------------------------------------------------------------------
     def jac(self, t: float, y: np.ndarray) -> sp.csc_matrix:
         """Analytic Jacobian ``d(rhs)/dy`` as a CSC matrix with a fixed sparsity pattern."""
-        a = self.kernel_args
         data = K.jac_data(np.asarray(y, float), *self.jac_args)
         n = self.layout.n
-        return sp.csc_matrix((data, a[10], a[11]), shape=(n, n))
+        return sp.csc_matrix((data, self._jac_indices, self._jac_indptr), shape=(n, n))
 
     def _pack(self) -> None:
-        """Flat arrays for :mod:`dcmg.kernels`: ``(Aptr, Aind, Adat, c, P, S, off, Qi, Qf, J0, Jind,
-        Jptr, nlpos)``; :attr:`rhs_args` and :attr:`jac_args` are the kernels' argument lists."""
+        """Flat arrays for :mod:`dcmg.kernels`: ``(Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf,
+        Dptr, Di, Dc, J0, Jind, Jptr, nlpos)``; :attr:`rhs_args` and :attr:`jac_args` are the
+        kernels' argument lists."""
         c, lay = self.ctrl, self.layout
         fam = c.nested_family
         on = self.active & fam
-        rows = {"iLG": self._iLG, "itau": on / c.tau, "itaup": on / c.tau_p, "Lam": self.Lam,
+        rows = {"iLG": self._uI, "itau": on / c.tau, "itaup": on / c.tau_p, "Lam": self.Lam,
                 "D1": c.D1, "D2": c.D2, "k_p": c.k_p, "K_I": c.K_I, "D_I": c.D_I, "K_v": c.K_v,
                 "alpha": c.alpha, "fam": fam.astype(float), "sat": c.saturates.astype(float)}
         P = np.ascontiguousarray(np.vstack([np.broadcast_to(rows[r], (lay.n_dg,))
@@ -298,15 +471,17 @@ class Model:
         S = np.array([c.V_star, c.b, c.v_pos, c.v_neg, float(self.op.control_on), has2])
         off = np.array([lay.I_G.start, lay.v.start, lay.lam.start, lay.n_dg], dtype=np.int64)
         A = self.A
+        cvx = (self._Ci, self._Cf, self._Dptr, self._Di, self._Dc)
+        self._jac_indices = self._jac_indices.astype(np.int64)
+        self._jac_indptr = self._jac_indptr.astype(np.int64)
         self.kernel_args = (
             A.indptr.astype(np.int64), A.indices.astype(np.int64), A.data.astype(float),
-            self.c.astype(float), P, S, off, self._Qi, self._Qf,
-            self._jac_data0, self._jac_indices.astype(np.int64),
-            self._jac_indptr.astype(np.int64), self._nl_pos,
+            self.c.astype(float), P, S, off, self._Qi, self._Qf, *cvx,
+            self._jac_data0, self._jac_indices, self._jac_indptr, self._nl_pos,
         )
         a = self.kernel_args
-        self.rhs_args = a[:9]
-        self.jac_args = (a[9], a[12], P, S, off, self._Qi, self._Qf)
+        self.rhs_args = a[:14]
+        self.jac_args = (self._jac_data0, self._nl_pos, P, S, off, self._Qi, self._Qf, *cvx)
 
     @property
     def jac_sparsity(self) -> sp.csc_matrix:

@@ -9,12 +9,16 @@ feeds bus k.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import networkx as nx
 import numpy as np
 import scipy.sparse as sp
 
 from .errors import ModelError
+
+if TYPE_CHECKING:
+    from .converter import Converter
 
 
 @dataclass(frozen=True)
@@ -35,6 +39,8 @@ class Network:
         Load names; ``load_bus`` bus index, ``G_load`` [S], ``I_load`` [A] (constant current),
         ``P_load`` [W] (constant power, :mod:`dcmg.loads`) and ``V_P_load`` [V] (its threshold; by
         default ``0.7 V_n``).
+    converter : Converter, optional
+        The DGs' converter models (:mod:`dcmg.converter`; default: every DG zero-order).
     links : ndarray of shape (m, 2)
         Communication links as pairs of DG indices; ``link_weight`` the adjacency weights a_ij.
     """
@@ -61,9 +67,14 @@ class Network:
     _index: dict = field(default_factory=dict, repr=False, compare=False)
     P_load: np.ndarray | None = None
     V_P_load: np.ndarray | None = None
+    converter: Converter | None = None
 
     def __post_init__(self):
+        from .converter import Converter
         from .loads import V_P_DEFAULT
+
+        if self.converter is None:
+            object.__setattr__(self, "converter", Converter.zero_order(len(self.dgs)))
 
         if self.P_load is None:
             object.__setattr__(self, "P_load", np.zeros(len(self.loads)))
@@ -81,6 +92,20 @@ class Network:
     @property
     def n_bus(self) -> int:
         return len(self.buses)
+
+    def zero_order(self) -> Network:
+        """This grid with every DG's converter zero-order (the same steady states: an averaged
+        converter's inner loops make its output equal its set-point there)."""
+        from dataclasses import replace
+
+        from .converter import Converter
+
+        return replace(self, converter=Converter.zero_order(self.n_dg))
+
+    @property
+    def n_cv(self) -> int:
+        """Number of DGs with the averaged converter model (each adds four states)."""
+        return int(np.count_nonzero(self.converter.averaged))
 
     @property
     def n_load(self) -> int:

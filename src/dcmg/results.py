@@ -66,7 +66,7 @@ class Trajectory:
     @cached_property
     def layout(self) -> Layout:
         n = self.case.network
-        return Layout(n.n_dg, n.n_line, n.n_bus)
+        return Layout.of(n)
 
     @property
     def names(self) -> list[str]:
@@ -99,6 +99,38 @@ class Trajectory:
         """``Lambda I_G - sigma(lambda)`` per DG, (T, n_dg) (NaN outside the nested family)."""
         return integration_error(self.case.controller, self.I_G, self.case.network.I_rated,
                                  self.lam)
+
+    @cached_property
+    def output_voltage(self) -> np.ndarray:
+        """(T, n_dg) each converter's output voltage [V]: ``u`` for a zero-order DG, the filter
+        capacitor voltage ``v_C`` for an averaged converter (which tracks ``u`` through its inner
+        loops)."""
+        out = np.array(self.u, copy=True)
+        cv = self.case.network.converter.idx
+        if cv.size:
+            out[:, cv] = self.block("v_C")
+        return out
+
+    def _converter_summary(self) -> dict | None:
+        """Containment of the averaged converters' output voltages and their duty-cycle range."""
+        net, c = self.case.network, self.case.controller
+        cv = net.converter.idx
+        if not cv.size:
+            return None
+        from .model import Model
+
+        on = self.dg_on[:, cv]
+        ok, lo, hi = metrics.voltage_containment(self.output_voltage[:, cv], on, c.V_min, c.V_max)
+        duty = np.full((self.t.size, cv.size), np.nan)
+        for k, w in enumerate(self.windows):
+            sel = self.window_index == k
+            if sel.any():
+                duty[sel] = Model(net, c, w.op).duty(self.y[sel])
+        duty = np.where(on, duty, np.nan)
+        fin = np.isfinite(duty)
+        return {"dgs": [net.dgs[i] for i in cv], "voltage_containment": ok, "v_C_min": lo,
+                "v_C_max": hi, "duty_min": float(np.min(duty[fin])) if fin.any() else None,
+                "duty_max": float(np.max(duty[fin])) if fin.any() else None}
 
     def summary(self) -> dict:
         """Voltage containment, per-window sharing and consensus at the window ends, statistics."""
@@ -139,6 +171,7 @@ class Trajectory:
                             for k, b in enumerate(net.buses)}},
             "windows": wins,
             "controllers": dict(zip(net.dgs, c.types, strict=True)),
+            "converters": self._converter_summary(),
             "lambda_star": _lambda_star(c),
             "stats": dict(self.stats),
         }
@@ -200,7 +233,7 @@ class Equilibrium:
     @cached_property
     def layout(self) -> Layout:
         n = self.case.network
-        return Layout(n.n_dg, n.n_line, n.n_bus)
+        return Layout.of(n)
 
     def block(self, name: str) -> np.ndarray:
         return self.y[self.layout.slice(name)]
@@ -395,6 +428,8 @@ class Certificate:
     bounds: dict
     line_time_constants: np.ndarray
     line_s: np.ndarray
+    #: with averaged converters: what the certificate still states (None when all zero-order)
+    converter: dict | None = None
 
     applicable = True
 
@@ -408,7 +443,8 @@ class Certificate:
         return {"case": self.case.name, "scheme": self.case.variant, "dgs": self.dgs,
                 "lambda_equilibrium": self.lam_eq.tolist(),
                 "assumption1": a1, "assumption2": self.assumption2,
-                "assumption4": self.assumption4, "bounds": self.bounds, "passed": self.passed}
+                "assumption4": self.assumption4, "bounds": self.bounds, "passed": self.passed,
+                "converter": self.converter}
 
     def to_frame(self):
         """One row per evaluated lambda point: set, lambda, smallest eigenvalue, margin, S entries."""
@@ -586,7 +622,7 @@ class EigenResult:
     @property
     def equilibrium_table(self) -> dict:
         """lambda and zeta at the equilibrium (the paper's Table "Equilibrium")."""
-        lay = Layout(self.case.network.n_dg, self.case.network.n_line, self.case.network.n_bus)
+        lay = Layout.of(self.case.network)
         dgs = self.case.network.dgs
         return {"lambda": dict(zip(dgs, self.y[lay.lam].tolist(), strict=True)),
                 "zeta": dict(zip(dgs, self.y[lay.zeta].tolist(), strict=True))}

@@ -125,6 +125,8 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
             y[lay.zeta] = np.where(fam, start[1], y[lay.zeta])
         started = started or w.op.control_on
         y[lay.I_G][~w.op.dg_on] = 0.0     # breaker open: current forced to zero and held
+        if lay.n_cv:                      # and its converter off (inductor current zero)
+            y[lay.slice("i_L")][~w.op.dg_on[net.converter.idx]] = 0.0
         y[lay.I_E][~w.op.line_on] = 0.0
         last = k == len(wins) - 1
         sel = (t_out >= w.start) & ((t_out <= w.end) if last else (t_out < w.end))

@@ -76,7 +76,14 @@ def network_steady_state(model: Model) -> np.ndarray:
     A = m0.A.tocsc()[free][:, free]
     y[free] = spla.spsolve(A.tocsc(), -m0.c[free])
     if not cpl:
-        return y
+        if not has_duty_limits(model):
+            return y
+        y1 = _solve_network(model, y)    # the linear solve took the duty-cycle clip as identity
+        if y1 is None:
+            raise SolverError("no steady state of the network with the controller inactive "
+                              "(u = V*): a converter's duty cycle would have to leave its limits "
+                              "(converter.d_min, converter.d_max)")
+        return y1
     s, y1, done = continue_power(model, y, 1.0, _solve_network, h0=1.0, model_at=power_homotopy)
     if not done:
         raise SolverError(
@@ -90,6 +97,13 @@ def network_steady_state(model: Model) -> np.ndarray:
 def has_constant_power(model) -> bool:
     """Whether ``model`` has a connected load with a constant-power part."""
     return getattr(model, "_Qi", np.zeros((2, 0))).shape[1] > 0
+
+
+def has_duty_limits(model: Model) -> bool:
+    """Whether ``model`` has a connected averaged converter with a duty-cycle limit."""
+    conv = model.net.converter
+    cv = conv.idx
+    return bool(np.any(conv.limited[cv] & model.op.dg_on[cv]))
 
 
 def scaled_power(model: Model, s: float) -> Model:
@@ -276,6 +290,15 @@ class _System:
         col[lay.I_G] = net.I_rated
         col[lay.I_E] = I_ref
         col[lay.V_N] = net.V_n
+        if lay.n_cv:                     # averaged converters: p.u. of volts and amperes
+            conv = net.converter
+            cv = conv.idx
+            g = {k: v[cv] for k, v in conv.gains().items()}
+            Ir = net.I_rated[cv]
+            for b, r, k in (("i_L", conv.L_f[cv] / net.V_n, Ir), ("v_C", conv.C_f[cv] / Ir, net.V_n),
+                            ("x_v", 1.0 / (g["K_iv"] * net.V_n), Ir),
+                            ("x_c", 1.0 / (g["K_ic"] * Ir), net.V_n)):
+                row[lay.slice(b)], col[lay.slice(b)] = r, k
         slots = (lay.v.start, lay.lam.start, lay.zeta.start)
         for name, idx in c.groups.items():
             r, k = CONTROLLERS[name].row_scale(c, idx, net)
@@ -364,7 +387,7 @@ def _initial_guess(model: Model) -> np.ndarray:
         x = CONTROLLERS[name].initial_states(c, idx, s)
         for q in range(3):
             y[slots[q].start + idx] = np.where(on[idx], x[q], 0.0)
-    return y
+    return model.converter_steady(y)
 
 
 def solve_equilibrium(model: Model, y0: np.ndarray | None = None, tol: float = 1e-9,
@@ -534,7 +557,7 @@ def _feasibility_hint(model: Model) -> str:
     on = op.dg_on & op.control_on
     if not on.any() or c.uniform != "nested":
         return ""
-    base = Model(net, c, op.replace(control_on=False))
+    base = Model(net.zero_order(), c, op.replace(control_on=False))   # same steady states
     share = {}
     for edge in (c.V_min, c.V_star, c.V_max):
         y = network_steady_state(_ShiftedSources(base, edge))
@@ -562,7 +585,7 @@ class _ShiftedSources:
 
     def __init__(self, m: Model, edge: float):
         self.held, self.A, self.layout = m.held, m.A, m.layout
-        self.op = m.op
+        self.op, self.net = m.op, m.net
         self.c = m.c.copy()
         self.c[m.layout.I_G] = m._iLG * edge
 

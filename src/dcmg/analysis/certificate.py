@@ -16,6 +16,9 @@
   leakage, scaled by ``(K_v Lambda)^-1``), ``gamma`` (the monotonicity constant of M) and the
   boundary-layer rate ``2 Upsilon_min(P_f*) / Upsilon_max(Q_f*)``, evaluated at the quasi-steady
   states of the lambda set (local slopes: globally the secant slopes of the bounded tanh tend to 0).
+- Averaged converters (:mod:`dcmg.converter`): h(lambda), and with it Assumption 4, is unchanged
+  (their steady state is transparent, checked against their duty-cycle limits); epsilon includes
+  their states; the Theorem-2 rate bound is not established for them (``converter`` says so).
 """
 
 from __future__ import annotations
@@ -116,9 +119,11 @@ def worst_case(objective, bounds: list[tuple[float, float]], seed: int = 0, maxi
 # --- Assumption 2 and Theorem 2 ---------------------------------------------------------------
 
 def _fast_mask(model: Model) -> np.ndarray:
+    """The fast subsystem's states: the electrical states, v, and the converters' states."""
     lay = model.layout
     fast = np.zeros(lay.n, bool)
     fast[: lay.lam.start] = True
+    fast[lay.zeta.stop:] = True
     return fast & ~model.held
 
 
@@ -375,9 +380,47 @@ def certify(case: Case, lambda_min: float = -2.0, lambda_max: float = 2.0, point
                        "and the equilibrium; 'passed' covers Assumptions 1, 2 and 4, the bounds are "
                        "reported beside it (globally the secant slopes of the bounded tanh tend to 0)")}
     a1 = assumption1(case)
+    conv = _converter_statement(fs, results, line_sol, tc, a2, bounds)
     return Certificate(case=case, results=results, lam_eq=lam_eq, dgs=[case.network.dgs[i] for i in d],
                        assumption1=a1, assumption2=a2, assumption4=a4, bounds=bounds,
-                       line_time_constants=tc[:points], line_s=s)
+                       line_time_constants=tc[:points], line_s=s, converter=conv)
+
+
+def _converter_statement(fs: FastSubsystem, results: dict, line_sol: FastSolution,
+                         tc: np.ndarray, a2: dict, bounds: dict) -> dict | None:
+    """What the certificate still says with averaged converters (None when every DG is
+    zero-order): which assumptions the fast subsystem with inner loops meets, and how."""
+    model = fs.model
+    net = model.net
+    cv = [int(i) for i in fs.dgs if net.converter.averaged[i]]
+    if not cv:
+        return None
+    duty = np.concatenate([fs.duty(r["sol"]) for r in results.values() if "sol" in r]
+                          + [fs.duty(line_sol)])
+    fin = np.isfinite(duty)
+    fs0 = FastSubsystem(Model(net.zero_order(), model.ctrl, model.op), start=None)
+    tc0 = slowest_fast_time_constant(fs0, line_sol)
+    eps0 = float(np.nanmax(tc0)) if np.any(np.isfinite(tc0)) else float("nan")
+    bounds["rate_applies"] = False
+    return {
+        "averaged_dgs": [net.dgs[i] for i in cv],
+        "assumption4": ("checked as for the zero-order model: at every quasi-steady state the "
+                        "inner loops' integral action makes the converter output equal its "
+                        "set-point (v_C = u), so h(lambda) and M(lambda) are unchanged; a point "
+                        "where a converter would need a duty cycle beyond its limits has no such "
+                        "state and counts as not evaluated"),
+        "duty_range": ([float(np.min(duty[fin])), float(np.max(duty[fin]))] if fin.any()
+                       else None),
+        "assumption2": ("epsilon includes the converters' states (LC filter and inner loops); "
+                        "the paper's estimates (L/R, C/G, tau) do not"),
+        "epsilon_zero_order_s": eps0,
+        "epsilon_s": a2["epsilon_s"],
+        "slowdown": a2["epsilon_s"] / eps0 if eps0 > 0 else float("nan"),
+        "theorem2": ("the boundary-layer rate bound 2 Upsilon_min(P_f) / Upsilon_max(Q_f) is "
+                     "derived for the zero-order fast subsystem (its Lyapunov function has no "
+                     "term for the inner loops): with averaged converters it is reported for the "
+                     "zero-order model only and does not bound the rate"),
+    }
 
 
 def _set_summary(r: dict) -> dict:

@@ -18,6 +18,12 @@ It is solved by damped Newton with the analytic Jacobian, vectorized over many l
 once; points that fail are retried by continuation along the straight path from the equilibrium
 lambda. ``dh/dlambda`` follows from the implicit function theorem with one (batched) linear solve.
 A point whose scaled residual stays above the tolerance is reported as not converged.
+
+Averaged converters (:mod:`dcmg.converter`) do not change h: at a steady state their inner loops'
+integral action makes the output equal the set-point, so the reduced equations are those of the
+zero-order model; their states are filled in from it (:meth:`FastSubsystem.full_state`). A point
+where a converter would need a duty cycle beyond its limits has no such steady state and is
+reported as not converged.
 """
 
 from __future__ import annotations
@@ -191,8 +197,14 @@ class FastSubsystem:
             x, r = self._continue(lam, x, r, bad, np.asarray(continuation_from, float), tol,
                                   max_iter, steps)
         F, J, dF, (v, u) = self.residual_jac(lam, x)
+        ok = r <= tol
+        conv = self.model.net.converter
+        sel = np.flatnonzero(conv.averaged[self.dgs] & conv.limited[self.dgs])
+        if sel.size:             # a converter that would need a duty cycle beyond its limits
+            st = conv.steady(x[:, m + sel], u[:, sel], self.dgs[sel])
+            ok &= np.all(st["feasible"], axis=1)
         out = FastSolution(lam=lam, p=x[:, :m], v=v, I_G=x[:, m:2 * m], u=u, residual=r,
-                           converged=r <= tol, V=x[:, 2 * m:] if self.cpl else None)
+                           converged=ok, V=x[:, 2 * m:] if self.cpl else None)
         if sensitivity:
             dx = -np.linalg.solve(J, dF)                      # (N, n_x, m)
             out.dI_dlam = dx[:, m:2 * m, :]
@@ -277,4 +289,14 @@ class FastSubsystem:
         y[lay.I_E.start + lines] = -(self._bE @ V) / net.R_line[lines]
         y[lay.v.start + d] = sol.v[k]
         y[lay.lam.start + d] = sol.lam[k]
-        return y
+        return mdl.converter_steady(y)
+
+    def duty(self, sol: FastSolution) -> np.ndarray:
+        """(N, n_cv) the duty cycles the averaged converters need at the quasi-steady states
+        (columns: the connected DGs with the averaged model); NaN where not converged."""
+        conv = self.model.net.converter
+        sel = np.flatnonzero(conv.averaged[self.dgs])       # among the connected DGs
+        if not sel.size:
+            return np.zeros((sol.lam.shape[0], 0))
+        st = conv.steady(sol.I_G[:, sel], sol.u[:, sel], self.dgs[sel])
+        return np.where(sol.converged[:, None], st["duty"], np.nan)
