@@ -8,6 +8,7 @@ Public API::
     cert = dcmg.certify(case)            # Certificate: Assumptions 1, 2, 4 and Theorem 2 bounds
     cmp = dcmg.compare(case, ["nested", "droop", "secondary"])   # Comparison: controllers side by side
     cps = dcmg.cpl_sweep(case)           # ConstantPowerSweep: a growing constant-power share
+    cvs = dcmg.converter_sweep(case)     # ConverterSweep: averaged converters, voltage-loop bandwidth
 """
 
 from .analysis.certificate import certify
@@ -15,6 +16,7 @@ from .analysis.compare import compare
 from .analysis.constant_power import cpl_sweep, stability_limit, with_constant_power
 from .analysis.eigen import eig, sweep
 from .analysis.equilibrium import equilibrium
+from .analysis.inner_loops import converter_sweep, with_converter
 from .case import Case
 from .casefile import load_case
 from .cases import builtin_names
@@ -26,6 +28,7 @@ from .results import (
     Certificate,
     Comparison,
     ConstantPowerSweep,
+    ConverterSweep,
     EigenResult,
     Equilibrium,
     NotApplicable,
@@ -54,10 +57,11 @@ def cases() -> dict[str, str]:
 
 
 __all__ = [
-    "Case", "CaseStudy1", "Certificate", "Comparison", "ConstantPowerSweep", "DcmgError",
+    "Case", "CaseStudy1", "Certificate", "Comparison", "ConstantPowerSweep", "ConverterSweep",
+    "DcmgError",
     "EigenResult", "Equilibrium",
     "InputError", "ModelError", "NonUniqueEquilibrium", "NotApplicable", "SolverError",
     "SweepResult", "Trajectory", "__version__", "case_study_1", "cases", "certify", "compare",
-    "cpl_sweep", "eig", "equilibrium", "generate", "import_case", "load_case", "simulate",
-    "stability_limit", "sweep", "with_constant_power",
+    "converter_sweep", "cpl_sweep", "eig", "equilibrium", "generate", "import_case", "load_case", "simulate",
+    "stability_limit", "sweep", "with_constant_power", "with_converter",
 ]

@@ -23,6 +23,7 @@ from .controllers.registry import PARAMS, TYPE_DEFAULT, TYPE_FIELD, Band
 from .converter import MODELS as CONVERTER_MODELS
 from .converter import PARAMS as CONVERTER_PARAMS
 from .converter import Converter
+from .converter import problems as converter_problems
 from .errors import InputError, InputTypeError, ModelError
 from .events import LOAD_FIELDS, Event, Scenario, operating_point, validate_event, windows
 from .loads import V_P_DEFAULT
@@ -642,18 +643,9 @@ def _build_converter(c: CaseIn, dgs: list[str], source: str) -> Converter:
         _require(ok, source, path, bad, f"must be in {p.bounds_text} {p.unit}".rstrip())
         vals[name] = arr
     conv = Converter(averaged=np.array([m == "averaged" for m in models]), **vals)
-    av = conv.averaged
-    for i in np.flatnonzero(av):
-        where = f" (DG {dgs[i]})"
-        if not conv.f_v[i] < conv.f_i[i]:
-            raise InputError(f"{source}: converter.f_v = {conv.f_v[i]:g} Hz{where}: the voltage "
-                             f"loop must be slower than the current loop (f_i = {conv.f_i[i]:g} Hz)")
-        if not conv.d_min[i] < conv.d_max[i]:
-            raise InputError(f"{source}: converter.d_min = {conv.d_min[i]:g}{where}: must be "
-                             f"below converter.d_max = {conv.d_max[i]:g}")
-        if not conv.V_dc[i] > c.case.V_n:
-            raise InputError(f"{source}: converter.V_dc = {conv.V_dc[i]:g} V{where}: a buck "
-                             f"converter needs an input voltage above case.V_n = {c.case.V_n:g} V")
+    why = converter_problems(conv, dgs, c.case.V_n)
+    if why:
+        raise InputError(f"{source}: {why}")
     return conv
 
 

@@ -264,6 +264,59 @@ def cpl_sweep_cmd(case, scheme, sets, shares, no_simulate, no_limit, out, as_jso
     click.echo(f"results in {out}/ (cpl_sweep.csv, cpl_sweep.json, cpl_sweep.png)")
 
 
+@cli.command("converter-sweep")
+@click.argument("case")
+@click.option("--scheme", "-s", default=None, help="Variant of the case (paper4: 1..5, pi).")
+@click.option("--set", "sets", multiple=True, metavar="PATH=VALUE", help=SET_HELP)
+@click.option("--f-v", "f_v", default="0.01:300:16", show_default=True, metavar="START:STOP:N",
+              help="Voltage-loop bandwidths [Hz], log-spaced (below converter.f_i).")
+@click.option("--no-simulate", is_flag=True, help="Skip the scenario runs.")
+@click.option("--out", "out", default=None, type=click.Path(file_okay=False),
+              help="Output directory (default: out/converter-<case>-<scheme>).")
+@click.option("--json", "as_json", is_flag=True, help="Print converter_sweep.json to stdout.")
+@_guard
+def converter_sweep_cmd(case, scheme, sets, f_v, no_simulate, out, as_json):
+    """Put every DG of CASE on the averaged buck converter with inner voltage and current loops
+    and sweep the voltage-loop bandwidth: per bandwidth the rightmost mode and the fast
+    subsystem's slowest time constant epsilon (Assumption 2) beside the zero-order model's, the
+    bandwidth below which the inner loops slow it by more than 10 %, and the scenario with either
+    converter model. paper4 Scheme 4 with the defaults takes about 5 s."""
+    from pathlib import Path
+
+    from .analysis.inner_loops import converter_sweep
+    from .io import check_output_dir, to_json
+
+    c = _load(case, scheme, sets)
+    _, values = sweep_values(f"f_v={f_v}:log", "")
+    out = Path(out) if out else Path("out") / ("converter-" + c.name
+                                                + (f"-{c.variant}" if c.variant else ""))
+    check_output_dir(out)
+    sw = converter_sweep(c, values, simulate=not no_simulate)
+    sw.save(out)
+    if as_json:
+        click.echo(to_json(sw.to_dict()))
+        return
+    z = sw.zero_order
+    click.echo(f"{c.label}: averaged converters on every DG, voltage-loop bandwidth f_v swept "
+               f"(zero-order: epsilon = {z['epsilon_s']:.4g} s, min(tau_p, tau_d)/epsilon = "
+               f"{z['ratio']:.3g}, max Re = {z['max_real']:.4g} 1/s)")
+    df = sw.to_frame()
+    click.echo(df.drop(columns=["note"]).to_string(float_format=lambda x: f"{x:.4g}"))
+    for fv, note in df["note"].items():
+        if note:
+            click.echo(f"  f_v {fv:g} Hz: {note}")
+    lim = sw.separation_limit_hz
+    click.echo("separation limit: " + (f"below f_v = {lim:.3g} Hz the inner loops slow the fast "
+                                       "subsystem by more than 10 %" if lim is not None else
+                                       "none on the swept range (epsilon within 10 % of the "
+                                       "zero-order value)"))
+    if sw.scenario:
+        click.echo("scenario:")
+        click.echo(sw.scenario_frame().to_string(float_format=lambda x: f"{x:.4g}"))
+    click.echo(f"results in {out}/ (converter_sweep.csv, converter_scenario.csv, "
+               "converter_sweep.json, converter_sweep.png)")
+
+
 @cli.command("compare")
 @click.argument("case")
 @click.option("--controllers", "-c", default=",".join(("nested", "predecessor", "droop",

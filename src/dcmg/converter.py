@@ -14,8 +14,9 @@ connection ``(R_G, L_G)`` to the bus. Two cascaded PI loops make ``v_C`` track `
 
 ``e_i`` is the current loop's error ``i_ref - i_L``; the current reference carries a feed-forward
 ``k_ff I_G`` of the DG's output current (1 by default: a load step is taken over at the current
-loop's speed instead of the voltage loop's). The gains follow from the loops' bandwidths (:func:`gains`): the current loop's PI zero cancels the
-inductor's pole, so with the ``v_C`` feed-forward ``i_L / i_ref = w_i / (s + w_i)`` exactly
+loop's speed instead of the voltage loop's). The gains follow from the loops' bandwidths
+(:func:`gains`): the current loop's PI zero cancels the inductor's pole, so with the ``v_C``
+feed-forward ``i_L / i_ref = w_i / (s + w_i)`` exactly
 (``K_pc = w_i L_f``, ``K_ic = w_i R_f``); the voltage loop is designed for an ideal current loop as
 ``v_C / u = (2 zeta w_n s + w_n^2) / (s^2 + 2 zeta w_n s + w_n^2)`` (``K_pv = 2 zeta w_n C_f``,
 ``K_iv = w_n^2 C_f``) with ``w_n`` chosen so that its -3 dB bandwidth is ``2 pi f_v``.
@@ -148,6 +149,24 @@ class Converter:
         return {"i_L": I_G, "v_C": u, "x_v": (1.0 - self.k_ff[idx]) * I_G, "x_c": m - u,
                 "duty": need / self.V_dc[idx],
                 "feasible": ok}
+
+
+def problems(conv: Converter, dgs: tuple[str, ...] | list[str], V_n: float) -> str:
+    """The first rule the averaged converters of ``conv`` break ("" when none): the voltage loop
+    slower than the current loop, ``d_min < d_max``, and an input voltage above ``V_n`` (a buck
+    converter steps down)."""
+    for i in np.flatnonzero(conv.averaged):
+        where = f" (DG {dgs[i]})"
+        if not conv.f_v[i] < conv.f_i[i]:
+            return (f"converter.f_v = {conv.f_v[i]:g} Hz{where}: the voltage loop must be slower "
+                    f"than the current loop (f_i = {conv.f_i[i]:g} Hz)")
+        if not conv.d_min[i] < conv.d_max[i]:
+            return (f"converter.d_min = {conv.d_min[i]:g}{where}: must be below converter.d_max = "
+                    f"{conv.d_max[i]:g}")
+        if not conv.V_dc[i] > V_n:
+            return (f"converter.V_dc = {conv.V_dc[i]:g} V{where}: a buck converter needs an input "
+                    f"voltage above V_n = {V_n:g} V")
+    return ""
 
 
 def _softplus(z, w):

@@ -278,6 +278,14 @@ def write_cpl_sweep(sw, out: Path) -> list[Path]:
             *save_figures(sw.plot(), out / "cpl_sweep.png", out / "cpl_sweep.pdf")]
 
 
+def write_converter_sweep(sw, out: Path) -> list[Path]:
+    paths = [write_frame(sw.to_frame(), out / "converter_sweep.csv"),
+             write_text(out / "converter_sweep.json", to_json(sw.to_dict()))]
+    if sw.scenario:
+        paths.append(write_frame(sw.scenario_frame(), out / "converter_scenario.csv"))
+    return paths + save_figures(sw.plot(), out / "converter_sweep.png", out / "converter_sweep.pdf")
+
+
 def write_sweep(sw, out: Path) -> list[Path]:
     return [write_text(out / "sweep.json", to_json(sw.to_dict())),
             write_frame(sw.to_frame().set_index("value"), out / "sweep.csv"),

@@ -353,3 +353,37 @@ def plot_cpl_sweep(sw):
     axes[-1].set_xlabel("constant-power share of every load")
     fig.suptitle(f"Constant-power loads: {sw.case.label}", fontsize=11)
     return fig
+
+
+def plot_converter_sweep(sw):
+    """Two panels against the voltage-loop bandwidth (log): the fast subsystem's slowest time
+    constant at the equilibrium beside the zero-order model's and min(tau_p, tau_d), and the
+    rightmost non-conserved eigenvalue."""
+    df = sw.to_frame()
+    x = df.index.to_numpy(float)
+    fig, axes = plt.subplots(2, 1, figsize=(7.5, 5.0), sharex=True, layout="constrained")
+    ax = axes[0]
+    ax.loglog(x, df["epsilon_s"], "o-", lw=1.1, ms=3, label="averaged converter")
+    eps0 = sw.zero_order.get("epsilon_s", np.nan)
+    if np.isfinite(eps0):
+        ax.axhline(eps0, color="k", lw=0.8, label="zero-order converter")
+    c = sw.case.controller
+    slow = float(min(np.min(c.tau_p), np.min(c.tau_d)))
+    ax.axhline(slow, color="tab:gray", ls=":", lw=0.9, label="min(tau_p, tau_d)")
+    if sw.separation_limit_hz is not None:
+        for a in axes:
+            a.axvline(sw.separation_limit_hz, color="tab:red", ls="--", lw=0.9)
+        ax.annotate(f"separation limit {sw.separation_limit_hz:.3g} Hz",
+                    (sw.separation_limit_hz, slow), xytext=(4, -12), textcoords="offset points",
+                    color="tab:red", fontsize=8)
+    ax.set_ylabel("epsilon [s]\n(slowest fast mode)")
+    ax.legend(fontsize=8)
+    ax = axes[1]
+    ax.semilogx(x, df["max_real"], "o-", lw=1.1, ms=3)
+    ax.axhline(0.0, color="k", lw=0.7)
+    ax.set_ylabel("max Re(s) [1/s]")
+    for a in axes:
+        a.grid(alpha=0.3, which="both")
+    axes[-1].set_xlabel("voltage-loop bandwidth f_v [Hz]")
+    fig.suptitle(f"Averaged converters with inner loops: {sw.case.label}", fontsize=11)
+    return fig

@@ -372,6 +372,62 @@ class ConstantPowerSweep:
 
 
 @dataclass(eq=False)
+class ConverterSweep:
+    """Result of :func:`dcmg.converter_sweep`: one row per voltage-loop bandwidth ``f_v``
+    (rightmost mode, the fast subsystem's slowest time constant ``epsilon_s`` at the equilibrium,
+    ``ratio = min(tau_p, tau_d) / epsilon``, ``slowdown`` against the zero-order model), the
+    zero-order reference row, the separation limit [Hz] (or None) and the scenario with each
+    converter model (or None)."""
+
+    case: Case
+    rows: list
+    zero_order: dict
+    separation_limit_hz: float | None = None
+    scenario: dict | None = None
+
+    def to_frame(self):
+        import pandas as pd
+
+        return pd.DataFrame(self.rows).set_index("f_v")
+
+    def scenario_frame(self):
+        """One row per converter model: the scenario's containment, duty cycles and sharing."""
+        import pandas as pd
+
+        return pd.DataFrame(self.scenario or {}).T.rename_axis("converter")
+
+    def to_dict(self) -> dict:
+        def clean(v):
+            if isinstance(v, float | np.floating):
+                return None if not np.isfinite(v) else float(v)
+            return v.item() if isinstance(v, np.generic) else v
+
+        def row(r):
+            return {k: clean(v) for k, v in r.items()}
+
+        return {"case": self.case.name, "scheme": self.case.variant,
+                "points": [row(r) for r in self.rows], "zero_order": row(self.zero_order),
+                "separation_limit_hz": self.separation_limit_hz,
+                "slowdown_threshold": 1.1,
+                "scenario": None if self.scenario is None else
+                {k: row(v) for k, v in self.scenario.items()}}
+
+    def save(self, out: str | Path) -> list[Path]:
+        """``converter_sweep.csv``, ``converter_scenario.csv``, ``converter_sweep.json`` and
+        ``converter_sweep.png``."""
+        from .io import save, write_converter_sweep
+
+        return save(out, lambda d: write_converter_sweep(self, d))
+
+    def plot(self):
+        """epsilon (with the zero-order value and the separation limit) and the rightmost
+        eigenvalue against the voltage-loop bandwidth."""
+        from .plotting import plot_converter_sweep
+
+        return plot_converter_sweep(self)
+
+
+@dataclass(eq=False)
 class NotApplicable:
     """Result of :func:`dcmg.certify` for a case the paper's certificate does not cover (a DG on
     another controller than the paper's): ``reason`` says why."""

@@ -1,0 +1,164 @@
+"""Converters with inner loops beyond the paper: does the time-scale separation of Assumption 2
+survive an averaged buck converter whose voltage loop has a finite bandwidth, and what happens to
+containment and sharing in the scenario (docs/model.md, Converters; docs/beyond.md).
+
+The fast subsystem of the paper (everything but lambda and zeta) gains the converters' states. Its
+slowest time constant at the equilibrium, ``epsilon``, is set beside the zero-order model's: the
+*separation limit* is the voltage-loop bandwidth below which the inner loops slow the fast
+subsystem by more than :data:`SLOWDOWN` (10 %), i.e. below which they, not the grid and the inner
+integrator, set the time scale that ``tau_p`` and ``tau_d`` must exceed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ..case import Case, require_case
+from ..converter import PARAMS as CONVERTER_PARAMS
+from ..converter import problems as converter_problems
+from ..errors import InputError, NonUniqueEquilibrium, SolverError
+from ..events import normal_operation
+from ..model import Model
+
+#: relative growth of epsilon that counts as the inner loops setting the fast time scale
+SLOWDOWN = 1.1
+
+
+def with_converter(case: Case, **params) -> Case:
+    """``case`` with every DG on the averaged converter model; ``params`` set converter parameters
+    for every DG (``f_v=30.0``; names of :data:`dcmg.converter.PARAMS`), checked against their
+    bounds and the loops' rules. The rest of the case (a constant-power share, for example) is
+    kept."""
+    require_case(case, "with_converter")
+    net = case.network
+    kw = {}
+    for name, v in params.items():
+        p = CONVERTER_PARAMS.get(name)
+        if p is None:
+            raise InputError(f"{case.source}: converter parameter {name!r}: unknown (known: "
+                             f"{', '.join(CONVERTER_PARAMS)})")
+        if not (isinstance(v, int | float | np.floating) and p.check(float(v))):
+            raise InputError(f"{case.source}: converter.{name} = {v!r}: must be in "
+                             f"{p.bounds_text} {p.unit}".rstrip())
+        kw[name] = np.full(net.n_dg, float(v))
+    conv = net.converter.replace(averaged=np.ones(net.n_dg, bool), **kw)
+    why = converter_problems(conv, net.dgs, net.V_n)
+    if why:
+        raise InputError(f"{case.source}: {why}")
+    return case.replace(network=replace(net, converter=conv))
+
+
+def fast_time_constant(model: Model, y: np.ndarray) -> float:
+    """Slowest time constant [s] of the fast subsystem (every state but lambda and zeta, held
+    states removed; with the converters' states) linearized at ``y``; inf when it is not
+    exponentially stable there."""
+    from .certificate import _fast_mask
+
+    fast = _fast_mask(model)
+    J = model.jac(0.0, y).toarray()[np.ix_(fast, fast)]
+    re = np.linalg.eigvals(J).real
+    return float(np.inf if np.max(re) >= 0 else 1.0 / np.min(-re))
+
+
+def _point(case: Case, f_v: float | None) -> dict:
+    """Equilibrium, rightmost mode and epsilon with the averaged converter at voltage-loop
+    bandwidth ``f_v`` (None: the zero-order model)."""
+    from .eigen import eig
+    from .equilibrium import equilibrium
+
+    c = case if f_v is None else with_converter(case, f_v=float(f_v))
+    row = {"f_v": np.nan if f_v is None else float(f_v), "equilibrium": True, "max_real": np.nan,
+           "stable": False, "epsilon_s": np.nan, "ratio": np.nan, "note": ""}
+    try:
+        eq = equilibrium(c, loadability=False)
+        er = eig(c)
+    except (SolverError, NonUniqueEquilibrium) as e:
+        row.update(equilibrium=False, note=str(e).split(":")[0])
+        return row
+    lam = er.eigenvalues[~er.conserved_modes]
+    m = Model(c.network, c.controller, normal_operation(c))
+    eps = fast_time_constant(m, eq.y)
+    ctl, on = c.controller, normal_operation(c).dg_on
+    slow = float(min(np.min(ctl.tau_p[on]), np.min(ctl.tau_d[on])))
+    row.update(max_real=float(np.max(lam.real)), stable=bool(er.stable), epsilon_s=eps,
+               ratio=slow / eps)
+    return row
+
+
+def _scenario(case: Case) -> dict:
+    """The scenario's containment (set-point and converter output), duty cycles and sharing."""
+    from ..simulate import simulate
+
+    tr = simulate(case)
+    s = tr.summary()
+    cs = s["converters"] or {}
+    c = case.controller
+    vo = tr.output_voltage[tr.dg_on]
+    spreads = [w["sharing_spread_end"] for w in s["windows"] if w["control_on"]]
+    return {"u_in_band": bool(s["voltage_containment"]),
+            "output_in_band": bool(vo.min() >= c.V_min and vo.max() <= c.V_max),
+            "output_min": float(vo.min()), "output_max": float(vo.max()),
+            "duty_min": cs.get("duty_min", np.nan), "duty_max": cs.get("duty_max", np.nan),
+            "bus_min": s["bus_voltages"]["min"], "bus_max": s["bus_voltages"]["max"],
+            "spread_end_max": float(np.nanmax(spreads)) if spreads else np.nan,
+            "steps": s["stats"]["steps"], "wall_s": s["stats"]["wall_s"]}
+
+
+def separation_limit(case: Case, grid: np.ndarray, rows: list[dict], eps0: float,
+                     rtol: float = 0.02) -> float | None:
+    """The voltage-loop bandwidth [Hz] below which epsilon exceeds :data:`SLOWDOWN` times the
+    zero-order ``eps0``: the highest grid point past the threshold, then bisection (in log f_v) to
+    a relative ``rtol`` with the next grid point; None when no grid point is past it (the lowest
+    grid value, when every point is)."""
+    slow = np.array([r["epsilon_s"] > SLOWDOWN * eps0 for r in rows])
+    if not slow.any():
+        return None
+    k = int(np.flatnonzero(slow).max())
+    if k == len(grid) - 1:
+        return float(grid[-1])
+    lo, hi = float(grid[k]), float(grid[k + 1])
+    while hi / lo > 1 + rtol:
+        mid = float(np.sqrt(lo * hi))
+        if _point(case, mid)["epsilon_s"] > SLOWDOWN * eps0:
+            lo = mid
+        else:
+            hi = mid
+    return float(np.sqrt(lo * hi))
+
+
+def converter_sweep(case: Case, f_v=None, simulate: bool = True):
+    """``case`` with every DG's converter averaged, over a range of voltage-loop bandwidths.
+
+    At each bandwidth ``f_v`` [Hz] (the case's other converter parameters, default 16 values from
+    0.01 to 300 Hz): the equilibrium (the same as the zero-order one), the rightmost non-conserved
+    eigenvalue and the fast subsystem's slowest time constant epsilon at the equilibrium with the
+    ratio ``min(tau_p, tau_d) / epsilon``; the zero-order model's for reference; the separation
+    limit (:func:`separation_limit`). With ``simulate``, the scenario with the zero-order and with
+    the averaged converter (the case's bandwidths): containment of the set-points ``u`` and of the
+    converter outputs, duty-cycle range, bus-voltage range and the worst window-end sharing spread.
+
+    Returns
+    -------
+    ConverterSweep
+    """
+    from ..results import ConverterSweep
+
+    require_case(case, "converter_sweep")
+    grid = np.geomspace(0.01, 300.0, 16) if f_v is None else np.asarray(f_v, float).ravel()
+    if grid.size == 0 or not np.all(np.isfinite(grid)) or np.any(grid <= 0):
+        raise InputError(f"{case.source}: f_v = {f_v!r:.60}: need bandwidths > 0 Hz")
+    grid = np.unique(grid)
+    zero = case.replace(network=case.network.zero_order())
+    ref = _point(zero, None)
+    rows = [_point(case, float(f)) for f in grid]
+    eps0 = ref["epsilon_s"]
+    for r in rows:
+        r["slowdown"] = r["epsilon_s"] / eps0 if np.isfinite(eps0) and eps0 > 0 else np.nan
+    limit = separation_limit(case, grid, rows, eps0) if np.isfinite(eps0) else None
+    scen = None
+    if simulate:
+        scen = {"zero-order": _scenario(zero), "averaged": _scenario(with_converter(case))}
+    return ConverterSweep(case=case, rows=rows, zero_order=ref, separation_limit_hz=limit,
+                          scenario=scen)
