@@ -71,6 +71,8 @@ def _window_loop(case, t_eval, t_end, solve):
         y = y.copy()
         y[lay.I_G][~w.op.dg_on] = 0.0
         y[lay.I_E][~w.op.line_on] = 0.0
+        if lay.n_cv:                      # an averaged converter is off with its DG
+            y[lay.slice("i_L")][~w.op.dg_on[net.converter.idx]] = 0.0
         last = end >= t_end
         sel = (t_eval >= w.start) & ((t_eval <= end) if last else (t_eval < end))
         Yw, y, s = solve(m, y, w.start, end, t_eval[sel])

@@ -1,15 +1,18 @@
-"""Benchmark (issue 12): the paper4 scenario with half of every load as constant power, beside
-today's linear-load run.
+"""Benchmark (issue 12): the paper4 scenario with half of every load as constant power, and with
+every DG on the averaged converter model, beside today's zero-order, linear-load run.
 
-Prints, side by side in one run: dcmg's linear-load run (the baseline), the same scenario with half
-of every load's demand at V_n turned into constant power (``dcmg.with_constant_power(case, 0.5)``),
-and the constant-power run with the strongest peers given the same analytic Jacobian (scipy BDF
-and Radau, SUNDIALS CVODE through scikit-sundae, n/a when it is not installed), with each run's
-largest deviation from a tight reference (scipy Radau, rtol = atol = 1e-10). Compilation is
-excluded (a warm-up run first); times are the best of ``--repeat``.
+Prints, side by side in one run: dcmg's zero-order, linear-load run (the baseline); the same
+scenario with half of every load's demand at V_n turned into constant power
+(``dcmg.with_constant_power(case, 0.5)``); with every DG on the averaged buck converter with inner
+loops (``dcmg.with_converter(case)``: f_i = 1 kHz, f_v = 100 Hz), without and with duty-cycle
+limits [0, 1]; and the constant-power and converter runs with the strongest peers given the same
+analytic Jacobian (scipy BDF and Radau, SUNDIALS CVODE through scikit-sundae, n/a when it is not
+installed), with each run's largest deviation from a tight reference (scipy Radau,
+rtol = atol = 1e-10). Compilation is excluded (a warm-up run first); times are the best of
+``--repeat``.
 
 Run:  python benchmarks/bench_beyond_paper4.py [--repeat 5] [--no-reference]
-Target: the constant-power run within 2x the linear-load run.
+Targets: the constant-power run within 2x, the averaged-converter run within 5x the baseline.
 """
 
 from __future__ import annotations
@@ -26,6 +29,32 @@ import dcmg  # noqa: E402
 from dcmg.simulate import default_times  # noqa: E402
 
 
+def peers(label, case, tr, wall, t, reference: bool):
+    """The run of ``case`` by dcmg beside scipy BDF/Radau and CVODE, all with the analytic
+    Jacobian, and each run's deviation from a tight Radau reference."""
+    runs = {"scipy BDF+J": lambda: run_solve_ivp(case, t, "BDF", analytic_jac=True),
+            "scipy Radau+J": lambda: run_solve_ivp(case, t, "Radau", analytic_jac=True)}
+    if cvode_available():
+        runs["CVODE+J"] = lambda: run_cvode(case, t)
+    ref = (run_solve_ivp(case, t, "Radau", rtol=1e-10, atol=1e-10, analytic_jac=True)[0]
+           if reference else None)
+    print(f"\n  {label}, peers with the same analytic Jacobian:")
+    print(f"  {'integrator':16s} {'wall [s]':>9s} {'x dcmg':>8s}" + ("" if ref is None else
+                                                                  f" {'deviation':>10s}"))
+    rows = [("dcmg Rodas3", wall, tr.y)]
+    for name, f in runs.items():             # best of 2 (the first call also warms caches)
+        out = [f() for _ in range(2)]
+        Y, st = min(out, key=lambda r: r[1]["wall_s"])
+        rows.append((name, st["wall_s"], Y))
+    for name, w, Y in rows:
+        line = f"  {name:16s} {w:9.4f} {w / wall:7.1f}x"
+        if ref is not None:
+            line += f" {deviation(Y, ref, tr.layout)['normalized']:10.1e}"
+        print(line)
+    if not cvode_available():
+        print("  CVODE+J: n/a, scikit-sundae is not installed (pip install scikit-sundae)")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
@@ -33,43 +62,31 @@ def main():
     a = ap.parse_args()
 
     base = dcmg.load_case("paper4")
-    cpl = dcmg.with_constant_power(base, 0.5)
+    cases = {"zero-order, linear loads (baseline)": (base, None),
+             "half of every load constant power": (dcmg.with_constant_power(base, 0.5), 2.0),
+             "averaged converters (1 kHz / 100 Hz)": (dcmg.with_converter(base), 5.0),
+             "averaged converters, duty in [0, 1]": (dcmg.with_converter(base, d_min=0.0,
+                                                                         d_max=1.0), 5.0)}
     t = default_times(base.scenario)
-    dcmg.simulate(base, t_end=20.0)
-    dcmg.simulate(cpl, t_end=20.0)                     # loads (or compiles) the kernels
-    tr0, t0 = best(lambda: dcmg.simulate(base, t_eval=t), a.repeat)
-    tr1, t1 = best(lambda: dcmg.simulate(cpl, t_eval=t), a.repeat)
+    for c, _ in cases.values():                      # loads (or compiles) the kernels
+        dcmg.simulate(c, t_end=20.0)
+    res = {k: best(lambda c=c: dcmg.simulate(c, t_eval=t), a.repeat) for k, (c, _) in
+           cases.items()}
+    t0 = next(iter(res.values()))[1]
     print(f"paper4 (scheme {base.variant}), 0-{base.scenario.t_end:g} s, "
           f"{len(base.scenario.events)} events, rtol = atol = 1e-6, best of {a.repeat}")
-    print(f"  {'run':44s} {'wall [s]':>9s} {'steps':>7s} {'x baseline':>11s}")
-    print(f"  {'linear loads (baseline)':44s} {t0:9.4f} {tr0.stats['steps']:7d} {1.0:10.2f}x")
-    print(f"  {'half of every load constant power':44s} {t1:9.4f} {tr1.stats['steps']:7d} "
-          f"{t1 / t0:10.2f}x   {'within' if t1 <= 2 * t0 else 'NOT within'} the 2x target")
-
-    peers = {"scipy BDF+J": lambda: run_solve_ivp(cpl, t, "BDF", analytic_jac=True),
-             "scipy Radau+J": lambda: run_solve_ivp(cpl, t, "Radau", analytic_jac=True)}
-    if cvode_available():
-        peers["CVODE+J"] = lambda: run_cvode(cpl, t)
-    ref = None if a.no_reference else run_solve_ivp(cpl, t, "Radau", rtol=1e-10, atol=1e-10,
-                                                    analytic_jac=True)[0]
-    lay = tr1.layout
-    print("\n  constant-power run, peers with the same analytic Jacobian:")
-    print(f"  {'integrator':16s} {'wall [s]':>9s} {'x dcmg':>8s}" + ("" if ref is None else
-                                                                  f" {'deviation':>10s}"))
-    rows = [("dcmg Rodas3", t1, tr1.y)]
-    for name, f in peers.items():             # best of 2 (the first call also warms caches)
-        runs = [f() for _ in range(2)]
-        Y, st = min(runs, key=lambda r: r[1]["wall_s"])
-        rows.append((name, st["wall_s"], Y))
-    for name, w, Y in rows:
-        line = f"  {name:16s} {w:9.4f} {w / t1:7.1f}x"
-        if ref is not None:
-            line += f" {deviation(Y, ref, lay)['normalized']:10.1e}"
-        print(line)
-    if not cvode_available():
-        print("  CVODE+J: n/a, scikit-sundae is not installed (pip install scikit-sundae)")
-    print("  (deviation: largest from the tight reference, each state normalized by its largest "
-          "magnitude)")
+    print(f"  {'run':40s} {'states':>6s} {'wall [s]':>9s} {'steps':>7s} {'x baseline':>11s}")
+    for k, (tr, w) in res.items():
+        target = cases[k][1]
+        verdict = "" if target is None else (f"   {'within' if w <= target * t0 else 'NOT within'}"
+                                             f" the {target:g}x target")
+        print(f"  {k:40s} {tr.y.shape[1]:6d} {w:9.4f} {tr.stats['steps']:7d} {w / t0:10.2f}x"
+              + verdict)
+    print("  (deviation below: largest from the tight reference, each state normalized by its "
+          "largest magnitude)")
+    for k in ("half of every load constant power", "averaged converters (1 kHz / 100 Hz)"):
+        tr, w = res[k]
+        peers(k, cases[k][0], tr, w, t, not a.no_reference)
 
 
 if __name__ == "__main__":

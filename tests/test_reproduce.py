@@ -13,6 +13,7 @@ import shutil
 import subprocess
 from html.parser import HTMLParser
 
+import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
@@ -195,3 +196,10 @@ def test_beyond_the_paper_section(report):
     assert set(df["scheme"]) == {"4", "5", "pi"}
     assert (df["stable"] == ~df["departs when nudged"].astype(bool)).all()
     assert "Beyond the paper" in (out / "index.html").read_text()
+    cv = next(t.frame for t in tabs if t.id == "beyond_converters")
+    assert set(cv["scheme"]) == {"4", "5", "pi"}
+    # a voltage loop three decades faster than tau is invisible on the fast subsystem's time
+    # scale, and a separation limit found on the grid lies below the default bandwidth
+    assert np.allclose(cv["epsilon at f_v = 100 Hz [s]"], cv["epsilon zero-order [s]"], rtol=1e-2)
+    lims = [x for x in cv["separation limit [Hz]"] if x != "none"]
+    assert all(0.01 <= x < 100.0 for x in lims)

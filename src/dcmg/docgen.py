@@ -29,7 +29,22 @@ def controllers_table() -> str:
     return "\n".join(rows)
 
 
-BLOCKS = {"controller-parameters": markdown_table, "controllers": controllers_table}
+def converter_table() -> str:
+    """One row per averaged-converter parameter (:data:`dcmg.converter.PARAMS`)."""
+    from .converter import MODELS, PARAMS
+
+    rows = ["| field | unit | default | bounds | what |", "|---|---|---|---|---|",
+            f"| `model` | | `\"{MODELS[0]}\"` | {', '.join(f'`{m}`' for m in MODELS)} | the "
+            "converter model: one name, or one per DG |"]
+    for p in PARAMS.values():
+        default = "none" if p.default is None else f"{p.default:g}"
+        rows.append(f"| `{p.name}` | {p.unit} | {default} | {p.bounds_text} | {p.doc} (a number or "
+                    "a per-DG list) |")
+    return "\n".join(rows)
+
+
+BLOCKS = {"controller-parameters": markdown_table, "controllers": controllers_table,
+          "converter-parameters": converter_table}
 _RE = re.compile(r"(<!-- BEGIN generated:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- END generated:"
                  r"(?P=name) -->)", re.S)
 

@@ -279,4 +279,75 @@ def beyond(data: dict) -> tuple[list[Figure], list[Table]]:
                   "Per share: the small-signal verdict (checked by a nudged run from the "
                   "equilibrium), the loadability limit, and the paper's event scenario run with "
                   "that load (docs/beyond.md).", pd.DataFrame(rows))]
+    if data.get("converters"):
+        f2, t2 = _beyond_converters(data)
+        figs += f2
+        tabs += t2
     return figs, tabs
+
+
+def _beyond_converters(data: dict) -> tuple[list[Figure], list[Table]]:
+    """Averaged converters with inner loops on paper4 (measurements only)."""
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    fig, ax = plt.subplots(figsize=(7.5, 3.8), layout="constrained")
+    for s, sw in data["converters"].items():
+        df = sw.to_frame()
+        (ln,) = ax.loglog(df.index, df["epsilon_s"], "o-", ms=3, lw=1.1, label=f"Scheme {s}")
+        ax.axhline(sw.zero_order["epsilon_s"], color=ln.get_color(), lw=0.8, ls="--")
+        if sw.separation_limit_hz is not None:
+            ax.axvline(sw.separation_limit_hz, color=ln.get_color(), ls=":", lw=0.9)
+    c = next(iter(data["converters"].values())).case.controller
+    ax.axhline(float(min(np.min(c.tau_p), np.min(c.tau_d))), color="k", lw=0.8, ls=":",
+               label="min(tau_p, tau_d)")
+    ax.set_xlabel("voltage-loop bandwidth f_v [Hz]")
+    ax.set_ylabel("epsilon [s] (slowest fast mode\nat the equilibrium)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    figs = [Figure("beyond_converters", "BEYOND",
+                   "Beyond the paper: averaged converters with inner loops on paper4",
+                   "Every DG on the averaged buck converter (`dcmg converter-sweep paper4 -s S`): "
+                   "the slowest time constant of the fast subsystem at the equilibrium against "
+                   "the voltage-loop bandwidth (current loop 1 kHz). Dashed: the zero-order "
+                   "model's; dotted verticals: the separation limit, below which the inner loops "
+                   "slow the fast subsystem by more than 10 %.", fig)]
+    rows = []
+    for s, sw in data["converters"].items():
+        df = sw.to_frame()
+        at = df.loc[100.0] if 100.0 in df.index else df.iloc[-1]
+        sc = sw.scenario or {}
+        zo, av = sc.get("zero-order", {}), sc.get("averaged", {})
+        lim0 = data["sweeps"][s].limit if s in data.get("sweeps", {}) else None
+        lim1 = data.get("cpl_limit_with_converters", {}).get(s) or {}
+        rows.append({
+            "scheme": s, "epsilon zero-order [s]": sw.zero_order["epsilon_s"],
+            "epsilon at f_v = 100 Hz [s]": at["epsilon_s"],
+            "ratio min(tau_p, tau_d)/epsilon": at["ratio"],
+            "separation limit [Hz]": (sw.separation_limit_hz if sw.separation_limit_hz
+                                      is not None else "none"),
+            "stable at every f_v": bool(df["stable"].all()),
+            "u in band (averaged)": av.get("u_in_band"),
+            "v_C in band (averaged)": av.get("output_in_band"),
+            "v_C range [V]": (f"{av['output_min']:.3f} - {av['output_max']:.3f}" if av else ""),
+            "duty range": (f"{av['duty_min']:.3f} - {av['duty_max']:.3f}" if av else ""),
+            "window-end spread, max (zero-order / averaged)":
+                (f"{zo['spread_end_max']:.4g} / {av['spread_end_max']:.4g}" if av else ""),
+            "CPL stability limit (zero-order / averaged)":
+                f"{_share(lim0)} / {_share(lim1)}",
+        })
+    tabs = [Table("beyond_converters", "BEYOND",
+                  "Averaged converters with inner loops on paper4, Schemes 4, 5 and PI",
+                  "Assumption 2's epsilon with the converters (default design: f_i = 1 kHz, "
+                  "f_v = 100 Hz, zeta_v = 0.7), the bandwidth below which they set it, the paper's "
+                  "event scenario with either model (containment of the set-points u and of the "
+                  "converter outputs v_C, duty cycles, sharing), and the constant-power share "
+                  "where small-signal stability is lost with either model (docs/beyond.md).",
+                  pd.DataFrame(rows))]
+    return figs, tabs
+
+
+def _share(lim: dict | None) -> str:
+    if not lim:
+        return "-"
+    return "not up to 1" if lim.get("share") is None else f"{lim['share']:.3f}"
