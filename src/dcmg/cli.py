@@ -15,6 +15,7 @@ import numpy as np
 
 from . import __version__
 from .controllers.registry import set_help
+from .converter import PARAMS as CONVERTER_PARAMS
 from .errors import (
     EXIT_INPUT,
     EXIT_INTERNAL,
@@ -29,7 +30,8 @@ from .errors import (
 
 SET_HELP = ("Override a parameter: dotted PATH=VALUE, e.g. controller.tau_p=20, "
             "controller.type=droop, scale.G=5, dg.DG1.I_rated=10 (see docs/case-file.md). "
-            f"Controller fields: type, {set_help()}. Repeatable.")
+            f"Controller fields: type, {set_help()}. Converter fields (docs/model.md, Converters): "
+            f"model (zero-order or averaged), {', '.join(CONVERTER_PARAMS)}. Repeatable.")
 
 
 def _fail(msg: str, code: int):

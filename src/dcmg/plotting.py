@@ -40,9 +40,14 @@ def _panel(ax, traj, key, legend: bool = True):
                 "integration_errors": traj.integration_error,
                 "dg_currents_pu": traj.I_G / net.I_rated}[key]
         on = traj.dg_on
+        cv = set(net.converter.idx.tolist()) if key == "dg_voltages" else set()
+        vo = traj.output_voltage if cv else None
         for i, name in enumerate(net.dgs):
             yv = np.where(on[:, i], data[:, i], np.nan)
-            ax.plot(traj.t, yv, lw=1.0, label=name)
+            (ln,) = ax.plot(traj.t, yv, lw=1.0, label=name + (" u" if cv else ""))
+            if i in cv:           # an averaged converter's output beside its set-point
+                ax.plot(traj.t, np.where(on[:, i], vo[:, i], np.nan), lw=0.7, ls=":",
+                        color=ln.get_color(), label=f"{name} v_C")
     if key in ("dg_voltages", "bus_voltages"):
         for lim in (c.V_min, c.V_max):
             ax.axhline(lim, color="k", ls="--", lw=0.7,

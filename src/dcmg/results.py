@@ -303,20 +303,42 @@ class Equilibrium:
             "constant_power_W": float(np.sum(self.op.P_on)),
             "loadability": self.loadability, "loadability_end": self.loadability_end,
             "branch": self.branch,
+            "converters": self._converters(),
         }
 
+    def _converters(self) -> dict | None:
+        """The averaged converters' output voltages and duty cycles (None when all zero-order)."""
+        net = self.case.network
+        cv = net.converter.idx
+        if not cv.size:
+            return None
+        from .model import Model
+
+        d = Model(net, self.case.controller, self.op).duty(self.y)
+        return {"dgs": [net.dgs[i] for i in cv], "v_C": self.y[self.layout.slice("v_C")].tolist(),
+                "duty": d.tolist()}
+
     def to_frame(self):
-        """Per-DG table: connection, current (A and p.u.), u, v, lambda, zeta, saturation."""
+        """Per-DG table: connection, current (A and p.u.), u, v, lambda, zeta, saturation (and,
+        with averaged converters, their output voltage v_C and duty cycle)."""
         import pandas as pd
 
         net, lay, y, c = self.case.network, self.layout, self.y, self.case.controller
         slots = ("v", "lambda", "zeta") if c.nested_family.all() else ("x1", "x2", "x3")
-        return pd.DataFrame({
+        df = pd.DataFrame({
             "controller": list(c.types),
             "connected": self.op.dg_on, "I_G": y[lay.I_G], "I_G_pu": y[lay.I_G] / net.I_rated,
             "u": self.u, slots[0]: y[lay.v], slots[1]: y[lay.lam], slots[2]: y[lay.zeta],
             "saturated": self.saturated,
         }, index=pd.Index(net.dgs, name="dg"))
+        cv = self._converters()
+        if cv:
+            idx = net.converter.idx
+            for k, v in (("v_C", cv["v_C"]), ("duty", cv["duty"])):
+                col = np.full(net.n_dg, np.nan)
+                col[idx] = v
+                df[k] = col
+        return df
 
     def save(self, out: str | Path) -> list[Path]:
         """Write ``equilibrium.json`` and ``equilibrium.csv`` into ``out``."""
