@@ -119,6 +119,76 @@ def test_jacobian_with_converters_matches_fd(seed, limits, control, drop):
             assert np.all(held[lay.slice(b)] == (cv == 1))
 
 
+def documented_converter_rhs(case, op, y):
+    """The converter rows and the DG-current rows of the averaged DGs, written directly from the
+    equations of docs/model.md (Converters), independently of the model's assembly: gains from
+    the documented design rules, the clip from its definition."""
+    net, cv = case.network, case.network.converter
+    m = Model(case.network, case.controller, op)
+    lay = m.layout
+    idx = cv.idx
+    on = op.dg_on[idx]
+    u = m.u(y)[idx]
+    I_G = y[lay.I_G][idx]
+    iL, vC, xv, xc = (y[lay.slice(b)] for b in ("i_L", "v_C", "x_v", "x_c"))
+    w_i, w_b, z = 2 * np.pi * cv.f_i[idx], 2 * np.pi * cv.f_v[idx], cv.zeta_v[idx]
+    a = 1 + 2 * z * z
+    w_n = w_b / np.sqrt(a + np.sqrt(a * a + 1))
+    K_pc, K_ic = w_i * cv.L_f[idx], w_i * cv.R_f[idx]
+    K_pv, K_iv = 2 * z * w_n * cv.C_f[idx], w_n**2 * cv.C_f[idx]
+    e_v = u - vC
+    e_i = K_pv * e_v + xv + cv.k_ff[idx] * I_G - iL
+    mm = K_pc * e_i + xc + vC
+    V_dc = cv.V_dc[idx]
+    lo, hi, w = cv.d_min[idx] * V_dc, cv.d_max[idx] * V_dc, W_D * V_dc
+    with np.errstate(invalid="ignore"):
+        up = np.where(np.isfinite(hi), w * np.logaddexp(0.0, (mm - hi) / w), 0.0)
+        dn = np.where(np.isfinite(lo), w * np.logaddexp(0.0, (lo - mm) / w), 0.0)
+    cl = mm - up + dn
+    V_bus = y[lay.V_N][net.dg_bus[idx]]
+    f = {"i_L": (cl - cv.R_f[idx] * iL - vC) / cv.L_f[idx], "v_C": (iL - I_G) / cv.C_f[idx],
+         "x_v": K_iv * e_v, "x_c": K_ic * e_i + w_i * (cl - mm),
+         "I_G": (vC - V_bus - net.R_dg[idx] * I_G) / net.L_dg[idx]}
+    return {k: np.where(on, v, 0.0) for k, v in f.items()}, m
+
+
+@given(seed=st.integers(0, 10_000), limits=st.booleans(), control=st.booleans(),
+       drop=st.booleans())
+@settings(max_examples=30, deadline=None)
+def test_rhs_is_the_documented_converter(seed, limits, control, drop):
+    """The model's right-hand side on the averaged DGs' rows equals the documented equations
+    (feed-forwards, clip, anti-windup, v_C driving the DG's RL connection, masking of a
+    disconnected DG, u = V* before activation), on a random mix of converter models."""
+    rng = np.random.default_rng(seed)
+    raw = grid_raw(4, [(0, 1), (1, 2), (2, 3)], [0, 1, 3], seed=seed,
+                   comm=[(0, 1), (1, 2), (0, 2)])
+    raw["converter"] = {"model": ["averaged", str(rng.choice(["averaged", "zero-order"])),
+                                  "averaged"],
+                        "f_v": [float(x) for x in rng.uniform(5, 200, 3)],
+                        "k_ff": float(rng.uniform(0, 1)), "R_f": float(rng.uniform(0.01, 0.2))}
+    if limits:
+        raw["converter"].update(d_min=0.35, d_max=0.6)
+    case = case_of(raw)
+    op = normal_operation(case).replace(control_on=control)
+    if drop:
+        off = op.dg_off.copy()
+        off[2] = True
+        op = op.replace(dg_off=off)
+    n = Model(case.network, case.controller, op).layout.n
+    y = rng.normal(size=n)
+    ref_m = Model(case.network, case.controller, op)
+    lay = ref_m.layout
+    y[lay.V_N] = rng.uniform(40.0, 55.0, case.network.n_bus)
+    y[lay.slice("v_C")] = rng.uniform(40.0, 55.0, case.network.n_cv)
+    y[lay.slice("x_c")] = rng.uniform(-5.0, 5.0, case.network.n_cv)
+    ref, m = documented_converter_rhs(case, op, y)
+    f = m.rhs(0.0, y)
+    for b in ("i_L", "v_C", "x_v", "x_c"):
+        assert np.allclose(f[lay.slice(b)], ref[b], rtol=1e-10, atol=1e-8), b
+    idx = case.network.converter.idx
+    assert np.allclose(f[lay.I_G][idx], ref["I_G"], rtol=1e-10, atol=1e-8)
+
+
 # --- the inner loops against their design --------------------------------------------------------
 
 
@@ -233,6 +303,30 @@ def test_steady_state_is_transparent(share):
     assert np.max(np.abs(m.rhs(0.0, e1.y))) < 1e-6
 
 
+def test_steady_state_near_a_duty_limit():
+    """Next to a duty-cycle limit the clip is no longer the identity: the documented steady state
+    (with the anti-windup's residual current error) still zeroes every converter row, and the
+    equilibrium exists while the duty cycle it needs is inside the limits even where u = V*
+    would need more; beyond them there is none, and the error names the DG and its duty cycle."""
+    base = dcmg.load_case("paper4", scheme="pi")
+    e0 = dcmg.equilibrium(base, loadability=False)
+    need = None
+    for d_max in (0.50465, 0.5043):           # 0.5 mV and 0.15 mV above what DG1 needs
+        case = with_converter(base, d_min=0.0, d_max=d_max)
+        m = model_of(case)
+        y = np.zeros(m.layout.n)
+        y[:e0.y.size] = e0.y
+        y = m.converter_steady(y)
+        assert np.max(np.abs(m.rhs(0.0, y))) < 1e-6
+        assert abs(y[m.layout.slice("x_v")][0]) > 1e-3    # the clip's residual is visible
+        eq = dcmg.equilibrium(case, loadability=False)
+        assert eq.residual < 1e-6
+        need = eq.to_dict()["converters"]["duty"]
+        assert max(need) < d_max
+    with pytest.raises(SolverError, match="DG DG1's converter would need a duty cycle of 0.5041"):
+        dcmg.equilibrium(with_converter(base, d_min=0.0, d_max=0.504), loadability=False)
+
+
 def test_slow_dynamics_agree_with_the_zero_order_model():
     """With inner loops three orders of magnitude faster than the controller, the slow behaviour
     of the scenario is the zero-order model's: the states at the end of every event window agree
@@ -245,24 +339,25 @@ def test_slow_dynamics_agree_with_the_zero_order_model():
     s = t1.summary()["converters"]
     assert s["dgs"] == list(c0.network.dgs)
     assert 0.0 < s["duty_min"] <= s["duty_max"] < 1.0
-    vo = t1.output_voltage
-    assert np.allclose(vo[:, :], t1.block("v_C"))
+    mixed = dcmg.simulate(c0.with_overrides({"converter.model": ["averaged", "zero-order",
+                                                                  "averaged", "zero-order"]}),
+                          t_end=60.0)
+    vo = mixed.output_voltage
+    assert np.array_equal(vo[:, [1, 3]], mixed.u[:, [1, 3]])
+    assert np.array_equal(vo[:, [0, 2]], mixed.block("v_C"))
+    assert not np.allclose(vo[:, 0], mixed.u[:, 0], atol=1e-3)     # the loop lags in transients
 
 
-def test_duty_cycle_limits():
-    """A duty-cycle ceiling below what the load needs leaves no equilibrium (one-line solver
-    error); a ceiling that binds only in transients is never exceeded in the run, and the run
-    still reaches the equilibrium state."""
+def test_duty_cycle_limits_bind_in_transients():
+    """A ceiling that the unlimited run exceeds in its transients holds the duty cycle at the
+    ceiling there (the limited run rides on it), and the run still reaches the same window-end
+    states: the anti-windup lets the current integrator recover."""
     base = dcmg.load_case("paper4", scheme="pi")
-    with pytest.raises(SolverError, match="duty"):
-        dcmg.equilibrium(with_converter(base, d_min=0.0, d_max=0.45), loadability=False)
-    case = with_converter(base, d_min=0.0, d_max=0.6)
-    tr = dcmg.simulate(case)
-    s = tr.summary()["converters"]
-    assert s["duty_max"] <= 0.6 + 1e-12
-    free = with_converter(base)
-    assert dcmg.simulate(free).summary()["converters"]["duty_max"] > 0.6   # it does bind
-    d = np.abs(tr.window_end_states - dcmg.simulate(free).window_end_states)
+    free = dcmg.simulate(with_converter(base))
+    tr = dcmg.simulate(with_converter(base, d_min=0.0, d_max=0.6))
+    assert free.summary()["converters"]["duty_max"] > 0.65
+    assert 0.6 - 0.01 < tr.summary()["converters"]["duty_max"] <= 0.6
+    d = np.abs(tr.window_end_states - free.window_end_states)
     assert d[:, tr.layout.I_G].max() < 1e-3
 
 

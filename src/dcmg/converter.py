@@ -24,8 +24,11 @@ feed-forward ``i_L / i_ref = w_i / (s + w_i)`` exactly
 Duty-cycle limits (optional): ``clip`` is a smooth saturation of ``m`` to ``[d_min, d_max] V_dc``,
 the identity to within ``w exp(-distance / w)`` inside (``w = W_D V_dc``), with back-calculation
 anti-windup on the current integrator (``K_aw = w_i``). At a steady state the loops' integral action
-makes the converter transparent: ``v_C = u``, ``i_L = I_G``, ``x_v = (1 - k_ff) I_G`` and ``x_c = clip^-1(R_f
-I_G + u) - u``, provided the duty cycle it needs is inside its limits (else no steady state exists).
+makes the converter transparent: ``v_C = u`` and ``i_L = I_G``, provided the duty cycle it needs,
+``(R_f I_G + u) / V_dc``, is inside its limits (else no steady state exists). The integrators
+follow: ``m* = clip^-1(R_f I_G + u)``, the current error ``e_i = -K_aw (clip(m*) - m*) / K_ic``
+(zero without limits, and within ``w exp(-distance / w)`` of it inside them), ``x_v = (1 - k_ff)
+I_G + e_i`` and ``x_c = m* - u - K_pc e_i``.
 """
 
 from __future__ import annotations
@@ -146,9 +149,10 @@ class Converter:
         lo, hi, w = (a[idx] for a in self.clip_bounds())
         need = self.R_f[idx] * I_G + u
         m, ok = clip_inverse(need, lo, hi, w)
-        return {"i_L": I_G, "v_C": u, "x_v": (1.0 - self.k_ff[idx]) * I_G, "x_c": m - u,
-                "duty": need / self.V_dc[idx],
-                "feasible": ok}
+        g = {k: v[idx] for k, v in self.gains().items()}
+        e_i = -g["K_aw"] * (need - m) / g["K_ic"]     # dx_c/dt = 0 with the clip's residual
+        return {"i_L": I_G, "v_C": u, "x_v": (1.0 - self.k_ff[idx]) * I_G + e_i,
+                "x_c": m - u - g["K_pc"] * e_i, "duty": need / self.V_dc[idx], "feasible": ok}
 
 
 def problems(conv: Converter, dgs: tuple[str, ...] | list[str], V_n: float) -> str:

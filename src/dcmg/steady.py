@@ -378,8 +378,10 @@ def _initial_guess(model: Model) -> np.ndarray:
     """The network's steady state under ``u = V*``, and each controller's guess of its states
     from the load's share of the ratings."""
     net, c, op = model.net, model.ctrl, model.op
-    y = network_steady_state(Model(net, c, op.replace(control_on=False)))
+    y0 = network_steady_state(Model(net.zero_order(), c, op.replace(control_on=False)))
     lay = model.layout
+    y = np.zeros(lay.n)
+    y[:y0.size] = y0                 # the converters' states are filled in below
     on = op.dg_on
     s = y[lay.I_G][on].sum() / net.I_rated[on].sum()
     slots = (lay.v, lay.lam, lay.zeta)
@@ -458,9 +460,49 @@ def equilibrium_of(model: Model, tol: float = 1e-9, margin: bool = False) -> dic
     """The equilibrium every analysis uses: :func:`solve_equilibrium`, or with constant-power loads
     the high-voltage branch of :func:`solve_equilibrium_cpl` (the same one wherever it is
     asked for: the start of a run, eigenvalues, the public equilibrium)."""
+    if model.layout.n_cv:
+        return _equilibrium_with_converters(model, tol, margin)
     if has_constant_power(model):
         return solve_equilibrium_cpl(model, tol=tol, margin=margin)
     return solve_equilibrium(model, tol=tol)
+
+
+def _limit(x: float) -> str:
+    return f"{x:g}" if np.isfinite(x) else "none"
+
+
+def _equilibrium_with_converters(model: Model, tol: float, margin: bool) -> dict:
+    """The equilibrium of a model with averaged converters: the zero-order model's (the converters
+    are transparent at a steady state, docs/model.md, Converters) with their states filled in,
+    provided every connected converter's duty cycle there is inside its limits; a Newton polish
+    on the full model when the filled state's residual is not at the zero-order one's level."""
+    m0 = Model(model.net.zero_order(), model.ctrl, model.op)
+    sol = equilibrium_of(m0, tol=tol, margin=margin)
+    lay, net = model.layout, model.net
+    y = np.zeros(lay.n)
+    y[:m0.layout.n] = sol["y"]
+    conv = net.converter
+    cv = conv.idx
+    on = model.op.dg_on[cv]
+    st = conv.steady(y[lay.I_G][cv], model.u(y)[cv])
+    bad = np.flatnonzero(on & ~st["feasible"])
+    if bad.size:
+        q = int(bad[0])
+        i = int(cv[q])
+        raise SolverError(
+            f"no equilibrium: at the zero-order equilibrium (the only candidate: an averaged "
+            f"converter's output equals its set-point at a steady state) DG {net.dgs[i]}'s "
+            f"converter would need a duty cycle of {float(st['duty'][q]):.5g}, outside its limits "
+            f"[{_limit(conv.d_min[i])}, {_limit(conv.d_max[i])}] (converter.d_min, "
+            "converter.d_max)")
+    y = model.converter_steady(y)
+    free = ~model.held
+    res = float(np.max(np.abs(model.rhs(0.0, y)[free]), initial=0.0))
+    out = dict(sol, y=y, residual=res)
+    if res > 10.0 * max(sol["residual"], 1e-12):
+        p = solve_equilibrium(model, y0=y, tol=tol, check_unique=False)
+        out.update(y=p["y"], residual=p["residual"], residual_scaled=p["residual_scaled"])
+    return out
 
 
 #: the loadability search stops at this many times the constant power

@@ -339,9 +339,19 @@ def certify(case: Case, lambda_min: float = -2.0, lambda_max: float = 2.0, point
         "sets": {name: _set_summary(r) for name, r in results.items()},
         "box": [lambda_min, lambda_max], "worst_case_search": worst,
     }
+    n_duty = sum(int(np.sum(~r["sol"].duty_ok & (r["residual"] <= tol))) for r in
+                 results.values() if r["sol"].duty_ok is not None)
     if n_bad:
         a4["note"] = (f"{n_bad} point(s) where h(lambda) did not converge are not evaluated; the "
                       "assumption is not certified over the box")
+        if n_duty:
+            rest = n_bad - n_duty
+            a4["note"] = (f"{n_bad} point(s) are not evaluated: at {n_duty} an averaged converter "
+                          "would need a duty cycle beyond its limits (no quasi-steady state with "
+                          "its output at the set-point)"
+                          + (f", at {rest} h(lambda) did not converge" if rest else "")
+                          + "; the assumption is not certified over the box")
+    a4["duty_infeasible"] = n_duty
 
     # Assumption 2 and Theorem 2 on the consensus line, the sweeps and the equilibrium
     line_sol = fs.solve(np.concatenate([sets["consensus"], sets["sweeps"], lam_eq[None]]), tol=tol,

@@ -210,7 +210,8 @@ def sweep(case: Case, path: str, values, tie: tuple[str, ...] | list[str] = (),
                 y, r = y_prev, float(np.max(np.abs(m.rhs(0.0, y_prev)[~m.held])))
                 solved = True
         if not solved:
-            sol = solve_equilibrium(m, y0=y_prev, tol=tol, check_unique=y_prev is None)
+            sol = (equilibrium_of(m, tol=tol) if y_prev is None else
+                   solve_equilibrium(m, y0=y_prev, tol=tol, check_unique=False))
             y, r = sol["y"], sol["residual"]
         newton.append(not solved)
         A, names, _ = linear_model(m, y)

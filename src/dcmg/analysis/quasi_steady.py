@@ -53,6 +53,7 @@ class FastSolution:
     converged: np.ndarray  # (N,) bool
     dI_dlam: np.ndarray | None = None   # (N, m, m) dh^{I_G}/dlambda [A]
     V: np.ndarray | None = None         # (N, n_bus energized) bus voltages, with constant power
+    duty_ok: np.ndarray | None = None   # (N,) every averaged converter's duty cycle within limits
 
 
 class FastSubsystem:
@@ -200,11 +201,13 @@ class FastSubsystem:
         ok = r <= tol
         conv = self.model.net.converter
         sel = np.flatnonzero(conv.averaged[self.dgs] & conv.limited[self.dgs])
+        duty_ok = None
         if sel.size:             # a converter that would need a duty cycle beyond its limits
             st = conv.steady(x[:, m + sel], u[:, sel], self.dgs[sel])
-            ok &= np.all(st["feasible"], axis=1)
+            duty_ok = np.all(st["feasible"], axis=1)
+            ok &= duty_ok
         out = FastSolution(lam=lam, p=x[:, :m], v=v, I_G=x[:, m:2 * m], u=u, residual=r,
-                           converged=ok, V=x[:, 2 * m:] if self.cpl else None)
+                           converged=ok, V=x[:, 2 * m:] if self.cpl else None, duty_ok=duty_ok)
         if sensitivity:
             dx = -np.linalg.solve(J, dF)                      # (N, n_x, m)
             out.dI_dlam = dx[:, m:2 * m, :]
