@@ -652,7 +652,10 @@ def _root_dense(sysm: _System, z0: np.ndarray, tol: float):
     """scipy.optimize.root: Powell hybrid (MINPACK hybrj), then Levenberg-Marquardt."""
     best, nfev = None, 0
     for method in ("hybr", "lm"):
-        opts = {"xtol": 1e-14} if method == "hybr" else {"xtol": 1e-15, "ftol": 1e-15}
+        # the fallback gets 20 (n + 1) evaluations (MINPACK's default is 100 (n + 1)): where Powell's
+        # hybrid has failed, Levenberg-Marquardt either converges quickly or creeps for thousands
+        opts = {"xtol": 1e-14} if method == "hybr" else {"xtol": 1e-15, "ftol": 1e-15,
+                                                         "maxiter": 20 * (z0.size + 1)}
         sol = so.root(lambda z: _dense(sysm.fun_jac(z)), z0, jac=True, method=method,
                       options=opts)
         nfev += int(getattr(sol, "nfev", 0))
