@@ -664,7 +664,7 @@ def generate_cmd(buses, dgs, meshed, seed, t_end, out):
 @click.option("--only", default=None, help="Comma-separated case studies: CS1,CS2,CS3,CS4,INTRO,BEYOND.")
 @click.option("--quick", is_flag=True,
               help="Coarser certificate grids and sweeps (measured on a 2-core machine, warm: "
-                   "about 60 s instead of 85 s).")
+                   "about 75 s instead of 95 s).")
 @click.option("--no-sensitivity", is_flag=True,
               help="Skip rerunning the unreproduced claims under the alternative completions.")
 @_guard
