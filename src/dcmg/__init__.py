@@ -9,11 +9,13 @@ Public API::
     cmp = dcmg.compare(case, ["nested", "droop", "secondary"])   # Comparison: controllers side by side
     cps = dcmg.cpl_sweep(case)           # ConstantPowerSweep: a growing constant-power share
     cvs = dcmg.converter_sweep(case)     # ConverterSweep: averaged converters, voltage-loop bandwidth
+    dm = dcmg.delay_margin(case)         # DelayMargin: the common link delay that destabilizes
 """
 
 from .analysis.certificate import certify
 from .analysis.compare import compare
 from .analysis.constant_power import cpl_sweep, stability_limit, with_constant_power
+from .analysis.delays import delay_eig, delay_margin
 from .analysis.eigen import eig, sweep
 from .analysis.equilibrium import equilibrium
 from .analysis.inner_loops import converter_sweep, with_converter
@@ -29,6 +31,8 @@ from .results import (
     Comparison,
     ConstantPowerSweep,
     ConverterSweep,
+    DelayMargin,
+    DelayModes,
     EigenResult,
     Equilibrium,
     NotApplicable,
@@ -58,10 +62,11 @@ def cases() -> dict[str, str]:
 
 __all__ = [
     "Case", "CaseStudy1", "Certificate", "Comparison", "ConstantPowerSweep", "ConverterSweep",
-    "DcmgError",
+    "DcmgError", "DelayMargin", "DelayModes",
     "EigenResult", "Equilibrium",
     "InputError", "ModelError", "NonUniqueEquilibrium", "NotApplicable", "SolverError",
     "SweepResult", "Trajectory", "__version__", "case_study_1", "cases", "certify", "compare",
-    "converter_sweep", "cpl_sweep", "eig", "equilibrium", "generate", "import_case", "load_case", "simulate",
+    "converter_sweep", "cpl_sweep", "delay_eig", "delay_margin", "eig", "equilibrium", "generate",
+    "import_case", "load_case", "simulate",
     "stability_limit", "sweep", "with_constant_power", "with_converter",
 ]

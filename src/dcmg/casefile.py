@@ -11,6 +11,7 @@ import functools
 import math
 import re
 import tomllib
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -26,6 +27,8 @@ from .converter import Converter
 from .converter import problems as converter_problems
 from .errors import InputError, InputTypeError, ModelError
 from .events import LOAD_FIELDS, Event, Scenario, operating_point, validate_event, windows
+from .links import LINK_FIELDS, LinkModel
+from .links import problems as link_problems
 from .loads import V_P_DEFAULT
 from .network import Network
 
@@ -137,10 +140,29 @@ class LoadIn(_Strict):
                                                      "(default 0.7 V_n)")
 
 
+LinkSeconds = Range(0.0, 1e4, "s")
+
+
+class LinkIn(_Strict):
+    """Overrides of the link model for one link (``[communication.link."DG1-DG2"]``)."""
+
+    period: LinkSeconds | None = None
+    jitter: LinkSeconds | None = None
+    delay: LinkSeconds | None = None
+    loss: Range(0.0, 1.0, "(a probability)") | None = None
+
+
 class CommIn(_Strict):
     links: list[Annotated[list[str], Field(min_length=2, max_length=2)]] | None = None
     weights: list[Weight] | None = None
     adjacency: list[list[Range(0.0, 1e9, "(a link weight)")]] | None = None
+    # the link model (dcmg.links): defaults for every link, overrides per link
+    period: LinkSeconds = Field(0.0, description="sampling period [s] (0: continuous)")
+    jitter: LinkSeconds = Field(0.0, description="largest sampling jitter [s]")
+    delay: LinkSeconds = Field(0.0, description="transport delay [s]")
+    loss: Range(0.0, 1.0, "(a probability)") = Field(0.0, description="packet-loss probability")
+    seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
+    link: dict[str, LinkIn] = {}
 
 
 def _controller_model():
@@ -512,6 +534,8 @@ def _build_case(raw: dict, source: str = "<case>", variant: str | None = None,
     net = _build_network(cin, source)
     ctrl = _build_controller(cin, net, source)
     scenario = _build_scenario(cin, net, source)
+    if any(e.kind == "link" and e.field in LINK_FIELDS for e in scenario.events):
+        net = replace(net, link_model=net.link_model.replace(copies=True))   # links change later
     talk = sorted({t for t in ctrl.types if CONTROLLERS[t].communicates})
     if talk and cin.communication.links is None and cin.communication.adjacency is None:
         raise InputError(f"{source}: communication: required (give links or adjacency): the "
@@ -609,6 +633,7 @@ def _build_network(c: CaseIn, source: str) -> Network:
     links, weights = _build_links(c.communication, dgs, source)
     f = np.array
     conv = _build_converter(c, dgs, source)
+    lm = _build_link_model(c.communication, dgs, links, source)
     return Network(
         V_n=c.case.V_n, buses=tuple(buses), C=f([b.C for b in c.bus], float),
         lines=tuple(lines), line_from=f(lf, int), line_to=f(lt, int),
@@ -617,7 +642,32 @@ def _build_network(c: CaseIn, source: str) -> Network:
         I_rated=f(Ir, float), loads=tuple(loads), load_bus=f(lb, int),
         G_load=f(G, float), I_load=f(Ic, float), P_load=f(Pc, float), V_P_load=f(VP, float),
         links=f(links, int).reshape(-1, 2), link_weight=f(weights, float), converter=conv,
+        link_model=lm,
     )
+
+
+def _build_link_model(comm: CommIn, dgs: list[str], links: list, source: str) -> LinkModel:
+    """``[communication]`` period, jitter, delay, loss, seed and the per-link overrides."""
+    n = len(links)
+    names = [f"{dgs[a]}-{dgs[b]}" for a, b in links]
+    vals = {f: np.full(n, float(getattr(comm, f))) for f in LINK_FIELDS}
+    for key, ov in comm.link.items():
+        ab = key.split("-")
+        k = next((q for q, (a, b) in enumerate(links) if len(ab) == 2
+                  and {dgs[a], dgs[b]} == set(ab)), None)
+        if k is None:
+            raise InputError(f"{source}: communication.link.{key}: no such link (known: "
+                             f"{', '.join(names) or 'none'})")
+        for f in LINK_FIELDS:
+            v = getattr(ov, f)
+            if v is not None:
+                vals[f][k] = float(v)
+    for k in range(n):
+        why = link_problems(*(vals[f][k] for f in LINK_FIELDS))
+        if why:
+            raise InputError(f"{source}: communication (link {names[k]}): {why}")
+    lm = LinkModel(**vals, seed=int(comm.seed))
+    return lm.replace(copies=bool(n and not lm.ideal_links.all()))
 
 
 def _build_converter(c: CaseIn, dgs: list[str], source: str) -> Converter:
@@ -763,13 +813,13 @@ def _target(t: str | None, net: Network, source: str, where: str):
         raise InputError(f"{source}: {where}.target: required for this action")
     parts = t.split(".")
     kinds = {"dg": net.dgs, "load": net.loads, "bus": net.buses, "line": net.lines}
-    if parts[0] == "link" and len(parts) == 2:
+    if parts[0] == "link" and len(parts) in (2, 3):
         ab = parts[1].split("-")
         if len(ab) == 2 and all(x in net.dgs for x in ab):
             i, j = net.dgs.index(ab[0]), net.dgs.index(ab[1])
             for k, (a, b) in enumerate(net.links):
                 if {a, b} == {i, j}:
-                    return "link", k, None
+                    return "link", k, (parts[2] if len(parts) == 3 else None)
         raise InputError(f"{source}: {where}.target = {t!r}: no such communication link "
                          f"(known: {', '.join(net.link_names)})")
     if parts[0] not in kinds or len(parts) not in (2, 3):
@@ -807,6 +857,20 @@ def _build_scenario(c: CaseIn, net: Network, source: str) -> Scenario:
             evs.append(Event(e.t, "activate", label="control activation"))
             continue
         kind, idx, fld = _target(e.target, net, source, where)
+        if e.action == "set" and kind == "link":
+            if fld not in LINK_FIELDS:
+                raise InputError(f"{source}: {where}.target = {e.target!r}: set on a link needs "
+                                 f"link.<a>-<b>.<{'|'.join(LINK_FIELDS)}>")
+            if e.value is None:
+                raise InputError(f"{source}: {where}.value: required (the link's new {fld})")
+            name = net.link_names[idx]
+            pair = k if e.until is not None else -1
+            evs.append(Event(e.t, "set", kind, idx, fld, float(e.value),
+                             f"link {name} {fld} = {e.value:g}", pair=pair))
+            if e.until is not None:
+                evs.append(Event(e.until, "set", kind, idx, fld, None,
+                                 f"link {name} {fld} restored", pair=pair))
+            continue
         if e.action in ("scale", "set"):
             if kind != "load" or fld not in LOAD_FIELDS:
                 raise InputError(f"{source}: {where}.target = {e.target!r}: {e.action} needs "

@@ -319,6 +319,55 @@ def converter_sweep_cmd(case, scheme, sets, f_v, no_simulate, out, as_json):
                "converter_sweep.json, converter_sweep.png)")
 
 
+@cli.command("delay-margin")
+@click.argument("case")
+@click.option("--scheme", "-s", default=None, help="Variant of the case (paper4: 1..5, pi).")
+@click.option("--set", "sets", multiple=True, metavar="PATH=VALUE", help=SET_HELP)
+@click.option("--d-max", type=float, default=10.0, show_default=True,
+              help="Largest common link delay searched [s].")
+@click.option("--no-simulate", is_flag=True, help="Skip the simulation checks at 0.9 and 1.1 "
+                                                  "times the margin.")
+@click.option("--out", "out", default=None, type=click.Path(file_okay=False),
+              help="Output directory (default: out/delay-<case>-<scheme>).")
+@click.option("--json", "as_json", is_flag=True, help="Print delay_margin.json to stdout.")
+@_guard
+def delay_margin_cmd(case, scheme, sets, d_max, no_simulate, out, as_json):
+    """The common transport delay of every communication link at which CASE loses small-signal
+    stability: rightmost roots of the delayed characteristic equation over a scan of delays, then
+    bisection, and nudged simulations with the delayed links just below and above the margin."""
+    from pathlib import Path
+
+    from .analysis.delays import delay_margin
+    from .io import check_output_dir, to_json
+
+    c = _load(case, scheme, sets)
+    out = Path(out) if out else Path("out") / ("delay-" + c.name
+                                                + (f"-{c.variant}" if c.variant else ""))
+    check_output_dir(out)
+    dm = delay_margin(c, d_max=d_max, simulate=not no_simulate)
+    dm.save(out)
+    if as_json:
+        click.echo(to_json(dm.to_dict()))
+        return
+    r = dm.result
+    if r["margin_s"] is None:
+        click.echo(f"{c.label}: stable with every link delayed by any delay up to {d_max:g} s "
+                   f"({r['evaluations']} delays scanned)")
+    else:
+        click.echo(f"{c.label}: delay margin {r['margin_s']:.4g} s (every link delayed alike; "
+                   f"to a relative {r['tol']:g})"
+                   + (f"; past it the rightmost root is {r['root_past'].real:.3g} "
+                      f"{r['root_past'].imag:+.4g}j 1/s, {r['frequency_hz']:.4g} Hz"
+                      if "root_past" in r else ""))
+    for ch in dm.checks:
+        click.echo(f"  simulated at {ch['delay']:.4g} s: the nudge's deviation "
+                   f"{'grows' if ch['grows'] else 'decays'} ({ch['early']:.3g} A -> {ch['late']:.3g} A "
+                   f"over {ch['t_end']:.0f} s); eigenvalues say "
+                   f"{'stable' if ch['stable'] else 'unstable'}: "
+                   f"{'agrees' if ch['agrees'] else 'DISAGREES'}")
+    click.echo(f"results in {out}/ (delay_margin.csv, delay_margin.json, delay_margin.png)")
+
+
 @cli.command("compare")
 @click.argument("case")
 @click.option("--controllers", "-c", default=",".join(("nested", "predecessor", "droop",
@@ -532,18 +581,40 @@ def certify_cmd(case, scheme, sets, lambda_min, lambda_max, points, samples, no_
               help="Use the equilibrium of the scenario's operating state at t [s].")
 @click.option("--state-at", type=float, default=None,
               help="Linearize at the simulated state at t [s] (frozen state, not an equilibrium).")
+@click.option("--delay", type=float, default=None, metavar="D",
+              help="Every link delayed by D [s]: the rightmost roots of the delayed characteristic "
+                   "equation (spectral method, docs/small-signal.md) instead of the modes.")
 @click.option("--json", "as_json", is_flag=True, help="One JSON object on stdout.")
 @click.option("--out", default=None, type=click.Path(file_okay=False),
               help="Write eigen.json, modes.csv, participation.csv, linear_model.npz/.mat and plots.")
 @_guard
-def eig_cmd(case, scheme, sets, sweep_spec, tie, opname, at, state_at, as_json, out):
-    """Small-signal analysis of CASE: modes at the equilibrium, or eigenvalue loci of a sweep."""
+def eig_cmd(case, scheme, sets, sweep_spec, tie, opname, at, state_at, delay, as_json, out):
+    """Small-signal analysis of CASE: modes at the equilibrium, eigenvalue loci of a sweep, or
+    with --delay the rightmost roots with every communication link delayed."""
     from .analysis.eigen import eig, sweep
     from .io import check_output_dir, save, to_json, write_eigen, write_sweep
 
     c = _load(case, scheme, sets)
     if out:
         check_output_dir(out)
+    if delay is not None:
+        if sweep_spec or at is not None or state_at is not None or opname != "normal":
+            raise InputError(f"{c.source}: --delay takes the normal operating point, without "
+                             "--sweep, --at or --state-at")
+        from .analysis.delays import delay_eig
+
+        dm = delay_eig(c, delay)
+        if out:
+            dm.save(out)
+        if as_json:
+            click.echo(to_json(dm.to_dict()))
+            return
+        click.echo(f"{c.label}, every link delayed by {delay:g} s: max Re = {dm.max_real:.4g} 1/s "
+                   f"-> {'stable' if dm.stable else 'UNSTABLE'} (spectral method, N = {dm.N} "
+                   f"nodes, {'converged' if dm.converged else 'NOT converged'}: rightmost root "
+                   f"with 2N nodes {dm.rightmost_2N.real:.6g} {dm.rightmost_2N.imag:+.6g}j)")
+        click.echo(dm.to_frame().head(8).to_string(float_format=lambda x: f"{x:.5g}"))
+        return
     er = eig(c, operating_point=opname, at=at, state_at=state_at)
     sw = None
     if sweep_spec:

@@ -5,7 +5,8 @@ Actions:
 - ``activate``: the controller starts. Before it every converter holds ``u = V*`` and the controller
   states stay at zero.
 - ``scale`` / ``set``: multiply / set a load's ``G``, ``I_cte`` or ``P`` (a scale multiplies the present
-  value).
+  value); ``set`` also changes a communication link's ``period``, ``jitter``, ``delay`` or ``loss``
+  (:mod:`dcmg.links`: a link degrading).
 - ``disconnect`` / ``connect``: open / close a DG, load, bus, line or communication link. A
   disconnected DG's current is forced to zero and held, its links leave the communication graph and
   its controller states are held until it reconnects, when they resume. A disconnected load has
@@ -20,6 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ModelError
+from .links import LINK_ATTR, LINK_FIELDS
+from .links import problems as link_problems
 from .network import Network, check_topology
 from .operating import Operating
 
@@ -28,6 +31,12 @@ SWITCHABLE = ("dg", "load", "bus", "line", "link")
 LOAD_FIELDS = ("G", "I_cte", "P")
 #: the operating-state array of each load field
 LOAD_ATTR = {"G": "G_load", "I_cte": "I_load", "P": "P_load"}
+
+
+def field_attr(ev) -> str:
+    """The operating-state array a ``scale``/``set`` event changes (a load's G, I_cte, P or a
+    link's period, jitter, delay, loss)."""
+    return LINK_ATTR[ev.field] if ev.kind == "link" else LOAD_ATTR[ev.field]
 
 
 @dataclass(frozen=True)
@@ -81,7 +90,7 @@ def apply_event(op: Operating, ev: Event) -> Operating:
     if ev.action == "activate":
         return op.replace(control_on=True)
     if ev.action in ("scale", "set"):
-        attr = LOAD_ATTR[ev.field]
+        attr = field_attr(ev)
         arr = getattr(op, attr).copy()
         arr[ev.index] = arr[ev.index] * ev.value if ev.action == "scale" else ev.value
         return op.replace(**{attr: arr})
@@ -121,12 +130,18 @@ def windows(net: Network, scenario: Scenario, groups: list[np.ndarray] | None = 
         evs = tuple(e for e in scenario.events if e.t == a)
         for e in evs:
             if e.action == "set" and e.pair >= 0:
-                arr = getattr(op, LOAD_ATTR[e.field])
+                arr = getattr(op, field_attr(e))
                 if e.value is None:
                     e = Event(e.t, "set", e.kind, e.index, e.field, saved.pop(e.pair), e.label)
                 else:
                     saved[e.pair] = float(arr[e.index])
             op = apply_event(op, e)
+        if any(e.kind == "link" and e.action == "set" for e in evs):
+            for k in {e.index for e in evs if e.kind == "link"}:
+                why = link_problems(*(float(getattr(op, LINK_ATTR[f])[k]) for f in LINK_FIELDS))
+                if why:
+                    raise ModelError(f"link {net.link_names[k]} after the event(s) at t = {a:g} "
+                                     f"s: {why}")
         if any(e.action in ("disconnect", "connect") for e in evs):
             check_topology(
                 net, op.dg_on, op.line_on, op.bus_on, op.link_on,
@@ -143,10 +158,13 @@ def validate_event(net: Network, ev: Event, t_end: float) -> None:
         raise ModelError(f"unknown action '{ev.action}' (known: {', '.join(ACTIONS)})")
     if not (np.isfinite(ev.t) and 0.0 <= ev.t <= t_end):
         raise ModelError(f"event time {ev.t!r} is outside the run [0, {t_end:g}] s")
-    if ev.action in ("scale", "set"):
+    if ev.action == "set" and ev.kind == "link":
+        if ev.field not in LINK_FIELDS:
+            raise ModelError(f"set on a link applies to its {', '.join(LINK_FIELDS)}")
+    elif ev.action in ("scale", "set"):
         if ev.kind != "load" or ev.field not in LOAD_FIELDS:
             raise ModelError(f"{ev.action} applies to load.<name>.G, load.<name>.I_cte or "
-                             "load.<name>.P")
+                             "load.<name>.P (set also to link.<a>-<b>.<period|jitter|delay|loss>)")
         restore = ev.action == "set" and ev.value is None and ev.pair >= 0
         if not restore and (ev.value is None or not np.isfinite(ev.value) or ev.value < 0):
             raise ModelError(f"{ev.action} needs a finite non-negative value, got {ev.value!r}")

@@ -196,7 +196,25 @@ def _step_factor(err):
 
 
 @nb.njit(cache=True, nogil=True)
-def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps,
+def apply_packets(y, buf, ev_t, ev_op, ke, t):
+    """Apply the packet events (:class:`dcmg.links.Schedule`) due at time ``t`` from index ``ke``
+    on; returns the index of the next one. Kinds: 0 copy ``y[b] = y[a]``, 1 capture
+    ``buf[b] = y[a]``, 2 delivery ``y[b] = buf[a]``."""
+    tol = 1e-12 * max(1.0, abs(t))
+    while ke < ev_t.size and ev_t[ke] <= t + tol:
+        kind, a, b = ev_op[0, ke], ev_op[1, ke], ev_op[2, ke]
+        if kind == 0:
+            y[b] = y[a]
+        elif kind == 1:
+            buf[b] = y[a]
+        else:
+            y[b] = buf[a]
+        ke += 1
+    return ke
+
+
+@nb.njit(cache=True, nogil=True)
+def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps, ev_t, ev_op, buf,
                  Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc, J0, Jind, Jptr,
                  nlpos):
     """Integrate one window with the compiled dense loop.
@@ -204,6 +222,9 @@ def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps,
     Returns ``(y_end, Y_out, stats, status, t_reached)``; ``Y_out[k]`` is the state at
     ``t_out[k]`` (all in ``[t0, t1]``), ``stats = [accepted, rejected, rhs_evals, jac_evals,
     lu_decompositions]`` and ``t_reached`` the time of ``y_end`` (``t1`` unless ``status != 0``).
+    ``ev_t``, ``ev_op``: the window's packet events (:func:`apply_packets`; steps end on them, and
+    an output time at an event gets the state just before it); ``buf``: the packets in flight
+    (updated in place).
     """
     n = y0.size
     Y = np.empty((t_out.size, n))
@@ -214,6 +235,7 @@ def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps,
     while k < t_out.size and t_out[k] <= t0:
         Y[k] = y
         k += 1
+    ke = apply_packets(y, buf, ev_t, ev_op, 0, t)
     if t1 <= t0:
         return y, Y, stats, 0, t
     f0 = K.rhs(y, Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
@@ -228,9 +250,18 @@ def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps,
         if stats[0] + stats[1] >= max_steps:
             status = -1
             break
-        if t + 1.05 * h >= t1:
-            h = t1 - t
+        t_stop = min(t1, ev_t[ke]) if ke < ev_t.size else t1
+        h_free = h
+        clamped = t + 1.05 * h >= t_stop
+        if clamped:
+            h = t_stop - t
         if h <= 1e-14 * max(1.0, abs(t)):
+            if t_stop < t1:               # a packet due (almost) now: take it and go on
+                ke = apply_packets(y, buf, ev_t, ev_op, ke, t_stop)
+                f0 = K.rhs(y, Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
+                stats[2] += 1
+                h = h_free
+                continue
             status = -2
             break
         if need_jac:
@@ -273,6 +304,11 @@ def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps,
             need_jac = True
             h = h * (min(1.0, fac) if last_rejected else fac)
             last_rejected = False
+            if clamped and t_stop < t1:   # packets arrive: the held copies jump
+                ke = apply_packets(y, buf, ev_t, ev_op, ke, t)
+                f0 = K.rhs(y, Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
+                stats[2] += 1
+                h = max(h, h_free)        # the step was cut short by the event, not the error
         else:
             stats[1] += 1
             h = h * fac
@@ -284,10 +320,11 @@ def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps,
     return y, Y, stats, status, t
 
 
-def rodas3_sparse(y0, t0, t1, t_out, rtol, atol, h_max, max_steps,
+def rodas3_sparse(y0, t0, t1, t_out, rtol, atol, h_max, max_steps, ev_t, ev_op, buf,
                   Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc, J0, Jind, Jptr,
-                 nlpos):
-    """Same method and control as :func:`rodas3_dense`, around a sparse LU (SuperLU)."""
+                  nlpos):
+    """Same method, control and packet events as :func:`rodas3_dense`, around a sparse LU
+    (SuperLU)."""
     n = y0.size
     Y = np.empty((t_out.size, n))
     stats = np.zeros(5, np.int64)
@@ -295,6 +332,7 @@ def rodas3_sparse(y0, t0, t1, t_out, rtol, atol, h_max, max_steps,
     t = t0
     k = int(np.searchsorted(t_out, t0, side="right"))
     Y[:k] = y
+    ke = apply_packets(y, buf, ev_t, ev_op, 0, t)
     if t1 <= t0:
         return y, Y, stats, 0, t
     args = (Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
@@ -309,9 +347,18 @@ def rodas3_sparse(y0, t0, t1, t_out, rtol, atol, h_max, max_steps,
         if stats[0] + stats[1] >= max_steps:
             status = -1
             break
-        if t + 1.05 * h >= t1:
-            h = t1 - t
+        t_stop = min(t1, ev_t[ke]) if ke < ev_t.size else t1
+        h_free = h
+        clamped = t + 1.05 * h >= t_stop
+        if clamped:
+            h = t_stop - t
         if h <= 1e-14 * max(1.0, abs(t)):
+            if t_stop < t1:
+                ke = apply_packets(y, buf, ev_t, ev_op, ke, t_stop)
+                f0 = K.rhs(y, *args)
+                stats[2] += 1
+                h = h_free
+                continue
             status = -2
             break
         if J is None:
@@ -347,6 +394,11 @@ def rodas3_sparse(y0, t0, t1, t_out, rtol, atol, h_max, max_steps,
             J = None
             h = h * (min(1.0, fac) if last_rejected else fac)
             last_rejected = False
+            if clamped and t_stop < t1:
+                ke = apply_packets(y, buf, ev_t, ev_op, ke, t)
+                f0 = K.rhs(y, *args)
+                stats[2] += 1
+                h = max(h, h_free)
         else:
             stats[1] += 1
             h = h * fac
@@ -372,7 +424,7 @@ def warmup(model, opts: Options) -> float:
     atol = np.ones(n)
     a = model.kernel_args
     if n <= opts.dense_max:
-        rodas3_dense(y, 0.0, 0.0, np.zeros(0), 1.0, atol, 1.0, 1, *a)
+        rodas3_dense(y, 0.0, 0.0, np.zeros(0), 1.0, atol, 1.0, 1, *NO_PACKETS(), *a)
     else:
         f = K.rhs(y, *model.rhs_args)
         K.jac_data(y, *model.jac_args)
@@ -393,13 +445,206 @@ class WindowResult(NamedTuple):
     t: float
 
 
+def NO_PACKETS() -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # noqa: N802
+    """Empty packet-event arrays (a window without sampled links)."""
+    return np.zeros(0), np.zeros((3, 0), np.int64), np.zeros(0)
+
+
 def integrate_window(model, y0: np.ndarray, t0: float, t1: float, t_out: np.ndarray,
-                     opts: Options) -> WindowResult:
-    """Integrate ``model`` from ``(t0, y0)`` to ``t1``; states at the sorted times ``t_out``."""
+                     opts: Options, packets: tuple | None = None,
+                     history: History | None = None) -> WindowResult:
+    """Integrate ``model`` from ``(t0, y0)`` to ``t1``; states at the sorted times ``t_out``.
+    ``packets``: ``(ev_t, ev_op, buf)`` of the window (:mod:`dcmg.links`; ``buf`` is updated in
+    place), default none; ``history``: the past of the states links carry, for a run with
+    continuous delayed links (then every window is integrated by :func:`rodas3_history`, which
+    grows it)."""
+    if history is not None:
+        ev = NO_PACKETS() if packets is None else packets
+        y, Y, st, status, t = rodas3_history(model, y0, t0, t1, np.asarray(t_out, float), opts,
+                                             ev, history)
+        return WindowResult(y, Y, st, int(status), float(t))
     n = model.layout.n
     atol = np.broadcast_to(np.asarray(opts.atol, float), (n,)).copy()
     fn = rodas3_dense if n <= opts.dense_max else rodas3_sparse
+    ev = NO_PACKETS() if packets is None else packets
     y, Y, st, status, t = fn(np.asarray(y0, float), float(t0), float(t1),
                              np.asarray(t_out, float), float(opts.rtol), atol, float(opts.h_max),
-                             int(opts.max_steps), *model.kernel_args)
+                             int(opts.max_steps), *ev, *model.kernel_args)
     return WindowResult(y, Y, st, int(status), float(t))
+
+
+# --- transport delays: the method of steps with the integrator's dense output ------------------
+
+
+class History:
+    """The past of the states that delayed links carry: the accepted steps' times, values and
+    derivatives (cubic Hermite between them, the initial value before the first), growing as the
+    run goes (amortized doubling)."""
+
+    def __init__(self, cols: np.ndarray, t0: float, y0: np.ndarray, f0: np.ndarray):
+        self.cols = np.asarray(cols, np.int64)
+        m = self.cols.size
+        self.t = np.empty(64)
+        self.y = np.empty((64, m))
+        self.f = np.empty((64, m))
+        self.n = 0
+        self.t_start = float(t0)
+        self.push(t0, y0, f0)
+
+    def push(self, t: float, y: np.ndarray, f: np.ndarray) -> None:
+        if self.n and t <= self.t[self.n - 1]:        # a restart at an event: replace the point
+            self.n -= 1
+        if self.n == self.t.size:
+            k = 2 * self.t.size
+            self.t = np.resize(self.t, k)
+            self.y = np.resize(self.y, (k, self.y.shape[1]))
+            self.f = np.resize(self.f, (k, self.f.shape[1]))
+        self.t[self.n] = t
+        self.y[self.n] = y[self.cols]
+        self.f[self.n] = f[self.cols]
+        self.n += 1
+
+    def at(self, s: np.ndarray, which: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Values and derivatives of history columns ``which`` (indices into ``cols``) at times
+        ``s`` (one per entry); before the start: the initial value, derivative 0."""
+        s = np.asarray(s, float)
+        t = self.t[: self.n]
+        k = np.clip(np.searchsorted(t, s, side="right") - 1, 0, max(self.n - 2, 0))
+        before = s <= t[0]
+        if self.n == 1:
+            return self.y[0, which].copy(), np.zeros(s.size)
+        h = t[k + 1] - t[k]
+        th = np.clip((s - t[k]) / h, 0.0, 1.0)
+        y0, y1 = self.y[k, which], self.y[k + 1, which]
+        f0, f1 = self.f[k, which], self.f[k + 1, which]
+        t2, t3 = th * th, th * th * th
+        val = y0 + (3 * t2 - 2 * t3) * (y1 - y0) + h * ((t3 - 2 * t2 + th) * f0 + (t3 - t2) * f1)
+        der = (6 * th - 6 * t2) * (y1 - y0) / h + (3 * t2 - 4 * th + 1) * f0 + (3 * t2 - 2 * th) * f1
+        val = np.where(before, self.y[0, which], val)
+        der = np.where(before, 0.0, der)
+        return val, der
+
+
+def delayed_copies(model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The receivers' copies that a continuous delayed link feeds in this window: copy index,
+    source state and delay (:mod:`dcmg.links`)."""
+    from .links import CHANNELS, sources
+
+    lay, net, op = model.layout, model.net, model.op
+    if not (model.links and lay.n_rx):
+        z = np.zeros(0, np.int64)
+        return z, z, np.zeros(0)
+    link = np.repeat(np.arange(2 * net.n_link) // 2, len(CHANNELS))
+    sel = (op.link_period[link] == 0) & (op.link_delay[link] > 0)
+    rx = np.arange(lay.slice("rx").start, lay.slice("rx").stop)[sel]
+    return rx, sources(lay, net).ravel()[sel], op.link_delay[link][sel]
+
+
+def rodas3_history(model, y0, t0, t1, t_out, opts: Options, packets, hist: History):
+    """Rodas3 for the delay differential equation of continuous delayed links (method of steps):
+    each copy is its source ``d`` earlier, read from ``hist`` by cubic Hermite interpolation on
+    the accepted steps (third order, like the method). Steps are at most the smallest delay, so
+    every delayed time is in the past; the stages see the copies at their own times, and the
+    non-autonomous term ``gamma_i h dF/dt`` of the Rosenbrock stages is the copies' Jacobian
+    columns times the history's derivative. Packet events and the output as in
+    :func:`rodas3_sparse`; ``hist`` grows with the accepted steps."""
+    rx, src, tau = delayed_copies(model)
+    pos = np.searchsorted(hist.cols, src)
+    n = y0.size
+    ev_t, ev_op, buf = packets
+    rtol, atol = float(opts.rtol), np.broadcast_to(np.asarray(opts.atol, float), (n,)).copy()
+    h_max = min(float(opts.h_max), float(np.min(tau))) if tau.size else float(opts.h_max)
+    args = model.rhs_args
+    Y = np.empty((t_out.size, n))
+    stats = np.zeros(5, np.int64)
+    y = np.asarray(y0, float).copy()
+    t = float(t0)
+    k = int(np.searchsorted(t_out, t0, side="right"))
+    Y[:k] = y
+    ke = apply_packets(y, buf, ev_t, ev_op, 0, t)
+
+    def with_copies(z, s):
+        z = z.copy()
+        z[rx] = hist.at(s - tau, pos)[0]
+        return z
+
+    y = with_copies(y, t)
+    if t1 <= t0:
+        return y, Y, stats, 0, t
+    f0 = K.rhs(y, *args)
+    hist.push(t, y, f0)
+    h = _initial_step(y, f0, t1 - t0, rtol, atol, h_max, *args)
+    stats[2] += 3
+    eye = sp.identity(n, format="csc")
+    J = None
+    last_rejected = False
+    status = 0
+    g1, g2 = _T["Gamma"][0].sum(), _T["Gamma"][1].sum()     # gamma_i of the f_t term
+    while t < t1:
+        if stats[0] + stats[1] >= opts.max_steps:
+            status = -1
+            break
+        t_stop = min(t1, ev_t[ke]) if ke < ev_t.size else t1
+        h_free = h
+        clamped = t + 1.05 * h >= t_stop
+        if clamped:
+            h = t_stop - t
+        if h <= 1e-14 * max(1.0, abs(t)):
+            if t_stop < t1:
+                ke = apply_packets(y, buf, ev_t, ev_op, ke, t_stop)
+                f0 = K.rhs(y, *args)
+                stats[2] += 1
+                h = h_free
+                continue
+            status = -2
+            break
+        if J is None:
+            J = model.jac(t, y)
+            Jc = J[:, rx].tocsr()
+            stats[3] += 1
+        lu = spla.splu((eye / (GAMMA * h) - J).tocsc(), permc_spec="MMD_AT_PLUS_A")
+        stats[4] += 1
+        Ft = Jc @ hist.at(t - tau, pos)[1]
+        u1 = lu.solve(f0 + h * g1 * Ft)
+        u2 = lu.solve(f0 + (C21 / h) * u1 + h * g2 * Ft)
+        tn = t + h
+        u3 = lu.solve(K.rhs(with_copies(y + A31 * u1, tn), *args) + (C31 * u1 + C32 * u2) / h)
+        y4 = with_copies(y + A41 * u1 + A43 * u3, tn)
+        u4 = lu.solve(K.rhs(y4, *args) + (C41 * u1 + C42 * u2 + C43 * u3) / h)
+        stats[2] += 2
+        ynew = y4 + u4
+        ynew[rx] = y4[rx]
+        err = _wrms(u4, y, ynew, rtol, atol)
+        fac = _step_factor(err)
+        if err <= 1.0:
+            f1 = K.rhs(ynew, *args)
+            stats[2] += 1
+            if not np.all(np.isfinite(f1)):
+                status = -3
+                break
+            k1 = int(np.searchsorted(t_out, tn, side="right"))
+            if k1 > k:
+                th = (t_out[k:k1] - t) / h
+                Yk = _hermite_rows(y, f0, ynew, f1, h, th)
+                for q in range(k1 - k):
+                    Yk[q, rx] = hist.at(t_out[k + q] - tau, pos)[0]
+                Y[k:k1] = Yk
+                k = k1
+            t, y, f0 = tn, ynew, f1
+            hist.push(t, y, f0)
+            stats[0] += 1
+            J = None
+            h = h * (min(1.0, fac) if last_rejected else fac)
+            last_rejected = False
+            if clamped and t_stop < t1:
+                ke = apply_packets(y, buf, ev_t, ev_op, ke, t)
+                f0 = K.rhs(y, *args)
+                stats[2] += 1
+                h = max(h, h_free)
+        else:
+            stats[1] += 1
+            h = h * fac
+            last_rejected = True
+        h = min(h, h_max)
+    Y[k:] = y
+    return y, Y, stats, status, t

@@ -57,20 +57,23 @@ class Layout:
     n_line: int
     n_bus: int
     n_cv: int = 0
+    n_rx: int = 0
 
     @classmethod
     def of(cls, net: Network) -> Layout:
         """The layout of ``net``'s state vector."""
-        return cls(net.n_dg, net.n_line, net.n_bus, net.n_cv)
+        return cls(net.n_dg, net.n_line, net.n_bus, net.n_cv, net.n_rx)
 
     @property
     def blocks(self) -> tuple[str, ...]:
-        return BLOCKS + (CONVERTER_BLOCKS if self.n_cv else ())
+        return (BLOCKS + (CONVERTER_BLOCKS if self.n_cv else ())
+                + (("rx",) if self.n_rx else ()))
 
     @property
     def sizes(self) -> tuple[int, ...]:
         i, j, k = self.n_dg, self.n_line, self.n_bus
-        return (i, j, k, i, i, i) + ((self.n_cv,) * 4 if self.n_cv else ())
+        return ((i, j, k, i, i, i) + ((self.n_cv,) * 4 if self.n_cv else ())
+                + ((self.n_rx,) if self.n_rx else ()))
 
     @property
     def n(self) -> int:
@@ -125,6 +128,12 @@ class Layout:
         if self.n_cv:
             cv = net.converter.idx
             out += [f"{b}[{net.dgs[i]}]" for b in CONVERTER_BLOCKS for i in cv]
+        if self.n_rx:                   # receiver copies: rx.<channel>[sender>receiver]
+            from .links import CHANNELS, directed
+
+            snd, rcv = directed(net.links)
+            out += [f"rx.{ch}[{net.dgs[a]}>{net.dgs[b]}]" for a, b in zip(snd, rcv, strict=True)
+                    for ch in CHANNELS]
         return out
 
 
@@ -146,8 +155,12 @@ class Model:
         Switching state; build a new :class:`Model` after an event (cheap: vectorized assembly).
     """
 
-    def __init__(self, net: Network, ctrl: Controller, op: Operating):
+    def __init__(self, net: Network, ctrl: Controller, op: Operating, links: bool = False):
         self.net, self.ctrl, self.op = net, ctrl, op
+        #: read sampled or delayed links through the receivers' copies (a simulation); without,
+        #: every link is ideal (equilibria, eigenvalues, certificates: at a steady state every
+        #: copy equals its source)
+        self.links = bool(links and net.n_rx)
         self.layout = lay = Layout.of(net)
         self.Lam = 1.0 / net.I_rated
         dg_on, line_on, bus_on = op.dg_on, op.line_on, op.bus_on
@@ -195,6 +208,8 @@ class Model:
                     if net.n_link:
                         own &= mine[net.links[:, 0]] & mine[net.links[:, 1]]
                     asm.lap_i, asm.lap_j, asm.lap_w = net.laplacian_triplets(own)
+                    if self.links:
+                        asm.rx_base = self._rx_base(asm.lap_i, asm.lap_j)
                 part = ct.assemble(asm)
                 T += part.A
                 U += part.U
@@ -251,6 +266,17 @@ class Model:
         self._jac_indices = (keys % n).astype(np.int64)
         self._jac_indptr = np.searchsorted(keys // n, np.arange(n + 1)).astype(np.int64)
         self._pack()
+
+    def _rx_base(self, li: np.ndarray, lj: np.ndarray) -> np.ndarray:
+        """Per Laplacian entry (receiver ``li``, sender ``lj``): the column of its directed link's
+        first copy when the link is sampled or delayed now, else -1 (dcmg.links)."""
+        from .links import CHANNELS, directed_index
+
+        net, op = self.net, self.op
+        d = directed_index(net.links, net.n_dg, lj, li)
+        ideal = (op.link_period == 0) & (op.link_delay == 0)
+        use = (d >= 0) & ~ideal[np.maximum(d, 0) // 2]
+        return np.where(use, self.layout.offsets["rx"] + d * len(CHANNELS), -1)
 
     # --- averaged converters ------------------------------------------------------------------
     def _converter_terms(self, T: list, c: np.ndarray, U: list, u0: np.ndarray) -> np.ndarray:
@@ -412,6 +438,8 @@ class Model:
             off = ~op.dg_on[self.net.converter.idx]
             for b in CONVERTER_BLOCKS:
                 h[lay.slice(b)] = off
+        if lay.n_rx:                    # receiver copies change only when a packet arrives
+            h[lay.slice("rx")] = True
         return h
 
     # --- outputs -------------------------------------------------------------------------------

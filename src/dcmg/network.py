@@ -19,6 +19,7 @@ from .errors import ModelError
 
 if TYPE_CHECKING:
     from .converter import Converter
+    from .links import LinkModel
 
 
 @dataclass(frozen=True)
@@ -41,6 +42,8 @@ class Network:
         default ``0.7 V_n``).
     converter : Converter, optional
         The DGs' converter models (:mod:`dcmg.converter`; default: every DG zero-order).
+    link_model : LinkModel, optional
+        The communication links' sampling, delay and loss (:mod:`dcmg.links`; default: ideal).
     links : ndarray of shape (m, 2)
         Communication links as pairs of DG indices; ``link_weight`` the adjacency weights a_ij.
     """
@@ -68,11 +71,15 @@ class Network:
     P_load: np.ndarray | None = None
     V_P_load: np.ndarray | None = None
     converter: Converter | None = None
+    link_model: LinkModel | None = None
 
     def __post_init__(self):
         from .converter import Converter
+        from .links import LinkModel
         from .loads import V_P_DEFAULT
 
+        if self.link_model is None:
+            object.__setattr__(self, "link_model", LinkModel.ideal(len(self.links)))
         if self.converter is None:
             object.__setattr__(self, "converter", Converter.zero_order(len(self.dgs)))
 
@@ -106,6 +113,14 @@ class Network:
     def n_cv(self) -> int:
         """Number of DGs with the averaged converter model (each adds four states)."""
         return int(np.count_nonzero(self.converter.averaged))
+
+    @property
+    def n_rx(self) -> int:
+        """Number of receiver copies (states): every directed link's channels when some link is
+        not ideal (:mod:`dcmg.links`), else none."""
+        from .links import CHANNELS
+
+        return 2 * self.n_link * len(CHANNELS) if self.link_model.copies else 0
 
     @property
     def n_load(self) -> int:

@@ -30,10 +30,19 @@ class Operating:
     I_load: np.ndarray
     control_on: bool
     P_load: np.ndarray | None = None
+    #: the links' present parameters (dcmg.links; events may change them)
+    link_period: np.ndarray | None = None
+    link_jitter: np.ndarray | None = None
+    link_delay: np.ndarray | None = None
+    link_loss: np.ndarray | None = None
 
     def __post_init__(self):
         if self.P_load is None:
             object.__setattr__(self, "P_load", self.net.P_load.astype(float).copy())
+        lm = self.net.link_model
+        for f in ("period", "jitter", "delay", "loss"):
+            if getattr(self, f"link_{f}") is None:
+                object.__setattr__(self, f"link_{f}", getattr(lm, f).astype(float).copy())
 
     @classmethod
     def base(cls, net: Network, control_on: bool = True) -> Operating:

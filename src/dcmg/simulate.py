@@ -17,7 +17,8 @@ import numpy as np
 from .case import Case, require_case, require_number
 from .errors import InputError, SolverError
 from .events import Scenario, case_windows, normal_operation
-from .integrate import STATUS, Options, integrate_window, warmup
+from .integrate import STATUS, History, Options, integrate_window, warmup
+from .links import init_copies, schedule, sources
 from .model import Model
 from .results import Trajectory
 from .steady import equilibrium_of, network_steady_state, with_lambda_star
@@ -113,10 +114,18 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
         y = network_steady_state(m0)
     start = _consensus_start(case) if scen.lambda0 == "equilibrium" else None
     started = False
+    lay0 = m0.layout
+    sched = schedule(wins, lay0, net, scen.t_end)       # packets of the sampled links
+    buf = np.zeros(sched.n_slots)
+    hist = None
+    if lay0.n_rx:                       # every receiver starts with the sender's present state
+        y = init_copies(y, lay0, net)
+        if any(np.any((w.op.link_period == 0) & (w.op.link_delay > 0)) for w in wins):
+            hist = History(np.unique(sources(lay0, net)), 0.0, y, np.zeros_like(y))
     Ys, us, win_of, ends = [], [], [], []
     stats = np.zeros(5, np.int64)
     for k, w in enumerate(wins):
-        m = Model(net, ctrl, w.op)
+        m = Model(net, ctrl, w.op, links=True)
         lay = m.layout
         y = y.copy()
         if start is not None and w.op.control_on and not started:
@@ -131,7 +140,9 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
         last = k == len(wins) - 1
         sel = (t_out >= w.start) & ((t_out <= w.end) if last else (t_out < w.end))
         y_start = y
-        y, Y, st, status, t_reached = integrate_window(m, y, w.start, w.end, t_out[sel], opts)
+        ev_t, ev_op = sched.window(w.start, w.end, last)
+        y, Y, st, status, t_reached = integrate_window(m, y, w.start, w.end, t_out[sel], opts,
+                                                       packets=(ev_t, ev_op, buf), history=hist)
         stats += st
         if status != 0:
             keep = t_out[sel] <= t_reached

@@ -40,6 +40,21 @@ class Assembly:
     lap_i: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     lap_j: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     lap_w: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    #: receiver copies (dcmg.links): the rx block's offset and, per Laplacian entry, the column
+    #: offset of its directed link's copies (-1: read the sender's own state)
+    rx_base: np.ndarray | None = None
+
+    def recv(self, channel: str, cols: np.ndarray) -> np.ndarray:
+        """The columns the receivers ``lap_i`` read for the senders' ``channel`` (one of
+        :data:`dcmg.links.CHANNELS`), given the senders' own state columns ``cols`` (aligned with
+        the Laplacian entries): the sender's state over an ideal link and on the diagonal, the
+        receiver's copy over a sampled or delayed link."""
+        from ..links import CHANNELS
+
+        cols = np.asarray(cols)
+        if self.rx_base is None:
+            return cols
+        return np.where(self.rx_base >= 0, self.rx_base + CHANNELS.index(channel), cols)
 
     @property
     def slots(self) -> tuple[int, int, int]:

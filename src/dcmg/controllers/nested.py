@@ -62,15 +62,17 @@ class Nested(ControllerType):
         full_p[idx], full_d[idx] = itaup, itaud
         li, lj, lw = asm.lap_i, asm.lap_j, asm.lap_w
         Lam = asm.Lam[idx]
+        rl = asm.recv("lambda", ol + lj)          # the neighbours' lambda and zeta as received
+        rz = asm.recv("zeta", oz + lj)
         part = Part()
         part.A = [
             (ov + idx, oI + idx, -itau * c.K_v[idx] * Lam),      # tau dv: -K_v Lambda I_G
             (ov + idx, ov + idx, -itau * c.B_v[idx]),            #         -B_v v
             (ol + idx, oI + idx, itaup * Lam),                   # tau_p dlam: +Lambda I_G
-            (ol + li, ol + lj, -full_p[li] * c.k * lw),          #   -k Lap lambda
+            (ol + li, rl, -full_p[li] * c.k * lw),               #   -k Lap lambda
             (ol + idx, ol + idx, -itaup * c.B_lambda[idx]),      #   -B_lambda lambda
-            (ol + li, oz + lj, -full_p[li] * lw),                #   -Lap zeta
-            (oz + li, ol + lj, full_d[li] * lw),                 # tau_d dzeta: +Lap lambda
+            (ol + li, rz, -full_p[li] * lw),                     #   -Lap zeta
+            (oz + li, rl, full_d[li] * lw),                      # tau_d dzeta: +Lap lambda
             (oz + idx, oz + idx, -itaud * c.B_zeta[idx]),        #   -B_zeta zeta
         ]
         part.c = [(ol + idx, itaup * c.B_lambda[idx] * c.lambda_star[idx])]  # +B_lambda lambda*

@@ -53,11 +53,11 @@ class Secondary(ControllerType):
         m = act[idx]
         part = Part()
         part.A = [
-            (o1 + li, oV + gb[lj], -ito[li] * lw),      # tau_o deta = -Lap v_hat: V part
-            (o1 + li, o1 + lj, -ito[li] * lw),          #                          eta part
+            (o1 + li, asm.recv("V_bus", oV + gb[lj]), -ito[li] * lw),  # tau_o deta = -Lap v_hat
+            (o1 + li, asm.recv("v", o1 + lj), -ito[li] * lw),          #   (V and eta parts)
             (o2 + idx, oV + gb[idx], -on),              # dxi_v = V_ref - V - eta
             (o2 + idx, o1 + idx, -on),
-            (o3 + li, oI + lj, -act[li] * lw * asm.Lam[lj]),   # dxi_i = z = -Lap Lambda I_G
+            (o3 + li, asm.recv("I_G", oI + lj), -act[li] * lw * asm.Lam[lj]),  # dxi_i = z
         ]
         part.c = [(o2 + idx, on * c.V_ref[idx])]
         kp_vi, kp_ii = kp_v[idx] * m, kp_i * act
@@ -65,7 +65,7 @@ class Secondary(ControllerType):
             (idx, oV + gb[idx], -kp_vi),                # kp_v (V_ref - v_hat)
             (idx, o1 + idx, -kp_vi),
             (idx, o2 + idx, ki_v[idx] * m),             # ki_v xi_v
-            (li, oI + lj, -kp_ii[li] * lw * asm.Lam[lj]),  # kp_i z
+            (li, asm.recv("I_G", oI + lj), -kp_ii[li] * lw * asm.Lam[lj]),  # kp_i z
             (idx, o3 + idx, ki_i[idx] * m),             # ki_i xi_i
             (idx, oI + idx, -m * c.m_d[idx] * asm.Lam[idx]),  # droop
         ]

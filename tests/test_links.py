@@ -1,0 +1,168 @@
+"""Communication links: sampled with zero-order hold, jitter, delayed samples, Bernoulli packet
+loss, links changing mid-run; exact semantics of the received copies, convergence to the ideal
+link, reproducibility, input rules."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+import dcmg
+from dcmg.errors import InputError
+from dcmg.events import case_windows
+from dcmg.links import CHANNELS, directed, schedule, sources
+from dcmg.model import Layout
+
+from .conftest import case_of
+
+
+def linked(period=0.1, **kw):
+    ov = {"communication.period": period, **{f"communication.{k}": v for k, v in kw.items()}}
+    return dcmg.load_case("paper4", scheme="pi", overrides=ov)
+
+
+def copies(tr, ch="lambda"):
+    """(T, n_directed) the receivers' copies of channel ``ch`` and (T, n_directed) the senders'
+    states."""
+    lay, net = tr.layout, tr.case.network
+    q = CHANNELS.index(ch)
+    rx = tr.y[:, lay.slice("rx")].reshape(tr.t.size, -1, len(CHANNELS))[:, :, q]
+    src = tr.y[:, sources(lay, net)[:, q]]
+    return rx, src
+
+
+def test_ideal_links_add_no_state():
+    """A case whose links are all continuous and instantaneous has no receiver copies: its state
+    vector and results are those of the paper's model."""
+    c = linked(period=0.0)
+    assert c.network.n_rx == 0
+    assert Layout.of(c.network).n == Layout.of(dcmg.load_case("paper4").network).n
+
+
+def test_zero_order_hold_semantics():
+    """Between packets a receiver's copy is constant and equal to the sender's state at the last
+    sampling instant (delay 0), or at the instant one delay earlier (delay d)."""
+    for delay in (0.0, 0.25):
+        c = linked(period=0.5, delay=delay)
+        T = 0.5
+        ks = np.arange(0, 60)
+        t_samp = ks * T
+        t_mid = t_samp + delay + 0.3 * T           # inside the hold interval of sample k
+        t_eval = np.unique(np.concatenate([t_samp, t_mid]))
+        tr = dcmg.simulate(c, t_end=31.0, t_eval=t_eval[t_eval <= 31.0])
+        rx, src = copies(tr)
+        for k, tk in enumerate(t_samp[:50]):
+            i_mid = np.searchsorted(tr.t, tk + delay + 0.3 * T)
+            i_smp = np.searchsorted(tr.t, tk)
+            assert np.allclose(rx[i_mid], src[i_smp], rtol=0, atol=1e-12), (delay, k)
+
+
+def test_sampled_link_converges_to_the_continuous_link():
+    """As the period T -> 0 the sampled run approaches the ideal one, at first order in T (the
+    hold lags by T / 2 on average): the error falls by about 10x per decade of T."""
+    base = dcmg.load_case("paper4", scheme="pi")
+    ref = dcmg.simulate(base, t_end=40.0)
+    errs = []
+    for T in (0.03, 0.003):
+        tr = dcmg.simulate(linked(period=T), t_end=40.0)
+        n = ref.y.shape[1]
+        errs.append(np.max(np.abs(tr.y[:, ref.layout.lam] - ref.y[:, ref.layout.lam])))
+        assert tr.y.shape[1] > n
+    assert 5.0 < errs[0] / errs[1] < 20.0
+    assert errs[1] < 1e-3
+
+
+def test_loss_free_equals_lossless_and_seeds_reproduce():
+    """loss = 0 gives the lossless run bit for bit (whatever the seed); with loss the same seed
+    gives the same trajectory bit for bit and another seed another one."""
+    a = dcmg.simulate(linked(period=0.2), t_end=60.0)
+    b = dcmg.simulate(linked(period=0.2, loss=0.0, seed=123), t_end=60.0)
+    assert np.array_equal(a.y, b.y)
+    c1 = dcmg.simulate(linked(period=0.2, loss=0.3, seed=7), t_end=60.0)
+    c2 = dcmg.simulate(linked(period=0.2, loss=0.3, seed=7), t_end=60.0)
+    c3 = dcmg.simulate(linked(period=0.2, loss=0.3, seed=8), t_end=60.0)
+    assert np.array_equal(c1.y, c2.y)
+    assert not np.array_equal(c1.y, c3.y)
+    assert not np.array_equal(a.y, c1.y)
+
+
+def test_schedule_statistics():
+    """The packet schedule: send times on the period grid plus jitter in [0, jitter); a fraction
+    1 - p of the packets kept (within 4 standard deviations); arrivals one delay later."""
+    T, jit, p, d = 0.1, 0.03, 0.3, 0.05
+    c = linked(period=T, jitter=jit, loss=p, delay=d, seed=1)
+    wins = case_windows(c)
+    lay = Layout.of(c.network)
+    sch = schedule(wins, lay, c.network, c.scenario.t_end)
+    cap = sch.kind == 1
+    t_cap = sch.t[cap]
+    frac = (t_cap / T) % 1.0 * T
+    assert np.all(frac < jit + 1e-9)
+    n_dir = 2 * c.network.n_link
+    sent = n_dir * len(CHANNELS) * (c.scenario.t_end / T)
+    kept = cap.sum() / sent
+    sd = np.sqrt(p * (1 - p) / (sent / len(CHANNELS)))
+    assert abs(kept - (1 - p)) < 4 * sd
+    deliver = sch.t[sch.kind == 2]
+    slots = sch.b[cap]
+    t_of_slot = np.empty(sch.n_slots)
+    t_of_slot[slots] = t_cap
+    assert np.allclose(deliver - t_of_slot[sch.a[sch.kind == 2]], d)
+
+
+def test_a_link_degrading_mid_run(paper4_raw):
+    """An event sets a link's period: its packets follow the old period before and the new one
+    after; `until` restores it."""
+    raw = copy.deepcopy(paper4_raw)
+    raw["communication"]["period"] = 0.1
+    raw["event"].append({"t": 120.0, "action": "set", "target": "link.DG1-DG2.period",
+                         "value": 1.0, "until": 140.0})
+    c = case_of(raw)
+    sch = schedule(case_windows(c), Layout.of(c.network), c.network, c.scenario.t_end)
+    snd, rcv = directed(c.network.links)
+    k = 0                                      # link DG1-DG2 is the first link
+    rx0 = Layout.of(c.network).offsets["rx"]
+    mine = (sch.b >= rx0) & ((sch.b - rx0) // len(CHANNELS) // 2 == k) & (sch.kind == 0)
+    t = np.unique(sch.t[mine])
+    gaps_before = np.diff(t[(t > 100) & (t < 120)])
+    gaps_during = np.diff(t[(t >= 120) & (t < 140)])
+    gaps_after = np.diff(t[(t >= 140) & (t < 160)])
+    assert np.allclose(gaps_before, 0.1) and np.allclose(gaps_during, 1.0)
+    assert np.allclose(gaps_after, 0.1)
+    tr = dcmg.simulate(c, t_end=150.0)
+    assert tr.summary()["voltage_containment"]
+
+
+def test_simulation_is_fast():
+    """paper4, 400 s, every link sampled at 10 Hz: well under 2 s after compilation (the issue's
+    target; measured 0.25 s here)."""
+    tr = dcmg.simulate(linked(period=0.1))
+    assert tr.stats["wall_s"] < 2.0
+
+
+@pytest.mark.parametrize("comm,msg", [
+    ({"jitter": 0.2, "period": 0.1}, "below the period"),
+    ({"loss": 0.2}, "need a sampled link"),
+    ({"loss": 1.0, "period": 0.1}, "loss"),
+    ({"link": {"DG1-DG3": {"period": 0.1}}}, "no such link"),
+    ({"period": -1.0}, "communication.period"),
+])
+def test_link_input_rules(paper4_raw, comm, msg):
+    raw = copy.deepcopy(paper4_raw)
+    raw["communication"].update(comm)
+    with pytest.raises(InputError, match=msg):
+        case_of(raw)
+
+
+def test_per_link_override_and_bad_event(paper4_raw):
+    raw = copy.deepcopy(paper4_raw)
+    raw["communication"]["link"] = {"DG2-DG1": {"period": 0.05, "delay": 0.01}}
+    c = case_of(raw)
+    lm = c.network.link_model
+    assert lm.period.tolist() == [0.05, 0.0, 0.0, 0.0] and lm.delay[0] == 0.01
+    raw["event"].append({"t": 50.0, "action": "set", "target": "link.DG1-DG2.jitter",
+                         "value": 0.1})
+    with pytest.raises(InputError, match="below the period"):
+        case_of(raw)
