@@ -166,3 +166,90 @@ def test_per_link_override_and_bad_event(paper4_raw):
                          "value": 0.1})
     with pytest.raises(InputError, match="below the period"):
         case_of(raw)
+
+
+# --- continuous delayed links and delay margins --------------------------------------------------
+
+from dcmg.analysis.delays import margin_of, rightmost_roots  # noqa: E402
+
+
+def delayed_consensus_verdict(L):
+    def verdict(d):
+        r, _ = rightmost_roots(np.zeros(L.shape), [-L], [d], N=24, k=6)
+        r = np.delete(r, np.argmin(np.abs(r)))        # the consensus mode s = 0
+        return bool(r.real.max() < 0)
+    return verdict
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_margin_search_finds_the_delayed_consensus_closed_form(seed):
+    """x' = -L x(t - d) is stable exactly for d < pi / (2 lambda_max(L)) (the consensus mode
+    excluded): the spectral roots and the margin search find it to 1e-6 on random weighted
+    graphs, and at the margin the rightmost roots sit on the imaginary axis at +-j lambda_max."""
+    rng = np.random.default_rng(seed)
+    n = 5
+    W = np.triu(rng.uniform(0.2, 2.0, (n, n)) * (rng.random((n, n)) < 0.7), 1)
+    W[np.arange(n - 1), np.arange(1, n)] = rng.uniform(0.2, 2.0, n - 1)   # connected (a path)
+    W = W + W.T
+    L = np.diag(W.sum(1)) - W
+    lmax = float(np.linalg.eigvalsh(L).max())
+    d_star = np.pi / (2 * lmax)
+    m, _ = margin_of(delayed_consensus_verdict(L), 10.0 * d_star, tol=1e-7)
+    assert m == pytest.approx(d_star, rel=1e-6)
+    r, res = rightmost_roots(np.zeros((n, n)), [-L], [d_star], N=24, k=4)
+    top = r[np.argsort(-np.abs(r.imag))][:2]
+    assert np.allclose(top.real, 0.0, atol=1e-9) and np.allclose(np.abs(top.imag), lmax, rtol=1e-9)
+    assert np.all(res < 1e-12)
+
+
+def test_spectral_roots_converge_and_match_the_characteristic_equation():
+    """The refined roots solve det(s I - A0 - A1 exp(-s d)) = 0; without refinement the
+    discretization's rightmost root converges as N grows (spectral accuracy)."""
+    rng = np.random.default_rng(3)
+    A0 = rng.normal(size=(4, 4)) - 2 * np.eye(4)
+    A1 = 0.8 * rng.normal(size=(4, 4))
+    d = 0.7
+    exact, _ = rightmost_roots(A0, [A1], [d], N=48, k=3)
+    s = exact[0]
+    assert abs(np.linalg.det(s * np.eye(4) - A0 - A1 * np.exp(-s * d))) < 1e-9
+    errs = [abs(rightmost_roots(A0, [A1], [d], N=N, k=1, refine=False)[0][0] - s)
+            for N in (4, 8, 16)]
+    assert errs[0] > errs[1] > errs[2] and errs[2] < 1e-8
+
+
+def test_delay_zero_is_the_ordinary_eigenproblem():
+    c = dcmg.load_case("paper4", scheme="pi")
+    dm = dcmg.delay_eig(c, 0.0)
+    er = dcmg.eig(c)
+    assert dm.max_real == pytest.approx(er.max_real, rel=1e-9)
+    assert dm.stable == er.stable
+
+
+def test_continuous_delayed_link_reads_the_past():
+    """With a continuous delayed link every copy is its source d earlier (the method of steps on
+    the run's history), and as d -> 0 the run approaches the ideal one linearly in d."""
+    d = 0.05
+    c = dcmg.load_case("paper4", scheme="pi", overrides={"communication.delay": d})
+    t = np.linspace(0.0, 20.0, 4001)
+    tr = dcmg.simulate(c, t_end=20.0, t_eval=t)
+    rx, src = copies(tr)
+    shift = int(round(d / (t[1] - t[0])))
+    assert np.max(np.abs(rx[shift:] - src[:-shift])) < 1e-5
+    ref = dcmg.simulate(dcmg.load_case("paper4", scheme="pi"), t_end=20.0, t_eval=t)
+    lay = ref.layout
+    e = [np.max(np.abs(dcmg.simulate(dcmg.load_case("paper4", scheme="pi", overrides={
+        "communication.delay": dd}), t_end=20.0, t_eval=t).y[:, lay.lam] - ref.y[:, lay.lam]))
+        for dd in (0.02, 0.002)]
+    assert 5.0 < e[0] / e[1] < 20.0
+
+
+def test_delay_margin_is_checked_by_simulation(tmp_path):
+    """A faster dual channel (tau_d = 0.2 s) gives paper4 a finite delay margin; the nudged
+    delayed runs decay just below it and grow just above it, as the roots say."""
+    c = dcmg.load_case("paper4", scheme="4", overrides={"controller.tau_d": 0.2})
+    dm = dcmg.delay_margin(c, d_max=5.0)
+    assert dm.margin_s is not None and 0.05 < dm.margin_s < 5.0
+    assert [ch["grows"] for ch in dm.checks] == [False, True]
+    assert all(ch["agrees"] for ch in dm.checks)
+    paths = dm.save(tmp_path / "dm")
+    assert {p.name for p in paths} >= {"delay_margin.csv", "delay_margin.json"}

@@ -478,8 +478,8 @@ def integrate_window(model, y0: np.ndarray, t0: float, t1: float, t_out: np.ndar
 
 class History:
     """The past of the states that delayed links carry: the accepted steps' times, values and
-    derivatives (cubic Hermite between them, the initial value before the first), growing as the
-    run goes (amortized doubling)."""
+    derivatives (cubic Hermite between them, the initial value before the first; an event leaves
+    two points at its time, before and after), growing as the run goes (amortized doubling)."""
 
     def __init__(self, cols: np.ndarray, t0: float, y0: np.ndarray, f0: np.ndarray):
         self.cols = np.asarray(cols, np.int64)
@@ -492,8 +492,8 @@ class History:
         self.push(t0, y0, f0)
 
     def push(self, t: float, y: np.ndarray, f: np.ndarray) -> None:
-        if self.n and t <= self.t[self.n - 1]:        # a restart at an event: replace the point
-            self.n -= 1
+        """Append a point; a point at the time of the last one (a restart at an event) keeps both:
+        the past before the event ends on the first, the past after it starts on the second."""
         if self.n == self.t.size:
             k = 2 * self.t.size
             self.t = np.resize(self.t, k)
@@ -514,7 +514,9 @@ class History:
         if self.n == 1:
             return self.y[0, which].copy(), np.zeros(s.size)
         h = t[k + 1] - t[k]
-        th = np.clip((s - t[k]) / h, 0.0, 1.0)
+        flat = h <= 0                    # the two points of an event: take the later one
+        h = np.where(flat, 1.0, h)
+        th = np.where(flat, 1.0, np.clip((s - t[k]) / h, 0.0, 1.0))
         y0, y1 = self.y[k, which], self.y[k + 1, which]
         f0, f1 = self.f[k, which], self.f[k + 1, which]
         t2, t3 = th * th, th * th * th
