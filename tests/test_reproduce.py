@@ -203,3 +203,11 @@ def test_beyond_the_paper_section(report):
     assert np.allclose(cv["epsilon at f_v = 100 Hz [s]"], cv["epsilon zero-order [s]"], rtol=1e-2)
     lims = [x for x in cv["separation limit [Hz]"] if x != "none"]
     assert all(0.01 <= x < 100.0 for x in lims)
+    dl = next(t.frame for t in tabs if t.id == "beyond_delay")
+    assert {"paper4 Scheme 4", "paper4 Scheme 5", "paper4 Scheme pi", "ieee33"} <= set(dl["case"])
+    found = dl["delay margin [s]"].astype(str).str.match(r"^[0-9.]")
+    # a margin found is checked by simulation on both sides; none found: stable at the largest
+    assert all(a in ("yes / yes",) for a in dl.loc[found, "simulation agrees (0.9x / 1.1x)"])
+    assert (dl.loc[~found, "stable at the largest delay, max Re [1/s]"] < 0).all()
+    ls = next(t.frame for t in tabs if t.id == "beyond_loss")
+    assert ls["u in band"].all()              # the tanh bounds u whatever the links do

@@ -12,7 +12,9 @@ roots solve ``det(s I - A_0 - sum_l A_l exp(-s d_l)) = 0``: infinitely many, wit
 any right half-plane. dcmg computes the rightmost ones by the spectral (infinitesimal-generator)
 method of Breda, Maset and Vermiglio (SIAM J. Sci. Comput. 27, 2005): the DDE's solution operator
 is discretized on ``N + 1`` Chebyshev nodes of ``[-d_max, 0]``, and the eigenvalues of that
-``n (N + 1)`` matrix approximate the roots (spectrally accurate in N for the rightmost ones). Each
+matrix approximate the roots (spectrally accurate in N for the rightmost ones). Only the states
+that enter delayed (the communicated ones) need a past, so the matrix has ``n + N |S|`` rows
+instead of ``n (N + 1)``. Each
 approximation is then refined by Newton's method on the characteristic matrix (with the
 eigenvector normalized), and the rightmost root is computed again with ``2 N`` nodes to show that
 the discretization has converged.
@@ -63,22 +65,34 @@ def _lagrange_row(nodes: np.ndarray, t: float) -> np.ndarray:
 
 
 def generator(A0: np.ndarray, As: list[np.ndarray], taus: list[float], N: int) -> np.ndarray:
-    """The discretized infinitesimal generator (size ``n (N + 1)``) of
-    ``x' = A0 x + sum A_l x(t - tau_l)`` on ``N + 1`` Chebyshev nodes of ``[-max tau, 0]``."""
+    """The discretized infinitesimal generator of ``x' = A0 x + sum A_l x(t - tau_l)`` on
+    ``N + 1`` Chebyshev nodes of ``[-max tau, 0]``. Only the states that enter delayed (the
+    nonzero columns S of the ``A_l``) need a past: the unknowns are ``x(0)`` (all n states) and
+    ``x_S`` at the N other nodes, size ``n + N |S|``."""
     n = A0.shape[0]
     tmax = max(taus) if taus else 0.0
     if tmax <= 0:
         return A0 + sum(As, np.zeros_like(A0))
+    S = np.flatnonzero(np.any(np.abs(np.stack(As)) > 0, axis=(0, 1)))
+    m = S.size
     x, D = cheb(N)
     theta = tmax * (x - 1.0) / 2.0                # theta_0 = 0, theta_N = -tmax
     Dt = (2.0 / tmax) * D
-    M = np.zeros((n * (N + 1), n * (N + 1)))
+    M = np.zeros((n + N * m, n + N * m))
     M[:n, :n] = A0
     for A, tau in zip(As, taus, strict=True):
         w = _lagrange_row(theta, -tau)
-        for j in np.flatnonzero(w):
-            M[:n, j * n:(j + 1) * n] += w[j] * A
-    M[n:, :] = np.kron(Dt[1:, :], np.eye(n))
+        AS = A[:, S]
+        M[:n, S] += w[0] * AS
+        for j in range(1, N + 1):
+            if w[j]:
+                M[:n, n + (j - 1) * m:n + j * m] += w[j] * AS
+    # d/dtheta of the past at nodes 1..N: the node-0 value is x(0)_S
+    for j in range(1, N + 1):
+        r = slice(n + (j - 1) * m, n + j * m)
+        M[r, S] = Dt[j, 0] * np.eye(m)
+        for q in range(1, N + 1):
+            M[r, n + (q - 1) * m:n + q * m] = Dt[j, q] * np.eye(m)
     return M
 
 
@@ -277,9 +291,10 @@ def _grows(case: Case, delay: float, max_real: float) -> dict:
 
 
 def delay_margin(case: Case, d_max: float = 10.0, tol: float = 1e-3, N: int = 24,
-                 simulate: bool = True):
+                 simulate: bool = True, points: int = 24):
     """The common link delay at which ``case`` loses small-signal stability (every link delayed
-    alike), by :func:`margin_of` on :func:`delay_eig`, with the rightmost root just past it (its
+    alike), by :func:`margin_of` on :func:`delay_eig` (``points`` log-spaced delays from
+    ``d_max / 1000`` to ``d_max``, then bisection), with the rightmost root just past it (its
     frequency is the instability's) and, with ``simulate``, the verdict checked by nudged
     simulations at 0.9 and 1.1 times the margin (:func:`_grows`).
 
@@ -298,7 +313,10 @@ def delay_margin(case: Case, d_max: float = 10.0, tol: float = 1e-3, N: int = 24
         r = cache[d] = delay_eig(case, d, N=N, k=6)
         return r.stable
 
-    margin, n = margin_of(verdict, float(d_max), tol=tol)
+    if not (isinstance(points, int) and 2 <= points <= 10_000):
+        raise InputError(f"{case.source}: points = {points!r}: must be an integer in [2, 10000]")
+    grid = np.geomspace(float(d_max) * 1e-3, float(d_max), points)
+    margin, n = margin_of(verdict, float(d_max), grid=grid, tol=tol)
     out = {"margin_s": margin, "evaluations": n, "d_max": float(d_max), "tol": tol}
     checks = []
     if margin is not None:

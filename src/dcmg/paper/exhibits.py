@@ -283,6 +283,61 @@ def beyond(data: dict) -> tuple[list[Figure], list[Table]]:
         f2, t2 = _beyond_converters(data)
         figs += f2
         tabs += t2
+    if data.get("delay_margins"):
+        f3, t3 = _beyond_links(data)
+        figs += f3
+        tabs += t3
+    return figs, tabs
+
+
+def _beyond_links(data: dict) -> tuple[list[Figure], list[Table]]:
+    """Delay margins and packet loss (measurements only)."""
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.6), layout="constrained")
+    for label, dm in data["delay_margins"].items():
+        (ln,) = axes[0].semilogx(dm.delays, dm.max_real, "o-", ms=3, lw=1.0, label=label)
+        if dm.margin_s is not None:
+            axes[0].axvline(dm.margin_s, color=ln.get_color(), ls=":", lw=0.9)
+    axes[0].axhline(0.0, color="k", lw=0.7)
+    axes[0].set_xlabel("delay of every link [s]")
+    axes[0].set_ylabel("rightmost root, Re [1/s]")
+    axes[0].set_yscale("symlog", linthresh=1e-6)
+    loss = pd.DataFrame(data["loss"])
+    for name, g in loss.groupby("case", sort=False):
+        axes[1].plot(g["loss"], g["window-end spread, max"], "o-", ms=3, lw=1.0, label=name)
+    axes[1].set_xlabel("packet-loss probability (links sampled at 10 Hz)")
+    axes[1].set_ylabel("worst window-end sharing spread")
+    for a in axes:
+        a.grid(alpha=0.3, which="both")
+        a.legend(fontsize=7)
+    figs = [Figure("beyond_links", "BEYOND", "Beyond the paper: delayed and lossy links",
+                   "Left: the rightmost non-conserved characteristic root with every link delayed "
+                   "alike (`dcmg delay-margin CASE`; dotted: the delay margin where one is found). "
+                   "Right: the paper's event scenario with every link sampled at 10 Hz and "
+                   "losing packets with the given probability (seed 1).", fig)]
+    rows = []
+    for label, dm in data["delay_margins"].items():
+        r = dm.result
+        ch = dm.checks
+        rows.append({"case": label, "delay margin [s]": (f"{r['margin_s']:.4g}" if r["margin_s"]
+                                                         is not None else
+                                                         f"none up to {r['d_max']:g}"),
+                     "frequency past it [Hz]": r.get("frequency_hz"),
+                     "stable at the largest delay, max Re [1/s]": float(dm.max_real[-1]),
+                     "simulation agrees (0.9x / 1.1x)": (" / ".join(
+                         "yes" if c["agrees"] else "NO" for c in ch) if ch else "-"),
+                     "delays evaluated": r["evaluations"]})
+    tabs = [Table("beyond_delay", "BEYOND", "Delay margins (every link delayed alike)",
+                  "The smallest common transport delay at which small-signal stability is lost "
+                  "(spectral method on the delayed characteristic equation, a scan up to the "
+                  "largest delay and bisection to 1e-3), checked by nudged simulations with the "
+                  "delayed links at 0.9 and 1.1 times the margin (docs/beyond.md).",
+                  pd.DataFrame(rows)),
+            Table("beyond_loss", "BEYOND", "Packet loss on links sampled at 10 Hz",
+                  "The paper's event scenario with every link sampled at 10 Hz (zero-order hold) "
+                  "and each packet lost with the given probability (seed 1).", loss)]
     return figs, tabs
 
 

@@ -53,8 +53,8 @@ _TITLES = {"CS1": "Case Study 1 (Sec. V-A): parameter-setting schemes and Assump
            "CS3": "Case Study 3 (Sec. V-C): small-signal stability analysis",
            "CS4": "Case Study 4 (Sec. V-D): the modified IEEE 33-bus feeder",
            "INTRO": "Sec. I: the paper's controller beside the alternatives it argues with",
-           "BEYOND": "Beyond the paper: constant-power loads and converters with inner loops (its "
-                     "future work; measurements, no claims)"}
+           "BEYOND": "Beyond the paper: constant-power loads, converters with inner loops, delayed "
+                     "and lossy links (its future work; measurements, no claims)"}
 
 _e = html.escape
 
