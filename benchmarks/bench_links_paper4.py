@@ -39,6 +39,16 @@ from dcmg.model import Model  # noqa: E402
 from dcmg.steady import network_steady_state, with_lambda_star  # noqa: E402
 
 
+def _cvode_functions(m):
+    def f(t, z, zp):
+        zp[:] = m.rhs(t, z)
+
+    def jac(t, z, zp, JJ):
+        JJ[:, :] = m.jac(t, z).toarray()
+
+    return f, jac
+
+
 def restarted(case, t_eval, solver: str):
     """The scenario with the integrator restarted at every sample (period on every link, no
     delay, jitter or loss): between samples the model is autonomous, at each sample the copies
@@ -54,14 +64,18 @@ def restarted(case, t_eval, solver: str):
     y = init_copies(y, lay, net)
     Ys, steps = [], 0
     t0 = time.perf_counter()
+    t_stop = float(t_eval[-1])
     for w in wins:
+        if w.start >= t_stop:
+            break
         m = Model(net, ctrl, w.op, links=True)
         y = y.copy()
         y[lay.I_G][~w.op.dg_on] = 0.0
         y[lay.I_E][~w.op.line_on] = 0.0
         ks = np.arange(np.ceil(w.start / T - 1e-9), np.floor(w.end / T + 1e-9) + 1)
-        cuts = np.unique(np.concatenate([[w.start], ks * T, [w.end]]))
-        cuts = cuts[(cuts >= w.start) & (cuts <= w.end)]
+        end = min(w.end, t_stop)
+        cuts = np.unique(np.concatenate([[w.start], ks * T, [end]]))
+        cuts = cuts[(cuts >= w.start) & (cuts <= end)]
         for a, b in zip(cuts[:-1], cuts[1:], strict=True):
             if abs(a / T - round(a / T)) < 1e-9:
                 y[rx] = y[src]                    # a packet from every sender
@@ -75,12 +89,7 @@ def restarted(case, t_eval, solver: str):
             if solver == "CVODE":
                 from sksundae.cvode import CVODE
 
-                def f(t, z, zp, m=m):
-                    zp[:] = m.rhs(t, z)
-
-                def jac(t, z, zp, JJ, m=m):
-                    JJ[:, :] = m.jac(t, z).toarray()
-
+                f, jac = _cvode_functions(m)
                 tspan = np.unique(np.concatenate([[a], t_eval[sel], [b]]))
                 sol = CVODE(f, jacfn=jac, linsolver="dense", method="BDF", rtol=1e-6,
                             atol=1e-6).solve(tspan, y)

@@ -223,8 +223,8 @@ def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps, ev_t, ev_op, b
     ``t_out[k]`` (all in ``[t0, t1]``), ``stats = [accepted, rejected, rhs_evals, jac_evals,
     lu_decompositions]`` and ``t_reached`` the time of ``y_end`` (``t1`` unless ``status != 0``).
     ``ev_t``, ``ev_op``: the window's packet events (:func:`apply_packets`; steps end on them, and
-    an output time at an event gets the state just before it); ``buf``: the packets in flight
-    (updated in place).
+    an output time at a packet time gets the state just after it, as at a scenario event);
+    ``buf``: the packets in flight (updated in place).
     """
     n = y0.size
     Y = np.empty((t_out.size, n))
@@ -294,7 +294,8 @@ def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps, ev_t, ev_op, b
                 status = -3
                 break
             tn = t + h
-            while k < t_out.size and t_out[k] <= tn:
+            pk = clamped and t_stop < t1        # an output at a packet time: after it
+            while k < t_out.size and (t_out[k] < tn or (t_out[k] == tn and not pk)):
                 Y[k] = _hermite(y, f0, ynew, f1, h, (t_out[k] - t) / h)
                 k += 1
             t = tn
@@ -384,7 +385,8 @@ def rodas3_sparse(y0, t0, t1, t_out, rtol, atol, h_max, max_steps, ev_t, ev_op, 
                 status = -3
                 break
             tn = t + h
-            k1 = int(np.searchsorted(t_out, tn, side="right"))
+            k1 = int(np.searchsorted(t_out, tn, side="left" if clamped and t_stop < t1
+                                     else "right"))
             if k1 > k:
                 th = (t_out[k:k1] - t) / h
                 Y[k:k1] = _hermite_rows(y, f0, ynew, f1, h, th)
@@ -624,7 +626,8 @@ def rodas3_history(model, y0, t0, t1, t_out, opts: Options, packets, hist: Histo
             if not np.all(np.isfinite(f1)):
                 status = -3
                 break
-            k1 = int(np.searchsorted(t_out, tn, side="right"))
+            k1 = int(np.searchsorted(t_out, tn, side="left" if clamped and t_stop < t1
+                                     else "right"))
             if k1 > k:
                 th = (t_out[k:k1] - t) / h
                 Yk = _hermite_rows(y, f0, ynew, f1, h, th)
