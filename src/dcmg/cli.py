@@ -581,8 +581,9 @@ def certify_cmd(case, scheme, sets, lambda_min, lambda_max, points, samples, no_
               help="Use the equilibrium of the scenario's operating state at t [s].")
 @click.option("--state-at", type=float, default=None,
               help="Linearize at the simulated state at t [s] (frozen state, not an equilibrium).")
-@click.option("--delay", type=float, default=None, metavar="D",
-              help="Every link delayed by D [s]: the rightmost roots of the delayed characteristic "
+@click.option("--delay", default=None, metavar="D|case",
+              help="Every link delayed by D [s], or 'case': each link by its own delay plus half "
+                   "its sampling period. Gives the rightmost roots of the delayed characteristic "
                    "equation (spectral method, docs/small-signal.md) instead of the modes.")
 @click.option("--json", "as_json", is_flag=True, help="One JSON object on stdout.")
 @click.option("--out", default=None, type=click.Path(file_okay=False),
@@ -603,19 +604,32 @@ def eig_cmd(case, scheme, sets, sweep_spec, tie, opname, at, state_at, delay, as
                              "--sweep, --at or --state-at")
         from .analysis.delays import delay_eig
 
+        if delay == "case":
+            delay = None
+        else:
+            try:
+                delay = float(delay)
+            except ValueError:
+                raise InputError(f"{c.source}: --delay {delay!r}: a number of seconds or 'case'"
+                                 ) from None
         dm = delay_eig(c, delay)
         if out:
             dm.save(out)
         if as_json:
             click.echo(to_json(dm.to_dict()))
             return
-        click.echo(f"{c.label}, every link delayed by {delay:g} s: max Re = {dm.max_real:.4g} 1/s "
+        what = (f"every link delayed by {delay:g} s" if delay is not None else
+                f"its own links' delays plus half their periods (largest {dm.delay:g} s)")
+        click.echo(f"{c.label}, {what}: max Re = {dm.max_real:.4g} 1/s "
                    f"-> {'stable' if dm.stable else 'UNSTABLE'} (spectral method, N = {dm.N} "
                    f"nodes, {'converged' if dm.converged else 'NOT converged'}: rightmost root "
                    f"with 2N nodes {dm.rightmost_2N.real:.6g} {dm.rightmost_2N.imag:+.6g}j)")
         click.echo(dm.to_frame().head(8).to_string(float_format=lambda x: f"{x:.5g}"))
         return
     er = eig(c, operating_point=opname, at=at, state_at=state_at)
+    if not c.network.link_model.ideal_links.all() and not as_json:
+        click.echo("note: the case's links are sampled or delayed; these modes are for ideal "
+                   "links (--delay case analyses its links)", err=True)
     sw = None
     if sweep_spec:
         path, values = sweep_values(sweep_spec, c.source)

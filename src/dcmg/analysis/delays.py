@@ -204,11 +204,20 @@ def delay_system(model: Model, y: np.ndarray) -> tuple[np.ndarray, list, list, n
     return A0, [As[t] for t in taus], taus, keep
 
 
-def delay_eig(case: Case, delay: float, N: int = 24, k: int = 12):
+def equivalent_delays(case: Case) -> np.ndarray:
+    """Each link's delay for the small-signal analysis of the case's own links: its transport
+    delay plus half its sampling period (the average age of a zero-order-held sample; an
+    approximation of the sampled-data loop, good while the period is short against the closed
+    loop's time constants)."""
+    lm = case.network.link_model
+    return lm.delay + 0.5 * lm.period
+
+
+def delay_eig(case: Case, delay: float | None, N: int = 24, k: int = 12):
     """The rightmost characteristic roots of ``case`` linearized at its equilibrium with every
-    link delayed by ``delay`` [s], the verdict (conserved modes excluded) and the
-    discretization's convergence: the rightmost root with ``N`` and ``2 N`` nodes; when they
-    disagree, N is doubled (up to 96) until they agree.
+    link delayed by ``delay`` [s] (None: each link by its own :func:`equivalent_delays`), the
+    verdict (conserved modes excluded) and the discretization's convergence: the rightmost root
+    with ``N`` and ``2 N`` nodes; when they disagree, N is doubled (up to 96) until they agree.
 
     Returns
     -------
@@ -217,12 +226,20 @@ def delay_eig(case: Case, delay: float, N: int = 24, k: int = 12):
     from ..results import DelayModes
 
     require_case(case, "delay_eig")
+    if delay is None:
+        d = equivalent_delays(case)
+        c, m, y = delayed_model(case, d)
+        return _modes(case, m, y, float(np.max(d, initial=0.0)), N, k, DelayModes)
     if not (isinstance(delay, int | float | np.floating) and np.isfinite(delay) and delay >= 0):
         raise InputError(f"{case.source}: delay = {delay!r}: must be a number of seconds >= 0")
     if not (isinstance(N, int) and 2 <= N <= 96):
         raise InputError(f"{case.source}: N = {N!r}: the number of nodes must be an integer in "
                          "[2, 96]")
     c, m, y = delayed_model(case, delay)
+    return _modes(case, m, y, float(delay), N, k, DelayModes)
+
+
+def _modes(case, m, y, delay, N, k, DelayModes):
     A0, As, taus, _ = delay_system(m, y)
     while True:
         roots, res = rightmost_roots(A0, As, taus, N, k)
@@ -234,7 +251,7 @@ def delay_eig(case: Case, delay: float, N: int = 24, k: int = 12):
     n_cons = len(m.invariants)
     rest = np.delete(roots, np.argsort(np.abs(roots))[:n_cons]) if n_cons else roots
     mr = float(rest.real.max())
-    return DelayModes(case=case, delay=float(delay), roots=roots, residuals=res, max_real=mr,
+    return DelayModes(case=case, delay=delay, roots=roots, residuals=res, max_real=mr,
                       stable=bool(mr < 0), converged=converged, N=N,
                       rightmost_2N=complex(roots2[0]))
 
