@@ -253,3 +253,20 @@ def test_delay_margin_is_checked_by_simulation(tmp_path):
     assert all(ch["agrees"] for ch in dm.checks)
     paths = dm.save(tmp_path / "dm")
     assert {p.name for p in paths} >= {"delay_margin.csv", "delay_margin.json"}
+
+
+def test_eig_of_the_case_links_uses_their_equivalent_delays():
+    """``--delay case``: each link's delay plus half its sampling period (the zero-order hold's
+    average age), the same as the explicit common delay when every link is alike; a bad value is
+    a one-line input error (exit code 2)."""
+    from click.testing import CliRunner
+
+    from dcmg.cli import cli
+
+    c = linked(period=0.2, delay=0.1)
+    a = dcmg.delay_eig(c, None)
+    b = dcmg.delay_eig(dcmg.load_case("paper4", scheme="pi"), 0.2)
+    assert a.delay == pytest.approx(0.2)
+    assert np.allclose(a.roots[:4], b.roots[:4], rtol=1e-9, atol=1e-12)
+    r = CliRunner().invoke(cli, ["eig", "paper4", "--delay", "soon"])
+    assert r.exit_code == 2 and "--delay 'soon'" in r.output

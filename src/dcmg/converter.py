@@ -212,25 +212,32 @@ def clip_vec(m, lo, hi, w):
     return out - np.nan_to_num(up) + np.nan_to_num(dn)
 
 
-def clip_inverse(target, lo, hi, w, iters: int = 60):
-    """``m`` with ``clip(m) = target`` (Newton, vectorized) and whether it exists: ``target``
-    strictly inside ``(lo, hi)`` (the smooth saturation never reaches its bounds)."""
+def clip_inverse(target, lo, hi, w, iters: int = 200):
+    """``m`` with ``clip(m) = target`` and whether it exists: ``target`` strictly inside
+    ``(lo, hi)`` (the smooth saturation never reaches its bounds). Bisection on a bracket that
+    holds every preimage down to a distance of 1e-300 from a bound (``clip`` is increasing; in
+    its flat tails Newton's method would overflow), to the last bit."""
     t = np.asarray(target, float)
     lo, hi = np.broadcast_to(lo, t.shape), np.broadcast_to(hi, t.shape)
+    w = np.broadcast_to(w, t.shape)
     ok = (t > lo) & (t < hi)
+    lim = (np.isfinite(lo) | np.isfinite(hi)) & ok
     m = np.where(ok, t, np.clip(t, np.where(np.isfinite(lo), lo, t), np.where(np.isfinite(hi), hi,
                                                                              t)))
-    lim = np.isfinite(lo) | np.isfinite(hi)
-    if not np.any(lim & ok):
+    if not np.any(lim):
         return m, ok
+    span = np.where(np.isfinite(hi - lo), hi - lo, 0.0)
+    a = np.where(lim, t - span - 1000.0 * w, 0.0)
+    b = np.where(lim, t + span + 1000.0 * w, 0.0)
+    lo_, hi_, w_, t_ = (np.where(lim, x, 0.0) for x in (lo, hi, w, t))
+    lo_ = np.where(lim & np.isfinite(lo), lo, -np.inf)
+    hi_ = np.where(lim & np.isfinite(hi), hi, np.inf)
+    w_ = np.where(lim, w, 1.0)
     for _ in range(iters):
-        f = clip_vec(m, lo, hi, w) - t
-        d = 1.0
-        with np.errstate(invalid="ignore", over="ignore"):
-            d = 1.0 - np.where(np.isfinite(hi), 0.5 * (1 + np.tanh(0.5 * (m - hi) / w)), 0.0) \
-                - np.where(np.isfinite(lo), 0.5 * (1 + np.tanh(0.5 * (lo - m) / w)), 0.0)
-        step = np.where(ok, f / np.maximum(d, 1e-300), 0.0)
-        m = m - step
-        if np.all(np.abs(step) <= 1e-13 * np.maximum(1.0, np.abs(m))):
+        mid = 0.5 * (a + b)
+        below = clip_vec(mid, lo_, hi_, w_) < t_
+        a = np.where(below, mid, a)
+        b = np.where(below, b, mid)
+        if np.all(b - a <= 4 * np.finfo(float).eps * np.maximum(1.0, np.abs(a))):
             break
-    return m, ok
+    return np.where(lim, 0.5 * (a + b), m), ok
