@@ -101,8 +101,15 @@ def test_schedule_statistics():
     frac = (t_cap / T) % 1.0 * T
     assert np.all(frac < jit + 1e-9)
     n_dir = 2 * c.network.n_link
-    sent = n_dir * len(CHANNELS) * (c.scenario.t_end / T)
-    kept = cap.sum() / sent
+    t_on = 150.0                     # every link is up until DG1's disconnection at 150 s
+    sent = n_dir * len(CHANNELS) * (t_on / T)
+    kept = np.sum(t_cap < t_on) / sent
+    dg1 = [d for d, (a, b) in enumerate(zip(*directed(c.network.links), strict=True)) if 0 in (a, b)]
+    rx0 = lay.offsets["rx"]
+    # a disconnected link sends nothing: no delivery into DG1's links' copies while it is out
+    dl_t = sch.t[sch.kind == 2]
+    dl_copy = (sch.b[sch.kind == 2] - rx0) // len(CHANNELS)
+    assert not np.any(np.isin(dl_copy, dg1) & (dl_t > 150.0 + d + 1e-9) & (dl_t < 220.0))
     sd = np.sqrt(p * (1 - p) / (sent / len(CHANNELS)))
     assert abs(kept - (1 - p)) < 4 * sd
     deliver = sch.t[sch.kind == 2]
@@ -270,3 +277,79 @@ def test_eig_of_the_case_links_uses_their_equivalent_delays():
     assert np.allclose(a.roots[:4], b.roots[:4], rtol=1e-9, atol=1e-12)
     r = CliRunner().invoke(cli, ["eig", "paper4", "--delay", "soon"])
     assert r.exit_code == 2 and "--delay 'soon'" in r.output
+
+
+def _degrading(paper4_raw, events):
+    raw = copy.deepcopy(paper4_raw)
+    raw["variants"] = {}
+    raw["case"]["default_variant"] = None
+    raw["event"] = [e for e in raw["event"] if e["t"] < 25.0] + events
+    raw["scenario"]["t_end"] = 40.0
+    return case_of(raw)
+
+
+def test_a_link_turning_sampled_starts_from_its_source(paper4_raw):
+    """A link that was ideal and becomes sampled and delayed mid-run: until its first packet
+    arrives the receiver holds the sender's state at the event, not a stale value."""
+    c = _degrading(paper4_raw, [{"t": 30.0, "action": "set", "target": "link.DG1-DG2.period",
+                                 "value": 0.5},
+                                {"t": 30.0, "action": "set", "target": "link.DG1-DG2.delay",
+                                 "value": 0.3}])
+    t = np.array([29.9, 30.0, 30.1, 30.2, 30.29])
+    tr = dcmg.simulate(c, t_eval=t)
+    rx, src = copies(tr)
+    # directed link 0 carries DG1 -> DG2: held at DG1's lambda at t = 30 until 30.3
+    assert np.allclose(rx[1:, 0], src[1, 0], rtol=0, atol=1e-12)
+    assert abs(src[1, 0]) > 1e-3
+
+
+def test_a_newer_packet_is_not_overwritten_by_an_older_one(paper4_raw):
+    """When the delay falls from 0.5 s to 0 the packets still in flight are older than the fresh
+    ones and are dropped: the copy always holds the latest sample."""
+    c = _degrading(paper4_raw, [{"t": 30.0, "action": "set", "target": "link.DG1-DG2.delay",
+                                 "value": 0.0}])
+    raw_case = c.with_overrides({"communication.period": 0.1, "communication.delay": 0.5})
+    t = np.round(np.arange(30.05, 30.5, 0.1), 10)
+    samp = np.round(np.arange(30.0, 30.5, 0.1), 10)
+    tr = dcmg.simulate(raw_case, t_eval=np.unique(np.concatenate([t, samp])))
+    rx, src = copies(tr)
+    for tt in t:
+        i = np.searchsorted(tr.t, tt)
+        j = np.searchsorted(tr.t, np.floor(tt * 10 + 1e-9) / 10)
+        assert np.allclose(rx[i, 0], src[j, 0], rtol=0, atol=1e-12), tt
+
+
+def test_packet_draws_do_not_depend_on_the_run_length():
+    """The jitter and loss draws are keyed per packet: a longer run has the same packets where
+    the two overlap."""
+    c = linked(period=0.1, loss=0.3, jitter=0.02, seed=5)
+    s60 = schedule(case_windows(c.replace(scenario=c.scenario.__class__(
+        t_end=60.0, events=tuple(e for e in c.scenario.events if e.t <= 60.0)))),
+        Layout.of(c.network), c.network, 60.0)
+    s61 = schedule(case_windows(c.replace(scenario=c.scenario.__class__(
+        t_end=61.0, events=tuple(e for e in c.scenario.events if e.t <= 61.0)))),
+        Layout.of(c.network), c.network, 61.0)
+    a, b = s60.t[s60.t < 55.0], s61.t[s61.t < 55.0]
+    assert a.size > 1000 and np.array_equal(a, b)
+
+
+def test_outputs_at_a_window_start_see_the_packet():
+    """An output at a packet time that is also a window start (a scenario event) gets the state
+    after the packet, like any other packet time."""
+    c = linked(period=0.5)
+    tr = dcmg.simulate(c, t_end=60.0, t_eval=np.array([49.0, 50.0, 50.25]))
+    rx, src = copies(tr)
+    assert np.allclose(rx[1], src[1], rtol=0, atol=1e-12)
+
+
+def test_delayed_links_integrate_to_tolerance():
+    """The method of steps converges with the tolerance: the error against a tight run falls by
+    more than 10x over two decades of rtol (steps end on the breakpoints the activation leaves one
+    to three delays later)."""
+    c = dcmg.load_case("paper4", scheme="pi", overrides={"communication.delay": 0.3})
+    t = np.linspace(0.0, 20.0, 201)
+    ref = dcmg.simulate(c, t_end=20.0, t_eval=t, rtol=1e-9, atol=1e-9)
+    lay = ref.layout
+    e = [np.max(np.abs(dcmg.simulate(c, t_end=20.0, t_eval=t, rtol=r, atol=r).y[:, lay.lam]
+                       - ref.y[:, lay.lam])) for r in (1e-5, 1e-7)]
+    assert e[0] / e[1] > 10.0 and e[1] < 1e-6

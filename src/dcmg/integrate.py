@@ -198,17 +198,22 @@ def _step_factor(err):
 @nb.njit(cache=True, nogil=True)
 def apply_packets(y, buf, ev_t, ev_op, ke, t):
     """Apply the packet events (:class:`dcmg.links.Schedule`) due at time ``t`` from index ``ke``
-    on; returns the index of the next one. Kinds: 0 copy ``y[b] = y[a]``, 1 capture
-    ``buf[b] = y[a]``, 2 delivery ``y[b] = buf[a]``."""
+    on; returns the index of the next one. Rows of ``ev_op``: kind, a, b, c, d. Kinds: 0 copy
+    ``y[b] = y[a]`` (stamp ``buf[c]``), 1 capture ``buf[b] = y[a]`` (its time into ``buf[c]``),
+    2 delivery ``y[b] = buf[a]`` unless its capture time ``buf[d]`` is older than the copy's
+    stamp ``buf[c]``."""
     tol = 1e-12 * max(1.0, abs(t))
     while ke < ev_t.size and ev_t[ke] <= t + tol:
-        kind, a, b = ev_op[0, ke], ev_op[1, ke], ev_op[2, ke]
+        kind, a, b, c = ev_op[0, ke], ev_op[1, ke], ev_op[2, ke], ev_op[3, ke]
         if kind == 0:
             y[b] = y[a]
+            buf[c] = ev_t[ke]
         elif kind == 1:
             buf[b] = y[a]
-        else:
+            buf[c] = ev_t[ke]
+        elif buf[ev_op[4, ke]] >= buf[c]:
             y[b] = buf[a]
+            buf[c] = buf[ev_op[4, ke]]
         ke += 1
     return ke
 
@@ -232,10 +237,10 @@ def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps, ev_t, ev_op, b
     y = y0.copy()
     t = t0
     k = 0
+    ke = apply_packets(y, buf, ev_t, ev_op, 0, t)
     while k < t_out.size and t_out[k] <= t0:
         Y[k] = y
         k += 1
-    ke = apply_packets(y, buf, ev_t, ev_op, 0, t)
     if t1 <= t0:
         return y, Y, stats, 0, t
     f0 = K.rhs(y, Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
@@ -315,6 +320,12 @@ def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps, ev_t, ev_op, b
             h = h * fac
             last_rejected = True
         h = min(h, h_max)
+    if status == 0 and ke < ev_t.size:      # packets at the window's end (the run's last time)
+        ke = apply_packets(y, buf, ev_t, ev_op, ke, t)
+        j = k - 1
+        while j >= 0 and t_out[j] >= t - 1e-12 * max(1.0, abs(t)):
+            Y[j] = y
+            j -= 1
     while k < t_out.size:
         Y[k] = y
         k += 1
@@ -332,8 +343,8 @@ def rodas3_sparse(y0, t0, t1, t_out, rtol, atol, h_max, max_steps, ev_t, ev_op, 
     y = y0.copy()
     t = t0
     k = int(np.searchsorted(t_out, t0, side="right"))
-    Y[:k] = y
     ke = apply_packets(y, buf, ev_t, ev_op, 0, t)
+    Y[:k] = y
     if t1 <= t0:
         return y, Y, stats, 0, t
     args = (Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
@@ -406,6 +417,9 @@ def rodas3_sparse(y0, t0, t1, t_out, rtol, atol, h_max, max_steps, ev_t, ev_op, 
             h = h * fac
             last_rejected = True
         h = min(h, h_max)
+    if status == 0 and ke < ev_t.size:      # packets at the window's end (the run's last time)
+        ke = apply_packets(y, buf, ev_t, ev_op, ke, t)
+        Y[np.searchsorted(t_out, t - 1e-12 * max(1.0, abs(t))):k] = y
     Y[k:] = y
     return y, Y, stats, status, t
 
@@ -449,7 +463,7 @@ class WindowResult(NamedTuple):
 
 def NO_PACKETS() -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # noqa: N802
     """Empty packet-event arrays (a window without sampled links)."""
-    return np.zeros(0), np.zeros((3, 0), np.int64), np.zeros(0)
+    return np.zeros(0), np.zeros((5, 0), np.int64), np.zeros(0)
 
 
 def integrate_window(model, y0: np.ndarray, t0: float, t1: float, t_out: np.ndarray,
@@ -491,6 +505,8 @@ class History:
         self.f = np.empty((64, m))
         self.n = 0
         self.t_start = float(t0)
+        #: times where the derivative may jump (the start and the event-window boundaries)
+        self.breaks = [float(t0)]
         self.push(t0, y0, f0)
 
     def push(self, t: float, y: np.ndarray, f: np.ndarray) -> None:
@@ -512,7 +528,7 @@ class History:
         s = np.asarray(s, float)
         t = self.t[: self.n]
         k = np.clip(np.searchsorted(t, s, side="right") - 1, 0, max(self.n - 2, 0))
-        before = s <= t[0]
+        before = s < t[0]                # at the start: the right-hand derivative
         if self.n == 1:
             return self.y[0, which].copy(), np.zeros(s.size)
         h = t[k + 1] - t[k]
@@ -524,7 +540,7 @@ class History:
         t2, t3 = th * th, th * th * th
         val = y0 + (3 * t2 - 2 * t3) * (y1 - y0) + h * ((t3 - 2 * t2 + th) * f0 + (t3 - t2) * f1)
         der = (6 * th - 6 * t2) * (y1 - y0) / h + (3 * t2 - 4 * th + 1) * f0 + (3 * t2 - 2 * th) * f1
-        val = np.where(before, self.y[0, which], val)
+        val = np.where(s <= t[0], self.y[0, which], val)
         der = np.where(before, 0.0, der)
         return val, der
 
@@ -564,8 +580,8 @@ def rodas3_history(model, y0, t0, t1, t_out, opts: Options, packets, hist: Histo
     y = np.asarray(y0, float).copy()
     t = float(t0)
     k = int(np.searchsorted(t_out, t0, side="right"))
-    Y[:k] = y
     ke = apply_packets(y, buf, ev_t, ev_op, 0, t)
+    Y[:k] = y
 
     def with_copies(z, s):
         z = z.copy()
@@ -577,6 +593,8 @@ def rodas3_history(model, y0, t0, t1, t_out, opts: Options, packets, hist: Histo
         return y, Y, stats, 0, t
     f0 = K.rhs(y, *args)
     hist.push(t, y, f0)
+    if t > hist.breaks[-1]:
+        hist.breaks.append(float(t))
     h = _initial_step(y, f0, t1 - t0, rtol, atol, h_max, *args)
     stats[2] += 3
     eye = sp.identity(n, format="csc")
@@ -584,12 +602,23 @@ def rodas3_history(model, y0, t0, t1, t_out, opts: Options, packets, hist: Histo
     last_rejected = False
     status = 0
     g1, g2 = _T["Gamma"][0].sum(), _T["Gamma"][1].sum()     # gamma_i of the f_t term
+    # breakpoints: a jump in the derivative at an event (or at the start) reappears one, two and
+    # three delays later in the delayed terms; steps end on them (third order is kept)
+    brk = np.unique(np.concatenate([np.asarray(hist.breaks)[:, None] + k * np.unique(tau)[None, :]
+                                    for k in (1, 2, 3)], axis=None)) if tau.size else np.zeros(0)
+    brk = brk[(brk > t0) & (brk < t1)]
+    kb = 0
     while t < t1:
         if stats[0] + stats[1] >= opts.max_steps:
             status = -1
             break
         t_stop = min(t1, ev_t[ke]) if ke < ev_t.size else t1
+        while kb < brk.size and brk[kb] <= t + 1e-12 * max(1.0, abs(t)):
+            kb += 1
+        t_brk = brk[kb] if kb < brk.size else np.inf
         h_free = h
+        if t + 1.05 * h >= t_brk and t_brk < t_stop:   # a breakpoint: end the step on it
+            h = t_brk - t
         clamped = t + 1.05 * h >= t_stop
         if clamped:
             h = t_stop - t
@@ -651,5 +680,8 @@ def rodas3_history(model, y0, t0, t1, t_out, opts: Options, packets, hist: Histo
             h = h * fac
             last_rejected = True
         h = min(h, h_max)
+    if status == 0 and ke < ev_t.size:      # packets at the window's end (the run's last time)
+        ke = apply_packets(y, buf, ev_t, ev_op, ke, t)
+        Y[np.searchsorted(t_out, t - 1e-12 * max(1.0, abs(t))):k] = y
     Y[k:] = y
     return y, Y, stats, status, t

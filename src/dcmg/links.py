@@ -108,40 +108,79 @@ def directed_index(links: np.ndarray, n_dg: int, sender: np.ndarray, receiver: n
 
 @dataclass(frozen=True)
 class Schedule:
-    """Packet events of a run, time-ordered: at ``t[k]`` either a *capture* (``kind 1``: the
-    sender's channel state ``a[k]`` into buffer slot ``b[k]``), a *delivery* (``kind 2``: buffer
-    slot ``a[k]`` into the receiver's copy ``b[k]``) or both at once (``kind 0``: state ``a[k]``
-    into copy ``b[k]``, a link without delay). ``n_slots`` buffer slots."""
+    """Packet events of a run, time-ordered. At ``t[k]`` one of:
+
+    - a *capture* (``kind 1``): the sender's channel state ``a[k]`` into buffer slot ``b[k]``,
+      and the capture time into ``c[k]``;
+    - a *delivery* (``kind 2``): buffer slot ``a[k]`` into the receiver's copy ``b[k]`` if its
+      capture time (at ``d[k]``) is not older than the copy's stamp (at ``c[k]``): a packet
+      overtaken by a newer one (after the delay fell) is dropped;
+    - both at once (``kind 0``, a link without delay): state ``a[k]`` into copy ``b[k]``, stamp
+      ``c[k]``.
+
+    The integrator's buffer holds ``n_slots`` values, their ``n_slots`` capture times and one
+    stamp per copy (``n_rx``): see :meth:`buffer`."""
 
     t: np.ndarray
-    kind: np.ndarray
-    a: np.ndarray
-    b: np.ndarray
+    op: np.ndarray          # (5, n): kind, a, b, c, d
     n_slots: int
+    n_rx: int
 
-    def window(self, t0: float, t1: float, last: bool) -> tuple[np.ndarray, ...]:
+    @property
+    def kind(self) -> np.ndarray:
+        return self.op[0]
+
+    @property
+    def a(self) -> np.ndarray:
+        return self.op[1]
+
+    @property
+    def b(self) -> np.ndarray:
+        return self.op[2]
+
+    def window(self, t0: float, t1: float, last: bool) -> tuple[np.ndarray, np.ndarray]:
         """The events in ``[t0, t1)`` (``[t0, t1]`` for the last window): arrays for the
         integrator."""
         lo = np.searchsorted(self.t, t0, side="left")
         hi = np.searchsorted(self.t, t1, side="right" if last else "left")
-        return (self.t[lo:hi].copy(), np.ascontiguousarray(np.vstack(
-            [self.kind[lo:hi], self.a[lo:hi], self.b[lo:hi]]), dtype=np.int64))
+        return self.t[lo:hi].copy(), np.ascontiguousarray(self.op[:, lo:hi], dtype=np.int64)
+
+    def buffer(self) -> np.ndarray:
+        """The packets in flight (values, capture times) and the copies' stamps (-inf)."""
+        return np.concatenate([np.zeros(self.n_slots), np.full(self.n_slots + self.n_rx,
+                                                               -np.inf)])
 
 
 def empty_schedule() -> Schedule:
-    z = np.zeros(0)
-    zi = np.zeros(0, np.int64)
-    return Schedule(z, zi, zi, zi, 0)
+    return Schedule(np.zeros(0), np.zeros((5, 0), np.int64), 0, 0)
+
+
+def _uniform(seed: int, link: int, epoch: int, k: np.ndarray, stream: int) -> np.ndarray:
+    """Uniform draws in [0, 1) keyed by (seed, directed link, grid epoch, packet index, stream)
+    (a counter-based generator, SplitMix64 finalizer): a packet's draws do not depend on the run
+    length, the other events or the output times."""
+    with np.errstate(over="ignore"):
+        key = (np.uint64(seed) * np.uint64(0x9E3779B97F4A7C15)
+               ^ np.uint64(link) * np.uint64(0xBF58476D1CE4E5B9)
+               ^ np.uint64(epoch) * np.uint64(0x94D049BB133111EB)
+               ^ np.uint64(stream) * np.uint64(0xD6E8FEB86659FD93))
+        z = k.astype(np.uint64) * np.uint64(0x9E3779B97F4A7C15) + key
+        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+        z = z ^ (z >> np.uint64(31))
+    return (z >> np.uint64(11)).astype(np.float64) * (1.0 / 2.0**53)
 
 
 def schedule(windows, layout, net, t_end: float) -> Schedule:
     """The packets of every sampled link over the run's event windows.
 
-    In each window a sampled link's packets are sent at ``t_k = start + k T`` (plus jitter; the
-    grid restarts at a window boundary where its parameters change, and otherwise runs on), each
-    directed link independently; a packet is lost with probability ``loss``, and a kept one
-    arrives ``delay`` later (deliveries past ``t_end`` are dropped). Draws: one stream per
-    (window, directed link) from ``SeedSequence([seed, window, directed link])``.
+    A sampled link's packets are sent at ``t_k = t0 + k T`` (plus jitter), each directed link
+    independently. The grid's origin ``t0`` (an *epoch*) restarts at a window boundary where the
+    link's parameters change, and otherwise runs on. A link that is disconnected sends nothing.
+    A packet is lost with probability ``loss``, and a kept one arrives ``delay`` later
+    (deliveries past ``t_end`` are dropped). The draws are keyed by (seed, directed link, epoch,
+    packet index) (:func:`_uniform`), so they do not change with the run length, the other
+    events or the output times.
     """
     lm = net.link_model
     if not lm.copies or net.n_link == 0:
@@ -149,10 +188,13 @@ def schedule(windows, layout, net, t_end: float) -> Schedule:
     nd = 2 * net.n_link
     nch = len(CHANNELS)
     src = sources(layout, net)          # the state of each (directed link, channel), its copy
-    dst = layout.offsets["rx"] + np.arange(nd * nch).reshape(nd, nch)
-    T_, K_, A_, B_ = [], [], [], []
+    rx0 = layout.offsets["rx"]
+    dst = rx0 + np.arange(nd * nch).reshape(nd, nch)
+    T_, O_ = [], []
     slot = 0
-    phase = np.full(net.n_link, np.nan)     # the running sample grid's origin per link
+    pending = []                        # (t, a, b, d) deliveries, their stamps set below
+    phase = np.full(net.n_link, np.nan)
+    epoch = np.full(net.n_link, -1)
     prev = None
     for w_i, w in enumerate(windows):
         op = w.op
@@ -160,31 +202,33 @@ def schedule(windows, layout, net, t_end: float) -> Schedule:
         cur = np.vstack([per, jit, dl, ls])
         changed = np.ones(net.n_link, bool) if prev is None else np.any(cur != prev, axis=0)
         phase = np.where(changed, w.start, phase)
+        epoch = np.where(changed, epoch + 1, epoch)
         prev = cur
+        last = w_i == len(windows) - 1
         for d in range(nd):
             link = d // 2
             T = per[link]
-            if T <= 0:
+            if T <= 0 or not op.link_on[link]:
                 continue
-            k0 = int(np.ceil((w.start - phase[link]) / T - 1e-12))
-            k1 = int(np.ceil((w.end - phase[link]) / T - 1e-12))
-            if w_i == len(windows) - 1:
-                k1 = int(np.floor((w.end - phase[link]) / T + 1e-12)) + 1
-            ks = np.arange(max(k0, 0), max(k1, 0))
+            k0 = max(int(np.ceil((w.start - phase[link]) / T - 1e-9)), 0)
+            k1 = (int(np.floor((w.end - phase[link]) / T + 1e-9)) + 1 if last else
+                  max(int(np.ceil((w.end - phase[link]) / T - 1e-9)), 0))
+            ks = np.arange(k0, max(k1, k0))
             if ks.size == 0:
                 continue
-            rng = np.random.default_rng(np.random.SeedSequence([int(lm.seed), w_i, d]))
             ts = phase[link] + ks * T
             if jit[link] > 0:
-                ts = ts + rng.uniform(0.0, jit[link], ts.size)
-            kept = rng.random(ts.size) >= ls[link] if ls[link] > 0 else np.ones(ts.size, bool)
+                ts = ts + jit[link] * _uniform(lm.seed, d, int(epoch[link]), ks, 0)
+            kept = (_uniform(lm.seed, d, int(epoch[link]), ks, 1) >= ls[link] if ls[link] > 0
+                    else np.ones(ts.size, bool))
             ts = ts[kept & (ts <= t_end)]     # a jittered packet may be sent in the next window
             if dl[link] == 0:
                 for ch in range(nch):
                     T_.append(ts)
-                    K_.append(np.zeros(ts.size, np.int64))
-                    A_.append(np.full(ts.size, src[d, ch]))
-                    B_.append(np.full(ts.size, dst[d, ch]))
+                    O_.append(np.vstack([np.zeros(ts.size, np.int64),
+                                         np.full(ts.size, src[d, ch]), np.full(ts.size, dst[d, ch]),
+                                         np.full(ts.size, -1 - (dst[d, ch] - rx0)),
+                                         np.zeros(ts.size, np.int64)]))
                 continue
             arrive = ts + dl[link]
             ok = arrive <= t_end
@@ -192,18 +236,31 @@ def schedule(windows, layout, net, t_end: float) -> Schedule:
             for ch in range(nch):
                 sl = slot + np.arange(ts.size)
                 slot += ts.size
-                T_ += [ts, arrive]
-                K_ += [np.ones(ts.size, np.int64), np.full(ts.size, 2, np.int64)]
-                A_ += [np.full(ts.size, src[d, ch]), sl]
-                B_ += [sl, np.full(ts.size, dst[d, ch])]
+                T_.append(ts)
+                O_.append(np.vstack([np.ones(ts.size, np.int64), np.full(ts.size, src[d, ch]), sl,
+                                     -1 - sl, np.zeros(ts.size, np.int64)]))
+                pending.append((arrive, sl, np.full(ts.size, dst[d, ch])))
+    n_rx = nd * nch
+    for arrive, sl, cp in pending:
+        T_.append(arrive)
+        O_.append(np.vstack([np.full(arrive.size, 2, np.int64), sl, cp, -1 - (cp - rx0), -1 - sl]))
     if not T_:
         return empty_schedule()
     t = np.concatenate(T_)
-    kind = np.concatenate(K_)
-    a = np.concatenate(A_).astype(np.int64)
-    b = np.concatenate(B_).astype(np.int64)
+    op = np.concatenate(O_, axis=1).astype(np.int64)
+    # buffer positions: values [0, ns), capture times [ns, 2 ns), stamps [2 ns, 2 ns + n_rx);
+    # above, -1 - x marks "capture time of slot x" (rows d of deliveries, c of captures) or
+    # "stamp of copy x" (row c of copies and deliveries)
+    ns = slot
+    c, dd = op[3].copy(), op[4].copy()
+    kind = op[0]
+    cap_time = kind == 1
+    c[cap_time] = ns + (-1 - c[cap_time])
+    c[~cap_time] = 2 * ns + (-1 - c[~cap_time])
+    dd[kind == 2] = ns + (-1 - dd[kind == 2])
+    op[3], op[4] = c, dd
     order = np.argsort(t, kind="stable")   # captures read sources, deliveries write copies
-    return Schedule(t[order], kind[order], a[order], b[order], slot)
+    return Schedule(t[order], np.ascontiguousarray(op[:, order]), ns, n_rx)
 
 
 def sources(layout, net) -> np.ndarray:
@@ -223,4 +280,23 @@ def init_copies(y: np.ndarray, layout, net) -> np.ndarray:
     y = np.array(y, float, copy=True)
     if layout.n_rx:
         y[layout.slice("rx")] = y[sources(layout, net).ravel()]
+    return y
+
+
+def refresh_copies(y: np.ndarray, layout, net, before, after, buf: np.ndarray, t: float,
+                   n_slots: int) -> np.ndarray:
+    """At a window boundary: the copies of every link that was ideal before it (its copies were
+    not read, the receiver saw the source itself) and is not after it take their sources' present
+    values, stamped ``t`` in ``buf`` (so older packets in flight do not overwrite them)."""
+    was = (before.link_period == 0) & (before.link_delay == 0)
+    now = (after.link_period == 0) & (after.link_delay == 0)
+    turn = was & ~now
+    if not turn.any():
+        return y
+    y = np.array(y, float, copy=True)
+    nch = len(CHANNELS)
+    d = np.flatnonzero(np.repeat(turn, 2))
+    idx = (d[:, None] * nch + np.arange(nch)[None, :]).ravel()
+    y[layout.offsets["rx"] + idx] = y[sources(layout, net).ravel()[idx]]
+    buf[2 * n_slots + idx] = t
     return y

@@ -18,7 +18,7 @@ from .case import Case, require_case, require_number
 from .errors import InputError, SolverError
 from .events import Scenario, case_windows, normal_operation
 from .integrate import STATUS, History, Options, integrate_window, warmup
-from .links import init_copies, schedule, sources
+from .links import init_copies, refresh_copies, schedule, sources
 from .model import Model
 from .results import Trajectory
 from .steady import equilibrium_of, network_steady_state, with_lambda_star
@@ -116,7 +116,7 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
     started = False
     lay0 = m0.layout
     sched = schedule(wins, lay0, net, scen.t_end)       # packets of the sampled links
-    buf = np.zeros(sched.n_slots)
+    buf = sched.buffer()
     hist = None
     if lay0.n_rx:                       # every receiver starts with the sender's present state
         y = init_copies(y, lay0, net)
@@ -140,6 +140,8 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
         last = k == len(wins) - 1
         sel = (t_out >= w.start) & ((t_out <= w.end) if last else (t_out < w.end))
         y_start = y
+        if lay.n_rx and k > 0:          # a link that was ideal: its copies start from its source
+            y = refresh_copies(y, lay, net, wins[k - 1].op, w.op, buf, w.start, sched.n_slots)
         ev_t, ev_op = sched.window(w.start, w.end, last)
         y, Y, st, status, t_reached = integrate_window(m, y, w.start, w.end, t_out[sel], opts,
                                                        packets=(ev_t, ev_op, buf), history=hist)
