@@ -334,7 +334,9 @@ def converter_sweep_cmd(case, scheme, sets, f_v, no_simulate, out, as_json):
 def delay_margin_cmd(case, scheme, sets, d_max, no_simulate, out, as_json):
     """The common transport delay of every communication link at which CASE loses small-signal
     stability: rightmost roots of the delayed characteristic equation over a scan of delays, then
-    bisection, and nudged simulations with the delayed links just below and above the margin."""
+    bisection, and nudged simulations with the delayed links just below and above the margin.
+    paper4 Scheme 4 takes about 5 s (no margin up to 10 s); with --set controller.tau_d=0.2
+    about 11 s (a margin of 0.79 s, checked by simulation)."""
     from pathlib import Path
 
     from .analysis.delays import delay_margin
@@ -749,7 +751,7 @@ def generate_cmd(buses, dgs, meshed, seed, t_end, out):
 @click.option("--only", default=None, help="Comma-separated case studies: CS1,CS2,CS3,CS4,INTRO,BEYOND.")
 @click.option("--quick", is_flag=True,
               help="Coarser certificate grids and sweeps (measured on a 2-core machine, warm: "
-                   "about 75 s instead of 95 s).")
+                   "about 75 s instead of 120 s).")
 @click.option("--no-sensitivity", is_flag=True,
               help="Skip rerunning the unreproduced claims under the alternative completions.")
 @_guard
