@@ -332,98 +332,6 @@ def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps, ev_t, ev_op, b
     return y, Y, stats, status, t
 
 
-def rodas3_sparse(y0, t0, t1, t_out, rtol, atol, h_max, max_steps, ev_t, ev_op, buf,
-                  Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc, J0, Jind, Jptr,
-                  nlpos):
-    """Same method, control and packet events as :func:`rodas3_dense`, around a sparse LU
-    (SuperLU)."""
-    n = y0.size
-    Y = np.empty((t_out.size, n))
-    stats = np.zeros(5, np.int64)
-    y = y0.copy()
-    t = t0
-    k = int(np.searchsorted(t_out, t0, side="right"))
-    ke = apply_packets(y, buf, ev_t, ev_op, 0, t)
-    Y[:k] = y
-    if t1 <= t0:
-        return y, Y, stats, 0, t
-    args = (Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
-    f0 = K.rhs(y, *args)
-    h = _initial_step(y, f0, t1 - t0, rtol, atol, h_max, *args)
-    stats[2] += 3
-    eye = sp.identity(n, format="csc")
-    J = None
-    last_rejected = False
-    status = 0
-    while t < t1:
-        if stats[0] + stats[1] >= max_steps:
-            status = -1
-            break
-        t_stop = min(t1, ev_t[ke]) if ke < ev_t.size else t1
-        h_free = h
-        clamped = t + 1.05 * h >= t_stop
-        if clamped:
-            h = t_stop - t
-        if h <= 1e-14 * max(1.0, abs(t)):
-            if t_stop < t1:
-                ke = apply_packets(y, buf, ev_t, ev_op, ke, t_stop)
-                f0 = K.rhs(y, *args)
-                stats[2] += 1
-                h = h_free
-                continue
-            status = -2
-            break
-        if J is None:
-            J = sp.csc_matrix((K.jac_data(y, J0, nlpos, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc),
-                               Jind, Jptr), shape=(n, n))
-            stats[3] += 1
-        # minimum-degree ordering on A^T + A: about 25-50 % less fill than COLAMD on feeders
-        lu = spla.splu((eye / (GAMMA * h) - J).tocsc(), permc_spec="MMD_AT_PLUS_A")
-        stats[4] += 1
-        u1 = lu.solve(f0)
-        u2 = lu.solve(f0 + (C21 / h) * u1)
-        u3 = lu.solve(K.rhs(y + A31 * u1, *args) + (C31 * u1 + C32 * u2) / h)
-        y4 = y + A41 * u1 + A43 * u3
-        u4 = lu.solve(K.rhs(y4, *args) + (C41 * u1 + C42 * u2 + C43 * u3) / h)
-        stats[2] += 2
-        ynew = y4 + u4
-        err = _wrms(u4, y, ynew, rtol, atol)
-        fac = _step_factor(err)
-        if err <= 1.0:
-            f1 = K.rhs(ynew, *args)
-            stats[2] += 1
-            if not np.all(np.isfinite(f1)):
-                status = -3
-                break
-            tn = t + h
-            k1 = int(np.searchsorted(t_out, tn, side="left" if clamped and t_stop < t1
-                                     else "right"))
-            if k1 > k:
-                th = (t_out[k:k1] - t) / h
-                Y[k:k1] = _hermite_rows(y, f0, ynew, f1, h, th)
-                k = k1
-            t, y, f0 = tn, ynew, f1
-            stats[0] += 1
-            J = None
-            h = h * (min(1.0, fac) if last_rejected else fac)
-            last_rejected = False
-            if clamped and t_stop < t1:
-                ke = apply_packets(y, buf, ev_t, ev_op, ke, t)
-                f0 = K.rhs(y, *args)
-                stats[2] += 1
-                h = max(h, h_free)
-        else:
-            stats[1] += 1
-            h = h * fac
-            last_rejected = True
-        h = min(h, h_max)
-    if status == 0 and ke < ev_t.size:      # packets at the window's end (the run's last time)
-        ke = apply_packets(y, buf, ev_t, ev_op, ke, t)
-        Y[np.searchsorted(t_out, t - 1e-12 * max(1.0, abs(t))):k] = y
-    Y[k:] = y
-    return y, Y, stats, status, t
-
-
 def _hermite_rows(y0, f0, y1, f1, h, th):
     th = th[:, None]
     t2, t3 = th * th, th * th * th
@@ -472,20 +380,19 @@ def integrate_window(model, y0: np.ndarray, t0: float, t1: float, t_out: np.ndar
     """Integrate ``model`` from ``(t0, y0)`` to ``t1``; states at the sorted times ``t_out``.
     ``packets``: ``(ev_t, ev_op, buf)`` of the window (:mod:`dcmg.links`; ``buf`` is updated in
     place), default none; ``history``: the past of the states links carry, for a run with
-    continuous delayed links (then every window is integrated by :func:`rodas3_history`, which
+    continuous delayed links (then every window is integrated by :func:`rodas3_sparse`, which
     grows it)."""
-    if history is not None:
-        ev = NO_PACKETS() if packets is None else packets
-        y, Y, st, status, t = rodas3_history(model, y0, t0, t1, np.asarray(t_out, float), opts,
-                                             ev, history)
-        return WindowResult(y, Y, st, int(status), float(t))
     n = model.layout.n
-    atol = np.broadcast_to(np.asarray(opts.atol, float), (n,)).copy()
-    fn = rodas3_dense if n <= opts.dense_max else rodas3_sparse
     ev = NO_PACKETS() if packets is None else packets
-    y, Y, st, status, t = fn(np.asarray(y0, float), float(t0), float(t1),
-                             np.asarray(t_out, float), float(opts.rtol), atol, float(opts.h_max),
-                             int(opts.max_steps), *ev, *model.kernel_args)
+    if history is not None or n > opts.dense_max:
+        y, Y, st, status, t = rodas3_sparse(model, np.asarray(y0, float), float(t0), float(t1),
+                                            np.asarray(t_out, float), opts, ev, history)
+        return WindowResult(y, Y, st, int(status), float(t))
+    atol = np.broadcast_to(np.asarray(opts.atol, float), (n,)).copy()
+    y, Y, st, status, t = rodas3_dense(np.asarray(y0, float), float(t0), float(t1),
+                                       np.asarray(t_out, float), float(opts.rtol), atol,
+                                       float(opts.h_max), int(opts.max_steps), *ev,
+                                       *model.kernel_args)
     return WindowResult(y, Y, st, int(status), float(t))
 
 
@@ -560,16 +467,23 @@ def delayed_copies(model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return rx, sources(lay, net).ravel()[sel], op.link_delay[link][sel]
 
 
-def rodas3_history(model, y0, t0, t1, t_out, opts: Options, packets, hist: History):
-    """Rodas3 for the delay differential equation of continuous delayed links (method of steps):
-    each copy is its source ``d`` earlier, read from ``hist`` by cubic Hermite interpolation on
-    the accepted steps (third order, like the method). Steps are at most the smallest delay, so
-    every delayed time is in the past; the stages see the copies at their own times, and the
-    non-autonomous term ``gamma_i h dF/dt`` of the Rosenbrock stages is the copies' Jacobian
-    columns times the history's derivative. Packet events and the output as in
-    :func:`rodas3_sparse`; ``hist`` grows with the accepted steps."""
-    rx, src, tau = delayed_copies(model)
-    pos = np.searchsorted(hist.cols, src)
+def rodas3_sparse(model, y0, t0, t1, t_out, opts: Options, packets, hist: History | None = None):
+    """The method, step control, packet events and output of :func:`rodas3_dense`, in Python
+    around a sparse LU (SuperLU, minimum-degree ordering): for large grids, and for the delay
+    differential equation of continuous delayed links (``hist`` given: the method of steps).
+
+    With delays each copy is its source ``d`` earlier, read from ``hist`` by cubic Hermite
+    interpolation on the accepted steps (third order, like the method). Steps are at most the
+    smallest delay, so every delayed time is in the past, and they end on the breakpoints; the
+    stages see the copies at their own times, and the non-autonomous term ``gamma_i h dF/dt`` of
+    the Rosenbrock stages is the copies' Jacobian columns times the history's derivative;
+    ``hist`` grows with the accepted steps. Returns ``(y_end, Y_out, stats, status, t)``."""
+    if hist is None:
+        rx = src = np.zeros(0, np.int64)
+        tau = np.zeros(0)
+    else:
+        rx, src, tau = delayed_copies(model)
+    pos = np.searchsorted(hist.cols, src) if hist is not None else src
     n = y0.size
     ev_t, ev_op, buf = packets
     rtol, atol = float(opts.rtol), np.broadcast_to(np.asarray(opts.atol, float), (n,)).copy()
@@ -584,17 +498,23 @@ def rodas3_history(model, y0, t0, t1, t_out, opts: Options, packets, hist: Histo
     Y[:k] = y
 
     def with_copies(z, s):
+        if not rx.size:
+            return z
         z = z.copy()
         z[rx] = hist.at(s - tau, pos)[0]
         return z
+
+    def dhist(s):                     # d/dt of the copies: the history's derivative
+        return hist.at(s - tau, pos)[1] if rx.size else np.zeros(0)
 
     y = with_copies(y, t)
     if t1 <= t0:
         return y, Y, stats, 0, t
     f0 = K.rhs(y, *args)
-    hist.push(t, y, f0)
-    if t > hist.breaks[-1]:
-        hist.breaks.append(float(t))
+    if hist is not None:
+        hist.push(t, y, f0)
+        if t > hist.breaks[-1]:
+            hist.breaks.append(float(t))
     h = _initial_step(y, f0, t1 - t0, rtol, atol, h_max, *args)
     stats[2] += 3
     eye = sp.identity(n, format="csc")
@@ -604,8 +524,8 @@ def rodas3_history(model, y0, t0, t1, t_out, opts: Options, packets, hist: Histo
     g1, g2 = _T["Gamma"][0].sum(), _T["Gamma"][1].sum()     # gamma_i of the f_t term
     # breakpoints: a jump in the derivative at an event (or at the start) reappears one, two and
     # three delays later in the delayed terms; steps end on them (third order is kept)
-    brk = np.unique(np.concatenate([np.asarray(hist.breaks)[:, None] + k * np.unique(tau)[None, :]
-                                    for k in (1, 2, 3)], axis=None)) if tau.size else np.zeros(0)
+    brk = (np.unique(np.concatenate([np.asarray(hist.breaks)[:, None] + q * np.unique(tau)[None, :]
+                                     for q in (1, 2, 3)], axis=None)) if tau.size else np.zeros(0))
     brk = brk[(brk > t0) & (brk < t1)]
     kb = 0
     while t < t1:
@@ -633,20 +553,25 @@ def rodas3_history(model, y0, t0, t1, t_out, opts: Options, packets, hist: Histo
             break
         if J is None:
             J = model.jac(t, y)
-            Jc = J[:, rx].tocsr()
+            Jc = J[:, rx].tocsr() if rx.size else None
             stats[3] += 1
         lu = spla.splu((eye / (GAMMA * h) - J).tocsc(), permc_spec="MMD_AT_PLUS_A")
         stats[4] += 1
-        Ft = Jc @ hist.at(t - tau, pos)[1]
-        u1 = lu.solve(f0 + h * g1 * Ft)
-        u2 = lu.solve(f0 + (C21 / h) * u1 + h * g2 * Ft)
+        if rx.size:
+            Ft = Jc @ dhist(t)
+            u1 = lu.solve(f0 + h * g1 * Ft)
+            u2 = lu.solve(f0 + (C21 / h) * u1 + h * g2 * Ft)
+        else:
+            u1 = lu.solve(f0)
+            u2 = lu.solve(f0 + (C21 / h) * u1)
         tn = t + h
         u3 = lu.solve(K.rhs(with_copies(y + A31 * u1, tn), *args) + (C31 * u1 + C32 * u2) / h)
         y4 = with_copies(y + A41 * u1 + A43 * u3, tn)
         u4 = lu.solve(K.rhs(y4, *args) + (C41 * u1 + C42 * u2 + C43 * u3) / h)
         stats[2] += 2
         ynew = y4 + u4
-        ynew[rx] = y4[rx]
+        if rx.size:
+            ynew[rx] = y4[rx]
         err = _wrms(u4, y, ynew, rtol, atol)
         fac = _step_factor(err)
         if err <= 1.0:
@@ -660,12 +585,13 @@ def rodas3_history(model, y0, t0, t1, t_out, opts: Options, packets, hist: Histo
             if k1 > k:
                 th = (t_out[k:k1] - t) / h
                 Yk = _hermite_rows(y, f0, ynew, f1, h, th)
-                for q in range(k1 - k):
+                for q in range(k1 - k if rx.size else 0):
                     Yk[q, rx] = hist.at(t_out[k + q] - tau, pos)[0]
                 Y[k:k1] = Yk
                 k = k1
             t, y, f0 = tn, ynew, f1
-            hist.push(t, y, f0)
+            if hist is not None:
+                hist.push(t, y, f0)
             stats[0] += 1
             J = None
             h = h * (min(1.0, fac) if last_rejected else fac)
