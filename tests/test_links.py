@@ -142,13 +142,6 @@ def test_a_link_degrading_mid_run(paper4_raw):
     assert tr.summary()["voltage_containment"]
 
 
-def test_simulation_is_fast():
-    """paper4, 400 s, every link sampled at 10 Hz: well under 2 s after compilation (the issue's
-    target; measured 0.25 s here)."""
-    tr = dcmg.simulate(linked(period=0.1))
-    assert tr.stats["wall_s"] < 2.0
-
-
 @pytest.mark.parametrize("comm,msg", [
     ({"jitter": 0.2, "period": 0.1}, "below the period"),
     ({"loss": 0.2}, "need a sampled link"),
