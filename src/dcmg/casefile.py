@@ -673,14 +673,8 @@ def _build_link_model(comm: CommIn, dgs: list[str], links: list, source: str) ->
 def _build_converter(c: CaseIn, dgs: list[str], source: str) -> Converter:
     """``[converter]``: the model per DG and its parameters (bounds and the loops' rules)."""
     ci, n = c.converter, len(dgs)
-    models = ci.model if isinstance(ci.model, list) else [ci.model] * n
-    if len(models) != n:
-        raise InputError(f"{source}: converter.model = {ci.model!r}: a per-DG list needs {n} "
-                         f"entries, got {len(models)}")
-    for m in models:
-        if m not in CONVERTER_MODELS:
-            raise InputError(f"{source}: converter.model = {m!r}: unknown converter model (known: "
-                             f"{', '.join(CONVERTER_MODELS)})")
+    models = _names_per_dg(ci.model, n, CONVERTER_MODELS, "converter.model", "converter model",
+                           source)
     vals = {}
     for name, p in CONVERTER_PARAMS.items():
         raw, path = getattr(ci, name), f"converter.{name}"
@@ -797,14 +791,21 @@ def _build_controller(c: CaseIn, net: Network, source: str) -> Controller:
 
 def _controller_types(raw, net: Network, source: str) -> tuple[str, ...]:
     """``controller.type``: one controller name, or one per DG."""
-    names = raw if isinstance(raw, list) else [raw] * net.n_dg
-    if len(names) != net.n_dg:
-        raise InputError(f"{source}: controller.{TYPE_FIELD} = {raw!r}: a per-DG list needs "
-                         f"{net.n_dg} entries, got {len(names)}")
+    return _names_per_dg(raw, net.n_dg, tuple(CONTROLLERS), f"controller.{TYPE_FIELD}",
+                         "controller", source)
+
+
+def _names_per_dg(raw, n: int, known: tuple[str, ...], path: str, what: str, source: str
+                  ) -> tuple[str, ...]:
+    """One name for every DG, or a list of one per DG, each among ``known``."""
+    names = raw if isinstance(raw, list) else [raw] * n
+    if len(names) != n:
+        raise InputError(f"{source}: {path} = {raw!r}: a per-DG list needs {n} entries, got "
+                         f"{len(names)}")
     for t in names:
-        if t not in CONTROLLERS:
-            raise InputError(f"{source}: controller.{TYPE_FIELD} = {t!r}: unknown controller "
-                             f"(known: {', '.join(CONTROLLERS)})")
+        if t not in known:
+            raise InputError(f"{source}: {path} = {t!r}: unknown {what} (known: "
+                             f"{', '.join(known)})")
     return tuple(names)
 
 
