@@ -5,18 +5,18 @@ import pytest
 import scipy.linalg as sla
 
 from dcmg import integrate as I
-from dcmg.integrate import Options, integrate_window, lu_factor, lu_solve, rodas3_tableau
+from dcmg.integrate import Options, integrate_window, lu_factor, lu_solve
 from dcmg.model import Model
 from dcmg.operating import Operating
 
 from .conftest import case_of
 
 
-def test_tableau_order_conditions():
+@pytest.mark.parametrize("tab", [I.RODAS3, I.ROS34PW2], ids=lambda t: t.name)
+def test_tableau_order_conditions(tab):
     """Order 3 (4 conditions) for the main solution, 2 for the embedded one (HW II, Table 7.1)."""
-    T = rodas3_tableau()
-    g = 0.5
-    alpha, Gam, b, bh = T["alpha"], T["Gamma"], T["b"], T["b_hat"]
+    g = tab.gamma
+    alpha, Gam, b, bh = tab.alpha, tab.Gamma, tab.b, tab.b_hat
     beta = alpha + Gam - np.diag(np.diag(Gam))  # beta_ij = alpha_ij + gamma_ij, j < i
     bp = beta.sum(1)
     a = alpha.sum(1)
@@ -26,31 +26,74 @@ def test_tableau_order_conditions():
     assert np.isclose(b @ beta @ bp, 1 / 6 - g + g * g)
     assert np.isclose(bh.sum(), 1) and np.isclose(bh @ bp, 0.5 - g)
     assert not np.isclose(bh @ a**2, 1 / 3)  # the embedded solution is only of order 2
-    # stiffly accurate: b is the last row of beta + gamma, b_hat the last stage argument
-    assert np.allclose(b, (alpha + Gam)[-1]) and np.allclose(bh, alpha[-1])
-    # the implementation constants are the transform of the tableau
-    assert np.allclose(T["a"][[2, 3, 3], [0, 0, 2]], [I.A31, I.A41, I.A43])
-    assert np.allclose(T["C"][[1, 2, 2, 3, 3, 3], [0, 0, 1, 0, 1, 2]],
-                       [I.C21, I.C31, I.C32, I.C41, I.C42, I.C43])
+    # stiffly accurate: b is the last row of alpha + Gamma
+    assert np.allclose(b, (alpha + Gam)[-1])
 
 
-def _R(z, main=True):
-    """Stability function of the transformed scheme applied to y' = z y, h = 1."""
-    T = rodas3_tableau()
-    W = 1 / 0.5 - z
+def _R(z, main=True, tab=I.RODAS3):
+    """Stability function of the transformed scheme (the implementation's) on y' = z y, h = 1."""
+    T = tab.transformed
+    W = 1 / tab.gamma - z
     U = []
-    for i in range(4):
+    for i in range(tab.stages):
         yi = 1 + sum(T["a"][i, j] * U[j] for j in range(i))
         r = z * yi + sum(T["C"][i, j] * U[j] for j in range(i))
         U.append(r / W)
-    m = T["m"] if main else T["m_hat"]
-    return 1 + sum(m[i] * U[i] for i in range(4))
+    m = T["m"] if main else T["m"] - T["e"]
+    return 1 + sum(m[i] * U[i] for i in range(tab.stages))
+
+
+@pytest.mark.parametrize("tab", [I.RODAS3, I.ROS34PW2], ids=lambda t: t.name)
+def test_transformed_form_is_the_method(tab):
+    """The transformed coefficients give the standard form's stability function
+    R(z) = 1 + z b^T (I - z (alpha + Gamma))^-1 1 (an independent formula)."""
+    B = tab.alpha + tab.Gamma
+    for z in (-0.3, -5.0, 2.0 + 1j, -100 + 30j):
+        for bb, main in ((tab.b, True), (tab.b_hat, False)):
+            ref = 1 + z * bb @ np.linalg.solve(np.eye(tab.stages) - z * B, np.ones(tab.stages))
+            assert np.isclose(_R(z, main, tab), ref, rtol=1e-12)
+
+
+@pytest.mark.parametrize("tab", [I.RODAS3, I.ROS34PW2], ids=lambda t: t.name)
+def test_convergence_order_with_an_approximate_jacobian(tab):
+    """Global order 3 with the exact Jacobian for both; with W = I/(gamma h) - (J + E) only the
+    W-method keeps it (Rodas3 drops to order 1): the property ``w_order`` states."""
+    from scipy.integrate import solve_ivp
+
+    rng = np.random.default_rng(1)
+    n = 4
+    J = rng.normal(size=(n, n)) - 2 * np.eye(n)
+    E = rng.normal(size=(n, n))
+
+    def f(y):
+        return J @ y + 0.3 * np.sin(y)
+
+    T = tab.transformed
+    ref = solve_ivp(lambda t, y: f(y), (0, 1), np.ones(n), rtol=1e-13, atol=1e-13,
+                    method="DOP853").y[:, -1]
+    for pert, order in ((0.0, tab.order), (1.0, tab.w_order)):
+        errs = []
+        for N in (20, 40, 80, 160):
+            h, y = 1.0 / N, np.ones(n)
+            for _ in range(N):
+                W = np.eye(n) / (tab.gamma * h) - (J + 0.3 * np.diag(np.cos(y)) + pert * E)
+                U = []
+                for i in range(tab.stages):
+                    yi = y + sum(T["a"][i, j] * U[j] for j in range(i))
+                    U.append(np.linalg.solve(W, f(yi) + sum(T["C"][i, j] / h * U[j]
+                                                            for j in range(i))))
+                y = y + sum(T["m"][j] * U[j] for j in range(tab.stages))
+            errs.append(np.max(np.abs(y - ref)))
+        p = np.polyfit(np.log([1 / 20, 1 / 40, 1 / 80, 1 / 160]), np.log(errs), 1)[0]
+        assert abs(p - order) < 0.25, (pert, p)
 
 
 def test_L_stability():
-    assert abs(_R(-1e12 + 0j)) < 1e-10 and abs(_R(-1e12 + 0j, main=False)) < 1e-10
-    w = np.logspace(-3, 5, 400)
-    assert max(abs(_R(1j * x)) for x in w) <= 1 + 1e-12  # A-stable on the imaginary axis
+    for tab in (I.RODAS3, I.ROS34PW2):
+        assert abs(_R(-1e12 + 0j, tab=tab)) < 1e-10
+        w = np.logspace(-3, 5, 400)
+        assert max(abs(_R(1j * x, tab=tab)) for x in w) <= 1 + 1e-12  # A-stable on the axis
+    assert abs(_R(-1e12 + 0j, main=False)) < 1e-10
     z = -np.logspace(-3, 4, 40)[:, None] + 1j * np.concatenate(
         [-np.logspace(-3, 4, 40), np.logspace(-3, 4, 40)])[None, :]
     assert np.max(np.abs(np.vectorize(_R)(z))) <= 1 + 1e-12

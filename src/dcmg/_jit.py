@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numba
 
-SOURCES = ("control.py", "loads.py", "converter.py", "kernels.py", "integrate.py", "_jit.py")
+SOURCES = ("control.py", "loads.py", "converter.py", "kernels.py", "sparselu.py", "integrate.py",
+           "_jit.py")
 
 
 def cache_dir() -> Path:

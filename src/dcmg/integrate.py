@@ -1,68 +1,172 @@
-"""Stiff integrator: the L-stable Rosenbrock method Rodas3 with the model's analytic Jacobian.
+"""Stiff integrators: linearly implicit Rosenbrock methods with the model's analytic Jacobian,
+written once (one compiled step loop, a tableau object, two linear solvers), and scipy's Radau and
+BDF as cross-check methods.
 
-Why a Rosenbrock method, written here: the grids couple lightly damped LC modes (kHz on feeders) with
+Why Rosenbrock methods, written here: the grids couple lightly damped LC modes (kHz on feeders) with
 controller modes of seconds and a leakage mode of 1e5 s. The integrator must be L-stable (strong
 damping of the unresolved stiff modes; BDF of order > 2, scipy's default stiff choice, is not even
 A-stable, so it cuts its order or its step on oscillatory modes) and should exploit the exact
 Jacobian we have. A Rosenbrock method does exactly that: each step is linearly implicit, needs no
 Newton iteration (no convergence failures when a tanh saturates) and costs one Jacobian, one LU and
-three right-hand sides. scipy ships no Rosenbrock method and runs its step loop in Python (about
-0.1-0.3 ms per step); here the loop is compiled with numba for grids small enough for dense linear
-algebra (up to 200 states, the measured crossover), and runs in Python around a sparse LU (SuperLU,
-minimum-degree ordering) for large grids, where the factorization dominates anyway.
+one right-hand side per stage. scipy ships no Rosenbrock method and runs its step loop in Python
+(about 0.1-0.3 ms per step); here the whole loop is compiled with numba, with a dense LU for small
+systems and a compiled sparse LU on the fixed pattern (:mod:`dcmg.sparselu`) for large ones, so no
+Python runs per step at any size.
 
-Method: Rodas3 (Sandu et al., Atmos. Environ. 31, 1997), 4 stages, order 3 with an embedded order-2
-solution, stiffly accurate, L-stable, gamma = 1/2. In standard form::
+Methods (:data:`METHODS`; ``Options.method``):
 
-    alpha = [[0,0,0,0], [0,0,0,0], [1,0,0,0], [3/4,-1/4,1/2,0]]
-    Gamma = [[1/2,0,0,0], [1,1/2,0,0], [-1/4,-1/4,1/2,0], [1/12,1/12,-2/3,1/2]]
-    b = [5/6,-1/6,-1/6,1/2],  b_hat = [3/4,-1/4,1/2,0]
+- ``rodas3`` (Sandu et al., Atmos. Environ. 31, 1997): 4 stages, order 3 with an embedded order-2
+  solution, stiffly accurate, L-stable, gamma = 1/2; the default with the exact Jacobian.
+- ``ros34pw2`` (Rang & Angermann, BIT 45, 2005): 4 stages, order 3 (embedded 2), stiffly accurate,
+  L-stable, and a *W-method*: it keeps order 3 with any matrix in place of the Jacobian (Rodas3
+  drops to order 1). Selectable; used with the exact Jacobian. (Left out of ``W``, the inter-DG
+  couplings below made it 1,000 times less accurate than its tolerance on feeders: the W-method's
+  error constants grow with the stiff part, so dcmg refines the solves instead.)
+- ``auto`` (default): ``rodas3``.
+- ``radau``, ``bdf``: scipy's ``solve_ivp`` given the same analytic sparse Jacobian, through the same
+  windows, packet events and outputs; cross-checks (slower; no delayed continuous links).
 
-It is used in the transformed form of Hairer & Wanner (II, sec. IV.7), computed from these tables
-in :func:`rodas3_tableau` (``a = alpha Gamma^-1``, ``C = diag(1/gamma) - Gamma^-1``,
-``m = b Gamma^-1``). Output at arbitrary times is by cubic Hermite interpolation on each accepted
-step (third order, like the method). Step-size control: ``h_new = h * clip(0.9 err^(-1/3), 0.2, 5)``
-with the weighted RMS norm ``err = rms(e / (atol + rtol max(|y|, |y_new|)))``.
+Linear solver (:func:`plan`): dense LU up to ``Options.dense_max`` states; above, the compiled
+sparse LU. On large grids with ideal communication the consensus couplings between DGs (a few
+entries per link) fill the LU in: a ring of 1,000 DGs over a 10,000-bus feeder makes one
+factorization cost 38 million multiply-adds instead of 40 thousand. Where the fill would make a
+step's linear algebra more than four times dearer, ``W`` is factored without them and every solve
+is refined (the splitting iteration, to a thousandth of the local error tolerance) to the solve
+with the exact ``W``; a step where it does not converge (very large steps) uses the full LU.
+
+Every Rosenbrock method is used in the transformed form of Hairer & Wanner (II, sec. IV.7),
+computed from its standard tables by :class:`Tableau` (``a = alpha Gamma^-1``, ``C = diag(1/gamma)
+- Gamma^-1``, ``m = b Gamma^-1``). Output at arbitrary times is by cubic Hermite interpolation on
+each accepted step (third order, like the methods). Step-size control: ``h_new = h * clip(0.9
+err^(-1/3), 0.2, 5)`` with the weighted RMS norm ``err = rms(e / (atol + rtol max(|y|, |y_new|)))``
+over the states that move in the window (held states of units that are out are excluded).
 """
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
+from functools import cached_property
 from typing import NamedTuple
 
 import numba as nb
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from . import kernels as K
+from . import sparselu as SLU
 
-GAMMA = 0.5
+
+@dataclass(frozen=True)
+class Tableau:
+    """A Rosenbrock method in standard form (``alpha``, ``Gamma`` with constant diagonal ``gamma``,
+    ``b``, ``b_hat``) and its transformed form (:attr:`transformed`).
+
+    Attributes
+    ----------
+    name : str
+    order : int
+        Order of the main solution (the embedded one has ``order - 1``).
+    w_order : int
+        Order kept with an arbitrary matrix in place of the Jacobian (a W-method if it equals
+        ``order``).
+    """
+
+    name: str
+    order: int
+    w_order: int
+    alpha: np.ndarray
+    Gamma: np.ndarray
+    b: np.ndarray
+    b_hat: np.ndarray
+    reference: str = ""
+
+    @property
+    def stages(self) -> int:
+        return self.b.size
+
+    @property
+    def gamma(self) -> float:
+        g = np.diag(self.Gamma)
+        if not np.allclose(g, g[0], rtol=0, atol=1e-15):
+            raise ValueError(f"{self.name}: Gamma needs a constant diagonal")
+        return float(g[0])
+
+    @cached_property
+    def transformed(self) -> dict[str, np.ndarray]:
+        """``a``, ``C``, ``m``, ``e = m - m_hat``, the stage times ``c`` (row sums of ``alpha``) and
+        ``g`` (row sums of ``Gamma``, the coefficients of the ``dF/dt`` term)."""
+        Gi = np.linalg.inv(self.Gamma)
+        m, mh = self.b @ Gi, self.b_hat @ Gi
+        return {"a": self.alpha @ Gi, "C": np.diag(1 / np.diag(self.Gamma)) - Gi, "m": m,
+                "e": m - mh, "c": self.alpha.sum(1), "g": self.Gamma.sum(1)}
+
+    def args(self) -> tuple:
+        """The compiled loop's tableau arguments."""
+        T = self.transformed
+        return (np.ascontiguousarray(T["a"]), np.ascontiguousarray(T["C"]), T["m"].copy(),
+                T["e"].copy(), T["c"].copy(), T["g"].copy(), self.gamma)
+
+
+RODAS3 = Tableau(
+    "rodas3", 3, 1,
+    alpha=np.array([[0, 0, 0, 0], [0, 0, 0, 0], [1, 0, 0, 0], [0.75, -0.25, 0.5, 0]], float),
+    Gamma=np.array([[0.5, 0, 0, 0], [1, 0.5, 0, 0], [-0.25, -0.25, 0.5, 0],
+                    [1 / 12, 1 / 12, -2 / 3, 0.5]], float),
+    b=np.array([5 / 6, -1 / 6, -1 / 6, 0.5]), b_hat=np.array([0.75, -0.25, 0.5, 0.0]),
+    reference="Sandu et al., Atmos. Environ. 31 (1997) 3459-3472")
+
+_G = 4.3586652150845900e-1
+ROS34PW2 = Tableau(
+    "ros34pw2", 3, 3,
+    alpha=np.array([[0, 0, 0, 0], [8.7173304301691801e-1, 0, 0, 0],
+                    [8.4457060015369423e-1, -1.1299064236484185e-1, 0, 0], [0, 0, 1, 0]]),
+    Gamma=np.array([[_G, 0, 0, 0], [-8.7173304301691801e-1, _G, 0, 0],
+                    [-9.0338057013044082e-1, 5.4180672388095326e-2, _G, 0],
+                    [2.4212380706095346e-1, -1.2232505839045147, 5.4526025533510214e-1, _G]]),
+    b=np.array([2.4212380706095346e-1, -1.2232505839045147, 1.5452602553351020, _G]),
+    b_hat=np.array([3.7810903145819369e-1, -9.6042292212423178e-2, 0.5, 2.1793326075422950e-1]),
+    reference="Rang & Angermann, BIT Numer. Math. 45 (2005) 761-787")
+
+#: the Rosenbrock methods by name; ``radau`` and ``bdf`` are scipy's (:data:`METHOD_NAMES`)
+METHODS = {"rodas3": RODAS3, "ros34pw2": ROS34PW2}
+METHOD_NAMES = ("auto", "rodas3", "ros34pw2", "radau", "bdf")
 
 
 def rodas3_tableau() -> dict[str, np.ndarray]:
-    """Rodas3 coefficients, standard form and the transformed (implementation) form."""
-    alpha = np.array([[0, 0, 0, 0], [0, 0, 0, 0], [1, 0, 0, 0], [0.75, -0.25, 0.5, 0]], float)
-    Gam = np.array([[0.5, 0, 0, 0], [1, 0.5, 0, 0], [-0.25, -0.25, 0.5, 0],
-                    [1 / 12, 1 / 12, -2 / 3, 0.5]], float)
-    b = np.array([5 / 6, -1 / 6, -1 / 6, 0.5])
-    bh = np.array([0.75, -0.25, 0.5, 0.0])
-    Gi = np.linalg.inv(Gam)
-    return {"alpha": alpha, "Gamma": Gam, "b": b, "b_hat": bh,
-            "a": alpha @ Gi, "C": np.diag(1 / np.diag(Gam)) - Gi, "m": b @ Gi, "m_hat": bh @ Gi}
+    """Rodas3's coefficients, standard and transformed (kept for the tests of its tableau)."""
+    T = RODAS3.transformed
+    Gi = np.linalg.inv(RODAS3.Gamma)
+    return {"alpha": RODAS3.alpha, "Gamma": RODAS3.Gamma, "b": RODAS3.b, "b_hat": RODAS3.b_hat,
+            "a": T["a"], "C": T["C"], "m": T["m"], "m_hat": RODAS3.b_hat @ Gi}
 
 
-_T = rodas3_tableau()
-# the transformed tableau is sparse and exact in binary: a31 = a41 = 2, a43 = 1, c21 = 4,
-# c31 = c41 = 1, c32 = c42 = -1, c43 = -8/3, m = (2, 0, 1, 1), m_hat = (2, 0, 1, 0)
-A31, A41, A43 = _T["a"][2, 0], _T["a"][3, 0], _T["a"][3, 2]
-C21, C31, C32 = _T["C"][1, 0], _T["C"][2, 0], _T["C"][2, 1]
-C41, C42, C43 = _T["C"][3, 0], _T["C"][3, 1], _T["C"][3, 2]
-assert np.allclose(_T["a"][1], 0) and np.allclose(_T["a"][3, 1], 0)
-assert np.allclose(_T["m"], [A41, 0, A43, 1]) and np.allclose(_T["m_hat"], [A41, 0, A43, 0])
+class Status(enum.IntEnum):
+    """How a window's integration ended."""
 
-STATUS = {0: "reached the end of the window", -1: "too many steps",
-          -2: "step size became too small", -3: "non-finite state"}
+    SUCCESS = 0
+    MAX_STEPS = -1
+    STEP_TOO_SMALL = -2
+    NON_FINITE = -3
+    FAILED = -4
+
+    @property
+    def message(self) -> str:
+        return {0: "reached the end of the window", -1: "too many steps (max_steps)",
+                -2: "step size became too small", -3: "non-finite state",
+                -4: "the cross-check method failed"}[int(self)]
+
+
+STATUS = {int(s): s.message for s in Status}
+
+#: the counters of a window: accepted and rejected steps, right-hand sides, Jacobians, LU
+#: factorizations, steps retried because a static pivot was too small (:mod:`dcmg.sparselu`),
+#: iterative-refinement iterations and factorizations of the full LU (:class:`Plan`)
+STAT_NAMES = ("steps", "rejected_steps", "rhs_evals", "jac_evals", "lu_decompositions",
+              "pivot_retries", "refinements", "full_lu")
+#: refinement iterations per solve before a step falls back to the full LU, and the target: the
+#: weighted RMS norm of the last correction, as a fraction of the local error tolerance
+MAX_REFINE = 8
+KAPPA = 1e-3
 
 
 @dataclass
@@ -72,20 +176,23 @@ class Options:
     Parameters
     ----------
     rtol, atol : float
-        Relative and absolute tolerances (``atol`` may be per state).
+        Relative and absolute tolerances (``atol`` may be per state, see :func:`atol_vector`).
     h_max : float
         Largest step [s] (``inf``: none).
     max_steps : int
         Step limit per event window.
     dense_max : int
-        Largest system integrated with the compiled dense loop; above it the sparse loop is used.
+        Largest system solved with the dense LU; above it the compiled sparse LU is used.
+    method : str
+        One of :data:`METHOD_NAMES`.
     """
 
     rtol: float = 1e-6
     atol: float | np.ndarray = 1e-8
     h_max: float = np.inf
     max_steps: int = 1_000_000
-    dense_max: int = 200
+    dense_max: int = 60
+    method: str = "auto"
 
 
 @nb.njit(cache=True, nogil=True)
@@ -143,13 +250,16 @@ def lu_solve(LU, piv, b):
 
 
 @nb.njit(cache=True, nogil=True)
-def _wrms(e, y, ynew, rtol, atol):
+def _wrms(e, y, ynew, rtol, atol, wmov):
+    """Weighted RMS norm over the states that move (``wmov`` 1 for them, 0 for held states)."""
     s = 0.0
-    n = e.size
-    for i in range(n):
-        sc = atol[i] + rtol * max(abs(y[i]), abs(ynew[i]))
-        s += (e[i] / sc) ** 2
-    return np.sqrt(s / n)
+    cnt = 0.0
+    for i in range(e.size):
+        if wmov[i] != 0.0:
+            sc = atol[i] + rtol * max(abs(y[i]), abs(ynew[i]))
+            s += (e[i] / sc) ** 2
+            cnt += 1.0
+    return np.sqrt(s / max(cnt, 1.0))
 
 
 @nb.njit(cache=True, nogil=True)
@@ -219,44 +329,146 @@ def apply_packets(y, buf, ev_t, ev_op, ke, t):
 
 
 @nb.njit(cache=True, nogil=True)
-def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps, ev_t, ev_op, buf,
-                 Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc, J0, Jind, Jptr,
-                 nlpos):
-    """Integrate one window with the compiled dense loop.
+def _hist_at(Ht, Hy, Hf, hn, s, col):
+    """Value and derivative of history column ``col`` at time ``s`` (:class:`History`)."""
+    if hn == 1:
+        return Hy[0, col], 0.0
+    k = np.searchsorted(Ht[:hn], s, side="right") - 1
+    k = min(max(k, 0), hn - 2)
+    h = Ht[k + 1] - Ht[k]
+    if h <= 0.0:                         # the two points of an event: take the later one
+        h = 1.0
+        th = 1.0
+    else:
+        th = min(max((s - Ht[k]) / h, 0.0), 1.0)
+    y0, y1, f0, f1 = Hy[k, col], Hy[k + 1, col], Hf[k, col], Hf[k + 1, col]
+    t2 = th * th
+    t3 = t2 * th
+    val = y0 + (3 * t2 - 2 * t3) * (y1 - y0) + h * ((t3 - 2 * t2 + th) * f0 + (t3 - t2) * f1)
+    der = (6 * th - 6 * t2) * (y1 - y0) / h + (3 * t2 - 4 * th + 1) * f0 + (3 * t2 - 2 * th) * f1
+    if s <= Ht[0]:
+        val = Hy[0, col]
+    if s < Ht[0]:                        # before the start: the initial value, at rest
+        der = 0.0
+    return val, der
 
-    Returns ``(y_end, Y_out, stats, status, t_reached)``; ``Y_out[k]`` is the state at
-    ``t_out[k]`` (all in ``[t0, t1]``), ``stats = [accepted, rejected, rhs_evals, jac_evals,
-    lu_decompositions]`` and ``t_reached`` the time of ``y_end`` (``t1`` unless ``status != 0``).
-    ``ev_t``, ``ev_op``: the window's packet events (:func:`apply_packets`; steps end on them, and
-    an output time at a packet time gets the state just after it, as at a scenario event);
-    ``buf``: the packets in flight (updated in place).
+
+@nb.njit(cache=True, nogil=True)
+def _set_copies(z, s, rx, pos, tau, Ht, Hy, Hf, hn):
+    for q in range(rx.size):
+        z[rx[q]] = _hist_at(Ht, Hy, Hf, hn, s - tau[q], pos[q])[0]
+
+
+@nb.njit(cache=True, nogil=True)
+def _push(Ht, Hy, Hf, hn, t, y, f, cols):
+    """Append ``(t, y[cols], f[cols])`` to the history, doubling its arrays when full."""
+    if hn == Ht.size:
+        Ht2 = np.empty(2 * Ht.size)
+        Hy2 = np.empty((2 * Ht.size, Hy.shape[1]))
+        Hf2 = np.empty((2 * Ht.size, Hf.shape[1]))
+        Ht2[:hn] = Ht[:hn]
+        Hy2[:hn] = Hy[:hn]
+        Hf2[:hn] = Hf[:hn]
+        Ht, Hy, Hf = Ht2, Hy2, Hf2
+    Ht[hn] = t
+    for j in range(cols.size):
+        Hy[hn, j] = y[cols[j]]
+        Hf[hn, j] = f[cols[j]]
+    return Ht, Hy, Hf, hn + 1
+
+
+@nb.njit(cache=True, nogil=True)
+def _solve(kind, LU, piv, val, sptr, sind, sdpos, sperm, rd, b):
+    if kind == 0:
+        return lu_solve(LU, piv, b)
+    return SLU.solve(val, sptr, sind, sdpos, sperm, rd, b)
+
+
+@nb.njit(cache=True, nogil=True)
+def rosenbrock(y0, t0, t1, t_out, rtol, atol, wmov, h_max, max_steps,
+               ta, tC, tm, te, tc, tg, gam,
+               ev_t, ev_op, buf,
+               kind, sptr, sind, sdpos, sperm, sjmap, sdiag,
+               fptr, find_, fdpos, fperm, fjmap, fdiag, kappa, drow, dcol, dent,
+               rx, pos, tau, brk, hcols, Ht, Hy, Hf, hn,
+               Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc, J0, Jind, Jptr,
+               nlpos):
+    """Integrate one window with a Rosenbrock method: the one step loop of dcmg.
+
+    Tableau (transformed form, :meth:`Tableau.args`): ``ta, tC, tm, te, tc, tg, gam``. Linear
+    solver ``kind``: 0 dense LU with partial pivoting (:func:`lu_factor`), 1 the compiled sparse
+    LU on the pattern ``sptr, sind, sdpos, sperm, sjmap, sdiag`` (:class:`dcmg.sparselu.Symbolic`),
+    2 that LU without the entries with ``sjmap < 0`` (``J[drow, dcol] = jdata[dent]``) as a
+    preconditioner ``P``: ``x = P^-1 r``, then corrections ``dx = P^-1 (J_left_out dx_prev)``
+    (the splitting iteration for ``W = P - J_left_out``) until the weighted RMS norm of a
+    correction is below ``kappa``; where refinement does not
+    converge in :data:`MAX_REFINE` iterations, the step uses the full sparse LU on ``fptr, ...``
+    (and keeps it while the step stays within a factor 2 of that one). ``wmov``: 1 for the states in the error
+    norm, 0 for held ones. ``ev_t``, ``ev_op``: the window's packet events (:func:`apply_packets`;
+    steps end on them, and an output time at a packet time gets the state just after it, as at a
+    scenario event); ``buf``: the packets in flight (updated in place).
+
+    Continuous delayed links (``rx`` not empty: the method of steps): copy ``rx[q]`` is history
+    column ``pos[q]`` (state ``hcols[pos[q]]``) ``tau[q]`` earlier, read from the history
+    ``Ht, Hy, Hf`` (its first ``hn`` points, cubic Hermite) at every stage's own time; steps are at
+    most the smallest delay and end on the breakpoints ``brk``; the non-autonomous term ``g_i h
+    dF/dt`` is the copies' Jacobian columns times the history's derivative; the history grows
+    with the accepted steps.
+
+    Returns ``(y_end, Y_out, stats, status, t_reached, Ht, Hy, Hf, hn)``: ``Y_out[k]`` is the
+    state at ``t_out[k]``, ``stats`` the counters of :data:`STAT_NAMES`, ``status`` a
+    :class:`Status` value.
     """
     n = y0.size
+    ns = tm.size
     Y = np.empty((t_out.size, n))
-    stats = np.zeros(5, np.int64)
+    stats = np.zeros(8, np.int64)
     y = y0.copy()
     t = t0
     k = 0
     ke = apply_packets(y, buf, ev_t, ev_op, 0, t)
+    nd = rx.size
+    if nd:
+        _set_copies(y, t, rx, pos, tau, Ht, Hy, Hf, hn)
     while k < t_out.size and t_out[k] <= t0:
         Y[k] = y
         k += 1
     if t1 <= t0:
-        return y, Y, stats, 0, t
+        return y, Y, stats, 0, t, Ht, Hy, Hf, hn
     f0 = K.rhs(y, Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
+    if nd:
+        Ht, Hy, Hf, hn = _push(Ht, Hy, Hf, hn, t, y, f0, hcols)
+        h_max = min(h_max, np.min(tau))
     h = _initial_step(y, f0, t1 - t0, rtol, atol, h_max, Aptr, Aind, Adat, c, P, S, off, Qi, Qf,
                       Ci, Cf, Dptr, Di, Dc)
     stats[2] += 3
     need_jac = True
-    Jd = np.empty((n, n))
+    jd = np.empty(0)
+    Jd = np.empty((1, 1))
+    LU = np.empty((1, 1))
+    piv = np.zeros(1, np.int64)
+    val = np.empty(sind.size if kind >= 1 else 0)
+    fval = np.empty(find_.size if kind == 2 else 0)
+    work = np.zeros(n if kind >= 1 else 0)
+    rd = np.empty(n if kind >= 1 else 0)
+    frd = np.empty(n if kind == 2 else 0)
+    h_full = np.inf                    # kind 2: the full LU is used for steps >= h_full / 2
+    use_full = False
+    U = np.empty((ns, n))
+    Ft = np.zeros(n)
     last_rejected = False
     status = 0
+    kb = 0
     while t < t1:
         if stats[0] + stats[1] >= max_steps:
             status = -1
             break
         t_stop = min(t1, ev_t[ke]) if ke < ev_t.size else t1
+        while kb < brk.size and brk[kb] <= t + 1e-12 * max(1.0, abs(t)):
+            kb += 1
         h_free = h
+        if kb < brk.size and t + 1.05 * h >= brk[kb] and brk[kb] < t_stop:
+            h = brk[kb] - t                 # a breakpoint of the delays: end the step on it
         clamped = t + 1.05 * h >= t_stop
         if clamped:
             h = t_stop - t
@@ -270,27 +482,96 @@ def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps, ev_t, ev_op, b
             status = -2
             break
         if need_jac:
-            Jd = K.csc_to_dense(K.jac_data(y, J0, nlpos, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc),
-                                Jind, Jptr, n)
+            jd = K.jac_data(y, J0, nlpos, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
+            if kind == 0:
+                Jd = K.csc_to_dense(jd, Jind, Jptr, n)
+            if nd:                        # dF/dt through the copies: J[:, rx] d(copies)/dt
+                Ft[:] = 0.0
+                for q in range(nd):
+                    dq = _hist_at(Ht, Hy, Hf, hn, t - tau[q], pos[q])[1]
+                    col = rx[q]
+                    for p in range(Jptr[col], Jptr[col + 1]):
+                        Ft[Jind[p]] += jd[p] * dq
             stats[3] += 1
             need_jac = False
-        W = -Jd
-        d = 1.0 / (GAMMA * h)
-        for i in range(n):
-            W[i, i] += d
-        LU, piv = lu_factor(W)
+        d = 1.0 / (gam * h)
+        use_full = kind == 2 and h >= 0.5 * h_full
+        if kind == 0:
+            W = -Jd
+            for i in range(n):
+                W[i, i] += d
+            LU, piv = lu_factor(W)
+        else:
+            if use_full:
+                SLU.assemble(fval, jd, fjmap, fdiag, d)
+                bad = SLU.factor(fval, fptr, find_, fdpos, work, SLU.PIVOT_TOL, frd) >= 0
+                stats[7] += 1
+            else:
+                SLU.assemble(val, jd, sjmap, sdiag, d)
+                bad = SLU.factor(val, sptr, sind, sdpos, work, SLU.PIVOT_TOL, rd) >= 0
+            if bad:
+                stats[5] += 1             # a tiny static pivot: retry with half the step
+                work[:] = 0.0
+                h = 0.5 * h
+                last_rejected = True
+                continue
         stats[4] += 1
-        u1 = lu_solve(LU, piv, f0)
-        u2 = lu_solve(LU, piv, f0 + (C21 / h) * u1)
-        y3 = y + A31 * u1
-        u3 = lu_solve(LU, piv, K.rhs(y3, Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
-                      + (C31 * u1 + C32 * u2) / h)
-        y4 = y + A41 * u1 + A43 * u3
-        u4 = lu_solve(LU, piv, K.rhs(y4, Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
-                      + (C41 * u1 + C42 * u2 + C43 * u3) / h)
-        stats[2] += 2
-        ynew = y4 + u4
-        err = _wrms(u4, y, ynew, rtol, atol)
+        restart = False
+        for i in range(ns):
+            same = True
+            yi = y.copy()
+            for j in range(i):
+                if ta[i, j] != 0.0:
+                    yi += ta[i, j] * U[j]
+                    same = False
+            if same and (tc[i] == 0.0 or nd == 0):
+                r = f0.copy()
+            else:
+                if nd:
+                    _set_copies(yi, t + tc[i] * h, rx, pos, tau, Ht, Hy, Hf, hn)
+                r = K.rhs(yi, Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
+                stats[2] += 1
+            for j in range(i):
+                if tC[i, j] != 0.0:
+                    r += (tC[i, j] / h) * U[j]
+            if nd and tg[i] != 0.0:
+                r += (h * tg[i]) * Ft
+            if kind == 2 and use_full:
+                U[i] = SLU.solve(fval, fptr, find_, fdpos, fperm, frd, r)
+            elif kind == 2:
+                x = SLU.solve(val, sptr, sind, sdpos, sperm, rd, r)
+                dx = x
+                ok = False
+                for _ in range(MAX_REFINE):   # dx <- P^-1 (J_left_out dx)
+                    res = np.zeros(n)
+                    for q in range(dent.size):
+                        res[drow[q]] += jd[dent[q]] * dx[dcol[q]]
+                    dx = SLU.solve(val, sptr, sind, sdpos, sperm, rd, res)
+                    x += dx
+                    stats[6] += 1
+                    if _wrms(dx, y, y, rtol, atol, wmov) <= kappa:
+                        ok = True
+                        break
+                if not ok:                # switch this step to the full LU and redo it
+                    h_full = h
+                    restart = True
+                    break
+                U[i] = x
+            else:
+                U[i] = _solve(kind, LU, piv, val, sptr, sind, sdpos, sperm, rd, r)
+        if restart:
+            continue
+        ynew = y.copy()
+        ee = np.zeros(n)
+        for j in range(ns):
+            if tm[j] != 0.0:
+                ynew += tm[j] * U[j]
+            if te[j] != 0.0:
+                ee += te[j] * U[j]
+        tn = t + h
+        if nd:
+            _set_copies(ynew, tn, rx, pos, tau, Ht, Hy, Hf, hn)
+        err = _wrms(ee, y, ynew, rtol, atol, wmov)
         fac = _step_factor(err)
         if err <= 1.0:
             f1 = K.rhs(ynew, Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
@@ -298,14 +579,17 @@ def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps, ev_t, ev_op, b
             if not np.all(np.isfinite(f1)):
                 status = -3
                 break
-            tn = t + h
             pk = clamped and t_stop < t1        # an output at a packet time: after it
             while k < t_out.size and (t_out[k] < tn or (t_out[k] == tn and not pk)):
                 Y[k] = _hermite(y, f0, ynew, f1, h, (t_out[k] - t) / h)
+                if nd:
+                    _set_copies(Y[k], t_out[k], rx, pos, tau, Ht, Hy, Hf, hn)
                 k += 1
             t = tn
             y = ynew
             f0 = f1
+            if nd:
+                Ht, Hy, Hf, hn = _push(Ht, Hy, Hf, hn, t, y, f0, hcols)
             stats[0] += 1
             need_jac = True
             h = h * (min(1.0, fac) if last_rejected else fac)
@@ -320,6 +604,8 @@ def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps, ev_t, ev_op, b
             h = h * fac
             last_rejected = True
         h = min(h, h_max)
+        if h < 0.25 * h_full:             # small steps again: back to the preconditioner
+            h_full = np.inf
     if status == 0 and ke < ev_t.size:      # packets at the window's end (the run's last time)
         ke = apply_packets(y, buf, ev_t, ev_op, ke, t)
         j = k - 1
@@ -329,7 +615,7 @@ def rodas3_dense(y0, t0, t1, t_out, rtol, atol, h_max, max_steps, ev_t, ev_op, b
     while k < t_out.size:
         Y[k] = y
         k += 1
-    return y, Y, stats, status, t
+    return y, Y, stats, status, t, Ht, Hy, Hf, hn
 
 
 def _hermite_rows(y0, f0, y1, f1, h, th):
@@ -338,29 +624,174 @@ def _hermite_rows(y0, f0, y1, f1, h, th):
     return y0 + (3 * t2 - 2 * t3) * (y1 - y0) + h * ((t3 - 2 * t2 + th) * f0 + (t3 - t2) * f1)
 
 
+# --- tolerances --------------------------------------------------------------------------------
+
+#: state groups for per-group absolute tolerances, by unit (``atol={"A": 1e-6, "V": 1e-5}``); a
+#: block name (``"lambda"``, ``"V_N"``) overrides its group; receiver copies follow their channel
+ATOL_GROUPS = {"A": ("I_G", "I_E", "i_L", "x_v"), "V": ("V_N", "v_C", "x_c"),
+               "ctrl": ("v", "lambda", "zeta")}
+_CHANNEL_BLOCK = {"v": "v", "lambda": "lambda", "zeta": "zeta", "I_G": "I_G", "V_bus": "V_N"}
+
+
+def atol_keys() -> tuple[str, ...]:
+    """The keys a per-group ``atol`` mapping accepts."""
+    from .model import BLOCKS, CONVERTER_BLOCKS
+
+    return tuple(ATOL_GROUPS) + BLOCKS + CONVERTER_BLOCKS
+
+
+def atol_vector(layout, atol, default: float = 1e-6) -> np.ndarray:
+    """Absolute tolerance per state: ``atol`` a number, an array of one per state, or a mapping
+    of :func:`atol_keys` to numbers (states not named get ``default``)."""
+    n = layout.n
+    if not isinstance(atol, dict):
+        return np.broadcast_to(np.asarray(atol, float), (n,)).copy()
+    bad = sorted(set(atol) - set(atol_keys()))
+    if bad:
+        raise ValueError(f"atol: unknown state group {bad[0]!r} (known: {', '.join(atol_keys())})")
+    out = np.full(n, float(default))
+
+    def value(block):
+        if block in atol:
+            return float(atol[block])
+        for g, blocks in ATOL_GROUPS.items():
+            if block in blocks and g in atol:
+                return float(atol[g])
+        return float(default)
+
+    for b in layout.blocks:
+        if b != "rx":
+            out[layout.slice(b)] = value(b)
+    if layout.n_rx:
+        from .links import CHANNELS
+
+        ch = np.tile(np.array([value(_CHANNEL_BLOCK[c]) for c in CHANNELS]),
+                     layout.n_rx // len(CHANNELS))
+        out[layout.slice("rx")] = ch
+    return out
+
+
+# --- the linear-solver plan of a window --------------------------------------------------------
+
+
+class Plan(NamedTuple):
+    """How a window is integrated: the method's tableau and the linear solver: ``kind`` 0 dense
+    LU, 1 sparse LU on ``sym``, 2 the sparse LU on ``sym`` of ``W`` without the couplings
+    between different DGs' controller states as a preconditioner, refined iteratively to the
+    exact solve (the full LU on ``full`` where refinement does not converge)."""
+
+    tableau: Tableau
+    kind: int
+    sym: SLU.Symbolic | None
+    full: SLU.Symbolic | None = None
+    #: kind 2: rows, columns and data positions of the Jacobian entries left out of ``sym``
+    left_out: tuple | None = None
+
+    @property
+    def description(self) -> str:
+        s = {"rodas3": "Rodas3 (L-stable Rosenbrock)",
+             "ros34pw2": "ROS34PW2 (L-stable Rosenbrock-W)"}[self.tableau.name]
+        return s + (", dense LU", ", sparse LU", ", sparse LU with refinement")[self.kind]
+
+    def args(self, kappa: float = None) -> tuple:
+        """The compiled loop's linear-solver arguments."""
+        kappa = KAPPA if kappa is None else kappa
+        one = np.zeros(1, np.int64)
+        if self.kind == 0:
+            return (0, one, _Z, _Z, _Z, _Z, _Z, one, _Z, _Z, _Z, _Z, _Z, kappa, _Z, _Z, _Z)
+        s = self.sym
+        f = self.full if self.full is not None else s
+        return (self.kind, s.ptr, s.ind, s.dpos, s.perm, s.jmap, s.diag,
+                f.ptr, f.ind, f.dpos, f.perm, f.jmap, f.diag, kappa,
+                *(self.left_out if self.kind == 2 else (_Z, _Z, _Z)))
+
+
+_SYMBOLIC: dict = {}
+
+
+def _symbolic(model, keep: np.ndarray | None) -> SLU.Symbolic:
+    """The sparse LU's symbolic analysis for ``model``'s Jacobian pattern (cached by pattern)."""
+    ind, ptr = model._jac_indices, model._jac_indptr
+    key = (model.layout.n, hash(ind.tobytes()), hash(ptr.tobytes()),
+           None if keep is None else hash(keep.tobytes()))
+    if key not in _SYMBOLIC:
+        if len(_SYMBOLIC) >= 32:
+            _SYMBOLIC.pop(next(iter(_SYMBOLIC)))
+        _SYMBOLIC[key] = SLU.analyse(ind, ptr, model.layout.n, keep)
+    return _SYMBOLIC[key]
+
+
+def inter_dg_couplings(model) -> np.ndarray:
+    """Mask of the Jacobian entries (data order) that couple controller or converter states of
+    two different DGs: the consensus terms of ideal communication links."""
+    from .model import CONVERTER_BLOCKS
+
+    lay = model.layout
+    owner = np.full(lay.n, -1, np.int64)
+    for b in ("v", "lambda", "zeta"):
+        owner[lay.slice(b)] = np.arange(lay.n_dg)
+    if lay.n_cv:
+        for b in CONVERTER_BLOCKS:
+            owner[lay.slice(b)] = model.net.converter.idx
+    ind, ptr = model._jac_indices, model._jac_indptr
+    col = np.repeat(np.arange(lay.n), np.diff(ptr))
+    ro, co = owner[ind], owner[col]
+    return (ro >= 0) & (co >= 0) & (ro != co)
+
+
+def _cost(sym: SLU.Symbolic) -> float:
+    """A step's linear-algebra work on ``sym``: one factorization and four pairs of solves."""
+    return SLU.flops(sym) + 9.0 * sym.nnz
+
+
+def plan(model, opts: Options) -> Plan:
+    """The tableau and linear solver for ``model`` under ``opts``: dense up to
+    ``opts.dense_max`` states, else the sparse LU, refined from the LU without the inter-DG
+    couplings where their fill-in would make a step's linear algebra (:func:`_cost`) more than
+    four times dearer (with the refinement's typical two to three iterations per solve)."""
+    method = opts.method
+    if method not in METHODS and method != "auto":
+        raise ValueError(f"method = {method!r}: the Rosenbrock methods are "
+                         f"{', '.join(('auto',) + tuple(METHODS))}")
+    tab = RODAS3 if method == "auto" else METHODS[method]
+    if model.layout.n <= opts.dense_max:
+        return Plan(tab, 0, None)
+    full = _symbolic(model, None)
+    cross = inter_dg_couplings(model)
+    if cross.any():
+        split = _symbolic(model, ~cross)
+        if _cost(full) > 4.0 * _cost(split):
+            e = np.flatnonzero(cross)
+            col = np.repeat(np.arange(model.layout.n), np.diff(model._jac_indptr))
+            return Plan(tab, 2, split, full, (model._jac_indices[e].astype(np.int64),
+                                              col[e].astype(np.int64), e.astype(np.int64)))
+    return Plan(tab, 1, full)
+
+
+# --- one window --------------------------------------------------------------------------------
+
+
 def warmup(model, opts: Options) -> float:
-    """Compile (or load from numba's on-disk cache) the kernels ``model`` will use; seconds spent."""
+    """Compile (or load from numba's on-disk cache) the loop ``model`` will use; seconds spent."""
     import time
 
     t0 = time.perf_counter()
     n = model.layout.n
     y = np.zeros(n)
-    atol = np.ones(n)
-    a = model.kernel_args
-    if n <= opts.dense_max:
-        rodas3_dense(y, 0.0, 0.0, np.zeros(0), 1.0, atol, 1.0, 1, *NO_PACKETS(), *a)
+    if opts.method not in ("radau", "bdf"):
+        rosenbrock(y, 0.0, 0.0, np.zeros(0), 1.0, np.ones(n), np.ones(n), 1.0, 1,
+                   *RODAS3.args(), *NO_PACKETS(), *Plan(RODAS3, 0, None).args(), *_no_history(),
+                   *model.kernel_args)
     else:
-        f = K.rhs(y, *model.rhs_args)
+        K.rhs(y, *model.rhs_args)
         K.jac_data(y, *model.jac_args)
-        _initial_step(y, f, 1.0, 1.0, atol, 1.0, *model.rhs_args)
-        _wrms(y, y, y, 1.0, atol)
     return time.perf_counter() - t0
 
 
 class WindowResult(NamedTuple):
     """One window's integration: the end state, the states at the output times, the counters
-    ``[accepted, rejected, rhs_evals, jac_evals, lu_decompositions]``, the status (0 = the end
-    was reached, see :data:`STATUS`) and the time reached."""
+    (:data:`STAT_NAMES`), the status (:class:`Status`; 0 = the end was reached) and the time
+    reached."""
 
     y: np.ndarray
     Y: np.ndarray
@@ -374,26 +805,87 @@ def NO_PACKETS() -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # noqa: N802
     return np.zeros(0), np.zeros((5, 0), np.int64), np.zeros(0)
 
 
+_Z = np.zeros(0, np.int64)
+
+
+def _no_history():
+    return (_Z, _Z, np.zeros(0), np.zeros(0), _Z, np.zeros(1), np.zeros((1, 0)),
+            np.zeros((1, 0)), 0)
+
+
 def integrate_window(model, y0: np.ndarray, t0: float, t1: float, t_out: np.ndarray,
                      opts: Options, packets: tuple | None = None,
                      history: History | None = None) -> WindowResult:
     """Integrate ``model`` from ``(t0, y0)`` to ``t1``; states at the sorted times ``t_out``.
     ``packets``: ``(ev_t, ev_op, buf)`` of the window (:mod:`dcmg.links`; ``buf`` is updated in
     place), default none; ``history``: the past of the states links carry, for a run with
-    continuous delayed links (then every window is integrated by :func:`rodas3_sparse`, which
-    grows it)."""
-    n = model.layout.n
+    continuous delayed links (it grows with the run)."""
     ev = NO_PACKETS() if packets is None else packets
-    if history is not None or n > opts.dense_max:
-        y, Y, st, status, t = rodas3_sparse(model, np.asarray(y0, float), float(t0), float(t1),
-                                            np.asarray(t_out, float), opts, ev, history)
-        return WindowResult(y, Y, st, int(status), float(t))
-    atol = np.broadcast_to(np.asarray(opts.atol, float), (n,)).copy()
-    y, Y, st, status, t = rodas3_dense(np.asarray(y0, float), float(t0), float(t1),
-                                       np.asarray(t_out, float), float(opts.rtol), atol,
-                                       float(opts.h_max), int(opts.max_steps), *ev,
-                                       *model.kernel_args)
+    y0 = np.asarray(y0, float)
+    t_out = np.asarray(t_out, float)
+    atol = atol_vector(model.layout, opts.atol)
+    if opts.method in ("radau", "bdf"):
+        if history is not None:
+            raise ValueError(f"method {opts.method!r}: continuous delayed links need a "
+                             "Rosenbrock method (the method of steps)")
+        return _scipy_window(model, y0, float(t0), float(t1), t_out, opts, atol, ev)
+    pl = plan(model, opts)
+    wmov = (~model.held).astype(float)
+    if history is not None:
+        rx, src, tau = delayed_copies(model)
+        if t0 > history.breaks[-1]:
+            history.breaks.append(float(t0))
+        if tau.size:   # a jump of the derivative reappears one, two and three delays later
+            brk = np.unique(np.asarray(history.breaks)[:, None]
+                            + np.unique(tau)[None, :] * np.array([1, 2, 3])[:, None, None])
+            brk = brk[(brk > t0) & (brk < t1)]
+        else:
+            brk = np.zeros(0)
+        dde = (rx, np.searchsorted(history.cols, src), tau, brk, history.cols, history.t,
+               history.y, history.f, history.n)
+    else:
+        dde = _no_history()
+    y, Y, st, status, t, Ht, Hy, Hf, hn = rosenbrock(
+        y0, float(t0), float(t1), t_out, float(opts.rtol), atol, wmov, float(opts.h_max),
+        int(opts.max_steps), *pl.tableau.args(), *ev, *pl.args(), *dde, *model.kernel_args)
+    if history is not None:
+        history.t, history.y, history.f, history.n = Ht, Hy, Hf, int(hn)
     return WindowResult(y, Y, st, int(status), float(t))
+
+
+def _scipy_window(model, y0, t0, t1, t_out, opts, atol, ev) -> WindowResult:
+    """A window with scipy's ``solve_ivp`` (Radau or BDF) given the analytic sparse Jacobian; the
+    packet events split it into segments, as the Rosenbrock loop ends its steps on them."""
+    from scipy.integrate import solve_ivp
+
+    ev_t, ev_op, buf = ev
+    y = y0.copy()
+    ke = apply_packets(y, buf, ev_t, ev_op, 0, t0)
+    Y = np.empty((t_out.size, y.size))
+    k = int(np.searchsorted(t_out, t0, side="right"))
+    Y[:k] = y
+    st = np.zeros(len(STAT_NAMES), np.int64)
+    ends = np.unique(np.concatenate([ev_t[(ev_t > t0) & (ev_t < t1)], [t1]])) if t1 > t0 else []
+    t = t0
+    for b in ends:
+        sol = solve_ivp(model.rhs, (t, b), y, method=opts.method.capitalize()
+                        if opts.method == "radau" else "BDF", jac=model.jac, rtol=opts.rtol,
+                        atol=atol, max_step=opts.h_max, dense_output=True)
+        if not sol.success:
+            Y[k:] = y
+            return WindowResult(y, Y, st, int(Status.FAILED), float(t))
+        k1 = int(np.searchsorted(t_out, b, side="left"))
+        if k1 > k:
+            Y[k:k1] = sol.sol(t_out[k:k1]).T
+            k = k1
+        y, t = sol.y[:, -1].copy(), float(b)
+        st[:5] += np.array([sol.t.size - 1, 0, sol.nfev, sol.njev, sol.nlu])
+        if st[0] > opts.max_steps:
+            Y[k:] = y
+            return WindowResult(y, Y, st, int(Status.MAX_STEPS), t)
+        ke = apply_packets(y, buf, ev_t, ev_op, ke, t)
+    Y[k:] = y
+    return WindowResult(y, Y, st, 0, float(t))
 
 
 # --- transport delays: the method of steps with the integrator's dense output ------------------
@@ -402,7 +894,7 @@ def integrate_window(model, y0: np.ndarray, t0: float, t1: float, t_out: np.ndar
 class History:
     """The past of the states that delayed links carry: the accepted steps' times, values and
     derivatives (cubic Hermite between them, the initial value before the first; an event leaves
-    two points at its time, before and after), growing as the run goes (amortized doubling)."""
+    two points at its time, before and after), grown by the compiled loop (amortized doubling)."""
 
     def __init__(self, cols: np.ndarray, t0: float, y0: np.ndarray, f0: np.ndarray):
         self.cols = np.asarray(cols, np.int64)
@@ -414,42 +906,19 @@ class History:
         self.t_start = float(t0)
         #: times where the derivative may jump (the start and the event-window boundaries)
         self.breaks = [float(t0)]
-        self.push(t0, y0, f0)
-
-    def push(self, t: float, y: np.ndarray, f: np.ndarray) -> None:
-        """Append a point; a point at the time of the last one (a restart at an event) keeps both:
-        the past before the event ends on the first, the past after it starts on the second."""
-        if self.n == self.t.size:
-            k = 2 * self.t.size
-            self.t = np.resize(self.t, k)
-            self.y = np.resize(self.y, (k, self.y.shape[1]))
-            self.f = np.resize(self.f, (k, self.f.shape[1]))
-        self.t[self.n] = t
-        self.y[self.n] = y[self.cols]
-        self.f[self.n] = f[self.cols]
-        self.n += 1
+        self.t, self.y, self.f, self.n = _push(self.t, self.y, self.f, 0, float(t0),
+                                               np.asarray(y0, float), np.asarray(f0, float),
+                                               self.cols)
 
     def at(self, s: np.ndarray, which: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Values and derivatives of history columns ``which`` (indices into ``cols``) at times
         ``s`` (one per entry); before the start: the initial value, derivative 0."""
-        s = np.asarray(s, float)
-        t = self.t[: self.n]
-        k = np.clip(np.searchsorted(t, s, side="right") - 1, 0, max(self.n - 2, 0))
-        before = s < t[0]                # at the start: the right-hand derivative
-        if self.n == 1:
-            return self.y[0, which].copy(), np.zeros(s.size)
-        h = t[k + 1] - t[k]
-        flat = h <= 0                    # the two points of an event: take the later one
-        h = np.where(flat, 1.0, h)
-        th = np.where(flat, 1.0, np.clip((s - t[k]) / h, 0.0, 1.0))
-        y0, y1 = self.y[k, which], self.y[k + 1, which]
-        f0, f1 = self.f[k, which], self.f[k + 1, which]
-        t2, t3 = th * th, th * th * th
-        val = y0 + (3 * t2 - 2 * t3) * (y1 - y0) + h * ((t3 - 2 * t2 + th) * f0 + (t3 - t2) * f1)
-        der = (6 * th - 6 * t2) * (y1 - y0) / h + (3 * t2 - 4 * th + 1) * f0 + (3 * t2 - 2 * th) * f1
-        val = np.where(s <= t[0], self.y[0, which], val)
-        der = np.where(before, 0.0, der)
-        return val, der
+        s = np.broadcast_to(np.asarray(s, float), np.shape(which))
+        out = [_hist_at(self.t, self.y, self.f, self.n, float(a), int(c))
+               for a, c in zip(s.ravel(), np.ravel(which), strict=True)]
+        v = np.array([o[0] for o in out]).reshape(s.shape)
+        d = np.array([o[1] for o in out]).reshape(s.shape)
+        return v, d
 
 
 def delayed_copies(model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -465,149 +934,3 @@ def delayed_copies(model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     sel = (op.link_period[link] == 0) & (op.link_delay[link] > 0)
     rx = np.arange(lay.slice("rx").start, lay.slice("rx").stop)[sel]
     return rx, sources(lay, net).ravel()[sel], op.link_delay[link][sel]
-
-
-def rodas3_sparse(model, y0, t0, t1, t_out, opts: Options, packets, hist: History | None = None):
-    """The method, step control, packet events and output of :func:`rodas3_dense`, in Python
-    around a sparse LU (SuperLU, minimum-degree ordering): for large grids, and for the delay
-    differential equation of continuous delayed links (``hist`` given: the method of steps).
-
-    With delays each copy is its source ``d`` earlier, read from ``hist`` by cubic Hermite
-    interpolation on the accepted steps (third order, like the method). Steps are at most the
-    smallest delay, so every delayed time is in the past, and they end on the breakpoints; the
-    stages see the copies at their own times, and the non-autonomous term ``gamma_i h dF/dt`` of
-    the Rosenbrock stages is the copies' Jacobian columns times the history's derivative;
-    ``hist`` grows with the accepted steps. Returns ``(y_end, Y_out, stats, status, t)``."""
-    if hist is None:
-        rx = src = np.zeros(0, np.int64)
-        tau = np.zeros(0)
-    else:
-        rx, src, tau = delayed_copies(model)
-    pos = np.searchsorted(hist.cols, src) if hist is not None else src
-    n = y0.size
-    ev_t, ev_op, buf = packets
-    rtol, atol = float(opts.rtol), np.broadcast_to(np.asarray(opts.atol, float), (n,)).copy()
-    h_max = min(float(opts.h_max), float(np.min(tau))) if tau.size else float(opts.h_max)
-    args = model.rhs_args
-    Y = np.empty((t_out.size, n))
-    stats = np.zeros(5, np.int64)
-    y = np.asarray(y0, float).copy()
-    t = float(t0)
-    k = int(np.searchsorted(t_out, t0, side="right"))
-    ke = apply_packets(y, buf, ev_t, ev_op, 0, t)
-    Y[:k] = y
-
-    def with_copies(z, s):
-        if not rx.size:
-            return z
-        z = z.copy()
-        z[rx] = hist.at(s - tau, pos)[0]
-        return z
-
-    def dhist(s):                     # d/dt of the copies: the history's derivative
-        return hist.at(s - tau, pos)[1] if rx.size else np.zeros(0)
-
-    y = with_copies(y, t)
-    if t1 <= t0:
-        return y, Y, stats, 0, t
-    f0 = K.rhs(y, *args)
-    if hist is not None:
-        hist.push(t, y, f0)
-        if t > hist.breaks[-1]:
-            hist.breaks.append(float(t))
-    h = _initial_step(y, f0, t1 - t0, rtol, atol, h_max, *args)
-    stats[2] += 3
-    eye = sp.identity(n, format="csc")
-    J = None
-    last_rejected = False
-    status = 0
-    g1, g2 = _T["Gamma"][0].sum(), _T["Gamma"][1].sum()     # gamma_i of the f_t term
-    # breakpoints: a jump in the derivative at an event (or at the start) reappears one, two and
-    # three delays later in the delayed terms; steps end on them (third order is kept)
-    brk = (np.unique(np.concatenate([np.asarray(hist.breaks)[:, None] + q * np.unique(tau)[None, :]
-                                     for q in (1, 2, 3)], axis=None)) if tau.size else np.zeros(0))
-    brk = brk[(brk > t0) & (brk < t1)]
-    kb = 0
-    while t < t1:
-        if stats[0] + stats[1] >= opts.max_steps:
-            status = -1
-            break
-        t_stop = min(t1, ev_t[ke]) if ke < ev_t.size else t1
-        while kb < brk.size and brk[kb] <= t + 1e-12 * max(1.0, abs(t)):
-            kb += 1
-        t_brk = brk[kb] if kb < brk.size else np.inf
-        h_free = h
-        if t + 1.05 * h >= t_brk and t_brk < t_stop:   # a breakpoint: end the step on it
-            h = t_brk - t
-        clamped = t + 1.05 * h >= t_stop
-        if clamped:
-            h = t_stop - t
-        if h <= 1e-14 * max(1.0, abs(t)):
-            if t_stop < t1:
-                ke = apply_packets(y, buf, ev_t, ev_op, ke, t_stop)
-                f0 = K.rhs(y, *args)
-                stats[2] += 1
-                h = h_free
-                continue
-            status = -2
-            break
-        if J is None:
-            J = model.jac(t, y)
-            Jc = J[:, rx].tocsr() if rx.size else None
-            stats[3] += 1
-        lu = spla.splu((eye / (GAMMA * h) - J).tocsc(), permc_spec="MMD_AT_PLUS_A")
-        stats[4] += 1
-        if rx.size:
-            Ft = Jc @ dhist(t)
-            u1 = lu.solve(f0 + h * g1 * Ft)
-            u2 = lu.solve(f0 + (C21 / h) * u1 + h * g2 * Ft)
-        else:
-            u1 = lu.solve(f0)
-            u2 = lu.solve(f0 + (C21 / h) * u1)
-        tn = t + h
-        u3 = lu.solve(K.rhs(with_copies(y + A31 * u1, tn), *args) + (C31 * u1 + C32 * u2) / h)
-        y4 = with_copies(y + A41 * u1 + A43 * u3, tn)
-        u4 = lu.solve(K.rhs(y4, *args) + (C41 * u1 + C42 * u2 + C43 * u3) / h)
-        stats[2] += 2
-        ynew = y4 + u4
-        if rx.size:
-            ynew[rx] = y4[rx]
-        err = _wrms(u4, y, ynew, rtol, atol)
-        fac = _step_factor(err)
-        if err <= 1.0:
-            f1 = K.rhs(ynew, *args)
-            stats[2] += 1
-            if not np.all(np.isfinite(f1)):
-                status = -3
-                break
-            k1 = int(np.searchsorted(t_out, tn, side="left" if clamped and t_stop < t1
-                                     else "right"))
-            if k1 > k:
-                th = (t_out[k:k1] - t) / h
-                Yk = _hermite_rows(y, f0, ynew, f1, h, th)
-                for q in range(k1 - k if rx.size else 0):
-                    Yk[q, rx] = hist.at(t_out[k + q] - tau, pos)[0]
-                Y[k:k1] = Yk
-                k = k1
-            t, y, f0 = tn, ynew, f1
-            if hist is not None:
-                hist.push(t, y, f0)
-            stats[0] += 1
-            J = None
-            h = h * (min(1.0, fac) if last_rejected else fac)
-            last_rejected = False
-            if clamped and t_stop < t1:
-                ke = apply_packets(y, buf, ev_t, ev_op, ke, t)
-                f0 = K.rhs(y, *args)
-                stats[2] += 1
-                h = max(h, h_free)
-        else:
-            stats[1] += 1
-            h = h * fac
-            last_rejected = True
-        h = min(h, h_max)
-    if status == 0 and ke < ev_t.size:      # packets at the window's end (the run's last time)
-        ke = apply_packets(y, buf, ev_t, ev_op, ke, t)
-        Y[np.searchsorted(t_out, t - 1e-12 * max(1.0, abs(t))):k] = y
-    Y[k:] = y
-    return y, Y, stats, status, t

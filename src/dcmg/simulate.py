@@ -17,7 +17,17 @@ import numpy as np
 from .case import Case, require_case, require_number
 from .errors import InputError, SolverError
 from .events import Scenario, case_windows, normal_operation
-from .integrate import STATUS, History, Options, integrate_window, warmup
+from .integrate import (
+    METHOD_NAMES,
+    STAT_NAMES,
+    STATUS,
+    History,
+    Options,
+    atol_keys,
+    integrate_window,
+    plan,
+    warmup,
+)
 from .links import init_copies, refresh_copies, schedule, sources
 from .model import Model
 from .results import Trajectory
@@ -48,8 +58,9 @@ def _consensus_start(case: Case) -> tuple[np.ndarray, np.ndarray]:
 
 
 def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None = None,
-             rtol: float = 1e-6, atol: float = 1e-6, h_max: float = np.inf,
-             progress: Callable[[float, float], None] | None = None) -> Trajectory:
+             rtol: float = 1e-6, atol: float | dict = 1e-6, h_max: float = np.inf,
+             progress: Callable[[float, float], None] | None = None, method: str = "auto",
+             max_steps: int = 1_000_000) -> Trajectory:
     """Simulate ``case`` through its scenario.
 
     Parameters
@@ -60,11 +71,18 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
     t_eval : array, optional
         Output times (default :func:`default_times`).
     rtol, atol : float
-        Integrator tolerances (``atol`` in SI units of each state).
+        Integrator tolerances (``atol`` in SI units of each state). ``atol`` may also be a
+        mapping of state groups to tolerances: ``{"A": 1e-6, "V": 1e-5, "ctrl": 1e-8}`` (amperes,
+        volts, controller states) or block names (``"lambda"``, ``"V_N"``, ...), the rest 1e-6.
     h_max : float
         Largest step [s].
     progress : callable, optional
         Called as ``progress(t, t_end)`` after each event window.
+    method : str
+        ``auto`` (default), ``rodas3``, ``ros34pw2``, or scipy's ``radau`` / ``bdf`` as
+        cross-checks (:mod:`dcmg.integrate`).
+    max_steps : int
+        Step limit per event window.
 
     Returns
     -------
@@ -75,8 +93,21 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
     require_number(h_max, "h_max", "simulate")
     if not h_max > 0:
         raise InputError(f"{case.source}: h_max = {h_max!r}: must be > 0")
+    if method not in METHOD_NAMES:
+        raise InputError(f"{case.source}: method = {method!r}: must be one of "
+                         f"{', '.join(METHOD_NAMES)}")
+    require_number(max_steps, "max_steps", "simulate", integer=True)
+    if max_steps < 1:
+        raise InputError(f"{case.source}: max_steps = {max_steps!r}: must be >= 1")
+    if isinstance(atol, dict):
+        bad = sorted(set(atol) - set(atol_keys()))
+        if bad:
+            raise InputError(f"{case.source}: atol: unknown state group {bad[0]!r} (one of "
+                             f"{', '.join(atol_keys())})")
+        for k, v in atol.items():
+            require_number(v, f"atol[{k}]", "simulate")
     for name, val in (("rtol", rtol), ("atol", atol)):
-        if not isinstance(val, np.ndarray):
+        if not isinstance(val, (np.ndarray, dict)):
             require_number(val, name, "simulate")
     scen = case.scenario
     if t_end is not None:
@@ -86,14 +117,14 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
                         lambda0=scen.lambda0, start=scen.start)
         case = case.replace(scenario=scen)
     for name, val, (lo, hi) in (("rtol", rtol, RTOL_RANGE), ("atol", atol, ATOL_RANGE)):
-        v = np.asarray(val, float)
+        v = np.asarray(list(val.values()) if isinstance(val, dict) else val, float)
         if not (np.all(np.isfinite(v)) and np.all(v >= lo) and np.all(v <= hi)):
             raise InputError(f"{case.source}: {name} = {val!r}: must be in [{lo:g}, {hi:g}] (a looser "
                              "tolerance gives answers off by whole amperes)")
     case = with_lambda_star(case)
     net, ctrl = case.network, case.controller
     wins = case_windows(case)
-    opts = Options(rtol=rtol, atol=atol, h_max=h_max)
+    opts = Options(rtol=rtol, atol=atol, h_max=h_max, method=method, max_steps=int(max_steps))
     compile_s = warmup(Model(net, ctrl, wins[0].op), opts)
     t0_wall = time.perf_counter()
     if t_eval is None:
@@ -123,7 +154,8 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
         if any(np.any((w.op.link_period == 0) & (w.op.link_delay > 0)) for w in wins):
             hist = History(np.unique(sources(lay0, net)), 0.0, y, np.zeros_like(y))
     Ys, us, win_of, ends = [], [], [], []
-    stats = np.zeros(5, np.int64)
+    stats = np.zeros(len(STAT_NAMES), np.int64)
+    plans = set()
     for k, w in enumerate(wins):
         m = Model(net, ctrl, w.op, links=True)
         lay = m.layout
@@ -143,6 +175,7 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
         if lay.n_rx and k > 0:          # a link that was ideal: its copies start from its source
             y = refresh_copies(y, lay, net, wins[k - 1].op, w.op, buf, w.start, sched.n_slots)
         ev_t, ev_op = sched.window(w.start, w.end, last)
+        plans.add(method if method in ("radau", "bdf") else plan(m, opts).description)
         y, Y, st, status, t_reached = integrate_window(m, y, w.start, w.end, t_out[sel], opts,
                                                        packets=(ev_t, ev_op, buf), history=hist)
         stats += st
@@ -153,7 +186,8 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
             win_of.append(np.full(int(keep.sum()), k))
             ends.append(y.copy())
             partial = _trajectory(case, t_out[: sum(len(a) for a in Ys)], Ys, us, win_of,
-                                  wins[: k + 1], ends, stats, 0.0, compile_s, rtol, atol, m0)
+                                  wins[: k + 1], ends, stats, 0.0, compile_s, rtol, atol, m0,
+                                  plans)
             err = SolverError(_failure(m, y if np.all(np.isfinite(y)) else y_start, status,
                                        t_reached, w))
             err.partial = partial
@@ -166,20 +200,24 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
             progress(w.end, scen.t_end)
     wall = time.perf_counter() - t0_wall
     return _trajectory(case, t_out, Ys, us, win_of, wins, ends, stats, wall, compile_s, rtol, atol,
-                       m0)
+                       m0, plans)
 
 
-def _trajectory(case, t_out, Ys, us, win_of, wins, ends, stats, wall, compile_s, rtol, atol, m0):
+_SCIPY = {"radau": "scipy Radau (analytic Jacobian)", "bdf": "scipy BDF (analytic Jacobian)"}
+
+
+def _trajectory(case, t_out, Ys, us, win_of, wins, ends, stats, wall, compile_s, rtol, atol, m0,
+                plans):
     n = case.network.n_dg
     return Trajectory(
         case=case, t=t_out, y=np.concatenate(Ys) if Ys else np.zeros((0, m0.layout.n)),
         u=np.concatenate(us) if us else np.zeros((0, n)),
         window_index=np.concatenate(win_of).astype(int) if win_of else np.zeros(0, int),
         windows=wins, window_end_states=np.array(ends),
-        stats={"steps": int(stats[0]), "rejected_steps": int(stats[1]),
-               "rhs_evals": int(stats[2]), "jac_evals": int(stats[3]),
-               "lu_decompositions": int(stats[4]), "wall_s": wall, "compile_s": compile_s,
-               "rtol": rtol, "atol": float(np.max(atol)), "method": "Rodas3 (L-stable Rosenbrock)"},
+        stats={**{k: int(v) for k, v in zip(STAT_NAMES, stats, strict=True)}, "wall_s": wall,
+               "compile_s": compile_s, "rtol": rtol,
+               "atol": dict(atol) if isinstance(atol, dict) else float(np.max(atol)),
+               "method": "; ".join(sorted(_SCIPY.get(p, p) for p in plans))},
     )
 
 
