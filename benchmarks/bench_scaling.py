@@ -1,13 +1,23 @@
-"""Benchmark: cost of a 10-s scenario with one load step against grid size.
+"""Benchmark: cost of a 10-s scenario against grid size, dcmg beside scipy and SUNDIALS.
 
-Synthetic radial feeders (``dcmg generate``, seed 0) of N = 33, 100, 300, 1000, 3000 buses with one
-DG per 10 buses: control from t = 1 s, the largest load x1.25 at t = 5 s. Each size runs in its own
-process (after a warm-up run of its kernels), reporting the simulation's wall time, the equilibrium
-solve time and the peak resident memory of the process; then a least-squares fit of
-log(time) = a + p log(N).
+Synthetic radial feeders (``dcmg generate``, seed 0) of N = 100 ... 10,000 buses with one DG per 10
+buses and ideal communication on a ring: control from t = 1 s, the largest load x1.25 at t = 5 s,
+101 output points. Every run is its own process (after a warm-up run of its kernels), reporting
+wall time, steps, LU factorizations, peak resident memory and, up to ``--ref-max`` buses, the
+largest deviation from a tight reference (dcmg's Rodas3 at rtol = atol = 1e-10), normalized per
+state by its largest magnitude. Then the fitted exponent of dcmg's time against N.
 
-Run:  python benchmarks/bench_scaling.py [--sizes 33,100,300,1000,3000]
-Targets (issue 5): exponent p below 1.3; N = 1000 under 60 s.
+Peers (up to ``--peer-max`` buses; a run that exceeds ``--peer-timeout`` seconds is reported as
+such): scipy's BDF and Radau given dcmg's analytic sparse Jacobian (``dcmg.simulate(method=...)``,
+the same windows and outputs), and SUNDIALS CVODE (BDF, Newton) with its sparse direct solver
+(SuperLU_MT) given the same Jacobian, through scikit-sundae (``pip install dcmg[bench]``).
+
+"before" is dcmg as of commit 3ae4275 (a Python step loop around SuperLU above 200 states),
+measured with this script's scenario on this machine on 2026-12-15: a record, not a rerun.
+
+Run:  python benchmarks/bench_scaling.py [--sizes 100,300,1000,3000,10000] [--peer-max 1000]
+Targets (issue 14): 3,000 buses under 10 s; 10,000 under 60 s with peak memory under 2 GiB;
+exponent at most 1.1 from 100 to 10,000 buses; 100 and 300 buses 5x faster than before.
 """
 
 from __future__ import annotations
@@ -19,53 +29,121 @@ import sys
 
 import numpy as np
 
+#: dcmg before issue 14 (commit 3ae4275), seconds, this scenario, this machine
+BEFORE = {100: 1.66, 300: 3.91, 1000: 13.72, 3000: 87.0}
+
 CHILD = r"""
-import json, resource, sys, time
+import json, resource, sys, time, warnings
 import numpy as np
+sys.path.insert(0, sys.argv[4])
 import dcmg
 from dcmg.casefile import build_case
 from dcmg.generate import generate
-N = int(sys.argv[1])
+from dcmg.model import Layout
+N, who, want_ref = int(sys.argv[1]), sys.argv[2], sys.argv[3] == "1"
 case = build_case(generate(N, max(1, N // 10), seed=0), f"synthetic{N}")
-dcmg.simulate(case, t_end=1.5, t_eval=np.array([0.0]))          # warm-up: kernels
-t0 = time.perf_counter()
-tr = dcmg.simulate(case, t_eval=np.linspace(0, 10, 101))
-sim = time.perf_counter() - t0
-t0 = time.perf_counter()
-eq = dcmg.equilibrium(case)
-t_eq = time.perf_counter() - t0
+t_eval = np.linspace(0, 10, 101)
+lay = Layout.of(case.network)
+if who == "cvode":
+    from _common import run_cvode
+    run_cvode(case, t_eval[:1], t_end=1.5, linsolver="sparse")
+    t0 = time.perf_counter()
+    Y, st = run_cvode(case, t_eval, linsolver="sparse")
+    wall = time.perf_counter() - t0
+    steps, lus = None, st.get("jac_evals")
+else:
+    method = "auto" if who == "dcmg" else who
+    dcmg.simulate(case, t_end=1.5, t_eval=np.array([0.0]), method=method)      # warm-up
+    t0 = time.perf_counter()
+    tr = dcmg.simulate(case, t_eval=t_eval, method=method)
+    wall = time.perf_counter() - t0
+    Y, steps, lus = tr.y, tr.stats["steps"], tr.stats["lu_decompositions"]
+dev = None
+if want_ref:
+    ref = dcmg.simulate(case, t_eval=t_eval, rtol=1e-10, atol=1e-10, method="rodas3").y
+    dev = float(np.max(np.abs(Y - ref) / np.maximum(np.max(np.abs(ref), axis=0), 1e-3)))
 rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-print(json.dumps({"N": N, "states": int(tr.y.shape[1]), "sim_s": sim, "steps": tr.stats["steps"],
-                  "eq_s": t_eq, "eq_residual": eq.residual, "peak_MiB": rss,
-                  "contained": tr.summary()["voltage_containment"]}))
+print(json.dumps({"N": N, "who": who, "states": lay.n, "wall_s": wall, "steps": steps,
+                  "lu": lus, "peak_MiB": rss, "dev": dev}))
 """
+
+
+def run(N: int, who: str, ref: bool, timeout: float | None) -> dict:
+    from pathlib import Path
+
+    here = str(Path(__file__).parent)
+    try:
+        out = subprocess.run([sys.executable, "-c", CHILD, str(N), who, "1" if ref else "0",
+                              here], capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return {"N": N, "who": who, "timeout": timeout}
+    if out.returncode != 0:
+        return {"N": N, "who": who, "error": out.stderr.strip().splitlines()[-1:]}
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _fmt(r: dict) -> str:
+    if "timeout" in r:
+        return f"> {r['timeout']:.0f} s"
+    if "error" in r:
+        return f"failed: {r['error']}"
+    s = f"{r['wall_s']:8.2f} s"
+    if r.get("steps") is not None:
+        s += f" {r['steps']:6d} steps"
+    if r.get("lu") is not None:
+        s += f" {r['lu']:6d} LU"
+    s += f" {r['peak_MiB']:6.0f} MiB"
+    if r.get("dev") is not None:
+        s += f"  dev {r['dev']:.1e}"
+    return s
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", default="33,100,300,1000,3000")
+    ap.add_argument("--sizes", default="100,300,1000,3000,10000")
+    ap.add_argument("--peer-max", type=int, default=1000, help="largest N the peers run")
+    ap.add_argument("--ref-max", type=int, default=1000, help="largest N with a tight reference")
+    ap.add_argument("--peer-timeout", type=float, default=600.0)
     a = ap.parse_args()
-    rows = []
+    try:
+        import sksundae  # noqa: F401
+        peers = ["bdf", "radau", "cvode"]
+    except ImportError:
+        peers = ["bdf", "radau"]
+        print("scikit-sundae not installed: no CVODE column (pip install dcmg[bench])")
+    rows = {}
     for N in (int(s) for s in a.sizes.split(",")):
-        out = subprocess.run([sys.executable, "-c", CHILD, str(N)], capture_output=True, text=True,
-                             check=True)
-        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
-        r = rows[-1]
-        print(f"N = {r['N']:5d}: {r['states']:6d} states, simulate {r['sim_s']:7.2f} s "
-              f"({r['steps']} steps), equilibrium {r['eq_s']:6.2f} s (residual {r['eq_residual']:.1e}),"
-              f" peak {r['peak_MiB']:6.0f} MiB, containment {r['contained']}", flush=True)
-    N = np.array([r["N"] for r in rows], float)
-    for key, label in (("sim_s", "simulation"), ("eq_s", "equilibrium")):
-        T = np.array([r[key] for r in rows])
-        p = np.polyfit(np.log(N), np.log(T), 1)[0]
-        print(f"fitted exponent of {label} time against N: {p:.2f}")
-        if key == "sim_s":
-            p_sim = p
-    print(f"target exponent below 1.3: {'met' if p_sim < 1.3 else 'NOT met'} ({p_sim:.2f})")
-    n1000 = [r for r in rows if r["N"] == 1000]
-    if n1000:
-        t = n1000[0]["sim_s"]
-        print(f"target N = 1000 under 60 s: {'met' if t < 60 else 'NOT met'} ({t:.1f} s)")
+        r = run(N, "dcmg", N <= a.ref_max, None)
+        rows[N] = r
+        line = f"N = {N:5d} ({r['states']:6d} states): dcmg {_fmt(r)}"
+        if N in BEFORE:
+            line += f" | before {BEFORE[N]:6.2f} s ({BEFORE[N] / r['wall_s']:.1f}x)"
+        print(line, flush=True)
+        if N <= a.peer_max:
+            for p in peers:
+                q = run(N, p, N <= a.ref_max, a.peer_timeout)
+                ratio = (f" ({q['wall_s'] / r['wall_s']:.1f}x dcmg)" if "wall_s" in q else "")
+                print(f"    {p:6s} {_fmt(q)}{ratio}", flush=True)
+    Ns = np.array(sorted(rows), float)
+    T = np.array([rows[int(n)]["wall_s"] for n in Ns])
+    if Ns.size >= 2:
+        p = np.polyfit(np.log(Ns), np.log(T), 1)[0]
+        print(f"fitted exponent of dcmg's time against N: {p:.2f} (target <= 1.1: "
+              f"{'met' if p <= 1.1 else 'NOT met'})")
+        st = np.array([rows[int(n)]["steps"] for n in Ns], float)
+        q = np.polyfit(np.log(Ns), np.log(T / st), 1)[0]
+        print(f"  of which steps grow as N^{np.polyfit(np.log(Ns), np.log(st), 1)[0]:.2f} and "
+              f"time per step as N^{q:.2f}")
+    for N, lim in ((3000, 10.0), (10000, 60.0)):
+        if N in rows:
+            t = rows[N]["wall_s"]
+            print(f"target N = {N} under {lim:.0f} s: {'met' if t < lim else 'NOT met'} "
+                  f"({t:.1f} s, peak {rows[N]['peak_MiB']:.0f} MiB)")
+    for N in (100, 300):
+        if N in rows:
+            x = BEFORE[N] / rows[N]["wall_s"]
+            print(f"target N = {N} 5x faster than before: {'met' if x >= 5 else 'NOT met'} "
+                  f"({x:.1f}x)")
 
 
 if __name__ == "__main__":

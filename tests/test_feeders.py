@@ -173,8 +173,10 @@ def test_sparse_and_dense_paths_agree(ieee33, monkeypatch):
     y0 = dcmg.steady.network_steady_state(
         Model(ieee33.network, ieee33.controller, ws[0].op))
     t = np.linspace(5, 6, 11)
-    yd, Yd, sd, _, _ = integrate_window(m, y0, 5.0, 6.0, t, Options(rtol=1e-8, atol=1e-8))
-    ys, Ys, ss, _, _ = integrate_window(m, y0, 5.0, 6.0, t, Options(rtol=1e-8, atol=1e-8, dense_max=0))
+    yd, Yd, sd, _, _ = integrate_window(m, y0, 5.0, 6.0, t, Options(rtol=1e-8, atol=1e-8,
+                                                                    solver="dense"))
+    ys, Ys, ss, _, _ = integrate_window(m, y0, 5.0, 6.0, t, Options(rtol=1e-8, atol=1e-8,
+                                                                    solver="sparse"))
     assert sd[0] == ss[0]  # same steps: the two loops are one method
     np.testing.assert_allclose(Ys, Yd, rtol=1e-8, atol=1e-6)
     from dcmg import steady as E

@@ -124,11 +124,41 @@ def sweep_values(spec: str, source: str = "") -> tuple[str, np.ndarray]:
 
 
 
+class _Atol(click.ParamType):
+    """``--atol``: a number, or per state group ``A=1e-6,V=1e-5,ctrl=1e-8`` (block names too)."""
+
+    name = "ATOL"
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, (float, int, dict)):
+            return value
+        from .integrate import atol_keys
+
+        try:
+            return float(value)
+        except ValueError:
+            pass
+        out = {}
+        for item in str(value).split(","):
+            key, eq, num = item.partition("=")
+            key = key.strip()
+            if not eq or key not in atol_keys():
+                self.fail(f"{item.strip()!r}: give a number or GROUP=NUMBER pairs, GROUP one of "
+                          f"{', '.join(atol_keys())}", param, ctx)
+            try:
+                out[key] = float(num)
+            except ValueError:
+                self.fail(f"{item.strip()!r}: {num.strip()!r} is not a number", param, ctx)
+        return out
+
+
 def _tolerances(f):
     """The integrator's ``--rtol`` / ``--atol`` options (one declaration for every command that
     simulates)."""
-    f = click.option("--atol", type=float, default=1e-6, show_default=True,
-                     help="Absolute tolerance [SI units of each state], in [1e-15, 1].")(f)
+    f = click.option("--atol", type=_Atol(), default=1e-6, show_default=True,
+                     help="Absolute tolerance [SI units of each state], in [1e-15, 1]; or per "
+                          "state group: A=1e-6,V=1e-5,ctrl=1e-8 (amperes, volts, controller "
+                          "states; block names such as lambda or V_N too), the rest 1e-6.")(f)
     return click.option("--rtol", type=float, default=1e-6, show_default=True,
                         help="Relative tolerance, in [1e-12, 1e-2].")(f)
 
@@ -153,10 +183,17 @@ def cases_cmd():
 @click.option("--format", "fmt", type=click.Choice(["csv", "parquet"]), default="csv",
               show_default=True, help="Time-series table format.")
 @_tolerances
+@click.option("--method", type=click.Choice(["auto", "rodas3", "ros34pw2", "radau", "bdf"]),
+              default="auto", show_default=True,
+              help="Integrator: dcmg's Rosenbrock methods (auto = rodas3), or scipy's Radau or "
+                   "BDF with the same analytic Jacobian as a cross-check (slower).")
+@click.option("--max-steps", type=click.IntRange(min=1), default=1_000_000, show_default=True,
+              help="Step limit per event window.")
 @click.option("--no-figures", is_flag=True, help="Skip the PNG panels.")
 @click.option("--json", "as_json", is_flag=True, help="Print summary.json to stdout.")
 @_guard
-def simulate_cmd(case, scheme, sets, t_end, out, fmt, rtol, atol, no_figures, as_json):
+def simulate_cmd(case, scheme, sets, t_end, out, fmt, rtol, atol, method, max_steps, no_figures,
+                 as_json):
     """Simulate CASE (built-in name or TOML file) through its event scenario."""
     from pathlib import Path
 
@@ -169,7 +206,8 @@ def simulate_cmd(case, scheme, sets, t_end, out, fmt, rtol, atol, no_figures, as
     progress = _progress_bar(c.scenario.t_end if t_end is None else t_end)
     try:
         with progress as cb:
-            traj = simulate(c, t_end=t_end, rtol=rtol, atol=atol, progress=cb)
+            traj = simulate(c, t_end=t_end, rtol=rtol, atol=atol, progress=cb, method=method,
+                            max_steps=max_steps)
     except SolverError as e:  # keep what was computed, marked incomplete, and say where
         part = getattr(e, "partial", None)
         if part is not None and part.t.size:
@@ -188,7 +226,8 @@ def simulate_cmd(case, scheme, sets, t_end, out, fmt, rtol, atol, no_figures, as
     extra = (f"; plus {st['compile_s']:.1f} s one-time compilation of the kernels"
              if st.get("compile_s", 0) > 0.5 else "")
     click.echo(f"{c.label}: simulated 0-{s['t_end']:g} s in {st['wall_s']:.2f} s "
-               f"({st['steps']} steps, {st['rhs_evals']} RHS, {st['jac_evals']} Jacobians{extra})")
+               f"({st['steps']} steps, {st['rhs_evals']} RHS, {st['jac_evals']} Jacobians{extra}; "
+               f"{st['method']})")
     click.echo(f"DG voltage containment: {'yes' if s['voltage_containment'] else 'NO'} "
                f"(u in [{s['u_min']:.3f}, {s['u_max']:.3f}] V, band "
                f"[{s['V_min']:.3f}, {s['V_max']:.3f}] V)")

@@ -185,6 +185,10 @@ class Options:
         Largest system solved with the dense LU; above it the compiled sparse LU is used.
     method : str
         One of :data:`METHOD_NAMES`.
+    solver : str
+        Linear solver: ``auto`` (:func:`plan`), ``dense``, ``sparse`` (the full sparse LU) or
+        ``refined`` (the LU without the inter-DG couplings, refined; ``sparse`` where there are
+        none).
     """
 
     rtol: float = 1e-6
@@ -193,6 +197,7 @@ class Options:
     max_steps: int = 1_000_000
     dense_max: int = 60
     method: str = "auto"
+    solver: str = "auto"
 
 
 @nb.njit(cache=True, nogil=True)
@@ -753,14 +758,16 @@ def plan(model, opts: Options) -> Plan:
     if method not in METHODS and method != "auto":
         raise ValueError(f"method = {method!r}: the Rosenbrock methods are "
                          f"{', '.join(('auto',) + tuple(METHODS))}")
+    if opts.solver not in ("auto", "dense", "sparse", "refined"):
+        raise ValueError(f"solver = {opts.solver!r}: one of auto, dense, sparse, refined")
     tab = RODAS3 if method == "auto" else METHODS[method]
-    if model.layout.n <= opts.dense_max:
+    if opts.solver == "dense" or (opts.solver == "auto" and model.layout.n <= opts.dense_max):
         return Plan(tab, 0, None)
     full = _symbolic(model, None)
-    cross = inter_dg_couplings(model)
+    cross = inter_dg_couplings(model) if opts.solver != "sparse" else np.zeros(0, bool)
     if cross.any():
         split = _symbolic(model, ~cross)
-        if _cost(full) > 4.0 * _cost(split):
+        if opts.solver == "refined" or _cost(full) > 4.0 * _cost(split):
             e = np.flatnonzero(cross)
             col = np.repeat(np.arange(model.layout.n), np.diff(model._jac_indptr))
             return Plan(tab, 2, split, full, (model._jac_indices[e].astype(np.int64),

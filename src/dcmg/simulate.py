@@ -107,7 +107,7 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
         for k, v in atol.items():
             require_number(v, f"atol[{k}]", "simulate")
     for name, val in (("rtol", rtol), ("atol", atol)):
-        if not isinstance(val, (np.ndarray, dict)):
+        if not (isinstance(val, np.ndarray) or (name == "atol" and isinstance(val, dict))):
             require_number(val, name, "simulate")
     scen = case.scenario
     if t_end is not None:
