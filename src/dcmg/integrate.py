@@ -195,7 +195,7 @@ class Options:
     atol: float | np.ndarray = 1e-8
     h_max: float = np.inf
     max_steps: int = 1_000_000
-    dense_max: int = 60
+    dense_max: int = 16
     method: str = "auto"
     solver: str = "auto"
 
