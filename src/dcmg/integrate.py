@@ -623,12 +623,6 @@ def rosenbrock(y0, t0, t1, t_out, rtol, atol, wmov, h_max, max_steps,
     return y, Y, stats, status, t, Ht, Hy, Hf, hn
 
 
-def _hermite_rows(y0, f0, y1, f1, h, th):
-    th = th[:, None]
-    t2, t3 = th * th, th * th * th
-    return y0 + (3 * t2 - 2 * t3) * (y1 - y0) + h * ((t3 - 2 * t2 + th) * f0 + (t3 - t2) * f1)
-
-
 # --- tolerances --------------------------------------------------------------------------------
 
 #: state groups for per-group absolute tolerances, by unit (``atol={"A": 1e-6, "V": 1e-5}``); a
@@ -916,16 +910,6 @@ class History:
         self.t, self.y, self.f, self.n = _push(self.t, self.y, self.f, 0, float(t0),
                                                np.asarray(y0, float), np.asarray(f0, float),
                                                self.cols)
-
-    def at(self, s: np.ndarray, which: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Values and derivatives of history columns ``which`` (indices into ``cols``) at times
-        ``s`` (one per entry); before the start: the initial value, derivative 0."""
-        s = np.broadcast_to(np.asarray(s, float), np.shape(which))
-        out = [_hist_at(self.t, self.y, self.f, self.n, float(a), int(c))
-               for a, c in zip(s.ravel(), np.ravel(which), strict=True)]
-        v = np.array([o[0] for o in out]).reshape(s.shape)
-        d = np.array([o[1] for o in out]).reshape(s.shape)
-        return v, d
 
 
 def delayed_copies(model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
