@@ -39,31 +39,33 @@ def test_sparse_lu_solves_like_superlu(n, density, d, seed):
     J = _random_pattern(rng, n, density)
     J = (J - sp.diags(np.abs(J).sum(1).A1 + 1.0)).tocsc()      # -J diagonally dominant
     sym = SLU.analyse(J.indices, J.indptr, n)
-    val, work, rd = np.empty(sym.nnz), np.zeros(n), np.empty(n)
+    val = np.empty(sym.nnz)
     SLU.assemble(val, J.data, sym.jmap, sym.diag, d)
-    assert SLU.factor(val, sym.ptr, sym.ind, sym.dpos, work, SLU.PIVOT_TOL, rd) == -1
-    assert np.all(work == 0)
+    row, rd = SLU.factor_with(sym, val, d)
+    assert row == -1
     b = rng.normal(size=n)
     W = (d * sp.identity(n) - J).tocsc()
-    x = SLU.solve(val, sym.ptr, sym.ind, sym.dpos, sym.perm, rd, b)
+    x = SLU.solve_with(sym, val, rd, b)
     np.testing.assert_allclose(x, spla.spsolve(W, b), rtol=1e-9, atol=1e-12)
 
 
 def test_sparse_lu_refuses_a_zero_pivot_and_leaves_out_entries():
     J = sp.csc_matrix(np.array([[1.0, 2.0, 0.0], [3.0, 1.0, 1.0], [0.0, 1.0, 5.0]]))
     sym = SLU.analyse(J.indices, J.indptr, 3, perm=np.arange(3))
-    val, work, rd = np.empty(sym.nnz), np.zeros(3), np.empty(3)
+    val = np.empty(sym.nnz)
     SLU.assemble(val, J.data, sym.jmap, sym.diag, 1.0)      # W[0, 0] = 1 - 1 = 0
-    assert SLU.factor(val, sym.ptr, sym.ind, sym.dpos, work, SLU.PIVOT_TOL, rd) == 0
+    assert SLU.factor_with(sym, val, 1.0)[0] == 0
     keep = np.ones(J.nnz, bool)
     keep[np.flatnonzero(J.data == 3.0)] = False              # W without J[1, 0]
     sym = SLU.analyse(J.indices, J.indptr, 3, keep=keep)
-    SLU.assemble(val[: sym.nnz], J.data, sym.jmap, sym.diag, 10.0)
-    assert SLU.factor(val, sym.ptr, sym.ind, sym.dpos, work, SLU.PIVOT_TOL, rd) == -1
+    val = np.empty(sym.nnz)
+    SLU.assemble(val, J.data, sym.jmap, sym.diag, 10.0)
+    row, rd = SLU.factor_with(sym, val, 10.0)
+    assert row == -1
     Wk = 10.0 * np.eye(3) - J.toarray()
     Wk[1, 0] = 0.0
     b = np.array([1.0, -2.0, 0.5])
-    np.testing.assert_allclose(SLU.solve(val, sym.ptr, sym.ind, sym.dpos, sym.perm, rd, b),
+    np.testing.assert_allclose(SLU.solve_with(sym, val, rd, b),
                                np.linalg.solve(Wk, b), rtol=1e-12)
 
 

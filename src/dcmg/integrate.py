@@ -276,7 +276,7 @@ def _hermite(y0, f0, y1, f1, h, th):
 
 
 @nb.njit(cache=True, nogil=True)
-def _initial_step(y, f0, t_span, rtol, atol, h_max, Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci,
+def _initial_step(y, f0, t_span, rtol, atol, h_max, Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci,
                   Cf, Dptr, Di, Dc):
     """Hairer-Wanner starting step for a method of order 3."""
     n = y.size
@@ -290,7 +290,7 @@ def _initial_step(y, f0, t_span, rtol, atol, h_max, Aptr, Aind, Adat, c, P, S, o
     d1 = np.sqrt(d1 / n)
     h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
     h0 = min(h0, t_span)
-    f1 = K.rhs(y + h0 * f0, Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
+    f1 = K.rhs(y + h0 * f0, Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
     d2 = 0.0
     for i in range(n):
         sc = atol[i] + rtol * abs(y[i])
@@ -383,31 +383,33 @@ def _push(Ht, Hy, Hf, hn, t, y, f, cols):
 
 
 @nb.njit(cache=True, nogil=True)
-def _solve(kind, LU, piv, val, sptr, sind, sdpos, sperm, rd, b):
+def _solve(kind, LU, piv, lv, slrow, slcol, uv, surow, sucol, rd, sperm, b):
     if kind == 0:
         return lu_solve(LU, piv, b)
-    return SLU.solve(val, sptr, sind, sdpos, sperm, rd, b)
+    return SLU.solve(lv, slrow, slcol, uv, surow, sucol, rd, sperm, b)
 
 
 @nb.njit(cache=True, nogil=True)
 def rosenbrock(y0, t0, t1, t_out, rtol, atol, wmov, h_max, max_steps,
                ta, tC, tm, te, tc, tg, gam,
                ev_t, ev_op, buf,
-               kind, sptr, sind, sdpos, sperm, sjmap, sdiag,
-               fptr, find_, fdpos, fperm, fjmap, fdiag, kappa, drow, dcol, dent,
+               kind, sperm, sjmap, sdiag, sptr, sdpos, slpos, slrow, slcol, supos, surow, sucol,
+               soptr, sopt, sopu, slast, snol,
+               fperm, fjmap, fdiag, fptr, fdpos, flpos, flrow, flcol, fupos, furow, fucol,
+               foptr, fopt, fopu, flast, fnol, kappa, drow, dcol, dent,
                rx, pos, tau, brk, hcols, Ht, Hy, Hf, hn,
-               Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc, J0, Jind, Jptr,
+               Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc, J0, Jind, Jptr,
                nlpos):
     """Integrate one window with a Rosenbrock method: the one step loop of dcmg.
 
     Tableau (transformed form, :meth:`Tableau.args`): ``ta, tC, tm, te, tc, tg, gam``. Linear
     solver ``kind``: 0 dense LU with partial pivoting (:func:`lu_factor`), 1 the compiled sparse
-    LU on the pattern ``sptr, sind, sdpos, sperm, sjmap, sdiag`` (:class:`dcmg.sparselu.Symbolic`),
+    LU on the pattern ``sperm, ...`` (:meth:`dcmg.sparselu.Symbolic.arrays`),
     2 that LU without the entries with ``sjmap < 0`` (``J[drow, dcol] = jdata[dent]``) as a
     preconditioner ``P``: ``x = P^-1 r``, then corrections ``dx = P^-1 (J_left_out dx_prev)``
     (the splitting iteration for ``W = P - J_left_out``) until the weighted RMS norm of a
     correction is below ``kappa``; where refinement does not
-    converge in :data:`MAX_REFINE` iterations, the step uses the full sparse LU on ``fptr, ...``
+    converge in :data:`MAX_REFINE` iterations, the step uses the full sparse LU on ``fperm, ...``
     (and keeps it while the step stays within a factor 2 of that one). ``wmov``: 1 for the states in the error
     norm, 0 for held ones. ``ev_t``, ``ev_op``: the window's packet events (:func:`apply_packets`;
     steps end on them, and an output time at a packet time gets the state just after it, as at a
@@ -440,11 +442,11 @@ def rosenbrock(y0, t0, t1, t_out, rtol, atol, wmov, h_max, max_steps,
         k += 1
     if t1 <= t0:
         return y, Y, stats, 0, t, Ht, Hy, Hf, hn
-    f0 = K.rhs(y, Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
+    f0 = K.rhs(y, Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
     if nd:
         Ht, Hy, Hf, hn = _push(Ht, Hy, Hf, hn, t, y, f0, hcols)
         h_max = min(h_max, np.min(tau))
-    h = _initial_step(y, f0, t1 - t0, rtol, atol, h_max, Aptr, Aind, Adat, c, P, S, off, Qi, Qf,
+    h = _initial_step(y, f0, t1 - t0, rtol, atol, h_max, Arow, Aind, Adat, c, P, S, off, Qi, Qf,
                       Ci, Cf, Dptr, Di, Dc)
     stats[2] += 3
     need_jac = True
@@ -452,9 +454,13 @@ def rosenbrock(y0, t0, t1, t_out, rtol, atol, wmov, h_max, max_steps,
     Jd = np.empty((1, 1))
     LU = np.empty((1, 1))
     piv = np.zeros(1, np.int64)
-    val = np.empty(sind.size if kind >= 1 else 0)
-    fval = np.empty(find_.size if kind == 2 else 0)
-    work = np.zeros(n if kind >= 1 else 0)
+    val = np.empty(sptr[-1] if kind >= 1 else 0)
+    lv = np.empty(slpos.size if kind >= 1 else 0)
+    uv = np.empty(supos.size if kind >= 1 else 0)
+    fval = np.empty(fptr[-1] if kind == 2 else 0)
+    flv = np.empty(flpos.size if kind == 2 else 0)
+    fuv = np.empty(fupos.size if kind == 2 else 0)
+    work = np.empty(n if kind >= 1 else 0)
     rd = np.empty(n if kind >= 1 else 0)
     frd = np.empty(n if kind == 2 else 0)
     h_full = np.inf                    # kind 2: the full LU is used for steps >= h_full / 2
@@ -480,7 +486,7 @@ def rosenbrock(y0, t0, t1, t_out, rtol, atol, wmov, h_max, max_steps,
         if h <= 1e-14 * max(1.0, abs(t)):
             if t_stop < t1:               # a packet due (almost) now: take it and go on
                 ke = apply_packets(y, buf, ev_t, ev_op, ke, t_stop)
-                f0 = K.rhs(y, Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
+                f0 = K.rhs(y, Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
                 stats[2] += 1
                 h = h_free
                 continue
@@ -509,14 +515,19 @@ def rosenbrock(y0, t0, t1, t_out, rtol, atol, wmov, h_max, max_steps,
         else:
             if use_full:
                 SLU.assemble(fval, jd, fjmap, fdiag, d)
-                bad = SLU.factor(fval, fptr, find_, fdpos, work, SLU.PIVOT_TOL, frd) >= 0
+                bad = SLU.factor(fval, fdpos, flpos, flrow, flcol, foptr, fopt, fopu, flast,
+                                 fnol, SLU.PIVOT_TOL, d, frd, work) >= 0
+                if not bad:
+                    SLU.pack(fval, frd, flpos, fupos, furow, flv, fuv)
                 stats[7] += 1
             else:
                 SLU.assemble(val, jd, sjmap, sdiag, d)
-                bad = SLU.factor(val, sptr, sind, sdpos, work, SLU.PIVOT_TOL, rd) >= 0
+                bad = SLU.factor(val, sdpos, slpos, slrow, slcol, soptr, sopt, sopu, slast, snol,
+                                 SLU.PIVOT_TOL, d, rd, work) >= 0
+                if not bad:
+                    SLU.pack(val, rd, slpos, supos, surow, lv, uv)
             if bad:
                 stats[5] += 1             # a tiny static pivot: retry with half the step
-                work[:] = 0.0
                 h = 0.5 * h
                 last_rejected = True
                 continue
@@ -534,7 +545,7 @@ def rosenbrock(y0, t0, t1, t_out, rtol, atol, wmov, h_max, max_steps,
             else:
                 if nd:
                     _set_copies(yi, t + tc[i] * h, rx, pos, tau, Ht, Hy, Hf, hn)
-                r = K.rhs(yi, Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
+                r = K.rhs(yi, Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
                 stats[2] += 1
             for j in range(i):
                 if tC[i, j] != 0.0:
@@ -542,16 +553,16 @@ def rosenbrock(y0, t0, t1, t_out, rtol, atol, wmov, h_max, max_steps,
             if nd and tg[i] != 0.0:
                 r += (h * tg[i]) * Ft
             if kind == 2 and use_full:
-                U[i] = SLU.solve(fval, fptr, find_, fdpos, fperm, frd, r)
+                U[i] = SLU.solve(flv, flrow, flcol, fuv, furow, fucol, frd, fperm, r)
             elif kind == 2:
-                x = SLU.solve(val, sptr, sind, sdpos, sperm, rd, r)
+                x = SLU.solve(lv, slrow, slcol, uv, surow, sucol, rd, sperm, r)
                 dx = x
                 ok = False
                 for _ in range(MAX_REFINE):   # dx <- P^-1 (J_left_out dx)
                     res = np.zeros(n)
                     for q in range(dent.size):
                         res[drow[q]] += jd[dent[q]] * dx[dcol[q]]
-                    dx = SLU.solve(val, sptr, sind, sdpos, sperm, rd, res)
+                    dx = SLU.solve(lv, slrow, slcol, uv, surow, sucol, rd, sperm, res)
                     x += dx
                     stats[6] += 1
                     if _wrms(dx, y, y, rtol, atol, wmov) <= kappa:
@@ -563,7 +574,7 @@ def rosenbrock(y0, t0, t1, t_out, rtol, atol, wmov, h_max, max_steps,
                     break
                 U[i] = x
             else:
-                U[i] = _solve(kind, LU, piv, val, sptr, sind, sdpos, sperm, rd, r)
+                U[i] = _solve(kind, LU, piv, lv, slrow, slcol, uv, surow, sucol, rd, sperm, r)
         if restart:
             continue
         ynew = y.copy()
@@ -579,7 +590,7 @@ def rosenbrock(y0, t0, t1, t_out, rtol, atol, wmov, h_max, max_steps,
         err = _wrms(ee, y, ynew, rtol, atol, wmov)
         fac = _step_factor(err)
         if err <= 1.0:
-            f1 = K.rhs(ynew, Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
+            f1 = K.rhs(ynew, Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
             stats[2] += 1
             if not np.all(np.isfinite(f1)):
                 status = -3
@@ -601,7 +612,7 @@ def rosenbrock(y0, t0, t1, t_out, rtol, atol, wmov, h_max, max_steps,
             last_rejected = False
             if clamped and t_stop < t1:   # packets arrive: the held copies jump
                 ke = apply_packets(y, buf, ev_t, ev_op, ke, t)
-                f0 = K.rhs(y, Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
+                f0 = K.rhs(y, Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
                 stats[2] += 1
                 h = max(h, h_free)        # the step was cut short by the event, not the error
         else:
@@ -695,13 +706,13 @@ class Plan(NamedTuple):
     def args(self, kappa: float = None) -> tuple:
         """The compiled loop's linear-solver arguments."""
         kappa = KAPPA if kappa is None else kappa
-        one = np.zeros(1, np.int64)
         if self.kind == 0:
-            return (0, one, _Z, _Z, _Z, _Z, _Z, one, _Z, _Z, _Z, _Z, _Z, kappa, _Z, _Z, _Z)
+            one = np.zeros(1, np.int64)
+            none = (_Z, _Z, _Z, one) + (_Z,) * 7 + (one,) + (_Z,) * 4
+            return (0, *none, *none, kappa, _Z, _Z, _Z)
         s = self.sym
         f = self.full if self.full is not None else s
-        return (self.kind, s.ptr, s.ind, s.dpos, s.perm, s.jmap, s.diag,
-                f.ptr, f.ind, f.dpos, f.perm, f.jmap, f.diag, kappa,
+        return (self.kind, *s.arrays(), *f.arrays(), kappa,
                 *(self.left_out if self.kind == 2 else (_Z, _Z, _Z)))
 
 

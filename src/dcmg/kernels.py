@@ -5,7 +5,9 @@ nonlinear terms are those of the nested family of controllers (:mod:`dcmg.contro
 The controller's static functions are those of :mod:`dcmg.control`, compiled by numba (one source
 for the numpy post-processing and for the kernels). The model packs its data into flat arrays:
 
-- the constant part ``A y + c`` as CSR arrays ``(Aptr, Aind, Adat)`` and ``c``;
+- the constant part ``A y + c`` as the rows, columns and values of ``A``'s entries in CSR order
+  ``(Arow, Aind, Adat)`` and ``c`` (one flat loop over the entries: no inner loops of varying
+  length, whose mispredicted branches cost more than the arithmetic; the sums are the same);
 - ``P`` (13 x n_dg): rows ``iLG, itau, itaup, Lam, D1, D2, k_p, K_I, D_I, K_v, alpha, fam, sat``
   where the ``i*`` rows are inverse inertias already masked by connection and control activation,
   ``fam`` marks the DGs of the nested family (the only ones with nonlinear terms) and ``sat``
@@ -42,15 +44,11 @@ P_ROWS = ("iLG", "itau", "itaup", "Lam", "D1", "D2", "k_p", "K_I", "D_I", "K_v",
 
 
 @_jit
-def rhs(y, Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc):
+def rhs(y, Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc):
     """``A y + c + N(y)``."""
-    n = y.size
-    f = np.empty(n)
-    for r in range(n):
-        s = c[r]
-        for k in range(Aptr[r], Aptr[r + 1]):
-            s += Adat[k] * y[Aind[k]]
-        f[r] = s
+    f = c.copy()
+    for k in range(Adat.size):
+        f[Arow[k]] += Adat[k] * y[Aind[k]]
     for q in range(Qi.shape[1]):
         r = Qi[0, q]
         f[r] -= cpl_current(y[r], Qf[0, q], Qf[1, q], Qf[2, q])

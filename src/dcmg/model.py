@@ -484,7 +484,7 @@ class Model:
         return sp.csc_matrix((data, self._jac_indices, self._jac_indptr), shape=(n, n))
 
     def _pack(self) -> None:
-        """Flat arrays for :mod:`dcmg.kernels`: ``(Aptr, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf,
+        """Flat arrays for :mod:`dcmg.kernels`: ``(Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf,
         Dptr, Di, Dc, J0, Jind, Jptr, nlpos)``; :attr:`rhs_args` and :attr:`jac_args` are the
         kernels' argument lists."""
         c, lay = self.ctrl, self.layout
@@ -503,7 +503,8 @@ class Model:
         self._jac_indices = self._jac_indices.astype(np.int64)
         self._jac_indptr = self._jac_indptr.astype(np.int64)
         self.kernel_args = (
-            A.indptr.astype(np.int64), A.indices.astype(np.int64), A.data.astype(float),
+            np.repeat(np.arange(lay.n, dtype=np.int64), np.diff(A.indptr)),
+            A.indices.astype(np.int64), A.data.astype(float),
             self.c.astype(float), P, S, off, self._Qi, self._Qf, *cvx,
             self._jac_data0, self._jac_indices, self._jac_indptr, self._nl_pos,
         )

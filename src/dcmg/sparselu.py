@@ -16,9 +16,10 @@ Two phases:
   SIAM 2006, ch. 4), stored row by row: the ``L`` part, the diagonal, the ``U`` part;
 - **numeric**, every step (:func:`factor`, :func:`solve`): row-by-row elimination (the IKJ form
   of Gaussian elimination) on the filled pattern with diagonal pivots (static pivoting, as KLU's
-  refactorization). A pivot smaller than ``tol`` times the largest entry of its row is reported
-  instead of used; the integrator then retries with half the step, which moves ``W`` towards the
-  diagonally dominant ``I / (gamma h)`` (where diagonal pivots are exact).
+  refactorization), as flat loops over precomputed operation lists. A pivot smaller than ``tol``
+  times ``max(d, |W_ii|)`` is reported instead of used; the integrator then retries with half
+  the step, which moves ``W`` towards the diagonally dominant ``I / (gamma h)`` (where diagonal
+  pivots are exact).
 
 Why diagonal pivots are safe here: scaled by the inductances and capacitances ``M``, the network
 block of ``M W`` is ``M / (gamma h) + R`` plus a skew-symmetric part: its symmetric part is
@@ -54,10 +55,32 @@ class Symbolic(NamedTuple):
     dpos: np.ndarray
     jmap: np.ndarray
     diag: np.ndarray
+    #: the solves' flat entry lists (:func:`pack`, :func:`solve`): positions, rows and columns of
+    #: ``L``'s entries in row order and of ``U``'s off-diagonal entries in descending row order
+    lpos: np.ndarray
+    lrow: np.ndarray
+    lcol: np.ndarray
+    upos: np.ndarray
+    urow: np.ndarray
+    ucol: np.ndarray
+    #: the factorization's flat operation lists (:func:`factor`): for ``L`` entry ``q`` the
+    #: updates ``val[opt[o]] -= l_q val[opu[o]]``, ``o`` in ``optr[q]:optr[q + 1]``; ``last[q]``
+    #: marks the last ``L`` entry of its row; ``nol``: the rows without ``L`` entries
+    optr: np.ndarray
+    opt: np.ndarray
+    opu: np.ndarray
+    last: np.ndarray
+    nol: np.ndarray
 
     @property
     def nnz(self) -> int:
         return int(self.ind.size)
+
+    def arrays(self) -> tuple:
+        """The arrays the compiled integrator takes, in its order."""
+        return (self.perm, self.jmap, self.diag, self.ptr, self.dpos, self.lpos, self.lrow,
+                self.lcol, self.upos, self.urow, self.ucol, self.optr, self.opt, self.opu,
+                self.last, self.nol)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -133,6 +156,41 @@ def _fill(ptr, ind, n, parent):
     return rptr, rind, dpos
 
 
+@nb.njit(cache=True, nogil=True)
+def _ops(ptr, ind, dpos, n):
+    """The flat update lists of the elimination on the filled pattern (see :class:`Symbolic`)."""
+    nl = 0
+    cnt = 0
+    for i in range(n):
+        for q in range(ptr[i], dpos[i]):
+            k = ind[q]
+            nl += 1
+            cnt += ptr[k + 1] - dpos[k] - 1
+    optr = np.zeros(nl + 1, np.int64)
+    opt = np.empty(cnt, np.int64)
+    opu = np.empty(cnt, np.int64)
+    last = np.zeros(nl, np.int64)
+    where = -np.ones(n, np.int64)
+    ql = 0
+    o = 0
+    for i in range(n):
+        for q in range(ptr[i], ptr[i + 1]):
+            where[ind[q]] = q
+        for q in range(ptr[i], dpos[i]):
+            k = ind[q]
+            for r in range(dpos[k] + 1, ptr[k + 1]):
+                opt[o] = where[ind[r]]
+                opu[o] = r
+                o += 1
+            ql += 1
+            optr[ql] = o
+        if dpos[i] > ptr[i]:
+            last[ql - 1] = 1
+        for q in range(ptr[i], ptr[i + 1]):
+            where[ind[q]] = -1
+    return optr, opt, opu, last
+
+
 def ordering(pattern: sp.spmatrix) -> np.ndarray:
     """A fill-reducing symmetric ordering of ``pattern`` (SuperLU's multiple minimum degree on
     ``A + A^T``): ``perm[k]`` is the original index placed at ``k``."""
@@ -167,7 +225,17 @@ def analyse(indices: np.ndarray, indptr: np.ndarray, n: int, keep: np.ndarray | 
     rows = np.repeat(np.arange(n), np.diff(rptr))
     key = rows * n + rind                                  # sorted: rows, then columns
     jmap = np.where(keep, np.searchsorted(key, inv[indices] * n + inv[col]), -1)
-    return Symbolic(perm, rptr, rind, dpos, jmap.astype(np.int64), dpos[inv].astype(np.int64))
+    q = np.arange(rind.size)
+    lpos = np.flatnonzero(q < dpos[rows])
+    upos = np.flatnonzero(q > dpos[rows])
+    upos = upos[np.lexsort((upos, -rows[upos]))]
+    i64 = np.int64
+    optr, opt, opu, last = _ops(rptr, rind, dpos, n)
+    nol = np.flatnonzero(dpos == rptr[:-1]).astype(i64)
+    return Symbolic(perm, rptr, rind, dpos, jmap.astype(i64), dpos[inv].astype(i64),
+                    lpos.astype(i64), rows[lpos].astype(i64), rind[lpos].astype(i64),
+                    upos.astype(i64), rows[upos].astype(i64), rind[upos].astype(i64),
+                    optr, opt, opu, last, nol)
 
 
 def flops(sym: Symbolic) -> int:
@@ -189,49 +257,80 @@ def assemble(val, jdata, jmap, diag, d):
 
 
 @nb.njit(cache=True, nogil=True)
-def factor(val, ptr, ind, dpos, work, tol, rdiag):
+def factor(val, dpos, lpos, lrow, lcol, optr, opt, opu, last, nol, tol, d, rdiag, orig):
     """In-place LU of the values ``val`` (unit ``L`` below the diagonal, ``U`` from it) with
-    diagonal pivots, their reciprocals into ``rdiag`` (multiplications instead of divisions in
-    the solves); ``work`` is a zero vector of length ``n`` (left zero). Returns -1, or the first
-    row whose pivot is below ``tol`` times the row's largest entry (then ``val`` is spoilt)."""
-    n = ptr.size - 1
+    diagonal pivots, their reciprocals into ``rdiag``: row by row (the IKJ form), as one flat loop
+    over ``L``'s entries and their precomputed updates (:class:`Symbolic`). Returns -1, or the
+    first row found whose pivot is below ``tol`` times ``max(d, |W_ii|)`` (``W_ii`` before the
+    elimination; ``orig`` is a work vector), with ``val`` then spoilt."""
+    n = dpos.size
     for i in range(n):
-        big = 0.0
-        for q in range(ptr[i], ptr[i + 1]):
-            work[ind[q]] = val[q]
-            big = max(big, abs(val[q]))
-        for q in range(ptr[i], dpos[i]):
-            k = ind[q]
-            lk = work[k] * rdiag[k]
-            work[k] = lk
-            if lk != 0.0:
-                for r in range(dpos[k] + 1, ptr[k + 1]):
-                    work[ind[r]] -= lk * val[r]
-        for q in range(ptr[i], ptr[i + 1]):
-            val[q] = work[ind[q]]
-            work[ind[q]] = 0.0
+        orig[i] = abs(val[dpos[i]])
+    for j in range(nol.size):          # rows without L entries: their pivots are final
+        i = nol[j]
         piv = val[dpos[i]]
-        if not abs(piv) > tol * big:
+        if not abs(piv) > tol * max(d, orig[i]):
             return i
         rdiag[i] = 1.0 / piv
+    for q in range(lpos.size):
+        p = lpos[q]
+        lk = val[p] * rdiag[lcol[q]]
+        val[p] = lk
+        if lk != 0.0:
+            for o in range(optr[q], optr[q + 1]):
+                val[opt[o]] -= lk * val[opu[o]]
+        if last[q]:
+            i = lrow[q]
+            piv = val[dpos[i]]
+            if not abs(piv) > tol * max(d, orig[i]):
+                return i
+            rdiag[i] = 1.0 / piv
     return -1
 
 
 @nb.njit(cache=True, nogil=True)
-def solve(val, ptr, ind, dpos, perm, rdiag, b):
-    """Solve ``W x = b`` from :func:`factor`."""
+def pack(val, rdiag, lpos, upos, urow, lv, uv):
+    """The factors of :func:`factor` as the solves' flat lists: ``lv`` the entries of ``L``, ``uv``
+    those of ``U`` scaled by their row's reciprocal pivot (filled in place)."""
+    for q in range(lpos.size):
+        lv[q] = val[lpos[q]]
+    for q in range(upos.size):
+        uv[q] = val[upos[q]] * rdiag[urow[q]]
+
+
+@nb.njit(cache=True, nogil=True)
+def solve(lv, lrow, lcol, uv, urow, ucol, rdiag, perm, b):
+    """Solve ``W x = b`` from :func:`factor` and :func:`pack`: forward and back substitution as
+    one flat loop over the entries each (rows in order, so every value read is final; no inner
+    loops of varying length, whose mispredicted branches cost more than the arithmetic)."""
     n = b.size
     z = np.empty(n)
     for i in range(n):
-        s = b[perm[i]]
-        for q in range(ptr[i], dpos[i]):
-            s -= val[q] * z[ind[q]]
-        z[i] = s
+        z[i] = b[perm[i]]
+    for q in range(lv.size):
+        z[lrow[q]] -= lv[q] * z[lcol[q]]
+    for i in range(n):
+        z[i] *= rdiag[i]
+    for q in range(uv.size):
+        z[urow[q]] -= uv[q] * z[ucol[q]]
     x = np.empty(n)
-    for i in range(n - 1, -1, -1):
-        s = z[i]
-        for q in range(dpos[i] + 1, ptr[i + 1]):
-            s -= val[q] * z[ind[q]]
-        z[i] = s * rdiag[i]
+    for i in range(n):
         x[perm[i]] = z[i]
     return x
+
+
+def solve_with(sym: Symbolic, val: np.ndarray, rdiag: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Solve ``W x = b`` from the factored values ``val`` of :func:`factor` (packs them first)."""
+    lv, uv = np.empty(sym.lpos.size), np.empty(sym.upos.size)
+    pack(val, rdiag, sym.lpos, sym.upos, sym.urow, lv, uv)
+    return solve(lv, sym.lrow, sym.lcol, uv, sym.urow, sym.ucol, rdiag, sym.perm,
+                 np.asarray(b, float))
+
+
+def factor_with(sym: Symbolic, val: np.ndarray, d: float, tol: float = PIVOT_TOL):
+    """:func:`factor` on ``sym``'s lists: ``(failed row or -1, reciprocal pivots)``."""
+    n = sym.dpos.size
+    rd, orig = np.empty(n), np.empty(n)
+    r = factor(val, sym.dpos, sym.lpos, sym.lrow, sym.lcol, sym.optr, sym.opt, sym.opu,
+               sym.last, sym.nol, tol, d, rd, orig)
+    return int(r), rd
