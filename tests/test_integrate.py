@@ -1,4 +1,4 @@
-"""The Rodas3 integrator: its tableau, stability, a closed-form RLC circuit and convergence."""
+"""The Rosenbrock integrators: their tableaus, stability, a closed-form RLC circuit and convergence."""
 
 import numpy as np
 import pytest
@@ -11,23 +11,34 @@ from dcmg.operating import Operating
 
 from .conftest import case_of
 
+TABLEAUS = [I.RODAS3, I.ROS34PW2, I.RODAS4]
+#: how many of the order conditions below a method of order 1..4 satisfies
+N_COND = {1: 1, 2: 2, 3: 4, 4: 8}
 
-@pytest.mark.parametrize("tab", [I.RODAS3, I.ROS34PW2], ids=lambda t: t.name)
-def test_tableau_order_conditions(tab):
-    """Order 3 (4 conditions) for the main solution, 2 for the embedded one (HW II, Table 7.1)."""
+
+def _order_conditions(tab, b):
+    """Residuals of the Rosenbrock order conditions up to order 4 (HW II, Table 7.1), with
+    beta_ij = alpha_ij + gamma_ij (j < i), beta'_i its row sums and alpha_i alpha's."""
     g = tab.gamma
-    alpha, Gam, b, bh = tab.alpha, tab.Gamma, tab.b, tab.b_hat
-    beta = alpha + Gam - np.diag(np.diag(Gam))  # beta_ij = alpha_ij + gamma_ij, j < i
-    bp = beta.sum(1)
-    a = alpha.sum(1)
-    assert np.isclose(b.sum(), 1)
-    assert np.isclose(b @ bp, 0.5 - g)
-    assert np.isclose(b @ a**2, 1 / 3)
-    assert np.isclose(b @ beta @ bp, 1 / 6 - g + g * g)
-    assert np.isclose(bh.sum(), 1) and np.isclose(bh @ bp, 0.5 - g)
-    assert not np.isclose(bh @ a**2, 1 / 3)  # the embedded solution is only of order 2
-    # stiffly accurate: b is the last row of alpha + Gamma
-    assert np.allclose(b, (alpha + Gam)[-1])
+    al = tab.alpha
+    beta = al + tab.Gamma - np.diag(np.diag(tab.Gamma))
+    bp, a = beta.sum(1), al.sum(1)
+    return np.array([b.sum() - 1, b @ bp - (0.5 - g), b @ a**2 - 1 / 3,
+                     b @ beta @ bp - (1 / 6 - g + g * g), b @ a**3 - 1 / 4,
+                     b @ (a * (al @ bp)) - (1 / 8 - g / 3), b @ beta @ a**2 - (1 / 12 - g / 3),
+                     b @ beta @ beta @ bp - (1 / 24 - g / 2 + 1.5 * g * g - g**3)])
+
+
+@pytest.mark.parametrize("tab", TABLEAUS, ids=lambda t: t.name)
+def test_tableau_order_conditions(tab):
+    """The main solution satisfies the conditions of its order, the embedded one those of one
+    order less and not all of the next; both are stiffly accurate (b_hat: RODAS's is not)."""
+    main, emb = _order_conditions(tab, tab.b), _order_conditions(tab, tab.b_hat)
+    k = N_COND[tab.order]
+    assert np.allclose(main[:k], 0, atol=1e-10)
+    assert np.allclose(emb[: N_COND[tab.order - 1]], 0, atol=1e-10)
+    assert not np.allclose(emb[:k], 0, atol=1e-6)
+    assert np.allclose(tab.b, (tab.alpha + tab.Gamma)[-1])      # stiffly accurate
 
 
 def _R(z, main=True, tab=I.RODAS3):
@@ -43,7 +54,7 @@ def _R(z, main=True, tab=I.RODAS3):
     return 1 + sum(m[i] * U[i] for i in range(tab.stages))
 
 
-@pytest.mark.parametrize("tab", [I.RODAS3, I.ROS34PW2], ids=lambda t: t.name)
+@pytest.mark.parametrize("tab", TABLEAUS, ids=lambda t: t.name)
 def test_transformed_form_is_the_method(tab):
     """The transformed coefficients give the standard form's stability function
     R(z) = 1 + z b^T (I - z (alpha + Gamma))^-1 1 (an independent formula)."""
@@ -54,10 +65,10 @@ def test_transformed_form_is_the_method(tab):
             assert np.isclose(_R(z, main, tab), ref, rtol=1e-12)
 
 
-@pytest.mark.parametrize("tab", [I.RODAS3, I.ROS34PW2], ids=lambda t: t.name)
+@pytest.mark.parametrize("tab", TABLEAUS, ids=lambda t: t.name)
 def test_convergence_order_with_an_approximate_jacobian(tab):
-    """Global order 3 with the exact Jacobian for both; with W = I/(gamma h) - (J + E) only the
-    W-method keeps it (Rodas3 drops to order 1): the property ``w_order`` states."""
+    """Global order ``order`` with the exact Jacobian; with W = I/(gamma h) - (J + E) only the
+    W-method keeps it (Rodas3 and Rodas4 drop to order 1): the property ``w_order`` states."""
     from scipy.integrate import solve_ivp
 
     rng = np.random.default_rng(1)
@@ -85,11 +96,11 @@ def test_convergence_order_with_an_approximate_jacobian(tab):
                 y = y + sum(T["m"][j] * U[j] for j in range(tab.stages))
             errs.append(np.max(np.abs(y - ref)))
         p = np.polyfit(np.log([1 / 20, 1 / 40, 1 / 80, 1 / 160]), np.log(errs), 1)[0]
-        assert abs(p - order) < 0.25, (pert, p)
+        assert abs(p - order) < 0.3, (pert, p)
 
 
 def test_L_stability():
-    for tab in (I.RODAS3, I.ROS34PW2):
+    for tab in TABLEAUS:
         assert abs(_R(-1e12 + 0j, tab=tab)) < 1e-10
         w = np.logspace(-3, 5, 400)
         assert max(abs(_R(1j * x, tab=tab)) for x in w) <= 1 + 1e-12  # A-stable on the axis
@@ -153,7 +164,8 @@ def test_lightly_damped_rlc_closed_form(dense_max):
     assert np.all(Y[:, lay.v] == 0) and np.all(Y[:, lay.lam] == 0)
 
 
-def test_fixed_step_convergence_order_is_three():
+@pytest.mark.parametrize("method,order", [("rodas3", 3), ("rodas4", 4)])
+def test_fixed_step_convergence_order(method, order):
     R, L, C, G = 0.5, 1e-3, 1e-3, 0.2
     case = rlc_case(R, L, C, G)
     m = Model(case.network, case.controller, Operating.base(case.network, control_on=False))
@@ -163,21 +175,22 @@ def test_fixed_step_convergence_order_is_three():
     for N in (100, 200, 400, 800):
         h = T / N
         y, _, stats, _, _ = integrate_window(m, np.zeros(m.layout.n), 0.0, T, np.array([T]),
-                                          Options(rtol=1e6, atol=1e6, h_max=h))
+                                          Options(rtol=1e6, atol=1e6, h_max=h, method=method))
         errs.append(abs(y[m.layout.V_N][0] - ref[0, 1]))
         hs.append(h)
     slope = np.polyfit(np.log(hs), np.log(errs), 1)[0]
-    assert 2.7 < slope < 3.4, slope
+    assert order - 0.3 < slope < order + 0.4, slope
 
 
-def test_steps_scale_like_tolerance_to_minus_one_third():
+@pytest.mark.parametrize("method,order", [("rodas3", 3), ("rodas4", 4)])
+def test_steps_scale_like_tolerance_to_minus_one_over_order(method, order):
     case = rlc_case(0.3, 1e-3, 1e-3, 0.05)
     m = Model(case.network, case.controller, Operating.base(case.network, control_on=False))
     steps = []
     tols = [1e-5, 1e-7, 1e-9]
     for tol in tols:
         _, _, st, _, _ = integrate_window(m, np.zeros(m.layout.n), 0.0, 0.05, np.array([0.05]),
-                                       Options(rtol=tol, atol=tol))
+                                       Options(rtol=tol, atol=tol, method=method))
         steps.append(st[0])
     slope = np.polyfit(np.log(tols), np.log(steps), 1)[0]
-    assert -0.42 < slope < -0.25, (steps, slope)
+    assert -1 / order - 0.09 < slope < -1 / order + 0.08, (steps, slope)

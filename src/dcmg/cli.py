@@ -183,9 +183,10 @@ def cases_cmd():
 @click.option("--format", "fmt", type=click.Choice(["csv", "parquet"]), default="csv",
               show_default=True, help="Time-series table format.")
 @_tolerances
-@click.option("--method", type=click.Choice(["auto", "rodas3", "ros34pw2", "radau", "bdf"]),
+@click.option("--method", type=click.Choice(["auto", "rodas4", "rodas3", "ros34pw2", "radau",
+                                            "bdf"]),
               default="auto", show_default=True,
-              help="Integrator: dcmg's Rosenbrock methods (auto = rodas3), or scipy's Radau or "
+              help="Integrator: dcmg's Rosenbrock methods (auto = rodas4), or scipy's Radau or "
                    "BDF with the same analytic Jacobian as a cross-check (slower).")
 @click.option("--max-steps", type=click.IntRange(min=1), default=1_000_000, show_default=True,
               help="Step limit per event window.")

@@ -79,7 +79,7 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
     progress : callable, optional
         Called as ``progress(t, t_end)`` after each event window.
     method : str
-        ``auto`` (default), ``rodas3``, ``ros34pw2``, or scipy's ``radau`` / ``bdf`` as
+        ``auto`` (default: ``rodas4``), ``rodas3``, ``ros34pw2``, or scipy's ``radau`` / ``bdf`` as
         cross-checks (:mod:`dcmg.integrate`).
     max_steps : int
         Step limit per event window.
