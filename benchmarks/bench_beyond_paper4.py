@@ -41,7 +41,7 @@ def peers(label, case, tr, wall, t, reference: bool):
     print(f"\n  {label}, peers with the same analytic Jacobian:")
     print(f"  {'integrator':16s} {'wall [s]':>9s} {'x dcmg':>8s}" + ("" if ref is None else
                                                                   f" {'deviation':>10s}"))
-    rows = [("dcmg Rodas3", wall, tr.y)]
+    rows = [("dcmg Rodas4", wall, tr.y)]
     for name, f in runs.items():             # best of 2 (the first call also warms caches)
         out = [f() for _ in range(2)]
         Y, st = min(out, key=lambda r: r[1]["wall_s"])

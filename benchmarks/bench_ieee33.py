@@ -69,7 +69,7 @@ def main():
     print(f"1. full scenario 0-100 s: {st['wall_s']:.2f} s ({st['steps']} steps, {st['rhs_evals']} RHS,"
           f" {st['jac_evals']} Jacobians); target under 5 s: {'met' if st['wall_s'] < 5 else 'NOT met'}")
     print("2. t = 20-22 s after the first load event, same initial state:")
-    print(f"{'':30s}{'dcmg Rodas3':>14s}{'scipy BDF (FD jac)':>21s}{'ratio':>9s}")
+    print(f"{'':30s}{'dcmg Rodas4':>14s}{'scipy BDF (FD jac)':>21s}{'ratio':>9s}")
     print(f"{'wall time [s]':30s}{t_d:14.4f}{t_b:21.3f}{t_b / t_d:8.0f}x")
     print(f"{'rhs evaluations':30s}{int(sd[2]):14d}{sb.nfev:21d}")
     print(f"{'Jacobian evaluations':30s}{int(sd[3]):14d}{sb.njev:21d}")

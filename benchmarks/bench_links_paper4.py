@@ -6,8 +6,8 @@ Prints, side by side in one run:
   inside the compiled integrator (``dcmg.simulate``; also with 50 % packet loss and with 20 ms
   jitter and a 50 ms delay);
 - the usual way to simulate sampled links, restarting the integrator at every sample:
-  dcmg's own Rodas3 window by window, scipy BDF and Radau with the analytic Jacobian, and SUNDIALS
-  CVODE (scikit-sundae, n/a when it is not installed), each restarted at every sampling instant
+  dcmg's own integrator (Rodas4) window by window, scipy BDF and Radau with the analytic Jacobian,
+  and SUNDIALS CVODE (scikit-sundae, n/a when it is not installed), each restarted at every sampling instant
   with the copies updated in between (the same model, the same packets).
 
 Each restarted run's largest deviation from dcmg's sampled run is printed (normalized per state).
@@ -142,7 +142,7 @@ def main():
     print(f"  {'dcmg (packets in the loop)':34s} {wall:9.4f} {1.0:7.1f}x {0.0:10.1e}")
     scale = np.maximum(np.max(np.abs(tr.y), axis=0), 1e-3)
     peers = ["dcmg", "BDF", "Radau"] + (["CVODE"] if cvode_available() else [])
-    names = {"dcmg": "dcmg Rodas3, restarted", "BDF": "scipy BDF+J, restarted",
+    names = {"dcmg": "dcmg Rodas4, restarted", "BDF": "scipy BDF+J, restarted",
              "Radau": "scipy Radau+J, restarted", "CVODE": "CVODE+J, restarted"}
     for p in peers:
         Y, w, _ = restarted(sampled, t, p)

@@ -1,6 +1,6 @@
 """Benchmark: the full paper4 scheme-4 scenario (0-400 s, 8 events).
 
-dcmg's simulator (Rodas3, analytic Jacobian, compiled step loop) against
+dcmg's simulator (Rodas4, analytic Jacobian, compiled step loop) against
 ``scipy.integrate.solve_ivp(method="BDF")`` with its finite-difference Jacobian, at the same
 tolerances, on the same model (both call dcmg's compiled right-hand side, so the comparison is of the
 integrators), the same event windows and the same output grid. Accuracy of both is measured against a
@@ -68,9 +68,9 @@ def main():
     print(f"reference: scipy Radau, analytic Jacobian, rtol = atol = 1e-10 ({sref['wall_s']:.1f} s); "
           f"it agrees with dcmg at 1e-11 to {d_refcheck['normalized']:.1e} (normalized)")
     print()
-    cols = ["dcmg Rodas3", "scipy BDF (FD jac)", *peers, *(() if "CVODE+J" in peers else ("CVODE+J",))]
-    stats = {"dcmg Rodas3": so, "scipy BDF (FD jac)": sb} | {k: v[1] for k, v in peer.items()}
-    devs = {"dcmg Rodas3": d_ours, "scipy BDF (FD jac)": d_base} | d_peer
+    cols = ["dcmg Rodas4", "scipy BDF (FD jac)", *peers, *(() if "CVODE+J" in peers else ("CVODE+J",))]
+    stats = {"dcmg Rodas4": so, "scipy BDF (FD jac)": sb} | {k: v[1] for k, v in peer.items()}
+    devs = {"dcmg Rodas4": d_ours, "scipy BDF (FD jac)": d_base} | d_peer
     w, cw = 28, 20
     print(f"{'':{w}s}" + "".join(f"{c:>{cw}s}" for c in cols))
 
