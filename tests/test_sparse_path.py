@@ -190,3 +190,17 @@ def test_cross_check_methods_agree_with_the_default(method):
     scale = np.maximum(np.abs(ref.y).max(0), 1e-3)
     assert np.max(np.abs(run.y - ref.y) / scale) < 1e-4
     assert method.upper()[:3] in run.stats["method"].upper()
+
+
+def test_refined_path_without_a_full_lu_halves_the_step(monkeypatch):
+    """Where the full LU is too large to keep, a step whose refinement fails is retried smaller;
+    the answer is the full LU's all the same."""
+    monkeypatch.setattr(I, "FULL_OPS_MAX", 0)
+    m, y0, w = _feeder_window(40, 0)
+    o = Options(rtol=1e-3, atol=1e-3, solver="refined")
+    assert I.plan(m, o).full is None
+    r = integrate_window(m, y0, w.start, w.start + 200.0, np.array([w.start + 200.0]), o)
+    q = integrate_window(m, y0, w.start, w.start + 200.0, np.array([w.start + 200.0]),
+                         Options(rtol=1e-3, atol=1e-3, solver="sparse"))
+    assert r.status == 0 and r.stats[8] > 0 and r.stats[7] == 0
+    np.testing.assert_allclose(r.y, q.y, rtol=1e-3, atol=1e-2)

@@ -196,13 +196,18 @@ STATUS = {int(s): s.message for s in Status}
 
 #: the counters of a window: accepted and rejected steps, right-hand sides, Jacobians, LU
 #: factorizations, steps retried because a static pivot was too small (:mod:`dcmg.sparselu`),
-#: iterative-refinement iterations and factorizations of the full LU (:class:`Plan`)
+#: iterative-refinement iterations, factorizations of the full LU (:class:`Plan`), and steps
+#: retried with half the size because refinement did not converge and no full LU was kept
 STAT_NAMES = ("steps", "rejected_steps", "rhs_evals", "jac_evals", "lu_decompositions",
-              "pivot_retries", "refinements", "full_lu")
+              "pivot_retries", "refinements", "full_lu", "refinement_retries")
 #: refinement iterations per solve before a step falls back to the full LU, and the target: the
 #: weighted RMS norm of the last correction, as a fraction of the local error tolerance
 MAX_REFINE = 8
 KAPPA = 1e-3
+#: the largest full LU (multiply-adds) kept as the refinement's fallback; its operation lists
+#: take 16 bytes per multiply-add (10,000 buses: 38 million, 600 MB). Above it a step where
+#: refinement does not converge is retried with half the size.
+FULL_OPS_MAX = 4_000_000
 
 
 @dataclass
@@ -432,7 +437,7 @@ def rosenbrock(y0, t0, t1, t_out, rtol, atol, wmov, h_max, max_steps,
                kind, sperm, sjmap, sdiag, sptr, sdpos, slpos, slrow, slcol, supos, surow, sucol,
                soptr, sopt, sopu, slast, snol,
                fperm, fjmap, fdiag, fptr, fdpos, flpos, flrow, flcol, fupos, furow, fucol,
-               foptr, fopt, fopu, flast, fnol, kappa, drow, dcol, dent,
+               foptr, fopt, fopu, flast, fnol, has_full, kappa, drow, dcol, dent,
                rx, pos, tau, brk, hcols, Ht, Hy, Hf, hn,
                Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc, J0, Jind, Jptr,
                nlpos):
@@ -465,7 +470,7 @@ def rosenbrock(y0, t0, t1, t_out, rtol, atol, wmov, h_max, max_steps,
     n = y0.size
     ns = tm.size
     Y = np.empty((t_out.size, n))
-    stats = np.zeros(8, np.int64)
+    stats = np.zeros(9, np.int64)
     y = y0.copy()
     t = t0
     k = 0
@@ -605,7 +610,12 @@ def rosenbrock(y0, t0, t1, t_out, rtol, atol, wmov, h_max, max_steps,
                         ok = True
                         break
                 if not ok:                # switch this step to the full LU and redo it
-                    h_full = h
+                    if has_full:
+                        h_full = h
+                    else:                 # or, without one, retry with half the step
+                        stats[8] += 1
+                        h = 0.5 * h
+                        last_rejected = True
                     restart = True
                     break
                 U[i] = x
@@ -745,25 +755,26 @@ class Plan(NamedTuple):
         if self.kind == 0:
             one = np.zeros(1, np.int64)
             none = (_Z, _Z, _Z, one) + (_Z,) * 7 + (one,) + (_Z,) * 4
-            return (0, *none, *none, kappa, _Z, _Z, _Z)
+            return (0, *none, *none, False, kappa, _Z, _Z, _Z)
         s = self.sym
         f = self.full if self.full is not None else s
-        return (self.kind, *s.arrays(), *f.arrays(), kappa,
+        return (self.kind, *s.arrays(), *f.arrays(), self.full is not None, kappa,
                 *(self.left_out if self.kind == 2 else (_Z, _Z, _Z)))
 
 
 _SYMBOLIC: dict = {}
 
 
-def _symbolic(model, keep: np.ndarray | None) -> SLU.Symbolic:
-    """The sparse LU's symbolic analysis for ``model``'s Jacobian pattern (cached by pattern)."""
+def _symbolic(model, keep: np.ndarray | None, ops: bool = True) -> SLU.Symbolic:
+    """The sparse LU's symbolic analysis for ``model``'s Jacobian pattern (cached by pattern);
+    ``ops=False``: without the operation lists, for a cost estimate."""
     ind, ptr = model._jac_indices, model._jac_indptr
     key = (model.layout.n, hash(ind.tobytes()), hash(ptr.tobytes()),
            None if keep is None else hash(keep.tobytes()))
-    if key not in _SYMBOLIC:
+    if key not in _SYMBOLIC or (ops and not _SYMBOLIC[key].has_ops):
         if len(_SYMBOLIC) >= 32:
             _SYMBOLIC.pop(next(iter(_SYMBOLIC)))
-        _SYMBOLIC[key] = SLU.analyse(ind, ptr, model.layout.n, keep)
+        _SYMBOLIC[key] = SLU.analyse(ind, ptr, model.layout.n, keep, ops=ops)
     return _SYMBOLIC[key]
 
 
@@ -804,16 +815,17 @@ def plan(model, opts: Options) -> Plan:
     tab = RODAS4 if method == "auto" else METHODS[method]
     if opts.solver == "dense" or (opts.solver == "auto" and model.layout.n <= opts.dense_max):
         return Plan(tab, 0, None)
-    full = _symbolic(model, None)
+    full = _symbolic(model, None, ops=False)
     cross = inter_dg_couplings(model) if opts.solver != "sparse" else np.zeros(0, bool)
     if cross.any():
         split = _symbolic(model, ~cross)
         if opts.solver == "refined" or _cost(full) > 4.0 * _cost(split):
             e = np.flatnonzero(cross)
             col = np.repeat(np.arange(model.layout.n), np.diff(model._jac_indptr))
-            return Plan(tab, 2, split, full, (model._jac_indices[e].astype(np.int64),
-                                              col[e].astype(np.int64), e.astype(np.int64)))
-    return Plan(tab, 1, full)
+            fb = _symbolic(model, None) if SLU.flops(full) <= FULL_OPS_MAX else None
+            return Plan(tab, 2, split, fb, (model._jac_indices[e].astype(np.int64),
+                                            col[e].astype(np.int64), e.astype(np.int64)))
+    return Plan(tab, 1, _symbolic(model, None))
 
 
 # --- one window --------------------------------------------------------------------------------

@@ -76,6 +76,11 @@ class Symbolic(NamedTuple):
     def nnz(self) -> int:
         return int(self.ind.size)
 
+    @property
+    def has_ops(self) -> bool:
+        """Whether the operation lists were built (``analyse(..., ops=True)``)."""
+        return self.optr.size == self.lpos.size + 1
+
     def arrays(self) -> tuple:
         """The arrays the compiled integrator takes, in its order."""
         return (self.perm, self.jmap, self.diag, self.ptr, self.dpos, self.lpos, self.lrow,
@@ -204,11 +209,12 @@ def ordering(pattern: sp.spmatrix) -> np.ndarray:
 
 
 def analyse(indices: np.ndarray, indptr: np.ndarray, n: int, keep: np.ndarray | None = None,
-            perm: np.ndarray | None = None) -> Symbolic:
+            perm: np.ndarray | None = None, ops: bool = True) -> Symbolic:
     """Symbolic factorization of ``W = d I - J`` for the CSC pattern ``(indices, indptr)`` of
     ``J`` (entries in ``J``'s data order; the whole diagonal is added). ``keep``: a mask of the
     entries that enter ``W`` (default all; the others get ``jmap = -1``); ``perm`` default
-    :func:`ordering`."""
+    :func:`ordering`; ``ops=False`` skips the factorization's operation lists (one entry per
+    multiply-add: a cost estimate needs only the pattern, :func:`flops`)."""
     indices = np.asarray(indices, np.int64)
     indptr = np.asarray(indptr, np.int64)
     keep = np.ones(indices.size, bool) if keep is None else np.asarray(keep, bool)
@@ -230,7 +236,10 @@ def analyse(indices: np.ndarray, indptr: np.ndarray, n: int, keep: np.ndarray | 
     upos = np.flatnonzero(q > dpos[rows])
     upos = upos[np.lexsort((upos, -rows[upos]))]
     i64 = np.int64
-    optr, opt, opu, last = _ops(rptr, rind, dpos, n)
+    if ops:
+        optr, opt, opu, last = _ops(rptr, rind, dpos, n)
+    else:
+        optr, opt, opu, last = (np.zeros(0, i64),) * 4
     nol = np.flatnonzero(dpos == rptr[:-1]).astype(i64)
     return Symbolic(perm, rptr, rind, dpos, jmap.astype(i64), dpos[inv].astype(i64),
                     lpos.astype(i64), rows[lpos].astype(i64), rind[lpos].astype(i64),
