@@ -274,7 +274,7 @@ def cpl_sweep_cmd(case, scheme, sets, shares, no_simulate, no_limit, out, as_jso
     """Turn a growing share of every load of CASE into constant power (same demand at V_n) and
     report, per share, the equilibrium's loadability limit, the rightmost mode and the scenario's
     containment and sharing, and the share where small-signal stability is lost. paper4 Scheme 4
-    with 11 shares takes about 12 s."""
+    with 11 shares takes about 14 s."""
     from pathlib import Path
 
     from .analysis.constant_power import cpl_sweep
@@ -322,7 +322,7 @@ def converter_sweep_cmd(case, scheme, sets, f_v, no_simulate, out, as_json):
     and sweep the voltage-loop bandwidth: per bandwidth the rightmost mode and the fast
     subsystem's slowest time constant epsilon (Assumption 2) beside the zero-order model's, the
     bandwidth below which the inner loops slow it by more than 10 %, and the scenario with either
-    converter model. paper4 Scheme 4 with the defaults takes about 5 s."""
+    converter model. paper4 Scheme 4 with the defaults takes about 6 s."""
     from pathlib import Path
 
     from .analysis.inner_loops import converter_sweep
@@ -375,8 +375,8 @@ def delay_margin_cmd(case, scheme, sets, d_max, no_simulate, out, as_json):
     """The common transport delay of every communication link at which CASE loses small-signal
     stability: rightmost roots of the delayed characteristic equation over a scan of delays, then
     bisection, and nudged simulations with the delayed links just below and above the margin.
-    paper4 Scheme 4 takes about 5 s (no margin up to 10 s); with --set controller.tau_d=0.2
-    about 11 s (a margin of 0.79 s, checked by simulation)."""
+    paper4 Scheme 4 takes about 6 s (no margin up to 10 s); with --set controller.tau_d=0.2
+    about 10 s (a margin of 0.79 s, checked by simulation)."""
     from pathlib import Path
 
     from .analysis.delays import delay_margin
@@ -791,7 +791,7 @@ def generate_cmd(buses, dgs, meshed, seed, t_end, out):
 @click.option("--only", default=None, help="Comma-separated case studies: CS1,CS2,CS3,CS4,INTRO,BEYOND.")
 @click.option("--quick", is_flag=True,
               help="Coarser certificate grids and sweeps (measured on a 2-core machine, warm: "
-                   "about 75 s instead of 120 s).")
+                   "about 70 s instead of 115 s).")
 @click.option("--no-sensitivity", is_flag=True,
               help="Skip rerunning the unreproduced claims under the alternative completions.")
 @_guard

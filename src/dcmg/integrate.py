@@ -1,6 +1,6 @@
 """Stiff integrators: linearly implicit Rosenbrock methods with the model's analytic Jacobian,
-written once (one compiled step loop, a tableau object, two linear solvers), and scipy's Radau and
-BDF as cross-check methods.
+written once (one compiled step loop, a tableau object, three linear solvers), and scipy's Radau
+and BDF as cross-check methods.
 
 Why Rosenbrock methods, written here: the grids couple lightly damped LC modes (kHz on feeders) with
 controller modes of seconds and a leakage mode of 1e5 s. The integrator must be L-stable (strong
@@ -24,7 +24,7 @@ Methods (:data:`METHODS`; ``Options.method``):
 - ``ros34pw2`` (Rang & Angermann, BIT 45, 2005): 4 stages, order 3 (embedded 2), stiffly accurate,
   L-stable, and a *W-method*: it keeps order 3 with any matrix in place of the Jacobian (Rodas3
   drops to order 1). Selectable; used with the exact Jacobian. (Left out of ``W``, the inter-DG
-  couplings below made it 1,000 times less accurate than its tolerance on feeders: the W-method's
+  couplings below made it 100-1,000 times less accurate than its tolerance on feeders: the W-method's
   error constants grow with the stiff part, so dcmg refines the solves instead.)
 - ``auto`` (default): ``rodas4``.
 - ``radau``, ``bdf``: scipy's ``solve_ivp`` given the same analytic sparse Jacobian, through the same
@@ -36,7 +36,8 @@ entries per link) fill the LU in: a ring of 1,000 DGs over a 10,000-bus feeder m
 factorization cost 38 million multiply-adds instead of 40 thousand. Where the fill would make a
 step's linear algebra more than four times dearer, ``W`` is factored without them and every solve
 is refined (the splitting iteration, to a thousandth of the local error tolerance) to the solve
-with the exact ``W``; a step where it does not converge (very large steps) uses the full LU.
+with the exact ``W``; a step where it does not converge (very large steps) uses the full LU, or,
+where that is too large to keep (:data:`FULL_OPS_MAX`), is retried with half the size.
 
 Every Rosenbrock method is used in the transformed form of Hairer & Wanner (II, sec. IV.7),
 computed from its standard tables by :class:`Tableau` (``a = alpha Gamma^-1``, ``C = diag(1/gamma)
