@@ -169,14 +169,6 @@ METHODS = {"rodas3": RODAS3, "ros34pw2": ROS34PW2, "rodas4": RODAS4}
 METHOD_NAMES = ("auto", "rodas3", "rodas4", "ros34pw2", "radau", "bdf")
 
 
-def rodas3_tableau() -> dict[str, np.ndarray]:
-    """Rodas3's coefficients, standard and transformed (kept for the tests of its tableau)."""
-    T = RODAS3.transformed
-    Gi = np.linalg.inv(RODAS3.Gamma)
-    return {"alpha": RODAS3.alpha, "Gamma": RODAS3.Gamma, "b": RODAS3.b, "b_hat": RODAS3.b_hat,
-            "a": T["a"], "C": T["C"], "m": T["m"], "m_hat": RODAS3.b_hat @ Gi}
-
-
 class Status(enum.IntEnum):
     """How a window's integration ended."""
 
