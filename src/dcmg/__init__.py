@@ -10,6 +10,8 @@ Public API::
     cps = dcmg.cpl_sweep(case)           # ConstantPowerSweep: a growing constant-power share
     cvs = dcmg.converter_sweep(case)     # ConverterSweep: averaged converters, voltage-loop bandwidth
     dm = dcmg.delay_margin(case)         # DelayMargin: the common link delay that destabilizes
+    pr = dcmg.probe(case)                # Probe: random far initial states, the global claim tested
+    st = dcmg.study("study.toml")        # StudyResult: sweeps and Monte Carlo, serial or on Dask
 """
 
 from .analysis.certificate import certify
@@ -19,6 +21,7 @@ from .analysis.delays import delay_eig, delay_margin
 from .analysis.eigen import eig, sweep
 from .analysis.equilibrium import equilibrium
 from .analysis.inner_loops import converter_sweep, with_converter
+from .analysis.probe import probe
 from .case import Case
 from .casefile import load_case
 from .cases import builtin_names
@@ -36,6 +39,7 @@ from .results import (
     EigenResult,
     Equilibrium,
     NotApplicable,
+    Probe,
     SweepResult,
     Trajectory,
 )
@@ -64,9 +68,9 @@ __all__ = [
     "Case", "CaseStudy1", "Certificate", "Comparison", "ConstantPowerSweep", "ConverterSweep",
     "DcmgError", "DelayMargin", "DelayModes",
     "EigenResult", "Equilibrium",
-    "InputError", "ModelError", "NonUniqueEquilibrium", "NotApplicable", "SolverError",
+    "InputError", "ModelError", "NonUniqueEquilibrium", "NotApplicable", "Probe", "SolverError",
     "SweepResult", "Trajectory", "__version__", "case_study_1", "cases", "certify", "compare",
     "converter_sweep", "cpl_sweep", "delay_eig", "delay_margin", "eig", "equilibrium", "generate",
-    "import_case", "load_case", "simulate",
+    "import_case", "load_case", "probe", "simulate",
     "stability_limit", "sweep", "with_constant_power", "with_converter",
 ]

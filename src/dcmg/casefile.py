@@ -320,7 +320,9 @@ def set_path(raw: dict, path: str, value: Any, source: str, origin: str = "--set
     """Set ``value`` at dotted ``path`` in the raw case dictionary (validated against the schema).
 
     Paths: ``controller.<field>``, ``scale.<field>``, ``scenario.t_end``, ``case.V_n``,
-    ``per_unit.<R|L>``, ``<bus|line|dg|load>.<name>.<field>``, ``communication.<field>``.
+    ``per_unit.<R|L>``, ``<bus|line|dg|load>.<name>.<field>``, ``communication.<field>``,
+    ``event.<index>.<field>`` (events by their 0-based index in the file, as validation errors
+    name them: ``event.1.factor`` is the second ``[[event]]``'s factor).
     """
     if not isinstance(path, str):
         raise InputTypeError(f"{source}: {origin} {path!r}: a parameter path is a dotted string")
@@ -350,8 +352,20 @@ def set_path(raw: dict, path: str, value: Any, source: str, origin: str = "--set
             )
         match[0][parts[2]] = value
         return
+    if head == "event" and len(parts) == 3:     # events have no names: their index in the file
+        items = raw.get("event", [])
+        if not (parts[1].isdigit() and int(parts[1]) < len(items)):
+            raise InputError(f"{bad}: no event {parts[1]!r}: events are addressed by their index "
+                             f"in the file, 0 to {len(items) - 1}" if items else
+                             f"{bad}: the case has no [[event]]")
+        fields = _model_fields(EventIn)
+        if parts[2] not in fields:
+            raise InputError(f"{bad}: unknown field '{parts[2]}' for an event "
+                             f"(known: {', '.join(sorted(set(fields.values())))})")
+        items[int(parts[1])][parts[2]] = value
+        return
     known = ", ".join([f"{t}.<field>" for t in _TABLES] + [f"{t}.<name>.<field>" for t in _LISTS
-                                                            if t != "event"])
+                                                            if t != "event"] + ["event.<index>.<field>"])
     raise InputError(f"{bad}: unknown path (known forms: {known})")
 
 

@@ -410,6 +410,79 @@ def delay_margin_cmd(case, scheme, sets, d_max, no_simulate, out, as_json):
     click.echo(f"results in {out}/ (delay_margin.csv, delay_margin.json, delay_margin.png)")
 
 
+def _group_values(value: str, keys, what: str) -> dict[str, float]:
+    """``KEY=NUMBER,KEY=NUMBER`` into a dict (one-line InputError naming the bad item)."""
+    out = {}
+    for item in str(value).split(","):
+        key, eq, num = item.partition("=")
+        key = key.strip()
+        if not eq or key not in keys:
+            raise InputError(f"{what} {item.strip()!r}: give GROUP=NUMBER pairs, GROUP one of "
+                             f"{', '.join(keys)}")
+        try:
+            out[key] = float(num)
+        except ValueError:
+            raise InputError(f"{what} {item.strip()!r}: {num.strip()!r} is not a number") from None
+    return out
+
+
+@cli.command("probe")
+@click.argument("case")
+@click.option("--scheme", "-s", default=None, help="Variant of the case (paper4: 1..5, pi).")
+@click.option("--set", "sets", multiple=True, metavar="PATH=VALUE", help=SET_HELP)
+@click.option("--samples", type=click.IntRange(1, 100_000), default=16, show_default=True,
+              help="Random initial states.")
+@click.option("--box", default=None, metavar="GROUP=HALF,...",
+              help="Half-widths of the box around the equilibrium in units of each state's scale "
+                   "(default I=1,V=0.5,v=1,lambda=2,zeta=2,x=0: currents in ratings, voltages in "
+                   "V_n, v in D; docs/studies.md).")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--t-end", type=float, default=None,
+              help="Length of each run [s] (default: 10 slowest time constants, 10 s to 1e7 s).")
+@click.option("--reach-tol", type=float, default=1e-3, show_default=True,
+              help="Final scaled RMS distance below which a sample has reached the equilibrium.")
+@click.option("--no-certificate", is_flag=True, help="Skip the certificate set beside.")
+@click.option("--out", "out", default=None, type=click.Path(file_okay=False),
+              help="Output directory (default: out/probe-<case>-<scheme>).")
+@click.option("--json", "as_json", is_flag=True, help="Print probe.json to stdout.")
+@_guard
+def probe_cmd(case, scheme, sets, samples, box, seed, t_end, reach_tol, no_certificate, out,
+              as_json):
+    """Probe the global stability claim of Theorem 2 on CASE: random initial states of every
+    electrical and controller state in a box far from the equilibrium, each simulated to
+    convergence; how many reach the equilibrium, their fitted exponential rate beside the
+    linearization's slowest rate, and the certificate's verdict and rate for the same case.
+    paper4 Scheme 5 with 16 samples takes about 5 s."""
+    from pathlib import Path
+
+    from .analysis.probe import DEFAULT_BOX, probe
+    from .io import check_output_dir, to_json
+
+    c = _load(case, scheme, sets)
+    bx = _group_values(box, tuple(DEFAULT_BOX), "--box") if box else None
+    out = Path(out) if out else Path("out") / ("probe-" + c.name
+                                                + (f"-{c.variant}" if c.variant else ""))
+    check_output_dir(out)
+    pr = probe(c, samples=samples, box=bx, seed=seed, t_end=t_end, reach_tol=reach_tol,
+               certificate=not no_certificate)
+    pr.save(out)
+    if as_json:
+        click.echo(to_json(pr.to_dict()))
+        return
+    m = pr.metrics()
+    click.echo(f"{c.label}: {m['reached']}/{m['samples']} initial states reached the equilibrium "
+               f"within {m['t_end']:.3g} s (final distance <= {reach_tol:g}; {m['failed']} failed)")
+    click.echo(f"  fitted rate {m['rate_min']:.3g} .. {m['rate_max']:.3g} 1/s (median "
+               f"{m['rate_median']:.3g}); linearization's slowest rate {m['eig_rate']:.3g} 1/s; "
+               f"largest overshoot {m['overshoot_max']:.3g}x the initial distance")
+    if m["certificate_passed"] is not None:
+        click.echo(f"  certificate: {'passed' if m['certificate_passed'] else 'not passed'} "
+                   f"(Assumption 4 {m['assumption4']}); Theorem 2 rate {m['certificate_rate']:.3g} "
+                   f"1/s globally, {m['certificate_rate_at_equilibrium']:.3g} 1/s at the "
+                   "equilibrium")
+    click.echo(f"results in {out}/ (probe.json, samples.csv, distance.csv, probe.png)")
+
+
 @cli.command("compare")
 @click.argument("case")
 @click.option("--controllers", "-c", default=",".join(("nested", "predecessor", "droop",

@@ -60,7 +60,7 @@ def _consensus_start(case: Case) -> tuple[np.ndarray, np.ndarray]:
 def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None = None,
              rtol: float = 1e-6, atol: float | dict = 1e-6, h_max: float = np.inf,
              progress: Callable[[float, float], None] | None = None, method: str = "auto",
-             max_steps: int = 1_000_000) -> Trajectory:
+             max_steps: int = 1_000_000, y0: np.ndarray | None = None) -> Trajectory:
     """Simulate ``case`` through its scenario.
 
     Parameters
@@ -83,6 +83,10 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
         cross-checks (:mod:`dcmg.integrate`).
     max_steps : int
         Step limit per event window.
+    y0 : array, optional
+        Initial state over the model's layout (``Layout.of(case.network)``, SI units), instead of
+        the scenario's start; the receivers' copies of sampled links start from their senders'
+        values whatever ``y0`` holds for them. Used by :func:`dcmg.probe`.
 
     Returns
     -------
@@ -143,6 +147,15 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
         y = equilibrium_of(Model(net, ctrl, normal_operation(case)))["y"]
     else:
         y = network_steady_state(m0)
+    if y0 is not None:
+        try:
+            y0 = np.array(y0, dtype=float).ravel()
+        except (TypeError, ValueError):
+            raise InputError(f"{case.source}: y0 = {y0!r:.60}: must be numbers") from None
+        if y0.shape != y.shape or not np.all(np.isfinite(y0)):
+            raise InputError(f"{case.source}: y0: need {y.size} finite numbers (the state "
+                             f"layout), got {y0.size}")
+        y = y0
     start = _consensus_start(case) if scen.lambda0 == "equilibrium" else None
     started = False
     lay0 = m0.layout

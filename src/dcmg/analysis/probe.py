@@ -1,0 +1,217 @@
+"""Global-stability probe: random initial states far from the equilibrium, simulated to convergence.
+
+Theorem 2 of the paper claims global exponential stability of the equilibrium under Assumptions 1, 2
+and 4. The certificate (:func:`dcmg.certify`) checks the assumptions; this probe checks the claim
+itself, empirically: it draws initial states uniformly from a box around the equilibrium (every
+electrical and controller state, in units of its natural scale), simulates each with the topology of
+normal operation (no events, control active from t = 0) and measures the scaled distance to the
+equilibrium over time. A sample *reaches* the equilibrium when its final distance is below
+``reach_tol``; its *rate* is the slope of ``-log(distance)`` fitted over its tail. The linearization's
+slowest rate and the certificate's verdict and rate for the same case are set beside (docs/studies.md,
+The global-stability probe).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..case import Case, require_case, require_number
+from ..errors import InputError, SolverError
+from ..events import Scenario, normal_operation
+from ..model import Layout, Model
+
+#: the box's half-widths per state group, in units of each state's scale (see :func:`state_scales`)
+DEFAULT_BOX = {"I": 1.0, "V": 0.5, "v": 1.0, "lambda": 2.0, "zeta": 2.0, "x": 0.0}
+#: which blocks of the state vector each box group covers
+GROUPS = {"I": ("I_G", "I_E", "i_L"), "V": ("V_N", "v_C"), "v": ("v",), "lambda": ("lambda",),
+          "zeta": ("zeta",), "x": ("x_v", "x_c")}
+
+
+def state_scales(case: Case) -> np.ndarray:
+    """The natural scale of every state [SI units]: DG and inductor currents their DG's rating, line
+    currents the mean rating, voltages V_n, the inner integrator ``v`` the band half-width D,
+    lambda and zeta 1 (per unit of the rating), the converters' loop integrators 1."""
+    net, ctrl = case.network, case.controller
+    lay = Layout.of(net)
+    s = np.ones(lay.n)
+    s[lay.I_G] = net.I_rated
+    s[lay.I_E] = float(np.mean(net.I_rated))
+    s[lay.V_N] = ctrl.V_n
+    s[lay.v] = ctrl.D
+    if lay.n_cv:
+        s[lay.slice("i_L")] = net.I_rated[net.converter.idx]
+        s[lay.slice("v_C")] = ctrl.V_n
+    return s
+
+
+def _box_vector(case: Case, box: dict) -> np.ndarray:
+    lay = Layout.of(case.network)
+    r = np.zeros(lay.n)
+    for g, blocks in GROUPS.items():
+        for b in blocks:
+            if b in lay.blocks:
+                r[lay.slice(b)] = box[g]
+    return r
+
+
+def check_box(box: dict | None, where: str) -> dict:
+    """The probe's box: :data:`DEFAULT_BOX` updated with ``box`` (group -> half-width >= 0)."""
+    out = dict(DEFAULT_BOX)
+    if box is None:
+        return out
+    if not isinstance(box, dict):
+        raise InputError(f"{where}: box = {box!r:.60}: must be a table of group = half-width "
+                         f"({', '.join(DEFAULT_BOX)})")
+    for k, v in box.items():
+        if k not in DEFAULT_BOX:
+            raise InputError(f"{where}: box.{k}: unknown state group (one of "
+                             f"{', '.join(DEFAULT_BOX)})")
+        require_number(v, f"box.{k}", where)
+        if not (np.isfinite(v) and 0 <= v <= 1e3):
+            raise InputError(f"{where}: box.{k} = {v!r}: must be in [0, 1000] (units of the "
+                             "state's scale)")
+        out[k] = float(v)
+    return out
+
+
+def initial_states(case: Case, y_eq: np.ndarray, samples: int, box: dict, seed: int
+                   ) -> np.ndarray:
+    """``samples`` initial states drawn uniformly from the box around ``y_eq`` (seeded).
+
+    States held in normal operation keep their equilibrium value, and each conserved sum of a
+    controller (:meth:`ControllerType.invariants`) is projected back to its equilibrium value, so
+    that the equilibrium is the one every sample should reach.
+    """
+    m = Model(case.network, case.controller, normal_operation(case))
+    half = _box_vector(case, box) * state_scales(case)
+    half[m.held] = 0.0
+    if m.layout.n_rx:
+        half[m.layout.slice("rx")] = 0.0
+    rng = np.random.default_rng(seed)
+    Y = y_eq + half * rng.uniform(-1.0, 1.0, size=(samples, y_eq.size))
+    for _, cols, w in m.invariants:
+        w = np.asarray(w, float)
+        dev = (Y[:, cols] - y_eq[cols]) @ w
+        Y[:, cols] -= np.outer(dev / (w @ w), w)
+    return Y
+
+
+def fit_rate(t: np.ndarray, d: np.ndarray, floor: float) -> float:
+    """Exponential rate [1/s] of ``d(t)``: the least-squares slope of ``-log d`` over the tail,
+    from where ``d`` has fallen below a tenth of its peak for good down to ``floor`` (NaN when
+    fewer than five samples lie there)."""
+    d = np.asarray(d, float)
+    ok = np.isfinite(d)
+    if not ok.any() or not np.nanmax(d) > 0:
+        return float("nan")
+    above = np.flatnonzero(~ok | (d > 0.1 * np.nanmax(d)))
+    start = above[-1] + 1 if above.size else 0
+    sel = np.arange(start, d.size)
+    sel = sel[d[sel] > floor]
+    if sel.size < 5 or np.ptp(t[sel]) <= 0:
+        return float("nan")
+    slope = np.polyfit(t[sel], np.log(d[sel]), 1)[0]
+    return float(-slope)
+
+
+def probe(case: Case, samples: int = 16, box: dict | None = None, seed: int = 0,
+          t_end: float | None = None, reach_tol: float = 1e-3, rtol: float = 1e-8,
+          certificate: bool = True, certify_options: dict | None = None):
+    """Probe the global stability of ``case``'s normal-operation equilibrium.
+
+    Parameters
+    ----------
+    case : Case
+    samples : int
+        Number of random initial states.
+    box : dict, optional
+        Half-widths of the box per state group, in units of each state's scale
+        (:func:`state_scales`): ``I`` (DG, line and inductor currents), ``V`` (bus and capacitor
+        voltages), ``v``, ``lambda``, ``zeta`` and ``x`` (the converters' loop integrators).
+        Default :data:`DEFAULT_BOX`.
+    seed : int
+        Seed of the draws (the same seed gives the same initial states).
+    t_end : float, optional
+        Length of each run [s]; default ten times the slowest time constant of the linearization,
+        between 10 s and 1e7 s.
+    reach_tol : float
+        A sample reaches the equilibrium when its final scaled RMS distance is below this.
+    rtol : float
+        Integrator tolerance (absolute tolerances are ``rtol`` times each state's scale).
+    certificate : bool
+        Also certify the case (:func:`dcmg.certify`) and set its verdict and rate beside.
+    certify_options : dict, optional
+        Keyword arguments for :func:`dcmg.certify`.
+
+    Returns
+    -------
+    Probe
+    """
+    from ..results import NotApplicable, Probe
+    from ..simulate import simulate
+    from .certificate import certify
+    from .eigen import eig
+    from .equilibrium import equilibrium
+
+    require_case(case, "probe")
+    require_number(samples, "samples", "probe", integer=True)
+    require_number(seed, "seed", "probe", integer=True)
+    require_number(t_end, "t_end", "probe", none_ok=True)
+    require_number(reach_tol, "reach_tol", "probe")
+    if not 1 <= samples <= 100_000:
+        raise InputError(f"{case.source}: samples = {samples}: must be in [1, 100000]")
+    if not 0 < reach_tol < 1:
+        raise InputError(f"{case.source}: reach_tol = {reach_tol!r}: must be in (0, 1)")
+    if t_end is not None and not (np.isfinite(t_end) and 0 < t_end <= 1e7):
+        raise InputError(f"{case.source}: t_end = {t_end!r}: must be in (0, 1e7] s")
+    box = check_box(box, f"{case.source}: probe")
+    eq = equilibrium(case)
+    lin = eig(case)
+    slowest = -lin.max_real
+    if t_end is None:
+        t_end = float(np.clip(10.0 / slowest, 10.0, 1e7)) if slowest > 0 else 1e7
+    run = case.replace(scenario=Scenario(t_end=float(t_end), events=(), lambda0="zero",
+                                         start="network"))
+    Y0 = initial_states(case, eq.y, samples, box, seed)
+    scale = state_scales(case)
+    m = Model(case.network, case.controller, normal_operation(case))
+    moving = ~m.held
+    if m.layout.n_rx:
+        moving[m.layout.slice("rx")] = False
+    t_eval = np.unique(np.concatenate([[0.0], np.geomspace(1e-4, t_end, 400)]))
+    atol = rtol * scale
+    floor = 100.0 * rtol
+    D = np.full((samples, t_eval.size), np.nan)
+    status, errors = [], []
+    for k in range(samples):
+        try:
+            tr = simulate(run, t_eval=t_eval, rtol=rtol, atol=atol, y0=Y0[k])
+        except SolverError as e:
+            status.append("failed")
+            errors.append(str(e))
+            part = getattr(e, "partial", None)
+            if part is not None and part.y.shape[0]:
+                n = part.y.shape[0]
+                D[k, :n] = _distance(part.y, eq.y, scale, moving)
+            continue
+        D[k] = _distance(tr.y, eq.y, scale, moving)
+        status.append("ok")
+        errors.append("")
+    d_end = D[:, -1]
+    reached = np.isfinite(d_end) & (d_end <= reach_tol)
+    rates = np.array([fit_rate(t_eval, D[k], floor) for k in range(samples)])
+    cert = None
+    if certificate:
+        c = certify(case, **(certify_options or {}))
+        cert = None if isinstance(c, NotApplicable) else c
+    return Probe(case=case, t=t_eval, distance=D, initial=Y0, reached=reached, rate=rates,
+                 status=status, errors=errors, box=box, seed=int(seed), reach_tol=float(reach_tol),
+                 rtol=float(rtol), eig_rate=float(slowest), certificate=cert,
+                 y_eq=eq.y.copy())
+
+
+def _distance(Y: np.ndarray, y_eq: np.ndarray, scale: np.ndarray, moving: np.ndarray
+              ) -> np.ndarray:
+    """Scaled RMS distance of each row of ``Y`` from ``y_eq`` over the moving states."""
+    E = (Y[:, moving] - y_eq[moving]) / scale[moving]
+    return np.sqrt(np.mean(E * E, axis=1))
