@@ -44,6 +44,7 @@ from .results import (
     Trajectory,
 )
 from .simulate import simulate
+from .studies import StudyResult, open_study, study
 
 __version__ = "0.1.0"
 
@@ -69,8 +70,8 @@ __all__ = [
     "DcmgError", "DelayMargin", "DelayModes",
     "EigenResult", "Equilibrium",
     "InputError", "ModelError", "NonUniqueEquilibrium", "NotApplicable", "Probe", "SolverError",
-    "SweepResult", "Trajectory", "__version__", "case_study_1", "cases", "certify", "compare",
+    "StudyResult", "SweepResult", "Trajectory", "__version__", "case_study_1", "cases", "certify", "compare",
     "converter_sweep", "cpl_sweep", "delay_eig", "delay_margin", "eig", "equilibrium", "generate",
-    "import_case", "load_case", "probe", "simulate",
+    "import_case", "load_case", "open_study", "probe", "simulate", "study",
     "stability_limit", "sweep", "with_constant_power", "with_converter",
 ]

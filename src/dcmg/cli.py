@@ -483,6 +483,109 @@ def probe_cmd(case, scheme, sets, samples, box, seed, t_end, reach_tol, no_certi
     click.echo(f"results in {out}/ (probe.json, samples.csv, distance.csv, probe.png)")
 
 
+@cli.command("study")
+@click.argument("study_file", metavar="STUDY.toml", type=click.Path(dir_okay=False))
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="A running Dask scheduler (tcp://host:8786); default: a local cluster.")
+@click.option("--workers", type=click.IntRange(1, 4096), default=None,
+              help="Workers of the local cluster (default: one per core).")
+@click.option("--serial", is_flag=True, help="Run every point in this process, without Dask.")
+@click.option("--out", default=None, type=click.Path(file_okay=False),
+              help="Results directory (default: out/study-<name>).")
+@click.option("--resume", is_flag=True, help="Continue the study in --out: compute only the "
+                                               "points without a row.")
+@click.option("--chunk", type=click.IntRange(1, 10_000), default=None,
+              help="Points per task (default: the study's, 'auto' = about 20 tasks per worker).")
+@_guard
+def study_cmd(study_file, scheduler, workers, serial, out, resume, chunk):
+    """Run the study in STUDY.toml (docs/studies.md): a base case, parameters to vary over a grid
+    or at random (any dotted path, the scheme, or an analysis option), one analysis per point
+    (simulate, equilibrium, certify, eig, compare, probe) and the metrics to keep. Points run on a
+    Dask local cluster (or at --scheduler ADDRESS), and each finished point is written to a
+    partitioned Parquet store in --out with its parameters, metrics, status, error and run time;
+    a failing point is recorded and the study goes on; --resume skips what is done. A 2,000-point
+    eigenvalue study of paper4 takes about 40 s on 2 workers."""
+    from .studies import load_study, study
+
+    st = load_study(study_file)
+    t0 = __import__("time").perf_counter()
+    with _study_bar() as bar:
+        res = study(st, out=out, scheduler=scheduler, workers=workers, serial=serial,
+                    resume=resume, chunk=chunk, progress=bar)
+    c = res.counts
+    click.echo(f"study {st.name}: {c['done']}/{c['points']} points done ({c['failed']} failed, "
+               f"{c['remaining']} remaining) in {__import__('time').perf_counter() - t0:.1f} s")
+    if c["failed"]:
+        df = res.to_frame()
+        first = df[df["status"] != "ok"].iloc[0]
+        click.echo(f"  first failure, point {int(first['point'])}: {first['error']}")
+    click.echo(f"results in {res.root}/ (results/*.parquet, one row per point"
+               + ("; results.csv" if res.complete else "") + f"); plot with: dcmg study-plot "
+               f"{res.root} {res.metrics[0]}" + (f" --x {res.params[0]}" if res.params else ""))
+
+
+@cli.command("study-plot")
+@click.argument("directory", type=click.Path(file_okay=False))
+@click.argument("metric")
+@click.option("--x", "x", default=None, metavar="PARAM", help="Parameter on the x axis (lines).")
+@click.option("--y", "y", default=None, metavar="PARAM",
+              help="Second parameter (with --x: a heat map of the mean).")
+@click.option("--by", default=None, metavar="PARAM", help="One line per value of this parameter.")
+@click.option("--out", default=None, type=click.Path(dir_okay=False),
+              help="Figure file (default: DIRECTORY/plots/<metric>[-<x>][-<y>].png).")
+@_guard
+def study_plot_cmd(directory, metric, x, y, by, out):
+    """Plot METRIC of the study in DIRECTORY against one parameter (--x; lines, one per --by
+    value, with the min-max band over the other parameters), two (--x and --y: a heat map of the
+    mean) or none (a histogram over the points), and print the aggregated table."""
+    from pathlib import Path
+
+    from .io import check_output_file, save_figure
+    from .studies import open_study
+
+    if y is not None and x is None:
+        raise InputError("--y needs --x")
+    if y is not None and by is not None:
+        raise InputError("--by goes with a line plot (--x without --y)")
+    res = open_study(directory)
+    agg = res.aggregate(metric, x, y, by)
+    fig = res.plot(metric, x, y, by)
+    name = "-".join(k.replace("/", "_") for k in (metric, x, y, by) if k)
+    path = Path(out) if out else Path(directory) / "plots" / f"{name}.png"
+    save_figure(fig, check_output_file(path))
+    click.echo(agg.to_string(float_format=lambda v: f"{v:.6g}"))
+    click.echo(f"figure: {path}")
+
+
+def _study_bar():
+    """The study's progress: a live bar with done, failed and remaining on a terminal, else
+    nothing (the final line says it)."""
+    if not sys.stderr.isatty():
+        return _NoBar()
+
+    class _Bar:
+        def __enter__(self):
+            from rich.console import Console
+            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+            self.p = Progress(TextColumn("study"), BarColumn(),
+                              TextColumn("{task.fields[done]} done, {task.fields[failed]} failed, "
+                                         "{task.fields[left]} remaining"), TimeElapsedColumn(),
+                              transient=True, console=Console(stderr=True))
+            self.p.__enter__()
+            self.task = self.p.add_task("study", total=1, done=0, failed=0, left=0)
+            return self
+
+        def __call__(self, done, failed, total):
+            self.p.update(self.task, completed=done, total=max(total, 1), done=done,
+                          failed=failed, left=total - done)
+
+        def __exit__(self, *exc):
+            return self.p.__exit__(*exc)
+
+    return _Bar()
+
+
 @cli.command("compare")
 @click.argument("case")
 @click.option("--controllers", "-c", default=",".join(("nested", "predecessor", "droop",

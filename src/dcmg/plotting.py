@@ -392,3 +392,66 @@ def plot_converter_sweep(sw):
     axes[-1].set_xlabel("voltage-loop bandwidth f_v [Hz]")
     fig.suptitle(f"Averaged converters with inner loops: {sw.case.label}", fontsize=11)
     return fig
+
+
+def plot_study(res, metric: str, x, y, by, agg, values):
+    """A study's metric: lines against ``x`` (one per ``by`` value, min-max band), a heat map of
+    the mean over ``x`` and ``y``, or a histogram over every point."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.8, 4.0), layout="constrained")
+    name = res.info.get("name", "")
+    if x is None and y is None:
+        v = values[np.isfinite(values)]
+        ax.hist(v, bins=min(50, max(10, int(np.sqrt(v.size)))) if v.size else 10,
+                color="tab:blue", alpha=0.8)
+        ax.set_xlabel(metric)
+        ax.set_ylabel("points")
+        ax.set_title(f"study {name}: {metric} over {v.size} points", fontsize=10)
+    elif y is None:
+        groups = [(None, agg)] if by is None else list(agg.groupby(level=0))
+        labels = None
+        for key, g in groups:
+            xs, labels = _positions(g.index.get_level_values(-1))
+            order = np.argsort(xs)
+            line, = ax.plot(xs[order], g["mean"].to_numpy()[order], "o-", ms=3, lw=1.1,
+                            label=None if key is None else f"{by} = {key}")
+            if (g["count"] > 1).any():
+                ax.fill_between(xs[order], g["min"].to_numpy()[order], g["max"].to_numpy()[order],
+                                color=line.get_color(), alpha=0.15, lw=0)
+        xs_all, _ = _positions(agg.index.get_level_values(-1))
+        if labels is not None:
+            ax.set_xticks(xs_all, labels)
+        elif xs_all.size and xs_all.min() > 0 and xs_all.max() / xs_all.min() > 50:
+            ax.set_xscale("log")
+        if by is not None:
+            ax.legend(fontsize=8)
+        ax.set_xlabel(x)
+        ax.set_ylabel(metric)
+        ax.grid(alpha=0.3, which="both")
+        ax.set_title(f"study {name}: {metric} against {x}", fontsize=10)
+    else:
+        mean = agg["mean"].unstack(level=-1)          # rows x, columns y
+        X, Y = list(mean.index), list(mean.columns)
+        im = ax.pcolormesh(np.arange(len(Y) + 1), np.arange(len(X) + 1), mean.to_numpy(float),
+                           shading="flat", cmap="viridis")
+        ax.set_xticks(np.arange(len(Y)) + 0.5, [_tick(v) for v in Y], rotation=45, fontsize=7)
+        ax.set_yticks(np.arange(len(X)) + 0.5, [_tick(v) for v in X], fontsize=7)
+        ax.set_xlabel(y)
+        ax.set_ylabel(x)
+        fig.colorbar(im, ax=ax, label=f"{metric} (mean)")
+        ax.set_title(f"study {name}: {metric} over {x} and {y}", fontsize=10)
+    return fig
+
+
+def _tick(v) -> str:
+    return f"{v:.3g}" if isinstance(v, int | float | np.number) and not isinstance(v, bool) else str(v)
+
+
+def _positions(values) -> tuple[np.ndarray, list | None]:
+    """x positions of parameter values: the numbers themselves, or 0, 1, ... with labels."""
+    try:
+        return np.asarray(values, float), None
+    except (TypeError, ValueError):
+        vals = list(values)
+        return np.arange(len(vals), dtype=float), [str(v) for v in vals]

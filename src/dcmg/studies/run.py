@@ -1,0 +1,254 @@
+"""Running a study: serially in this process, or on Dask (a local cluster, or a scheduler's address).
+
+Points go to the workers in chunks (tasks); each finished chunk's rows are written to the store the
+moment the client receives them. A point that raises is recorded with its error and the study goes
+on. A worker that dies takes its chunk with it and Dask runs the chunk again on another worker
+(``distributed.scheduler.allowed-failures`` times); a chunk that still fails is recorded as failed
+points. A killed client loses the chunks in flight; ``resume`` computes every point without a row.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from ..errors import InputError
+from .analyses import coerce, metric_types
+from .spec import Study, load_study
+from .store import BOOK, Store, encode, value_kind
+
+#: per process: the raw cases already seen (a worker builds every point from the same raw case)
+_CASES: dict = {}
+
+
+def _one_line(e: BaseException) -> str:
+    msg = " ".join(str(e).split())
+    return f"{type(e).__name__}: {msg}" if msg else type(e).__name__
+
+
+def evaluate(task: dict, raw_case: dict, items: list[tuple[int, dict]]) -> list[dict]:
+    """Evaluate points ``items`` = [(point id, parameter values), ...] of a study ``task`` (the
+    plain-data form of a :class:`Study`, :func:`task_of`): one results row per point. Runs on a
+    worker; never raises for a point's failure (the row records it)."""
+    import socket
+    import warnings
+
+    import numpy as np
+
+    from ..casefile import build_case
+    from .analyses import run_analysis
+
+    worker = f"{socket.gethostname()}:{os.getpid()}"
+    rows = []
+    for pid, values in items:
+        t0 = time.perf_counter()
+        scheme, over, opts = task["scheme"], dict(task["set"]), dict(task["options"])
+        for path, v in values.items():
+            if path == "scheme":
+                scheme = None if v is None else str(v)
+            elif path.startswith("analysis."):
+                opts[path.removeprefix("analysis.")] = v
+            else:
+                over[path] = v
+        row = {"point": int(pid)}
+        row.update({p: encode(values[p], task["param_kinds"][p]) for p in task["params"]})
+        try:
+            with warnings.catch_warnings(), np.errstate(all="ignore"):
+                warnings.simplefilter("ignore")
+                case = build_case(raw_case, task["case_source"], scheme, over,
+                                  check_variants=False)
+                m = run_analysis(task["kind"], case, opts)
+            row.update({k: coerce(m[k], task["metric_kinds"][k]) for k in task["metrics"]})
+            row["status"], row["error"] = "ok", ""
+        except Exception as e:      # a point's failure is a result, not the study's end
+            row.update({k: coerce(None, task["metric_kinds"][k]) for k in task["metrics"]})
+            row["status"], row["error"] = "failed", _one_line(e)
+        row["wall_s"] = time.perf_counter() - t0
+        row["worker"] = worker
+        rows.append(row)
+    return rows
+
+
+def task_of(study: Study, param_kinds: dict) -> dict:
+    """The plain data a worker needs (no pydantic objects: any dcmg of the same version reads it)."""
+    types = metric_types(study.kind, study.options)
+    return {"kind": study.kind, "options": study.options, "set": dict(study.spec.set),
+            "scheme": study.spec.study.scheme, "case_source": study.case_source,
+            "params": study.params, "param_kinds": param_kinds, "metrics": study.metrics,
+            "metric_kinds": {k: types[k] for k in study.metrics}}
+
+
+def _info(study: Study, param_kinds: dict) -> dict:
+    from .. import __version__
+
+    types = metric_types(study.kind, study.options)
+    cols = {"point": "int", **{p: param_kinds[p] for p in study.params}, "status": "str",
+            **{m: types[m] for m in study.metrics},
+            **{k: v for k, v in BOOK.items() if k not in ("point", "status")}}
+    return {"name": study.name, "description": study.spec.study.description,
+            "digest": study.digest, "points": study.n_points(), "analysis": study.kind,
+            "params": study.params, "metrics": study.metrics, "columns": cols,
+            "case": study.case_source, "scheme": study.spec.study.scheme, "dcmg": __version__}
+
+
+def _chunk_size(study: Study, n_todo: int, workers: int, chunk: int | None) -> int:
+    c = chunk if chunk is not None else study.spec.study.chunk
+    if c != "auto":
+        return int(c)
+    return max(1, min(50, math.ceil(n_todo / (20 * max(workers, 1)))))
+
+
+def study(spec: str | Path | Study, out: str | Path | None = None, scheduler: str | None = None,
+          workers: int | None = None, serial: bool = False, resume: bool = False,
+          chunk: int | None = None, progress: Callable[[int, int, int], None] | None = None):
+    """Run a study (a study file, or a :class:`~dcmg.studies.spec.Study`).
+
+    Parameters
+    ----------
+    spec : str, Path or Study
+        The study file (TOML, docs/studies.md).
+    out : str or Path, optional
+        Results directory (default ``out/study-<name>``).
+    scheduler : str, optional
+        Address of a running Dask scheduler (``tcp://host:8786``); default: a ``LocalCluster``
+        started for the study and closed after it.
+    workers : int, optional
+        Workers of the local cluster (default: the machine's cores). Ignored with ``scheduler``.
+    serial : bool
+        Run every point in this process, without Dask.
+    resume : bool
+        Continue the study in ``out``: compute only the points without a row.
+    chunk : int, optional
+        Points per task (default the study's ``chunk``, "auto": about 20 tasks per worker).
+    progress : callable, optional
+        Called as ``progress(done, failed, total)`` after each write.
+
+    Returns
+    -------
+    StudyResult
+    """
+    from .result import open_study
+
+    st = spec if isinstance(spec, Study) else load_study(spec)
+    if workers is not None and not (isinstance(workers, int) and 1 <= workers <= 4096):
+        raise InputError(f"workers = {workers!r}: must be an integer in [1, 4096]")
+    if chunk is not None and not (isinstance(chunk, int) and 1 <= chunk <= 10_000):
+        raise InputError(f"chunk = {chunk!r}: must be an integer in [1, 10000]")
+    if serial and scheduler:
+        raise InputError("serial and scheduler exclude each other")
+    import pandas as pd
+
+    pts = st.points()
+    kinds = {p: value_kind([v[p] for v in pts]) for p in st.params}
+    info = _info(st, kinds)
+    out = Path(out) if out is not None else Path("out") / f"study-{st.name}"
+    table = pd.DataFrame({"point": range(len(pts)),
+                          **{p: [encode(v[p], kinds[p]) for v in pts] for p in st.params}})
+    store = Store.prepare(out, info, st.text, table, resume)
+    store.lock()
+    try:
+        done = store.done()
+        todo = [i for i in range(len(pts)) if i not in done]
+        task = task_of(st, kinds)
+        counts = {"done": len(done), "failed": _failed(store) if done else 0}
+        total = len(pts)
+
+        def record(rows):
+            store.write(rows)
+            counts["done"] += len(rows)
+            counts["failed"] += sum(r["status"] != "ok" for r in rows)
+            if progress is not None:
+                progress(counts["done"], counts["failed"], total)
+
+        if progress is not None:
+            progress(counts["done"], counts["failed"], total)
+        if todo:
+            if serial:
+                size = _chunk_size(st, len(todo), 1, chunk)
+                for k in range(0, len(todo), size):
+                    ids = todo[k:k + size]
+                    record(evaluate(task, st.raw_case, [(i, pts[i]) for i in ids]))
+            else:
+                _run_dask(st, task, pts, todo, scheduler, workers, chunk, record)
+        result = open_study(out)
+        if result.complete:
+            store.finish(result.to_frame())
+        return result
+    finally:
+        store.unlock()
+
+
+def _failed(store: Store) -> int:
+    import pyarrow.parquet as pq
+
+    n = 0
+    for f in store.parts.glob("part-*.parquet"):
+        n += sum(s != "ok" for s in pq.read_table(f, columns=["status"]).column("status").to_pylist())
+    return n
+
+
+def _connect(scheduler: str | None, workers: int | None):
+    """A client (and the local cluster it owns, or None)."""
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        try:
+            return Client(scheduler, timeout="15s"), None
+        except (OSError, TimeoutError, ValueError) as e:
+            raise InputError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there "
+                             f"({_one_line(e)})") from None
+    n = workers or os.cpu_count() or 1
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                           dashboard_address=None, silence_logs=logging.ERROR)
+    return Client(cluster), cluster
+
+
+def _run_dask(st: Study, task: dict, pts: list, todo: list[int], scheduler, workers, chunk,
+              record) -> None:
+    from distributed import as_completed
+
+    client, cluster = _connect(scheduler, workers)
+    try:
+        n_workers = max(1, len(client.scheduler_info(n_workers=-1)["workers"])
+                        if scheduler else (workers or os.cpu_count() or 1))
+        size = _chunk_size(st, len(todo), n_workers, chunk)
+        task_f = client.scatter(task, broadcast=True)
+        raw_f = client.scatter(st.raw_case, broadcast=True)
+        futures, chunks = [], {}
+        for k in range(0, len(todo), size):
+            ids = todo[k:k + size]
+            f = client.submit(evaluate, task_f, raw_f, [(i, pts[i]) for i in ids],
+                              key=f"dcmg-{st.digest[:10]}-{ids[0]}-{len(ids)}", pure=False)
+            futures.append(f)
+            chunks[f.key] = ids
+        try:
+            for batch in as_completed(futures, with_results=True, raise_errors=False).batches():
+                rows = []
+                for f, res in batch:
+                    if isinstance(res, BaseException):      # the chunk itself failed
+                        rows += [_failed_row(task, i, pts[i], f"task failed: {_one_line(res)}")
+                                 for i in chunks[f.key]]
+                    else:
+                        rows += res
+                    f.release()
+                record(rows)
+        except BaseException:
+            client.cancel(futures)
+            raise
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _failed_row(task: dict, pid: int, values: dict, error: str) -> dict:
+    row = {"point": int(pid), **{p: encode(values[p], task["param_kinds"][p])
+                                 for p in task["params"]}}
+    row.update({k: coerce(None, task["metric_kinds"][k]) for k in task["metrics"]})
+    row.update({"status": "failed", "error": error, "wall_s": float("nan"), "worker": ""})
+    return row

@@ -1,0 +1,192 @@
+"""A study's results store: a directory with the study, its points and a partitioned Parquet dataset.
+
+Layout of ``DIR``::
+
+    study.json        what the study is (name, digest, points, column types, dcmg version)
+    study.toml        the study file as given
+    points.parquet    every point's parameter values (point id = row)
+    results/          one Parquet part per batch of finished points (atomic: written to a
+                      temporary name and renamed), all with the same schema
+    results.csv       the tidy table, written when the study completes
+    .lock             the process running the study (two runs of one directory are refused)
+
+A point is done once its row is in a part; a killed run loses only the points in flight, and
+``resume`` computes only the points that have no row.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..io import atomic_write, to_json
+
+#: Parquet types of the column kinds
+_ARROW = {"float": "float64", "int": "int64", "bool": "bool", "str": "string", "json": "string"}
+#: the bookkeeping columns of every row
+BOOK = {"point": "int", "status": "str", "error": "str", "wall_s": "float", "worker": "str"}
+
+
+def value_kind(values: list) -> str:
+    """The column kind of a parameter's values: bool, int, float, str, or json (anything else)."""
+    import numbers
+
+    if all(isinstance(v, bool) for v in values):
+        return "bool"
+    if all(isinstance(v, numbers.Integral) and not isinstance(v, bool) for v in values):
+        return "int"
+    if all(isinstance(v, numbers.Real) and not isinstance(v, bool) for v in values):
+        return "float"
+    if all(isinstance(v, str) for v in values):
+        return "str"
+    return "json"
+
+
+def encode(value, kind: str):
+    if kind == "json":
+        return json.dumps(value, sort_keys=True)
+    if kind == "float":
+        return float(value)
+    return value
+
+
+def schema(columns: dict[str, str]):
+    import pyarrow as pa
+
+    return pa.schema([(name, getattr(pa, _ARROW[k])() if _ARROW[k] != "bool" else pa.bool_())
+                      for name, k in columns.items()])
+
+
+class Store:
+    """The results directory of one study (see the module docstring)."""
+
+    def __init__(self, root: Path, info: dict):
+        self.root = Path(root)
+        self.info = info
+
+    @property
+    def columns(self) -> dict[str, str]:
+        """Every column of a results row and its kind, in order."""
+        return self.info["columns"]
+
+    @property
+    def parts(self) -> Path:
+        return self.root / "results"
+
+    # --- opening ---------------------------------------------------------------------------
+    @classmethod
+    def open(cls, root: str | Path) -> Store:
+        """An existing store (one-line InputError if ``root`` holds none)."""
+        root = Path(root)
+        f = root / "study.json"
+        if not f.is_file():
+            raise InputError(f"{root}: not a study directory (no study.json; run dcmg study first)")
+        try:
+            info = json.loads(f.read_text("utf-8"))
+        except (OSError, ValueError) as e:
+            raise InputError(f"{f}: unreadable ({e})") from None
+        return cls(root, info)
+
+    @classmethod
+    def prepare(cls, root: str | Path, info: dict, text: str, points, resume: bool) -> Store:
+        """Create the store for a new study, or reopen it to resume the same study."""
+        root = Path(root)
+        if (root / "study.json").is_file():
+            st = cls.open(root)
+            if not resume:
+                raise InputError(f"{root}: holds a study already ({st.info.get('name')}, "
+                                 f"{len(st.done())} of {st.info.get('points')} points done): "
+                                 "pass --resume to continue it, or choose another --out")
+            if st.info.get("digest") != info["digest"]:
+                raise InputError(f"{root}: the study there differs from this one (the study "
+                                 "file or its case changed since it started): choose another "
+                                 "--out, or remove the directory to start again")
+            return st
+        if root.exists() and (not root.is_dir() or any(root.iterdir())):
+            raise InputError(f"{root}: exists and is not a study directory: choose another --out")
+        root.mkdir(parents=True, exist_ok=True)
+        st = cls(root, info)
+        st.parts.mkdir(exist_ok=True)
+        atomic_write(root / "study.toml", lambda p: p.write_text(text, encoding="utf-8"))
+        atomic_write(root / "points.parquet", lambda p: points.to_parquet(p, index=False))
+        atomic_write(root / "study.json", lambda p: p.write_text(to_json(info), encoding="utf-8"))
+        return st
+
+    # --- the lock ----------------------------------------------------------------------------
+    def lock(self) -> None:
+        """Refuse a second live run of this directory."""
+        from ..io import _alive
+
+        f = self.root / ".lock"
+        try:
+            pid = int(f.read_text().strip())
+        except (OSError, ValueError):
+            pid = None
+        if pid is not None and pid != os.getpid() and _alive(pid):
+            raise InputError(f"{self.root}: process {pid} is running this study now")
+        atomic_write(f, lambda p: p.write_text(str(os.getpid())))
+
+    def unlock(self) -> None:
+        (self.root / ".lock").unlink(missing_ok=True)
+
+    # --- rows --------------------------------------------------------------------------------
+    def done(self) -> set[int]:
+        """Ids of the points with a row."""
+        import pyarrow.parquet as pq
+
+        out: set[int] = set()
+        for f in sorted(self.parts.glob("part-*.parquet")):
+            out.update(pq.read_table(f, columns=["point"]).column("point").to_pylist())
+        return out
+
+    def write(self, rows: list[dict]) -> Path | None:
+        """Write ``rows`` as one new part (atomically)."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        if not rows:
+            return None
+        cols = self.columns
+        table = pa.Table.from_pydict({c: [r.get(c) for r in rows] for c in cols},
+                                     schema=schema(cols))
+        n = len(list(self.parts.glob("part-*.parquet")))
+        first = min(r["point"] for r in rows)
+        path = self.parts / f"part-{n:06d}-{first:08d}.parquet"
+        while path.exists():
+            n += 1
+            path = self.parts / f"part-{n:06d}-{first:08d}.parquet"
+        return atomic_write(path, lambda p: pq.write_table(table, p))
+
+    def read(self):
+        """The tidy table: one row per finished point, in point order."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        files = sorted(self.parts.glob("part-*.parquet"))
+        sch = schema(self.columns)
+        tables = [pq.read_table(f, schema=sch) for f in files]
+        table = pa.concat_tables(tables) if tables else sch.empty_table()
+        df = table.to_pandas()
+        df = df.drop_duplicates("point").sort_values("point").reset_index(drop=True)
+        for c, k in self.columns.items():
+            if k == "float":
+                df[c] = df[c].astype(float)
+        return df
+
+    def points(self):
+        import pandas as pd
+
+        return pd.read_parquet(self.root / "points.parquet")
+
+    def finish(self, df) -> None:
+        """Write the tidy table as ``results.csv`` (when the study completes)."""
+        atomic_write(self.root / "results.csv",
+                     lambda p: df.to_csv(p, index=False, float_format="%.10g"))
+
+
+def nan_to_none(v):
+    return None if isinstance(v, float) and np.isnan(v) else v
