@@ -496,8 +496,10 @@ def probe_cmd(case, scheme, sets, samples, box, seed, t_end, reach_tol, no_certi
                                                "points without a row.")
 @click.option("--chunk", type=click.IntRange(1, 10_000), default=None,
               help="Points per task (default: the study's, 'auto' = about 20 tasks per worker).")
+@click.option("--connect-timeout", type=click.FloatRange(0.1, 3600), default=15.0,
+              show_default=True, help="How long to try reaching --scheduler [s].")
 @_guard
-def study_cmd(study_file, scheduler, workers, serial, out, resume, chunk):
+def study_cmd(study_file, scheduler, workers, serial, out, resume, chunk, connect_timeout):
     """Run the study in STUDY.toml (docs/studies.md): a base case, parameters to vary over a grid
     or at random (any dotted path, the scheme, or an analysis option), one analysis per point
     (simulate, equilibrium, certify, eig, compare, probe) and the metrics to keep. Points run on a
@@ -511,7 +513,7 @@ def study_cmd(study_file, scheduler, workers, serial, out, resume, chunk):
     t0 = __import__("time").perf_counter()
     with _study_bar() as bar:
         res = study(st, out=out, scheduler=scheduler, workers=workers, serial=serial,
-                    resume=resume, chunk=chunk, progress=bar)
+                    resume=resume, chunk=chunk, progress=bar, connect_timeout=connect_timeout)
     c = res.counts
     click.echo(f"study {st.name}: {c['done']}/{c['points']} points done ({c['failed']} failed, "
                f"{c['remaining']} remaining) in {__import__('time').perf_counter() - t0:.1f} s")

@@ -88,12 +88,14 @@ def initial_states(case: Case, y_eq: np.ndarray, samples: int, box: dict, seed: 
     if m.layout.n_rx:
         half[m.layout.slice("rx")] = 0.0
     rng = np.random.default_rng(seed)
-    Y = y_eq + half * rng.uniform(-1.0, 1.0, size=(samples, y_eq.size))
-    for _, cols, w in m.invariants:
-        w = np.asarray(w, float)
-        dev = (Y[:, cols] - y_eq[cols]) @ w
-        Y[:, cols] -= np.outer(dev / (w @ w), w)
-    return Y
+    dev = half * rng.uniform(-1.0, 1.0, size=(samples, y_eq.size))
+    if m.invariants:               # the orthogonal projection onto {W dev = 0} over free states
+        W = np.zeros((len(m.invariants), y_eq.size))
+        for q, (_, cols, w) in enumerate(m.invariants):
+            np.add.at(W[q], np.asarray(cols), np.asarray(w, float))
+        W[:, half == 0] = 0.0
+        dev -= (W.T @ np.linalg.lstsq(W @ W.T, W @ dev.T, rcond=None)[0]).T
+    return y_eq + dev
 
 
 def fit_rate(t: np.ndarray, d: np.ndarray, floor: float) -> float:

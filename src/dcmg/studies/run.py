@@ -103,7 +103,8 @@ def _chunk_size(study: Study, n_todo: int, workers: int, chunk: int | None) -> i
 
 def study(spec: str | Path | Study, out: str | Path | None = None, scheduler: str | None = None,
           workers: int | None = None, serial: bool = False, resume: bool = False,
-          chunk: int | None = None, progress: Callable[[int, int, int], None] | None = None):
+          chunk: int | None = None, progress: Callable[[int, int, int], None] | None = None,
+          connect_timeout: float = 15.0):
     """Run a study (a study file, or a :class:`~dcmg.studies.spec.Study`).
 
     Parameters
@@ -125,6 +126,8 @@ def study(spec: str | Path | Study, out: str | Path | None = None, scheduler: st
         Points per task (default the study's ``chunk``, "auto": about 20 tasks per worker).
     progress : callable, optional
         Called as ``progress(done, failed, total)`` after each write.
+    connect_timeout : float
+        How long to try reaching ``scheduler`` [s].
 
     Returns
     -------
@@ -147,8 +150,14 @@ def study(spec: str | Path | Study, out: str | Path | None = None, scheduler: st
     out = Path(out) if out is not None else Path("out") / f"study-{st.name}"
     table = pd.DataFrame({"point": range(len(pts)),
                           **{p: [encode(v[p], kinds[p]) for v in pts] for p in st.params}})
-    store = Store.prepare(out, info, st.text, table, resume)
-    store.lock()
+    # reach the scheduler before touching the directory: a wrong address leaves nothing behind
+    conn = _connect(scheduler, workers, connect_timeout) if scheduler else None
+    try:
+        store = Store.prepare(out, info, st.text, table, resume)
+        store.lock()
+    except BaseException:
+        _close(conn)
+        raise
     try:
         done = store.done()
         todo = [i for i in range(len(pts)) if i not in done]
@@ -172,13 +181,22 @@ def study(spec: str | Path | Study, out: str | Path | None = None, scheduler: st
                     ids = todo[k:k + size]
                     record(evaluate(task, st.raw_case, [(i, pts[i]) for i in ids]))
             else:
-                _run_dask(st, task, pts, todo, scheduler, workers, chunk, record)
+                _run_dask(st, task, pts, todo, conn, workers, chunk, record)
+                conn = None
         result = open_study(out)
         if result.complete:
             store.finish(result.to_frame())
         return result
     finally:
+        _close(conn)
         store.unlock()
+
+
+def _close(conn) -> None:
+    if conn is not None:
+        conn[0].close()
+        if conn[1] is not None:
+            conn[1].close()
 
 
 def _failed(store: Store) -> int:
@@ -190,7 +208,7 @@ def _failed(store: Store) -> int:
     return n
 
 
-def _connect(scheduler: str | None, workers: int | None):
+def _connect(scheduler: str | None, workers: int | None, timeout: float = 15.0):
     """A client (and the local cluster it owns, or None)."""
     import logging
 
@@ -198,7 +216,7 @@ def _connect(scheduler: str | None, workers: int | None):
 
     if scheduler:
         try:
-            return Client(scheduler, timeout="15s"), None
+            return Client(scheduler, timeout=f"{timeout}s"), None
         except (OSError, TimeoutError, ValueError) as e:
             raise InputError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there "
                              f"({_one_line(e)})") from None
@@ -208,14 +226,16 @@ def _connect(scheduler: str | None, workers: int | None):
     return Client(cluster), cluster
 
 
-def _run_dask(st: Study, task: dict, pts: list, todo: list[int], scheduler, workers, chunk,
+def _run_dask(st: Study, task: dict, pts: list, todo: list[int], conn, workers, chunk,
               record) -> None:
+    """Run ``todo`` on Dask: on the client ``conn`` (client, None) reached by address, or on a
+    local cluster started here; both are closed at the end."""
     from distributed import as_completed
 
-    client, cluster = _connect(scheduler, workers)
+    client, cluster = conn if conn is not None else _connect(None, workers)
     try:
-        n_workers = max(1, len(client.scheduler_info(n_workers=-1)["workers"])
-                        if scheduler else (workers or os.cpu_count() or 1))
+        n_workers = max(1, sum(client.nthreads().values()) if cluster is None
+                        else (workers or os.cpu_count() or 1))
         size = _chunk_size(st, len(todo), n_workers, chunk)
         task_f = client.scatter(task, broadcast=True)
         raw_f = client.scatter(st.raw_case, broadcast=True)

@@ -308,12 +308,13 @@ def parse_study(text: str, source: str, base_dir: Path | None = None) -> Study:
     variants = list((raw_case.get("variants") or {}).keys())
     for k, p in enumerate(spec.parameter):
         if p.path == "scheme":
-            vals = p.grid() if not p.random else list(p.choice or [])
-            if not p.random or p.kind == "choice":
-                bad = [v for v in vals if str(v) not in variants]
-                if bad:
-                    raise InputError(f"{source}: parameter[{k}] scheme = {bad[0]!r}: unknown "
-                                     f"scheme (known: {', '.join(variants) or 'none'})")
+            if p.kind not in ("values", "choice"):
+                raise InputError(f"{source}: parameter[{k}]: the scheme takes values or choice, "
+                                 f"not {p.kind}")
+            bad = [v for v in (p.values or p.choice) if str(v) not in variants]
+            if bad:
+                raise InputError(f"{source}: parameter[{k}].values: scheme {bad[0]!r}: unknown "
+                                 f"(known: {', '.join(variants) or 'none'})")
             continue
         if p.path.startswith("analysis."):
             continue

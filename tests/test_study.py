@@ -1,0 +1,360 @@
+"""Studies: the study file's rules, the points, every analysis's metrics, serial against Dask,
+resume after a kill, a killed worker, failing points, and a scheduler reached by address."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+import dcmg
+from dcmg.cli import cli
+from dcmg.errors import InputError
+from dcmg.studies import load_study, open_study, parse_study, study
+from dcmg.studies.analyses import ANALYSES, metric_names, run_analysis
+
+
+def write(tmp_path: Path, text: str, name: str = "s.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(text))
+    return p
+
+
+EIG = """
+[study]
+name = "eig-grid"
+case = "paper4"
+scheme = "4"
+
+[[parameter]]
+path = "controller.tau_p"
+range = [1.0, 100.0, 3]
+log = true
+
+[[parameter]]
+path = "scheme"
+values = ["4", "5"]
+
+[analysis]
+kind = "eig"
+metrics = ["max_real", "stable", "min_damping"]
+"""
+
+
+# --- the study file ----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("body, match", [
+    ('[study]\nname="a"\ncase="nope"\n[analysis]\nkind="eig"', "study.case = 'nope'"),
+    ('[study]\nname="a"\ncase="paper4"\n[analysis]\nkind="fft"', "analysis.kind"),
+    ('[study]\nname="a"\ncase="paper4"\n[[parameter]]\npath="controller.nope"\nvalues=[1]\n'
+     '[analysis]\nkind="eig"', "controller.nope"),
+    ('[study]\nname="a"\ncase="paper4"\n[[parameter]]\npath="controller.tau_p"\nvalues=[1]\n'
+     'uniform=[0,1]\n[analysis]\nkind="eig"', "exactly one of"),
+    ('[study]\nname="a"\ncase="paper4"\n[[parameter]]\npath="controller.tau_p"\n'
+     'uniform=[0,1]\n[analysis]\nkind="eig"', "study.samples: required"),
+    ('[study]\nname="a"\ncase="paper4"\nsamples=3\n[analysis]\nkind="eig"', "needs a random"),
+    ('[study]\nname="a"\ncase="paper4"\n[analysis]\nkind="eig"\nmetrics=["nope"]',
+     "unknown metric 'nope'"),
+    ('[study]\nname="a"\ncase="paper4"\n[analysis]\nkind="simulate"\nrtoll=1', "analysis.rtoll"),
+    ('[study]\nname="a"\ncase="paper4"\n[[parameter]]\npath="analysis.nope"\nvalues=[1]\n'
+     '[analysis]\nkind="eig"', "eig has no option 'nope'"),
+    ('[study]\nname="a"\ncase="paper4"\n[[parameter]]\npath="scheme"\nvalues=["9"]\n'
+     '[analysis]\nkind="eig"', "scheme '9'"),
+    ('[study]\nname="a"\ncase="paper4"\n[[parameter]]\npath="event.9.t"\nvalues=[1]\n'
+     '[analysis]\nkind="eig"', "no event '9'"),
+    ('[study]\nname="a b"\ncase="paper4"\n[analysis]\nkind="eig"', "study.name"),
+    ('[study]\nname="a"\ncase="paper4"\n[[parameter]]\npath="controller.tau_p"\n'
+     'range=[1,2,0]\n[analysis]\nkind="eig"', "n >= 1"),
+    ('[study\nname="a"', "malformed TOML"),
+])
+def test_bad_study_files_give_one_line_naming_the_field(tmp_path, body, match):
+    p = write(tmp_path, body)
+    with pytest.raises(InputError, match=match) as e:
+        load_study(p)
+    assert "\n" not in str(e.value) and str(p) in str(e.value)
+    r = CliRunner().invoke(cli, ["study", str(p), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2 and r.output.startswith("dcmg: error: ")
+    assert "Traceback" not in r.output
+
+
+def test_points_are_the_product_times_common_draws(tmp_path):
+    st = load_study(write(tmp_path, """
+        [study]
+        name = "mc"
+        case = "paper4"
+        seed = 11
+        samples = 4
+        [[parameter]]
+        path = "controller.tau_p"
+        values = [1.0, 2.0, 3.0]
+        [[parameter]]
+        path = "scale.G"
+        range = [1.0, 100.0, 3]
+        log = true
+        [[parameter]]
+        path = "event.1.factor"
+        uniform = [0.5, 1.5]
+        [[parameter]]
+        path = "analysis.seed"
+        integers = [0, 9]
+        [analysis]
+        kind = "certify"
+        """))
+    pts = st.points()
+    assert len(pts) == st.n_points() == 3 * 3 * 4
+    grid = [(p["controller.tau_p"], p["scale.G"]) for p in pts]
+    # in file order, the last deterministic parameter fastest, the draws innermost
+    want = [g for g in itertools.product([1.0, 2.0, 3.0], [1.0, 10.0, 100.0]) for _ in range(4)]
+    assert np.allclose(grid, want)
+    draws = np.array([p["event.1.factor"] for p in pts]).reshape(9, 4)
+    assert np.all(draws == draws[0]) and np.all((draws >= 0.5) & (draws < 1.5))
+    assert all(isinstance(p["analysis.seed"], int) and 0 <= p["analysis.seed"] <= 9 for p in pts)
+    # the seed fixes the draws
+    assert st.points() == pts
+    # a point's inputs: the scheme, the case overrides, the analysis options
+    scheme, over, opts = st.point_inputs(pts[5])
+    assert over["controller.tau_p"] == pts[5]["controller.tau_p"] and "analysis.seed" not in over
+    assert opts["seed"] == pts[5]["analysis.seed"]
+
+
+def test_event_paths_reach_the_events():
+    base = dcmg.load_case("paper4")
+    c = dcmg.load_case("paper4", overrides={"event.1.factor": 1.5, "event.4.t": 140.0})
+    # the second [[event]] of the file scales Load1's I_cte at 50 s; the fifth opens DG1 at 150 s
+    ev = {(e.t, e.action, e.value) for e in c.scenario.events}
+    assert (50.0, "scale", 1.5) in ev and (140.0, "disconnect", None) in ev
+    assert (150.0, "disconnect", None) in {(e.t, e.action, e.value) for e in base.scenario.events}
+    assert (150.0, "disconnect", None) not in ev
+
+
+@pytest.mark.parametrize("kind", ANALYSES)
+def test_each_analysis_yields_exactly_its_declared_metrics(kind):
+    case = dcmg.load_case("paper4", scheme="5")
+    opts = {"simulate": {"t_end": 20.0}, "equilibrium": {}, "eig": {},
+            "certify": {"samples": 20, "points": 11, "search": False},
+            "compare": {"controllers": ["nested", "droop"], "t_end": 20.0},
+            "probe": {"samples": 1, "t_end": 5.0, "certificate": False}}[kind]
+    m = run_analysis(kind, case, opts)
+    assert list(m) == metric_names(kind, opts)
+
+
+# --- running -------------------------------------------------------------------------------
+
+
+def test_two_worker_cluster_equals_serial(tmp_path):
+    p = write(tmp_path, EIG)
+    a = study(p, out=tmp_path / "serial", serial=True).to_frame()
+    b = study(p, out=tmp_path / "dask", workers=2, chunk=1).to_frame()
+    assert list(a["point"]) == list(b["point"]) == list(range(6))
+    for col in ("controller.tau_p", "scheme", "max_real", "stable", "min_damping", "status"):
+        assert a[col].tolist() == b[col].tolist(), col
+    # the work went to two worker processes, none of them this one
+    pids = {w.split(":")[1] for w in b["worker"]}
+    assert len(pids) == 2 and str(os.getpid()) not in pids
+    # and the numbers are the analysis's own: point 4 is tau_p = 100, scheme 4
+    want = dcmg.eig(dcmg.load_case("paper4", scheme="4",
+                                   overrides={"controller.tau_p": 100.0})).max_real
+    row = a[(a["controller.tau_p"] == 100.0) & (a["scheme"] == "4")].iloc[0]
+    assert row["max_real"] == want
+    assert (tmp_path / "dask" / "results.csv").is_file()
+
+
+def test_a_failing_point_is_recorded_and_the_study_goes_on(tmp_path):
+    p = write(tmp_path, """
+        [study]
+        name = "fails"
+        case = "paper4"
+        [[parameter]]
+        path = "controller.tau_p"
+        values = [2.0, -1.0, 5.0]
+        [analysis]
+        kind = "equilibrium"
+        """)
+    r = CliRunner().invoke(cli, ["study", str(p), "--serial", "--out", str(tmp_path / "o")])
+    assert r.exit_code == 0, r.output
+    df = open_study(tmp_path / "o").to_frame()
+    assert df["status"].tolist() == ["ok", "failed", "ok"]
+    assert "tau_p" in df.loc[1, "error"] and df.loc[0, "error"] == ""
+    assert np.isnan(df.loc[1, "sharing_spread"]) and df.loc[2, "sharing_spread"] < 1e-6
+    assert "1 failed" in r.output and "first failure, point 1" in r.output
+
+
+def test_resume_after_a_kill_completes_without_recomputing(tmp_path):
+    n = 24
+    p = write(tmp_path, f"""
+        [study]
+        name = "slow"
+        case = "paper4"
+        scheme = "5"
+        chunk = 1
+        [[parameter]]
+        path = "controller.tau_p"
+        range = [2.0, 20.0, {n}]
+        [analysis]
+        kind = "simulate"
+        t_end = 150.0
+        metrics = ["u_min", "steps"]
+        """)
+    out = tmp_path / "o"
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    proc = subprocess.Popen([sys.executable, "-m", "dcmg.cli", "study", str(p), "--serial",
+                             "--out", str(out)], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    parts = out / "results"
+    t0 = time.time()
+    while time.time() - t0 < 120:
+        if parts.is_dir() and len(list(parts.glob("part-*.parquet"))) >= 3:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    first = open_study(out).to_frame()
+    assert 3 <= len(first) < n, "the kill should land mid-study"
+    with pytest.raises(InputError, match="--resume"):
+        study(p, out=out, serial=True)
+    res = study(p, out=out, serial=True, resume=True)
+    df = res.to_frame()
+    assert res.complete and list(df["point"]) == list(range(n))
+    # the rows written before the kill are untouched, and only the rest were computed again
+    again = df.set_index("point").loc[first["point"]]
+    assert again["worker"].tolist() == first["worker"].tolist()
+    assert again["wall_s"].tolist() == first["wall_s"].tolist()
+    assert (df["worker"] == f"{socket.gethostname()}:{os.getpid()}").sum() == n - len(first)
+    assert len(res.points) == n and (df["status"] == "ok").all()
+    # a changed study is refused in the same directory
+    p.write_text(p.read_text().replace("t_end = 150.0", "t_end = 100.0"))
+    with pytest.raises(InputError, match="differs"):
+        study(p, out=out, serial=True, resume=True)
+
+
+def test_a_killed_worker_loses_no_point(tmp_path):
+    p = write(tmp_path, """
+        [study]
+        name = "kill"
+        case = "paper4"
+        scheme = "5"
+        chunk = 1
+        [[parameter]]
+        path = "controller.tau_p"
+        range = [2.0, 20.0, 16]
+        [analysis]
+        kind = "simulate"
+        t_end = 150.0
+        metrics = ["u_min"]
+        """)
+    out = tmp_path / "o"
+    killed = []
+
+    def progress(done, failed, total):
+        if done >= 2 and not killed:
+            pid = int(open_study(out).to_frame()["worker"].iloc[0].split(":")[1])
+            os.kill(pid, signal.SIGKILL)
+            killed.append(pid)
+
+    res = study(p, out=out, workers=2, progress=progress)
+    df = res.to_frame()
+    assert killed and res.complete
+    assert list(df["point"]) == list(range(16)) and (df["status"] == "ok").all()
+    # the nanny restarted the killed worker: later points ran on a process that is not it
+    assert any(int(w.split(":")[1]) != killed[0] for w in df["worker"])
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_scheduler_and_workers_started_apart_reached_by_address(tmp_path):
+    port = _free_port()
+    addr = f"tcp://127.0.0.1:{port}"
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host",
+                               "127.0.0.1", "--port", str(port), "--no-dashboard"], env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        time.sleep(1.0)
+        for _ in range(2):
+            procs.append(subprocess.Popen(
+                [sys.executable, "-m", "distributed.cli.dask_worker", addr, "--nthreads", "1",
+                 "--nworkers", "1", "--no-dashboard"], env=env, stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL))
+        from distributed import Client
+
+        with Client(addr, timeout="30s") as c:
+            c.wait_for_workers(2, timeout=60)
+        p = write(tmp_path, EIG)
+        r = CliRunner().invoke(cli, ["study", str(p), "--scheduler", addr, "--chunk", "1",
+                                     "--out", str(tmp_path / "o")])
+        assert r.exit_code == 0, r.output
+        df = open_study(tmp_path / "o").to_frame()
+        assert (df["status"] == "ok").all() and len(df) == 6
+        pids = {int(w.split(":")[1]) for w in df["worker"]}
+        assert pids and pids.isdisjoint({os.getpid()} | {q.pid for q in procs[:1]})
+        serial = study(p, out=tmp_path / "s", serial=True).to_frame()
+        assert df["max_real"].tolist() == serial["max_real"].tolist()
+    finally:
+        for q in procs[::-1]:
+            q.terminate()
+        for q in procs:
+            q.wait(timeout=30)
+    # nothing listens there now: one line, exit code 2
+    r = CliRunner().invoke(cli, ["study", str(write(tmp_path, EIG, "t.toml")), "--scheduler",
+                                 addr, "--connect-timeout", "2", "--out", str(tmp_path / "none")])
+    assert r.exit_code == 2 and "cannot reach a Dask scheduler" in r.output
+    assert not (tmp_path / "none").exists()
+
+
+# --- results -------------------------------------------------------------------------------
+
+
+def test_results_table_aggregates_and_plots(tmp_path):
+    p = write(tmp_path, EIG)
+    res = study(p, out=tmp_path / "o", serial=True)
+    df = res.to_frame()
+    agg = res.aggregate("stable", x="controller.tau_p")
+    for tau, g in df.groupby("controller.tau_p"):      # booleans average to a fraction
+        assert agg.loc[tau, "mean"] == pytest.approx(g["stable"].mean())
+        assert agg.loc[tau, "count"] == len(g)
+    heat = res.aggregate("max_real", x="controller.tau_p", y="scheme")
+    assert len(heat) == 6
+    with pytest.raises(InputError, match="not a parameter"):
+        res.aggregate("max_real", x="controller.nope")
+    for args in (["max_real", "--x", "controller.tau_p", "--by", "scheme"],
+                 ["max_real", "--x", "controller.tau_p", "--y", "scheme"], ["min_damping"]):
+        r = CliRunner().invoke(cli, ["study-plot", str(tmp_path / "o"), *args])
+        assert r.exit_code == 0, r.output
+        assert Path(r.output.strip().splitlines()[-1].removeprefix("figure: ")).is_file()
+    r = CliRunner().invoke(cli, ["study-plot", str(tmp_path / "o"), "max_real", "--y", "scheme"])
+    assert r.exit_code == 2
+    saved = res.save(tmp_path / "copy")
+    assert pd.read_parquet(tmp_path / "copy" / "results.parquet").equals(df)
+    assert json.loads((tmp_path / "copy" / "summary.json").read_text())["done"] == 6
+    assert any(s.name == "results.csv" for s in saved)
+    # the store is a Parquet dataset any reader takes as one table
+    assert len(pd.read_parquet(tmp_path / "o" / "results")) == 6
+
+
+def test_parse_study_from_text_relative_case_file(tmp_path):
+    import tomli_w
+
+    from dcmg.cases import builtin_raw
+
+    (tmp_path / "cases").mkdir()
+    (tmp_path / "cases" / "g.toml").write_bytes(tomli_w.dumps(builtin_raw("paper4")).encode())
+    st = parse_study('[study]\nname="x"\ncase="cases/g.toml"\n[analysis]\nkind="eig"\n',
+                     "inline", base_dir=tmp_path)
+    assert st.case_source.endswith("g.toml") and st.n_points() == 1
