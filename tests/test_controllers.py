@@ -430,7 +430,7 @@ def test_every_registry_parameter_reaches_the_schema_and_the_controller():
 CORE = ["network", "operating", "events", "controllers", "control", "kernels", "model", "steady",
         "integrate", "simulate", "case", "metrics"]
 FORBIDDEN = ("analysis", "casefile", "importers", "cli", "io", "cases", "paper", "plotting",
-             "reproduce", "docgen", "generate")
+             "reproduce", "docgen", "generate", "studies")
 
 
 def test_the_core_imports_nothing_from_analysis_or_input():

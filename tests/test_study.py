@@ -358,3 +358,12 @@ def test_parse_study_from_text_relative_case_file(tmp_path):
     st = parse_study('[study]\nname="x"\ncase="cases/g.toml"\n[analysis]\nkind="eig"\n',
                      "inline", base_dir=tmp_path)
     assert st.case_source.endswith("g.toml") and st.n_points() == 1
+
+
+def test_the_shipped_example_studies_are_valid():
+    root = Path(__file__).resolve().parents[1] / "examples" / "studies"
+    files = sorted(root.glob("*.toml"))
+    assert {f.name for f in files} >= {"tau-grid.toml", "events-mc.toml", "probe-schemes.toml"}
+    sizes = {f.name: load_study(f).n_points() for f in files}
+    assert sizes["tau-grid.toml"] == 2000 and sizes["events-mc.toml"] == 200
+    assert sizes["probe-schemes.toml"] == 24

@@ -452,7 +452,7 @@ def probe_cmd(case, scheme, sets, samples, box, seed, t_end, reach_tol, no_certi
     electrical and controller state in a box far from the equilibrium, each simulated to
     convergence; how many reach the equilibrium, their fitted exponential rate beside the
     linearization's slowest rate, and the certificate's verdict and rate for the same case.
-    paper4 Scheme 5 with 16 samples takes about 5 s."""
+    paper4 Scheme 5 with 16 samples takes about 6 s."""
     from pathlib import Path
 
     from .analysis.probe import DEFAULT_BOX, probe
@@ -506,7 +506,7 @@ def study_cmd(study_file, scheduler, workers, serial, out, resume, chunk, connec
     Dask local cluster (or at --scheduler ADDRESS), and each finished point is written to a
     partitioned Parquet store in --out with its parameters, metrics, status, error and run time;
     a failing point is recorded and the study goes on; --resume skips what is done. A 2,000-point
-    eigenvalue study of paper4 takes about 40 s on 2 workers."""
+    eigenvalue study of paper4 takes about 35 s on 2 workers (python benchmarks/bench_study.py)."""
     from .studies import load_study, study
 
     st = load_study(study_file)

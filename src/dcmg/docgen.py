@@ -43,8 +43,50 @@ def converter_table() -> str:
     return "\n".join(rows)
 
 
+def study_analyses_table() -> str:
+    """One row per study analysis: the function it calls and its options with their defaults."""
+    from .studies.analyses import ANALYSES, option_model
+
+    calls = {"simulate": "dcmg.simulate", "equilibrium": "dcmg.equilibrium",
+             "certify": "dcmg.certify", "eig": "dcmg.eig", "compare": "dcmg.compare",
+             "probe": "dcmg.probe"}
+    rows = ["| `kind` | calls | options (default) |", "|---|---|---|"]
+    for k in ANALYSES:
+        opts = ", ".join(f"`{n}` ({_toml(f.default)})"
+                         for n, f in option_model(k).model_fields.items())
+        rows.append(f"| `{k}` | `{calls[k]}` | {opts} |")
+    return "\n".join(rows)
+
+
+def _toml(v) -> str:
+    """A default as it is written in TOML (none: not set, the function's own default)."""
+    if v is None:
+        return "not set"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml(x) for x in v) + "]"
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def study_metrics_table() -> str:
+    """One row per study metric: analysis, name, type, meaning."""
+    from .studies.analyses import COMPARE_COLUMNS, METRICS
+
+    rows = ["| analysis | metric | type | what |", "|---|---|---|---|"]
+    for kind, ms in METRICS.items():
+        for name, (t, what) in ms.items():
+            rows.append(f"| `{kind}` | `{name}` | {t} | {what} |")
+    for name, (t, what) in COMPARE_COLUMNS.items():
+        rows.append(f"| `compare` | `<controller>.{name}` | {t} | {what}, per compared controller |")
+    return "\n".join(rows)
+
+
 BLOCKS = {"controller-parameters": markdown_table, "controllers": controllers_table,
-          "converter-parameters": converter_table}
+          "converter-parameters": converter_table, "study-analyses": study_analyses_table,
+          "study-metrics": study_metrics_table}
 _RE = re.compile(r"(<!-- BEGIN generated:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- END generated:"
                  r"(?P=name) -->)", re.S)
 

@@ -1,0 +1,149 @@
+"""Benchmark: studies on paper4, serially beside two workers (Dask LocalCluster and a process pool).
+
+Two studies (docs/studies.md):
+
+- ``eig``: 2,000 points, a 40 x 50 grid of tau_p and tau_d (log), eigenvalues at each (Scheme 4);
+- ``mc``: a 200-point scenario Monte Carlo, the full 400-s scenario with random load-step factors
+  and a random DG1 outage time (Scheme 5).
+
+Each runs three ways through the same per-point function (``dcmg.studies.run.evaluate``):
+
+- serial: ``dcmg.study(..., serial=True)``, every point in this process (the baseline);
+- Dask: ``dcmg.study(..., workers=2)``, a LocalCluster of 2 worker processes started for the study
+  (the time includes starting the cluster and the workers' first use of the compiled kernels);
+- pool: ``concurrent.futures.ProcessPoolExecutor(2)`` mapping the same chunks and writing nothing
+  (the strongest plain peer for one machine: no scheduler, no store).
+
+Per-point overhead of a path = (its wall time x its processes - the points' own run times) / points:
+the time a process spends on anything but computing points (start-up, scheduling, transfer and
+writing the store).
+
+Run:  python benchmarks/bench_study.py [--eig-points 2000] [--mc-points 200]
+Target (issue 15): a speed-up close to 2 with 2 workers on this 2-core machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import dcmg
+from dcmg.studies import parse_study
+from dcmg.studies.run import _chunk_size, evaluate, task_of
+from dcmg.studies.store import value_kind
+
+
+def eig_study(n: int) -> str:
+    a = max(1, round(math.sqrt(n * 40 / 50)))
+    b = max(1, n // a)
+    return f"""
+[study]
+name = "bench-eig"
+case = "paper4"
+scheme = "4"
+[[parameter]]
+path = "controller.tau_p"
+range = [0.1, 100.0, {a}]
+log = true
+[[parameter]]
+path = "controller.tau_d"
+range = [0.1, 100.0, {b}]
+log = true
+[analysis]
+kind = "eig"
+"""
+
+
+def mc_study(n: int) -> str:
+    return f"""
+[study]
+name = "bench-mc"
+case = "paper4"
+scheme = "5"
+seed = 7
+samples = {n}
+[[parameter]]
+path = "event.1.factor"
+uniform = [0.7, 1.4]
+[[parameter]]
+path = "event.2.factor"
+uniform = [0.8, 1.3]
+[[parameter]]
+path = "event.4.t"
+uniform = [110.0, 200.0]
+[analysis]
+kind = "simulate"
+metrics = ["voltage_containment", "u_min", "u_max", "bus_min", "sharing_spread_end", "steps"]
+"""
+
+
+def _pool_run(st, workers: int = 2) -> tuple[float, float]:
+    pts = st.points()
+    kinds = {p: value_kind([v[p] for v in pts]) for p in st.params}
+    task = task_of(st, kinds)
+    size = _chunk_size(st, len(pts), workers, None)
+    chunks = [[(i, pts[i]) for i in range(k, min(k + size, len(pts)))]
+              for k in range(0, len(pts), size)]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(workers) as ex:
+        rows = [r for part in ex.map(evaluate, [task] * len(chunks), [st.raw_case] * len(chunks),
+                                     chunks) for r in part]
+    wall = time.perf_counter() - t0
+    return wall, sum(r["wall_s"] for r in rows)
+
+
+def run(name: str, text: str, tmp: Path) -> dict:
+    st = parse_study(text, f"<{name}>")
+    n = st.n_points()
+    t0 = time.perf_counter()
+    ser = dcmg.study(st, out=tmp / f"{name}-serial", serial=True)
+    t_ser = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    par = dcmg.study(st, out=tmp / f"{name}-dask", workers=2)
+    t_dask = time.perf_counter() - t0
+    t_pool, work_pool = _pool_run(st, 2)
+    a, b = ser.to_frame(), par.to_frame()
+    metric = st.metrics[0]
+    same = a[metric].astype(float).equals(b[metric].astype(float))
+    work_ser, work_dask = a["wall_s"].sum(), b["wall_s"].sum()
+    return {"study": name, "points": n, "serial": t_ser, "dask": t_dask, "pool": t_pool,
+            "ovh_serial": (t_ser - work_ser) / n, "ovh_dask": (2 * t_dask - work_dask) / n,
+            "ovh_pool": (2 * t_pool - work_pool) / n, "point_s": work_ser / n, "same": same,
+            "failed": int((a["status"] != "ok").sum())}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--eig-points", type=int, default=2000)
+    ap.add_argument("--mc-points", type=int, default=200)
+    a = ap.parse_args()
+    # warm the compiled kernels' cache once, so that no path pays for compiling them
+    dcmg.simulate(dcmg.load_case("paper4", scheme="5"), t_end=60.0)
+    dcmg.eig(dcmg.load_case("paper4", scheme="4"))
+    rows = []
+    with tempfile.TemporaryDirectory() as d:
+        for name, text in (("eig", eig_study(a.eig_points)), ("mc", mc_study(a.mc_points))):
+            rows.append(run(name, text, Path(d)))
+            r = rows[-1]
+            print(f"{name}: done ({r['points']} points)", flush=True)
+    print()
+    print("| study | points | point [ms] | serial [s] | Dask, 2 workers [s] | speed-up | "
+          "process pool, 2 [s] | speed-up | overhead per point [ms]: serial / Dask / pool | "
+          "Dask = serial |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['study']} | {r['points']} | {1e3 * r['point_s']:.1f} | {r['serial']:.1f} | "
+              f"{r['dask']:.1f} | {r['serial'] / r['dask']:.2f}x | {r['pool']:.1f} | "
+              f"{r['serial'] / r['pool']:.2f}x | {1e3 * r['ovh_serial']:.2f} / "
+              f"{1e3 * r['ovh_dask']:.2f} / {1e3 * r['ovh_pool']:.2f} | "
+              f"{'yes' if r['same'] else 'NO'} |")
+    print("\nDask's time includes starting the local cluster and the store's writes; the pool "
+          "writes nothing. 'Dask = serial': the first metric identical at every point.")
+
+
+if __name__ == "__main__":
+    main()
