@@ -29,7 +29,8 @@ from dcmg.errors import DcmgError
 
 SCALE = float(os.environ.get("DCMG_FUZZ_SCALE", "1"))
 #: inputs per class (x DCMG_FUZZ_SCALE)
-N = {"case_dicts": 7000, "computed": 100, "numeric": 250, "toml_texts": 1500, "cli_vectors": 1300}
+N = {"case_dicts": 7000, "computed": 100, "numeric": 250, "toml_texts": 1500, "cli_vectors": 1300,
+     "study_files": 400}
 LIMIT_S = 10          # per input
 
 JUNK = [0, -1, 1, 1e300, -1e300, 1e-300, float("nan"), float("inf"), -float("inf"), "x", "", "V*",
@@ -153,6 +154,52 @@ def test_fuzz_case_dicts():
             sum(v for key, v in TALLY.get("case_dicts", {}).items() if key.startswith("Solver"))
         _run_case(raw, compute=computed < budget, failures=failures, where=f"case dict #{k}")
     print("\nfuzz case dicts:", n, TALLY.get("case_dicts"))
+    assert not failures, failures[:10]
+
+
+def test_fuzz_study_files():
+    """Mutated example study files: a Study or a typed error at parse; for the ones that parse,
+    the points, and the first point evaluated (a failure is a row, never an exception)."""
+    from pathlib import Path
+
+    import tomli_w
+
+    from dcmg.studies import parse_study
+    from dcmg.studies.run import evaluate, task_of
+    from dcmg.studies.store import value_kind
+
+    root = Path(__file__).resolve().parents[1] / "examples" / "studies"
+    import tomllib
+
+    bases = [tomllib.loads(f.read_text()) for f in sorted(root.glob("*.toml"))]
+    rng = random.Random(20261216)
+    failures = []
+    n = int(N["study_files"] * SCALE)
+    for k in range(n):
+        raw = _mutate(bases[k % len(bases)], rng)
+        try:
+            text = tomli_w.dumps(raw)
+        except (TypeError, ValueError, RecursionError):
+            _count("study_files", "not TOML")
+            continue
+        try:
+            with time_limit(LIMIT_S):
+                st = parse_study(text, f"<fuzz {k}>")
+                _count("study_files", "parsed")
+                if st.n_points() <= 5000 and st.kind in ("eig", "equilibrium", "simulate"):
+                    pts = st.points()
+                    kinds = {p: value_kind([v[p] for v in pts]) for p in st.params}
+                    if st.kind == "simulate":
+                        st.options["t_end"] = 1.0
+                    row = evaluate(task_of(st, kinds), st.raw_case, [(0, pts[0])])[0]
+                    _count("study_files", f"point {row['status']}")
+        except DcmgError as e:
+            _count("study_files", type(e).__name__)
+        except _Timeout:
+            failures.append((k, "time limit"))
+        except Exception as e:  # noqa: BLE001 - the point of the test
+            failures.append((k, f"{type(e).__name__}: {str(e)[:160]}"))
+    print("\nfuzz study files:", n, TALLY.get("study_files"))
     assert not failures, failures[:10]
 
 

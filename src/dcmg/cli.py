@@ -560,10 +560,26 @@ def study_plot_cmd(directory, metric, x, y, by, out):
 
 
 def _study_bar():
-    """The study's progress: a live bar with done, failed and remaining on a terminal, else
-    nothing (the final line says it)."""
+    """The study's progress: a live bar with done, failed and remaining on a terminal, else one
+    line on stderr at every tenth of the points (for batch-job logs)."""
     if not sys.stderr.isatty():
-        return _NoBar()
+        class _Lines:
+            step = None
+
+            def __enter__(self):
+                return self
+
+            def __call__(self, done, failed, total):
+                k = (10 * done) // max(total, 1)
+                if k != self.step:
+                    self.step = k
+                    click.echo(f"study: {done}/{total} done, {failed} failed, {total - done} "
+                               "remaining", err=True)
+
+            def __exit__(self, *exc):
+                return False
+
+        return _Lines()
 
     class _Bar:
         def __enter__(self):

@@ -43,8 +43,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from ..errors import InputError
 from .analyses import ANALYSES, metric_names, option_model
 
-#: the largest study (points)
-MAX_POINTS = 10_000_000
+#: the largest study (points; the table of points is held in memory)
+MAX_POINTS = 1_000_000
 #: parameter keys that give random draws
 RANDOM = ("uniform", "normal", "lognormal", "choice", "integers")
 #: parameter keys that give a list of values

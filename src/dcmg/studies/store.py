@@ -48,7 +48,7 @@ def value_kind(values: list) -> str:
 
 def encode(value, kind: str):
     if kind == "json":
-        return json.dumps(value, sort_keys=True)
+        return json.dumps(value, sort_keys=True, default=str)
     if kind == "float":
         return float(value)
     return value
@@ -67,6 +67,7 @@ class Store:
     def __init__(self, root: Path, info: dict):
         self.root = Path(root)
         self.info = info
+        self._next = None               # the next part's number (counted once, then kept)
 
     @property
     def columns(self) -> dict[str, str]:
@@ -153,12 +154,14 @@ class Store:
         cols = self.columns
         table = pa.Table.from_pydict({c: [r.get(c) for r in rows] for c in cols},
                                      schema=schema(cols))
-        n = len(list(self.parts.glob("part-*.parquet")))
+        if self._next is None:
+            self._next = len(list(self.parts.glob("part-*.parquet")))
         first = min(r["point"] for r in rows)
-        path = self.parts / f"part-{n:06d}-{first:08d}.parquet"
+        path = self.parts / f"part-{self._next:06d}-{first:08d}.parquet"
         while path.exists():
-            n += 1
-            path = self.parts / f"part-{n:06d}-{first:08d}.parquet"
+            self._next += 1
+            path = self.parts / f"part-{self._next:06d}-{first:08d}.parquet"
+        self._next += 1
         return atomic_write(path, lambda p: pq.write_table(table, p))
 
     def read(self):
