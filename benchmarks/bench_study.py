@@ -107,8 +107,7 @@ def run(name: str, text: str, tmp: Path) -> dict:
     t_dask = time.perf_counter() - t0
     t_pool, work_pool = _pool_run(st, 2)
     a, b = ser.to_frame(), par.to_frame()
-    metric = st.metrics[0]
-    same = a[metric].astype(float).equals(b[metric].astype(float))
+    same = all(a[m].astype(float).equals(b[m].astype(float)) for m in st.metrics)
     work_ser, work_dask = a["wall_s"].sum(), b["wall_s"].sum()
     return {"study": name, "points": n, "serial": t_ser, "dask": t_dask, "pool": t_pool,
             "ovh_serial": (t_ser - work_ser) / n, "ovh_dask": (2 * t_dask - work_dask) / n,
@@ -142,7 +141,7 @@ def main():
               f"{1e3 * r['ovh_dask']:.2f} / {1e3 * r['ovh_pool']:.2f} | "
               f"{'yes' if r['same'] else 'NO'} |")
     print("\nDask's time includes starting the local cluster and the store's writes; the pool "
-          "writes nothing. 'Dask = serial': the first metric identical at every point.")
+          "writes nothing. 'Dask = serial': every metric identical at every point.")
 
 
 if __name__ == "__main__":

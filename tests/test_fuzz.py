@@ -299,7 +299,20 @@ def test_fuzz_toml_texts(tmp_path):
 
 def _cli_bases(tmp):
     m = str(resources.files("dcmg.cases").joinpath("data/case33bw.m"))
+    st = f"{tmp}/st.toml"
+    with open(st, "w") as f:
+        f.write('[study]\nname = "f"\ncase = "paper4"\n[[parameter]]\npath = "controller.tau_p"\n'
+                'values = [1.0, 2.0]\n[analysis]\nkind = "eig"\n')
+    from dcmg.studies import study
+
+    study(st, out=f"{tmp}/stdone", serial=True)
     return [
+        ["probe", "paper4", "-s", "5", "--samples", "1", "--t-end", "2", "--no-certificate",
+         "--seed", "1", "--out", f"{tmp}/pr"],
+        # --serial thrice: a mutation that drops one must not start a cluster under the alarm
+        ["study", st, "--serial", "--serial", "--serial", "--chunk", "1", "--out", f"{tmp}/st"],
+        ["study-plot", f"{tmp}/stdone", "max_real", "--x", "controller.tau_p", "--out",
+         f"{tmp}/p.png"],
         ["equilibrium", "paper4", "--scheme", "4", "--at", "160", "--json"],
         ["simulate", "paper4", "--t-end", "2", "--no-figures", "--rtol", "1e-6", "--atol", "1e-6",
          "--out", f"{tmp}/sim", "--set", "controller.tau_p=20"],
@@ -311,7 +324,9 @@ def _cli_bases(tmp):
         ["import", m, "--dg", "1:3e6", "--dg", "18:0.75e6", "--comm", "ring", "--out",
          f"{tmp}/i.toml", "--f-hz", "60"],
         ["cases"],
-        ["reproduce", "--only", "CS9", "--quick"],
+        # --only thrice: no mutation of at most three arguments can drop them all and start the
+        # whole reproduction
+        ["reproduce", "--only", "CS9", "--only", "CS9", "--only", "CS9", "--quick"],
     ]
 
 

@@ -63,7 +63,7 @@ def test_conserved_sums_are_projected_back():
     assert np.abs(Y - eq.y).max() > 0.1              # and the draws are not all projected away
     held = m.held
     assert np.all(Y[:, held] == eq.y[held])
-    # so every sample reaches that equilibrium (without the projection none would)
+    # so every sample reaches that equilibrium
     pr = dcmg.probe(case, samples=3, seed=5)
     assert pr.reached.all() and pr.certificate is None      # the certificate does not apply
 
@@ -116,6 +116,8 @@ def test_probe_rejects_bad_input(scheme5):
         dcmg.probe(scheme5, samples=0)
     with pytest.raises(InputError, match="reach_tol"):
         dcmg.probe(scheme5, reach_tol=2.0)
+    with pytest.raises(InputError, match="seed"):
+        dcmg.probe(scheme5, seed=-1)
 
 
 def test_simulate_from_a_given_state(scheme5):

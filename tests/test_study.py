@@ -24,6 +24,7 @@ from dcmg.cli import cli
 from dcmg.errors import InputError
 from dcmg.studies import load_study, open_study, parse_study, study
 from dcmg.studies.analyses import ANALYSES, metric_names, run_analysis
+from dcmg.studies.store import Store
 
 
 def write(tmp_path: Path, text: str, name: str = "s.toml") -> Path:
@@ -79,6 +80,22 @@ metrics = ["max_real", "stable", "min_damping"]
     ('[study]\nname="a"\ncase="paper4"\n[[parameter]]\npath="controller.tau_p"\n'
      'range=[1,2,0]\n[analysis]\nkind="eig"', "n >= 1"),
     ('[study\nname="a"', "malformed TOML"),
+    ('[study]\nname="a"\ncase="paper4"\nsamples=2\n[[parameter]]\npath="controller.tau_p"\n'
+     'lognormal=[-1,0.5]\n[analysis]\nkind="eig"', "median > 0"),
+    ('[study]\nname="a"\ncase="paper4"\n[[parameter]]\npath="analysis.controllers"\n'
+     'values=[["nested"],["droop"]]\n[analysis]\nkind="compare"', "cannot vary"),
+    ('[study]\nname="a"\ncase="paper4"\n[set]\ncontroller.nope=1\n[analysis]\nkind="eig"',
+     r"\[set\] controller.nope: unknown field"),
+    ('[study]\nname="a"\ncase="paper4"\n[set]\ncontroller.tau_p=1\n[[parameter]]\n'
+     'path="controller.tau_p"\nvalues=[1]\n[analysis]\nkind="eig"', r"also fixed in \[set\]"),
+    ('[study]\nname="a"\ncase="paper4"\n[analysis]\nkind="eig"\noperating_point="bogus"',
+     "unknown operating point 'bogus'"),
+    ('[study]\nname="a"\ncase="paper4"\n[analysis]\nkind="compare"\ncontrollers=["bogus"]',
+     "analysis: "),
+    ('[study]\nname="a"\ncase="paper4"\n[analysis]\nkind="probe"\nbox={Q=1.0}', "box.Q"),
+    ('[study]\nname="a"\ncase="paper4"\n[analysis]\nkind="simulate"\nrtol=1.0', "rtol"),
+    ('[study]\nname="a"\ncase="paper4"\n[[parameter]]\npath="controller.tau_p"\n'
+     'range=[1,2,100000000000]\n[analysis]\nkind="eig"', "at most 1000000"),
 ])
 def test_bad_study_files_give_one_line_naming_the_field(tmp_path, body, match):
     p = write(tmp_path, body)
@@ -228,48 +245,146 @@ def test_resume_after_a_kill_completes_without_recomputing(tmp_path):
     res = study(p, out=out, serial=True, resume=True)
     df = res.to_frame()
     assert res.complete and list(df["point"]) == list(range(n))
+    assert sorted(Store.open(out).raw_points()) == list(range(n))      # no point twice
     # the rows written before the kill are untouched, and only the rest were computed again
     again = df.set_index("point").loc[first["point"]]
     assert again["worker"].tolist() == first["worker"].tolist()
     assert again["wall_s"].tolist() == first["wall_s"].tolist()
     assert (df["worker"] == f"{socket.gethostname()}:{os.getpid()}").sum() == n - len(first)
     assert len(res.points) == n and (df["status"] == "ok").all()
-    # a changed study is refused in the same directory
+    # what changes no result may change; what changes a result is refused in the same directory
+    p.write_text(p.read_text().replace("chunk = 1", "chunk = 5\ndescription = \"edited\""))
+    assert study(p, out=out, serial=True, resume=True).complete
     p.write_text(p.read_text().replace("t_end = 150.0", "t_end = 100.0"))
     with pytest.raises(InputError, match="differs"):
         study(p, out=out, serial=True, resume=True)
 
 
-def test_a_killed_worker_loses_no_point(tmp_path):
-    p = write(tmp_path, """
-        [study]
-        name = "kill"
-        case = "paper4"
-        scheme = "5"
-        chunk = 1
-        [[parameter]]
-        path = "controller.tau_p"
-        range = [2.0, 20.0, 16]
-        [analysis]
-        kind = "simulate"
-        t_end = 150.0
-        metrics = ["u_min"]
-        """)
+SLOW = """
+[study]
+name = "kill"
+case = "paper4"
+scheme = "5"
+chunk = 1
+[[parameter]]
+path = "controller.tau_p"
+range = [2.0, 20.0, 16]
+[analysis]
+kind = "simulate"
+t_end = 150.0
+metrics = ["u_min", "voltage_containment"]
+"""
+
+
+def _kill_busy_worker(client, out, done):
+    """Kill a worker that is running a chunk now; return its pid and the points it held."""
+    pids = client.run(os.getpid)
+    for addr, keys in client.processing().items():
+        if keys:
+            held = [int(k.split("-")[-2]) for k in keys if k.startswith("dcmg-points-")]
+            if held:
+                os.kill(pids[addr], signal.SIGKILL)
+                return pids[addr], held
+    return None
+
+
+def _local_cluster(n, **config):
+    import dask
+    from distributed import Client, LocalCluster
+
+    with dask.config.set(config):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, dashboard_address=None,
+                               silence_logs=50)
+    return cluster, Client(cluster)
+
+
+@pytest.mark.parametrize("n_workers", [2, 1])
+def test_a_killed_worker_loses_no_point(tmp_path, n_workers):
+    # with one worker, the kill takes every copy of the study's data with it: the scheduler
+    # must make it again on the restarted worker
+    p = write(tmp_path, SLOW)
     out = tmp_path / "o"
+    cluster, client = _local_cluster(n_workers)
     killed = []
 
     def progress(done, failed, total):
         if done >= 2 and not killed:
-            pid = int(open_study(out).to_frame()["worker"].iloc[0].split(":")[1])
-            os.kill(pid, signal.SIGKILL)
-            killed.append(pid)
+            hit = _kill_busy_worker(client, out, done)
+            if hit:
+                killed.append(hit)
 
-    res = study(p, out=out, workers=2, progress=progress)
+    try:
+        res = study(p, out=out, scheduler=cluster.scheduler_address, progress=progress)
+    finally:
+        client.close()
+        cluster.close()
     df = res.to_frame()
+    assert killed, "a worker should have been killed while running a chunk"
+    pid, held = killed[0]
+    assert res.complete and list(df["point"]) == list(range(16)) and (df["status"] == "ok").all()
+    assert sorted(Store.open(out).raw_points()) == list(range(16))      # no point twice
+    # the points the killed worker held were run again, by another process
+    again = df.set_index("point").loc[held, "worker"]
+    assert all(int(w.split(":")[1]) != pid for w in again)
+
+
+def test_a_chunk_that_kills_its_workers_is_recorded_as_failed(tmp_path):
+    # allowed-failures = 0: the first death of a worker fails its chunks with KilledWorker
+    p = write(tmp_path, SLOW)
+    out = tmp_path / "o"
+    cluster, client = _local_cluster(2, **{"distributed.scheduler.allowed-failures": 0})
+    killed = []
+
+    def progress(done, failed, total):
+        if done >= 2 and not killed:
+            hit = _kill_busy_worker(client, out, done)
+            if hit:
+                killed.append(hit)
+
+    try:
+        res = study(p, out=out, scheduler=cluster.scheduler_address, progress=progress)
+    finally:
+        client.close()
+        cluster.close()
+    df = res.to_frame().set_index("point")
     assert killed and res.complete
-    assert list(df["point"]) == list(range(16)) and (df["status"] == "ok").all()
-    # the nanny restarted the killed worker: later points ran on a process that is not it
-    assert any(int(w.split(":")[1]) != killed[0] for w in df["worker"])
+    pid, held = killed[0]
+    bad = df[df["status"] != "ok"]
+    assert set(held) <= set(bad.index)
+    assert all(e.startswith("task failed: KilledWorker") for e in bad["error"])
+    assert bad["voltage_containment"].isna().all() and df["u_min"].notna().sum() == 16 - len(bad)
+    # the boolean metric keeps its type beside the missing values, and averages to a fraction
+    agg = res.aggregate("voltage_containment")
+    ok = df[df["status"] == "ok"]["voltage_containment"]
+    assert agg["mean"].iloc[0] == pytest.approx(ok.astype(float).mean())
+    r = CliRunner().invoke(cli, ["study-plot", str(out), "voltage_containment", "--x",
+                                 "controller.tau_p"])
+    assert r.exit_code == 0, r.output
+
+
+def test_two_studies_on_one_scheduler_keep_their_own_inputs(tmp_path):
+    # two clients at once (separate processes) on one scheduler, with different [set]
+    texts = [EIG.replace('scheme = "4"', f'scheme = "4"\n[set]\n"controller.tau_d" = {v}')
+             for v in (1.0, 50.0)]
+    files = [write(tmp_path, t, f"s{k}.toml") for k, t in enumerate(texts)]
+    cluster, client = _local_cluster(2)
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    try:
+        procs = [subprocess.Popen([sys.executable, "-m", "dcmg.cli", "study", str(f), "--scheduler",
+                                   cluster.scheduler_address, "--chunk", "1", "--out",
+                                   str(tmp_path / f"d{k}")], env=env, stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE) for k, f in enumerate(files)]
+        for q in procs:
+            q.wait(timeout=120)
+            assert q.returncode == 0, q.stderr.read()
+    finally:
+        client.close()
+        cluster.close()
+    got = [open_study(tmp_path / f"d{k}").to_frame() for k in range(2)]
+    for k in range(2):
+        serial = study(files[k], out=tmp_path / f"s{k}", serial=True).to_frame()
+        assert got[k]["max_real"].tolist() == serial["max_real"].tolist()
+    assert got[0]["max_real"].tolist() != got[1]["max_real"].tolist()
 
 
 def _free_port() -> int:
@@ -331,6 +446,10 @@ def test_results_table_aggregates_and_plots(tmp_path):
         assert agg.loc[tau, "count"] == len(g)
     heat = res.aggregate("max_real", x="controller.tau_p", y="scheme")
     assert len(heat) == 6
+    ax = res.plot("max_real", x="controller.tau_p", y="scheme").axes[0]
+    assert (ax.get_xlabel(), ax.get_ylabel()) == ("controller.tau_p", "scheme")
+    ax = res.plot("max_real", x="scheme", by="controller.tau_p").axes[0]     # text on x
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["4", "5"]
     with pytest.raises(InputError, match="not a parameter"):
         res.aggregate("max_real", x="controller.nope")
     for args in (["max_real", "--x", "controller.tau_p", "--by", "scheme"],

@@ -34,6 +34,15 @@ SET_HELP = ("Override a parameter: dotted PATH=VALUE, e.g. controller.tau_p=20, 
             f"model (zero-order or averaged), {', '.join(CONVERTER_PARAMS)}. Repeatable.")
 
 
+class _Path(click.Path):
+    """``click.Path`` that refuses a NUL byte in one line (the OS calls would raise ValueError)."""
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, str) and "\x00" in value:
+            self.fail(f"{value!r}: a path cannot contain a NUL byte", param, ctx)
+        return super().convert(value, param, ctx)
+
+
 def _fail(msg: str, code: int):
     click.echo(f"dcmg: error: {msg}", err=True)
     sys.exit(code)
@@ -178,7 +187,7 @@ def cases_cmd():
 @click.option("--scheme", "-s", default=None, help="Variant of the case (paper4: 1..5, pi).")
 @click.option("--set", "sets", multiple=True, metavar="PATH=VALUE", help=SET_HELP)
 @click.option("--t-end", type=float, default=None, help="Stop time [s] (default: the scenario's).")
-@click.option("--out", "out", default=None, type=click.Path(file_okay=False),
+@click.option("--out", "out", default=None, type=_Path(file_okay=False),
               help="Output directory (default: out/<case>-<scheme>).")
 @click.option("--format", "fmt", type=click.Choice(["csv", "parquet"]), default="csv",
               show_default=True, help="Time-series table format.")
@@ -266,7 +275,7 @@ def simulate_cmd(case, scheme, sets, t_end, out, fmt, rtol, atol, method, max_st
 @click.option("--no-simulate", is_flag=True, help="Skip the scenario runs (equilibria and modes "
                                                   "only).")
 @click.option("--no-limit", is_flag=True, help="Skip the bisection for the stability limit.")
-@click.option("--out", "out", default=None, type=click.Path(file_okay=False),
+@click.option("--out", "out", default=None, type=_Path(file_okay=False),
               help="Output directory (default: out/cpl-<case>-<scheme>).")
 @click.option("--json", "as_json", is_flag=True, help="Print cpl_sweep.json to stdout.")
 @_guard
@@ -313,7 +322,7 @@ def cpl_sweep_cmd(case, scheme, sets, shares, no_simulate, no_limit, out, as_jso
 @click.option("--f-v", "f_v", default="0.01:300:16", show_default=True, metavar="START:STOP:N",
               help="Voltage-loop bandwidths [Hz], log-spaced (below converter.f_i).")
 @click.option("--no-simulate", is_flag=True, help="Skip the scenario runs.")
-@click.option("--out", "out", default=None, type=click.Path(file_okay=False),
+@click.option("--out", "out", default=None, type=_Path(file_okay=False),
               help="Output directory (default: out/converter-<case>-<scheme>).")
 @click.option("--json", "as_json", is_flag=True, help="Print converter_sweep.json to stdout.")
 @_guard
@@ -367,7 +376,7 @@ def converter_sweep_cmd(case, scheme, sets, f_v, no_simulate, out, as_json):
               help="Largest common link delay searched [s].")
 @click.option("--no-simulate", is_flag=True, help="Skip the simulation checks at 0.9 and 1.1 "
                                                   "times the margin.")
-@click.option("--out", "out", default=None, type=click.Path(file_okay=False),
+@click.option("--out", "out", default=None, type=_Path(file_okay=False),
               help="Output directory (default: out/delay-<case>-<scheme>).")
 @click.option("--json", "as_json", is_flag=True, help="Print delay_margin.json to stdout.")
 @_guard
@@ -442,15 +451,16 @@ def _group_values(value: str, keys, what: str) -> dict[str, float]:
 @click.option("--reach-tol", type=float, default=1e-3, show_default=True,
               help="Final scaled RMS distance below which a sample has reached the equilibrium.")
 @click.option("--no-certificate", is_flag=True, help="Skip the certificate set beside.")
-@click.option("--out", "out", default=None, type=click.Path(file_okay=False),
+@click.option("--out", "out", default=None, type=_Path(file_okay=False),
               help="Output directory (default: out/probe-<case>-<scheme>).")
 @click.option("--json", "as_json", is_flag=True, help="Print probe.json to stdout.")
 @_guard
 def probe_cmd(case, scheme, sets, samples, box, seed, t_end, reach_tol, no_certificate, out,
               as_json):
     """Probe the global stability claim of Theorem 2 on CASE: random initial states of every
-    electrical and controller state in a box far from the equilibrium, each simulated to
-    convergence; how many reach the equilibrium, their fitted exponential rate beside the
+    electrical and controller state in a box far from the equilibrium, each simulated for ten
+    slowest time constants (--t-end); how many reach the equilibrium (final distance below
+    --reach-tol), their fitted exponential rate beside the
     linearization's slowest rate, and the certificate's verdict and rate for the same case.
     paper4 Scheme 5 with 16 samples takes about 6 s."""
     from pathlib import Path
@@ -484,13 +494,13 @@ def probe_cmd(case, scheme, sets, samples, box, seed, t_end, reach_tol, no_certi
 
 
 @cli.command("study")
-@click.argument("study_file", metavar="STUDY.toml", type=click.Path(dir_okay=False))
+@click.argument("study_file", metavar="STUDY.toml", type=_Path(dir_okay=False))
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="A running Dask scheduler (tcp://host:8786); default: a local cluster.")
 @click.option("--workers", type=click.IntRange(1, 4096), default=None,
               help="Workers of the local cluster (default: one per core).")
 @click.option("--serial", is_flag=True, help="Run every point in this process, without Dask.")
-@click.option("--out", default=None, type=click.Path(file_okay=False),
+@click.option("--out", default=None, type=_Path(file_okay=False),
               help="Results directory (default: out/study-<name>).")
 @click.option("--resume", is_flag=True, help="Continue the study in --out: compute only the "
                                                "points without a row.")
@@ -527,13 +537,13 @@ def study_cmd(study_file, scheduler, workers, serial, out, resume, chunk, connec
 
 
 @cli.command("study-plot")
-@click.argument("directory", type=click.Path(file_okay=False))
+@click.argument("directory", type=_Path(file_okay=False))
 @click.argument("metric")
 @click.option("--x", "x", default=None, metavar="PARAM", help="Parameter on the x axis (lines).")
 @click.option("--y", "y", default=None, metavar="PARAM",
               help="Second parameter (with --x: a heat map of the mean).")
 @click.option("--by", default=None, metavar="PARAM", help="One line per value of this parameter.")
-@click.option("--out", default=None, type=click.Path(dir_okay=False),
+@click.option("--out", default=None, type=_Path(dir_okay=False),
               help="Figure file (default: DIRECTORY/plots/<metric>[-<x>][-<y>].png).")
 @_guard
 def study_plot_cmd(directory, metric, x, y, by, out):
@@ -549,6 +559,8 @@ def study_plot_cmd(directory, metric, x, y, by, out):
         raise InputError("--y needs --x")
     if y is not None and by is not None:
         raise InputError("--by goes with a line plot (--x without --y)")
+    if out is not None and Path(out).suffix.lower() not in (".png", ".pdf", ".svg"):
+        raise InputError(f"--out {out}: give a figure file ending in .png, .pdf or .svg")
     res = open_study(directory)
     agg = res.aggregate(metric, x, y, by)
     fig = res.plot(metric, x, y, by)
@@ -614,7 +626,7 @@ def _study_bar():
 @click.option("--scheme", "-s", default=None, help="Variant of the case (paper4: 1..5, pi).")
 @click.option("--set", "sets", multiple=True, metavar="PATH=VALUE", help=SET_HELP)
 @click.option("--t-end", type=float, default=None, help="Stop time [s] (default: the scenario's).")
-@click.option("--out", "out", default=None, type=click.Path(file_okay=False),
+@click.option("--out", "out", default=None, type=_Path(file_okay=False),
               help="Output directory (default: out/compare-<case>-<scheme>).")
 @_tolerances
 @click.option("--no-figures", is_flag=True, help="Skip the figures.")
@@ -671,7 +683,7 @@ def compare_cmd(case, controllers, scheme, sets, t_end, out, rtol, atol, no_figu
 @click.option("--at", type=float, default=None,
               help="Operating state of the scenario at this time [s] (default: normal operation).")
 @click.option("--json", "as_json", is_flag=True, help="One JSON object on stdout.")
-@click.option("--out", default=None, type=click.Path(file_okay=False),
+@click.option("--out", default=None, type=_Path(file_okay=False),
               help="Also write equilibrium.json and equilibrium.csv here.")
 @_guard
 def equilibrium_cmd(case, scheme, sets, at, as_json, out):
@@ -728,7 +740,7 @@ def equilibrium_cmd(case, scheme, sets, at, as_json, out):
 @click.option("--threshold", type=float, default=10.0, show_default=True,
               help="Required min(tau_p, tau_d) / epsilon for Assumption 2.")
 @click.option("--json", "as_json", is_flag=True, help="One JSON object on stdout.")
-@click.option("--out", default=None, type=click.Path(file_okay=False),
+@click.option("--out", default=None, type=_Path(file_okay=False),
               help="Write certificate.json, points.csv and monotonicity.png here.")
 @_guard
 def certify_cmd(case, scheme, sets, lambda_min, lambda_max, points, samples, no_search, seed,
@@ -822,7 +834,7 @@ def certify_cmd(case, scheme, sets, lambda_min, lambda_max, points, samples, no_
                    "its sampling period. Gives the rightmost roots of the delayed characteristic "
                    "equation (spectral method, docs/small-signal.md) instead of the modes.")
 @click.option("--json", "as_json", is_flag=True, help="One JSON object on stdout.")
-@click.option("--out", default=None, type=click.Path(file_okay=False),
+@click.option("--out", default=None, type=_Path(file_okay=False),
               help="Write eigen.json, modes.csv, participation.csv, linear_model.npz/.mat and plots.")
 @_guard
 def eig_cmd(case, scheme, sets, sweep_spec, tie, opname, at, state_at, delay, as_json, out):
@@ -915,13 +927,13 @@ def eig_cmd(case, scheme, sets, sweep_spec, tie, opname, at, state_at, delay, as
 
 
 @cli.command("import")
-@click.argument("file", type=click.Path(dir_okay=False))
+@click.argument("file", type=_Path(dir_okay=False))
 @click.option("--dg", "dgs", multiple=True, required=True, metavar="BUS:RATING_VA",
               help="A DG on BUS (the file's bus number) rated RATING_VA; repeatable.")
 @click.option("--comm", default="ring", show_default=True,
               help="Communication graph over the DGs: ring, path, complete, or a file of 1-based "
                    "DG position pairs.")
-@click.option("--out", required=True, type=click.Path(dir_okay=False), help="Case file to write.")
+@click.option("--out", required=True, type=_Path(dir_okay=False), help="Case file to write.")
 @click.option("--name", default=None, help="Case name (default: the file's stem).")
 @click.option("--f-hz", type=float, default=60.0, show_default=True, help="L = X / (2 pi f).")
 @click.option("--r-dg", type=float, default=0.5, show_default=True, help="DG filter R [ohm].")
@@ -963,7 +975,7 @@ def import_cmd(file, dgs, comm, out, name, f_hz, r_dg, l_dg, c_bus, branch_units
 @click.option("--meshed", type=int, default=0, show_default=True, help="Extra tie lines.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--t-end", type=float, default=10.0, show_default=True)
-@click.option("--out", required=True, type=click.Path(dir_okay=False), help="Case file to write.")
+@click.option("--out", required=True, type=_Path(dir_okay=False), help="Case file to write.")
 @_guard
 def generate_cmd(buses, dgs, meshed, seed, t_end, out):
     """Generate a synthetic radial (or meshed) feeder case for scaling studies."""
@@ -981,7 +993,7 @@ def generate_cmd(buses, dgs, meshed, seed, t_end, out):
 
 
 @cli.command("reproduce")
-@click.option("--out", default="out/reproduce", show_default=True, type=click.Path(file_okay=False))
+@click.option("--out", default="out/reproduce", show_default=True, type=_Path(file_okay=False))
 @click.option("--only", default=None, help="Comma-separated case studies: CS1,CS2,CS3,CS4,INTRO,BEYOND.")
 @click.option("--quick", is_flag=True,
               help="Coarser certificate grids and sweeps (measured on a 2-core machine, warm: "

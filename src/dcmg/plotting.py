@@ -410,18 +410,20 @@ def plot_study(res, metric: str, x, y, by, agg, values):
         ax.set_title(f"study {name}: {metric} over {v.size} points", fontsize=10)
     elif y is None:
         groups = [(None, agg)] if by is None else list(agg.groupby(level=0))
-        labels = None
+        xs_all, labels = _positions(agg.index.get_level_values(-1))
+        where = dict(zip(agg.index.get_level_values(-1), xs_all, strict=True))
         for key, g in groups:
-            xs, labels = _positions(g.index.get_level_values(-1))
+            xs = np.array([where[v] for v in g.index.get_level_values(-1)], float)
             order = np.argsort(xs)
-            line, = ax.plot(xs[order], g["mean"].to_numpy()[order], "o-", ms=3, lw=1.1,
+            line, = ax.plot(xs[order], g["mean"].to_numpy(float)[order], "o-", ms=3, lw=1.1,
                             label=None if key is None else f"{by} = {key}")
             if (g["count"] > 1).any():
-                ax.fill_between(xs[order], g["min"].to_numpy()[order], g["max"].to_numpy()[order],
-                                color=line.get_color(), alpha=0.15, lw=0)
-        xs_all, _ = _positions(agg.index.get_level_values(-1))
+                ax.fill_between(xs[order], g["min"].to_numpy(float)[order],
+                                g["max"].to_numpy(float)[order], color=line.get_color(),
+                                alpha=0.15, lw=0)
         if labels is not None:
-            ax.set_xticks(xs_all, labels)
+            ticks = sorted(set(where.values()))
+            ax.set_xticks(ticks, [labels[int(t)] for t in ticks])
         elif xs_all.size and xs_all.min() > 0 and xs_all.max() / xs_all.min() > 50:
             ax.set_xscale("log")
         if by is not None:
@@ -431,14 +433,14 @@ def plot_study(res, metric: str, x, y, by, agg, values):
         ax.grid(alpha=0.3, which="both")
         ax.set_title(f"study {name}: {metric} against {x}", fontsize=10)
     else:
-        mean = agg["mean"].unstack(level=-1)          # rows x, columns y
-        X, Y = list(mean.index), list(mean.columns)
-        im = ax.pcolormesh(np.arange(len(Y) + 1), np.arange(len(X) + 1), mean.to_numpy(float),
+        mean = agg["mean"].unstack(level=-1).T        # rows y, columns x
+        X, Y = list(mean.columns), list(mean.index)
+        im = ax.pcolormesh(np.arange(len(X) + 1), np.arange(len(Y) + 1), mean.to_numpy(float),
                            shading="flat", cmap="viridis")
-        ax.set_xticks(np.arange(len(Y)) + 0.5, [_tick(v) for v in Y], rotation=45, fontsize=7)
-        ax.set_yticks(np.arange(len(X)) + 0.5, [_tick(v) for v in X], fontsize=7)
-        ax.set_xlabel(y)
-        ax.set_ylabel(x)
+        ax.set_xticks(np.arange(len(X)) + 0.5, [_tick(v) for v in X], rotation=45, fontsize=7)
+        ax.set_yticks(np.arange(len(Y)) + 0.5, [_tick(v) for v in Y], fontsize=7)
+        ax.set_xlabel(x)
+        ax.set_ylabel(y)
         fig.colorbar(im, ax=ax, label=f"{metric} (mean)")
         ax.set_title(f"study {name}: {metric} over {x} and {y}", fontsize=10)
     return fig
@@ -449,9 +451,14 @@ def _tick(v) -> str:
 
 
 def _positions(values) -> tuple[np.ndarray, list | None]:
-    """x positions of parameter values: the numbers themselves, or 0, 1, ... with labels."""
-    try:
-        return np.asarray(values, float), None
-    except (TypeError, ValueError):
-        vals = list(values)
-        return np.arange(len(vals), dtype=float), [str(v) for v in vals]
+    """x positions of parameter values: the numbers themselves, or 0, 1, ... in order of first
+    appearance (repeated values share one position), with their labels."""
+    vals = list(values)
+    if not any(isinstance(v, str) for v in vals):       # "4" is a label (a scheme), not 4.0
+        try:
+            return np.asarray(vals, float), None
+        except (TypeError, ValueError):
+            pass
+    order = list(dict.fromkeys(vals))
+    pos = {v: k for k, v in enumerate(order)}
+    return np.array([pos[v] for v in vals], float), [str(v) for v in order]

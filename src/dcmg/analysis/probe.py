@@ -1,4 +1,4 @@
-"""Global-stability probe: random initial states far from the equilibrium, simulated to convergence.
+"""Global-stability probe: random initial states far from the equilibrium, and where they go.
 
 Theorem 2 of the paper claims global exponential stability of the equilibrium under Assumptions 1, 2
 and 4. The certificate (:func:`dcmg.certify`) checks the assumptions; this probe checks the claim
@@ -160,6 +160,8 @@ def probe(case: Case, samples: int = 16, box: dict | None = None, seed: int = 0,
     require_number(seed, "seed", "probe", integer=True)
     require_number(t_end, "t_end", "probe", none_ok=True)
     require_number(reach_tol, "reach_tol", "probe")
+    if not 0 <= seed < 2 ** 63:
+        raise InputError(f"{case.source}: seed = {seed}: must be in [0, 2**63)")
     if not 1 <= samples <= 100_000:
         raise InputError(f"{case.source}: samples = {samples}: must be in [1, 100000]")
     if not 0 < reach_tol < 1:

@@ -152,6 +152,41 @@ COMPARE_COLUMNS: dict[str, tuple[str, str]] = {
 }
 
 
+#: options a parameter may not vary (the metric columns depend on them)
+FIXED_OPTIONS = ("controllers",)
+
+
+def check_options(kind: str, o: BaseModel, case) -> None:
+    """What the options' schema cannot see, checked against the base case (InputError)."""
+    from ..errors import InputError
+
+    if kind in ("simulate", "compare"):
+        from ..simulate import ATOL_RANGE, RTOL_RANGE
+
+        for name, (lo, hi) in (("rtol", RTOL_RANGE), ("atol", ATOL_RANGE)):
+            v = getattr(o, name)
+            if not lo <= v <= hi:
+                raise InputError(f"{name} = {v!r}: must be in [{lo:g}, {hi:g}]")
+    if kind == "eig":
+        from ..analysis.eigen import operating_state
+
+        operating_state(case, o.operating_point, o.at)
+    if kind == "compare":
+        from ..analysis.compare import fleet
+
+        if len(set(o.controllers)) != len(o.controllers):
+            raise InputError(f"controllers = {o.controllers}: each controller once")
+        for spec in o.controllers:
+            fleet(case, spec)
+    if kind == "certify" and not o.lambda_min < o.lambda_max:
+        raise InputError(f"lambda_min = {o.lambda_min!r}: must be below lambda_max = "
+                         f"{o.lambda_max!r}")
+    if kind == "probe":
+        from ..analysis.probe import check_box
+
+        check_box(o.box, "probe")
+
+
 def option_model(kind: str) -> type[BaseModel]:
     return _MODELS[kind]
 

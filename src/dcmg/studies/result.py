@@ -116,6 +116,10 @@ def _numeric(s) -> bool:
 
 def open_study(root: str | Path) -> StudyResult:
     """The results of the study in ``root`` (finished or not)."""
+    if not isinstance(root, str | Path):
+        from ..errors import InputTypeError
+
+        raise InputTypeError(f"open_study: root = {root!r:.60}: must be a directory path")
     store = Store.open(root)
     return StudyResult(root=Path(root), info=store.info, points=store.points(),
                        results=store.read())

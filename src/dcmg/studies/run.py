@@ -12,12 +12,13 @@ from __future__ import annotations
 import math
 import os
 import time
+import uuid
 from collections.abc import Callable
 from pathlib import Path
 
-from ..errors import InputError
+from ..errors import InputError, SolverError
 from .analyses import coerce, metric_types
-from .spec import Study, load_study
+from .spec import Study, load_study, split_point
 from .store import BOOK, Store, encode, value_kind
 
 #: per process: the raw cases already seen (a worker builds every point from the same raw case)
@@ -45,14 +46,7 @@ def evaluate(task: dict, raw_case: dict, items: list[tuple[int, dict]]) -> list[
     rows = []
     for pid, values in items:
         t0 = time.perf_counter()
-        scheme, over, opts = task["scheme"], dict(task["set"]), dict(task["options"])
-        for path, v in values.items():
-            if path == "scheme":
-                scheme = None if v is None else str(v)
-            elif path.startswith("analysis."):
-                opts[path.removeprefix("analysis.")] = v
-            else:
-                over[path] = v
+        scheme, over, opts = split_point(values, task["scheme"], task["set"], task["options"])
         row = {"point": int(pid)}
         row.update({p: encode(values[p], task["param_kinds"][p]) for p in task["params"]})
         try:
@@ -133,8 +127,16 @@ def study(spec: str | Path | Study, out: str | Path | None = None, scheduler: st
     -------
     StudyResult
     """
+    from ..errors import InputTypeError
     from .result import open_study
 
+    if not isinstance(spec, str | Path | Study):
+        raise InputTypeError(f"study: spec = {spec!r:.60}: must be a study file path or a Study, "
+                             f"got {type(spec).__name__}")
+    if out is not None and not isinstance(out, str | Path):
+        raise InputTypeError(f"study: out = {out!r:.60}: must be a directory path")
+    if scheduler is not None and not isinstance(scheduler, str):
+        raise InputTypeError(f"study: scheduler = {scheduler!r:.60}: must be an address string")
     st = spec if isinstance(spec, Study) else load_study(spec)
     if workers is not None and not (isinstance(workers, int) and 1 <= workers <= 4096):
         raise InputError(f"workers = {workers!r}: must be an integer in [1, 4096]")
@@ -217,7 +219,7 @@ def _connect(scheduler: str | None, workers: int | None, timeout: float = 15.0):
     if scheduler:
         try:
             return Client(scheduler, timeout=f"{timeout}s"), None
-        except (OSError, TimeoutError, ValueError) as e:
+        except Exception as e:      # noqa: BLE001 - refused, unreachable, unknown protocol
             raise InputError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there "
                              f"({_one_line(e)})") from None
     n = workers or os.cpu_count() or 1
@@ -237,33 +239,64 @@ def _run_dask(st: Study, task: dict, pts: list, todo: list[int], conn, workers, 
         n_workers = max(1, sum(client.nthreads().values()) if cluster is None
                         else (workers or os.cpu_count() or 1))
         size = _chunk_size(st, len(todo), n_workers, chunk)
-        task_f = client.scatter(task, broadcast=True)
-        raw_f = client.scatter(st.raw_case, broadcast=True)
+        # the study's data as tasks of their own, under keys unique to this run: the scheduler
+        # keeps how to make them, so they survive the death of every worker holding them, and
+        # no other study on the same scheduler can see or replace them
+        tag = f"{st.digest[:10]}-{uuid.uuid4().hex[:8]}"
+        task_f = client.submit(_same, task, key=f"dcmg-study-{tag}", pure=False)
+        raw_f = client.submit(_same, st.raw_case, key=f"dcmg-case-{tag}", pure=False)
         futures, chunks = [], {}
         for k in range(0, len(todo), size):
             ids = todo[k:k + size]
             f = client.submit(evaluate, task_f, raw_f, [(i, pts[i]) for i in ids],
-                              key=f"dcmg-{st.digest[:10]}-{ids[0]}-{len(ids)}", pure=False)
+                              key=f"dcmg-points-{tag}-{ids[0]}-{len(ids)}", pure=False)
             futures.append(f)
             chunks[f.key] = ids
+        lost = []
         try:
             for batch in as_completed(futures, with_results=True, raise_errors=False).batches():
                 rows = []
                 for f, res in batch:
-                    if isinstance(res, BaseException):      # the chunk itself failed
-                        rows += [_failed_row(task, i, pts[i], f"task failed: {_one_line(res)}")
-                                 for i in chunks[f.key]]
-                    else:
+                    if f.status == "finished":
                         rows += res
+                    else:
+                        err = _task_error(f)
+                        if err is None:     # lost by the cluster: no row, for a resume
+                            lost += chunks[f.key]
+                        else:
+                            rows += [_failed_row(task, i, pts[i], err) for i in chunks[f.key]]
                     f.release()
                 record(rows)
         except BaseException:
             client.cancel(futures)
             raise
+        if lost:
+            raise SolverError(f"{len(lost)} points were not run (the cluster lost their tasks); "
+                              "the others are stored: run again with --resume")
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _same(x):
+    return x
+
+
+def _task_error(f) -> str | None:
+    """The error a failed chunk's points are recorded with, or None when the chunk was lost
+    (cancelled, or its data gone): then its points stay without a row, for a resume. A
+    KilledWorker means the chunk killed every worker that ran it
+    (``distributed.scheduler.allowed-failures`` + 1 times): that is the points' own failure."""
+    if f.status == "cancelled":
+        return None
+    try:
+        exc = f.exception()
+    except BaseException:           # noqa: BLE001 - cancelled meanwhile: no exception to show
+        return None
+    if "Cancelled" in type(exc).__name__:
+        return None
+    return f"task failed: {_one_line(exc)}"
 
 
 def _failed_row(task: dict, pid: int, values: dict, error: str) -> dict:

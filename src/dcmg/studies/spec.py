@@ -41,7 +41,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from ..errors import InputError
-from .analyses import ANALYSES, metric_names, option_model
+from .analyses import ANALYSES, FIXED_OPTIONS, check_options, metric_names, option_model
 
 #: the largest study (points; the table of points is held in memory)
 MAX_POINTS = 1_000_000
@@ -100,6 +100,8 @@ class ParameterIn(_Strict):
                     raise ValueError("uniform = [low, high] needs low < high")
                 if k != "uniform" and not v[1] >= 0:
                     raise ValueError(f"{k} = [center, spread] needs spread >= 0")
+                if k == "lognormal" and not v[0] > 0:
+                    raise ValueError("lognormal = [median, sigma] needs median > 0")
         if self.integers is not None and not self.integers[0] <= self.integers[1]:
             raise ValueError("integers = [low, high] needs low <= high (both included)")
         return self
@@ -111,6 +113,11 @@ class ParameterIn(_Strict):
     @property
     def random(self) -> bool:
         return self.kind in RANDOM
+
+    @property
+    def count(self) -> int:
+        """How many values a deterministic parameter has (without making them)."""
+        return len(self.values) if self.values is not None else int(self.range[2])
 
     def grid(self) -> list:
         """The values of a deterministic parameter."""
@@ -129,8 +136,6 @@ class ParameterIn(_Strict):
             return [float(x) for x in rng.normal(*self.normal, size=n)]
         if k == "lognormal":     # [median, sigma of the log]
             med, s = self.lognormal
-            if med <= 0:
-                raise ValueError("lognormal = [median, sigma] needs median > 0")
             return [float(x) for x in med * np.exp(s * rng.standard_normal(n))]
         if k == "integers":
             return [int(x) for x in rng.integers(self.integers[0], self.integers[1] + 1, size=n)]
@@ -175,13 +180,15 @@ class Study:
 
     @property
     def digest(self) -> str:
-        """SHA-256 of what determines the points and their results (the study and the case)."""
-        blob = json.dumps({"study": self.spec.model_dump(mode="json"), "case": self.raw_case},
-                          sort_keys=True, default=str)
+        """SHA-256 of what determines the points and their results: the study without its
+        description and chunk size, and the case."""
+        spec = self.spec.model_dump(mode="json")
+        spec["study"] = {k: v for k, v in spec["study"].items() if k not in ("description", "chunk")}
+        blob = json.dumps({"study": spec, "case": self.raw_case}, sort_keys=True, default=str)
         return hashlib.sha256(blob.encode()).hexdigest()
 
     def n_points(self) -> int:
-        grid = [len(p.grid()) for p in self.spec.parameter if not p.random]
+        grid = [p.count for p in self.spec.parameter if not p.random]
         return math.prod(grid) * (self.spec.study.samples or 1)
 
     def points(self) -> list[dict]:
@@ -198,22 +205,28 @@ class Study:
                 pt = dict(base)
                 for p in rnd:
                     pt[p.path] = draws[p.path][s]
-                out.append({path: pt[path] for path in self.params})
+                out.append({path: (str(pt[path]) if path == "scheme" else pt[path])
+                            for path in self.params})
         return out
 
     def point_inputs(self, values: dict) -> tuple[str | None, dict, dict]:
         """A point's scheme, case overrides and analysis options."""
-        scheme = self.spec.study.scheme
-        over = dict(self.spec.set)
-        opts = dict(self.options)
-        for path, v in values.items():
-            if path == "scheme":
-                scheme = None if v is None else str(v)
-            elif path.startswith("analysis."):
-                opts[path.removeprefix("analysis.")] = v
-            else:
-                over[path] = v
-        return scheme, over, opts
+        return split_point(values, self.spec.study.scheme, self.spec.set, self.options)
+
+
+def split_point(values: dict, scheme: str | None, fixed: dict, options: dict
+                ) -> tuple[str | None, dict, dict]:
+    """A point's parameter values split into its scheme, its case overrides (``fixed`` updated)
+    and its analysis options (``options`` updated)."""
+    over, opts = dict(fixed), dict(options)
+    for path, v in values.items():
+        if path == "scheme":
+            scheme = None if v is None else str(v)
+        elif path.startswith("analysis."):
+            opts[path.removeprefix("analysis.")] = v
+        else:
+            over[path] = v
+    return scheme, over, opts
 
 
 def _first_error(e: ValidationError, source: str, prefix: str = "") -> InputError:
@@ -248,6 +261,9 @@ def parse_study(text: str, source: str, base_dir: Path | None = None) -> Study:
         spec = StudyIn.model_validate(raw)
     except ValidationError as e:
         raise _first_error(e, source) from None
+    from ..casefile import _flatten
+
+    spec.set = _flatten(spec.set)       # an unquoted dotted key is a nested table in TOML
     meta = spec.study
     if meta.chunk != "auto" and not 1 <= meta.chunk <= 10_000:
         raise InputError(f"{source}: study.chunk = {meta.chunk}: must be 'auto' or in [1, 10000]")
@@ -260,7 +276,7 @@ def parse_study(text: str, source: str, base_dir: Path | None = None) -> Study:
         if not p.is_file():
             raise InputError(f"{source}: study.case = {meta.case!r}: neither a built-in case "
                              f"({', '.join(builtin_names())}) nor a case file")
-        raw_case, case_source = read_toml(p), str(p)
+        raw_case, case_source = read_toml(p), str(p.resolve())
     rnd = [p for p in spec.parameter if p.random]
     if rnd and meta.samples is None:
         raise InputError(f"{source}: study.samples: required with random parameters "
@@ -287,6 +303,13 @@ def parse_study(text: str, source: str, base_dir: Path | None = None) -> Study:
             if name not in opt_model.model_fields:
                 raise InputError(f"{source}: parameter[{k}].path = {p.path!r}: {study.kind} has no "
                                  f"option {name!r} (known: {', '.join(opt_model.model_fields)})")
+            if name in FIXED_OPTIONS:
+                raise InputError(f"{source}: parameter[{k}].path = {p.path!r}: cannot vary (the "
+                                 "metric columns depend on it): run one study per value")
+    for path in spec.set:
+        if path == "scheme" or path.startswith("analysis."):
+            raise InputError(f"{source}: set.{path}: [set] takes case paths; give the scheme in "
+                             "[study] and the analysis options in [analysis]")
     try:
         opt_model.model_validate(study.options)
     except ValidationError as e:
@@ -300,11 +323,20 @@ def parse_study(text: str, source: str, base_dir: Path | None = None) -> Study:
     if n > MAX_POINTS:
         raise InputError(f"{source}: {n} points: a study may have at most {MAX_POINTS}")
     # the base case and every path (checked with the parameter's first value on a copy)
+    probe_raw = copy.deepcopy(raw_case)
+    for path, v in spec.set.items():
+        try:
+            set_path(probe_raw, path, v, case_source, origin="[set]")
+        except InputError as e:
+            raise InputError(f"{source}: {str(e).removeprefix(case_source + ': ')}") from None
     try:
-        build_case(copy.deepcopy(raw_case), case_source, meta.scheme, dict(spec.set))
+        base = build_case(copy.deepcopy(raw_case), case_source, meta.scheme, dict(spec.set))
     except InputError as e:
         raise InputError(f"{source}: the base case: {e}") from None
-    probe_raw = copy.deepcopy(raw_case)
+    try:
+        check_options(study.kind, opt_model.model_validate(study.options), base)
+    except InputError as e:
+        raise InputError(f"{source}: analysis: {str(e).removeprefix(case_source + ': ')}") from None
     variants = list((raw_case.get("variants") or {}).keys())
     for k, p in enumerate(spec.parameter):
         if p.path == "scheme":

@@ -109,27 +109,54 @@ class Store:
             return st
         if root.exists() and (not root.is_dir() or any(root.iterdir())):
             raise InputError(f"{root}: exists and is not a study directory: choose another --out")
-        root.mkdir(parents=True, exist_ok=True)
-        st = cls(root, info)
-        st.parts.mkdir(exist_ok=True)
-        atomic_write(root / "study.toml", lambda p: p.write_text(text, encoding="utf-8"))
-        atomic_write(root / "points.parquet", lambda p: points.to_parquet(p, index=False))
-        atomic_write(root / "study.json", lambda p: p.write_text(to_json(info), encoding="utf-8"))
-        return st
+        # made in a temporary sibling and renamed into place: a study directory is complete or
+        # absent, never half-made
+        import shutil
+        import tempfile
+
+        root.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{root.name}.dcmg-new-", dir=root.parent))
+        try:
+            (tmp / "results").mkdir()
+            (tmp / "study.toml").write_text(text, encoding="utf-8")
+            points.to_parquet(tmp / "points.parquet", index=False)
+            (tmp / "study.json").write_text(to_json(info), encoding="utf-8")
+            if root.exists():
+                root.rmdir()                    # empty (checked above)
+            os.rename(tmp, root)
+        except OSError as e:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise InputError(f"{root}: cannot create the study directory ({e.strerror or e}; "
+                             "another run may have created it meanwhile)") from None
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        return cls(root, info)
 
     # --- the lock ----------------------------------------------------------------------------
     def lock(self) -> None:
-        """Refuse a second live run of this directory."""
+        """Refuse a second live run of this directory (``.lock`` holds the running pid; a lock
+        left by a process that is gone is taken over)."""
         from ..io import _alive
 
         f = self.root / ".lock"
-        try:
-            pid = int(f.read_text().strip())
-        except (OSError, ValueError):
-            pid = None
-        if pid is not None and pid != os.getpid() and _alive(pid):
-            raise InputError(f"{self.root}: process {pid} is running this study now")
-        atomic_write(f, lambda p: p.write_text(str(os.getpid())))
+        for _ in range(2):
+            try:
+                fd = os.open(f, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                try:
+                    pid = int(f.read_text().strip())
+                except (OSError, ValueError):
+                    pid = None
+                if pid is not None and pid != os.getpid() and _alive(pid):
+                    raise InputError(f"{self.root}: process {pid} is running this study now") \
+                        from None
+                f.unlink(missing_ok=True)       # stale: its process is gone
+                continue
+            with os.fdopen(fd, "w") as h:
+                h.write(str(os.getpid()))
+            return
+        raise InputError(f"{self.root}: another process took the study's lock meanwhile")
 
     def unlock(self) -> None:
         (self.root / ".lock").unlink(missing_ok=True)
@@ -175,10 +202,17 @@ class Store:
         table = pa.concat_tables(tables) if tables else sch.empty_table()
         df = table.to_pandas()
         df = df.drop_duplicates("point").sort_values("point").reset_index(drop=True)
-        for c, k in self.columns.items():
-            if k == "float":
-                df[c] = df[c].astype(float)
+        for c, k in self.columns.items():   # missing values (failed points) stay typed
+            df[c] = df[c].astype({"float": "float64", "int": "Int64", "bool": "boolean"}.get(
+                k, "object"))
         return df
+
+    def raw_points(self) -> list[int]:
+        """The point id of every row in every part, duplicates kept (a check of the store)."""
+        import pyarrow.parquet as pq
+
+        return [p for f in sorted(self.parts.glob("part-*.parquet"))
+                for p in pq.read_table(f, columns=["point"]).column("point").to_pylist()]
 
     def points(self):
         import pandas as pd
