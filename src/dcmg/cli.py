@@ -462,7 +462,8 @@ def probe_cmd(case, scheme, sets, samples, box, seed, t_end, reach_tol, no_certi
     slowest time constants (--t-end); how many reach the equilibrium (final distance below
     --reach-tol), their fitted exponential rate beside the
     linearization's slowest rate, and the certificate's verdict and rate for the same case.
-    paper4 Scheme 5 with 16 samples takes about 6 s."""
+    paper4 Scheme 5 with 16 samples takes about 6 s (25 s on the first run after installing,
+    which compiles the kernels)."""
     from pathlib import Path
 
     from .analysis.probe import DEFAULT_BOX, probe
