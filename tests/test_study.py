@@ -298,13 +298,10 @@ def _local_cluster(n, **config):
     return cluster, Client(cluster)
 
 
-@pytest.mark.parametrize("n_workers", [2, 1])
-def test_a_killed_worker_loses_no_point(tmp_path, n_workers):
-    # with one worker, the kill takes every copy of the study's data with it: the scheduler
-    # must make it again on the restarted worker
-    p = write(tmp_path, SLOW)
-    out = tmp_path / "o"
-    cluster, client = _local_cluster(n_workers)
+def _study_with_a_kill(p, out, n_workers, **config):
+    """Run study ``p`` on a local cluster and kill a busy worker once two points are done:
+    the result and (the killed pid, the points it held)."""
+    cluster, client = _local_cluster(n_workers, **config)
     killed = []
 
     def progress(done, failed, total):
@@ -318,9 +315,17 @@ def test_a_killed_worker_loses_no_point(tmp_path, n_workers):
     finally:
         client.close()
         cluster.close()
-    df = res.to_frame()
     assert killed, "a worker should have been killed while running a chunk"
-    pid, held = killed[0]
+    return res, killed[0]
+
+
+@pytest.mark.parametrize("n_workers", [2, 1])
+def test_a_killed_worker_loses_no_point(tmp_path, n_workers):
+    # with one worker, the kill takes every copy of the study's data with it: the scheduler
+    # must make it again on the restarted worker
+    out = tmp_path / "o"
+    res, (pid, held) = _study_with_a_kill(write(tmp_path, SLOW), out, n_workers)
+    df = res.to_frame()
     assert res.complete and list(df["point"]) == list(range(16)) and (df["status"] == "ok").all()
     assert sorted(Store.open(out).raw_points()) == list(range(16))      # no point twice
     # the points the killed worker held were run again, by another process
@@ -330,25 +335,11 @@ def test_a_killed_worker_loses_no_point(tmp_path, n_workers):
 
 def test_a_chunk_that_kills_its_workers_is_recorded_as_failed(tmp_path):
     # allowed-failures = 0: the first death of a worker fails its chunks with KilledWorker
-    p = write(tmp_path, SLOW)
     out = tmp_path / "o"
-    cluster, client = _local_cluster(2, **{"distributed.scheduler.allowed-failures": 0})
-    killed = []
-
-    def progress(done, failed, total):
-        if done >= 2 and not killed:
-            hit = _kill_busy_worker(client, out, done)
-            if hit:
-                killed.append(hit)
-
-    try:
-        res = study(p, out=out, scheduler=cluster.scheduler_address, progress=progress)
-    finally:
-        client.close()
-        cluster.close()
+    res, (pid, held) = _study_with_a_kill(write(tmp_path, SLOW), out, 2,
+                                          **{"distributed.scheduler.allowed-failures": 0})
     df = res.to_frame().set_index("point")
-    assert killed and res.complete
-    pid, held = killed[0]
+    assert res.complete
     bad = df[df["status"] != "ok"]
     assert set(held) <= set(bad.index)
     assert all(e.startswith("task failed: KilledWorker") for e in bad["error"])

@@ -261,22 +261,29 @@ _TABLES = {"case": CaseMeta, "per_unit": PerUnit, "communication": CommIn,
 MAX_CASE_BYTES = 64 * 2 ** 20
 
 
-def read_toml(path: str | Path) -> dict:
-    """Parse a TOML case file (one-line :class:`InputError` on failure)."""
+def read_text(path: str | Path, what: str = "case file") -> str:
+    """A TOML file's text: readable, at most :data:`MAX_CASE_BYTES`, UTF-8 (one-line
+    :class:`InputError` naming the file otherwise)."""
     p = Path(path)
     try:
         data = p.read_bytes()
     except OSError as e:
-        raise InputError(f"{p}: cannot read case file ({e.strerror or e})") from None
+        raise InputError(f"{p}: cannot read {what} ({e.strerror or e})") from None
     if len(data) > MAX_CASE_BYTES:
-        raise InputError(f"{p}: {len(data)} bytes: a case file may have at most {MAX_CASE_BYTES} "
+        raise InputError(f"{p}: {len(data)} bytes: a {what} may have at most {MAX_CASE_BYTES} "
                          "bytes")
     try:
-        text = data.decode("utf-8")
+        return data.decode("utf-8")
     except UnicodeDecodeError as e:
         line = data[:e.start].count(b"\n") + 1
         raise InputError(f"{p}: line {line}: not UTF-8 text (byte {data[e.start]:#04x}); TOML files "
                          "are UTF-8") from None
+
+
+def read_toml(path: str | Path) -> dict:
+    """Parse a TOML case file (one-line :class:`InputError` on failure)."""
+    p = Path(path)
+    text = read_text(p)
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:

@@ -257,6 +257,8 @@ def parse_study(text: str, source: str, base_dir: Path | None = None) -> Study:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"{source}: malformed TOML: {e}") from None
+    except RecursionError:
+        raise InputError(f"{source}: malformed TOML: nested too deeply") from None
     try:
         spec = StudyIn.model_validate(raw)
     except ValidationError as e:
@@ -359,13 +361,7 @@ def parse_study(text: str, source: str, base_dir: Path | None = None) -> Study:
 
 def load_study(path: str | Path) -> Study:
     """Read and validate a study file."""
+    from ..casefile import read_text
+
     p = Path(path)
-    try:
-        data = p.read_bytes()
-    except OSError as e:
-        raise InputError(f"{p}: cannot read study file ({e.strerror or e})") from None
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError:
-        raise InputError(f"{p}: not UTF-8 text; TOML files are UTF-8") from None
-    return parse_study(text, str(p), p.parent)
+    return parse_study(read_text(p, "study file"), str(p), p.parent)
