@@ -450,13 +450,10 @@ def check_zip_shares(shares, source: str = "zip_shares") -> tuple[float, float, 
 
 
 def write_case(raw: dict, path: str | Path, header: str = "") -> Path:
-    """Write a raw case as TOML (atomically)."""
-    import tomli_w
+    """Write a raw case as readable TOML, atomically (:func:`dcmg.casewriter.write_case`)."""
+    from .casewriter import write_case as write
 
-    from .io import write_text
-
-    text = tomli_w.dumps(raw)
-    return write_text(Path(path), (header + "\n" if header else "") + text)
+    return write(raw, path, header)
 
 
 def import_case(path: str | Path, dgs: list[tuple[int, float]], comm: str = "ring",
@@ -488,5 +485,10 @@ def import_case(path: str | Path, dgs: list[tuple[int, float]], comm: str = "rin
     raw.setdefault("scenario", {"t_end": 10.0})
     build_case(raw, str(out or p))
     if out is not None:
-        write_case(raw, out, f"# Imported by dcmg from {p.name} ({'; '.join(feeder.notes)})")
+        from . import __version__
+
+        dg_text = " ".join(f"--dg {b}:{r:g}" for b, r in dgs)
+        write_case(raw, out, f"# Imported by dcmg {__version__} from {p.name}: {dg_text} --comm "
+                             f"{comm if isinstance(comm, str) else 'pairs'}\n"
+                             f"# {'; '.join(feeder.notes) or 'no notes'} (docs/feeders.md)")
     return raw
