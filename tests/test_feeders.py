@@ -338,3 +338,102 @@ def test_cli_generate_and_import_write_readable_files(tmp_path):
         assert case_text(raw, _header(text)) == text
         _check_layout(text, raw)
         assert "--dg" in text.splitlines()[0] or "--buses 30" in text.splitlines()[0]
+
+
+# --- synthetic feeders a planner would accept ------------------------------------------------
+
+
+def _planning_criteria(raw):
+    """The nominal equilibrium of a generated feeder: unsaturated, every DG and bus voltage in
+    the band, proportional sharing (to the consensus leakage's precision)."""
+    case = build_case(raw, "gen")
+    eq = dcmg.equilibrium(case)
+    assert not eq.saturated.any(), "a DG saturated at nominal load"
+    assert eq.voltage_ok and eq.bus_voltage_ok
+    assert eq.sharing_spread < 1e-3
+    return case, eq
+
+
+def _conductor_of_every_line(raw):
+    from dcmg.generate import conductor_table
+
+    # a line's R / X (= R / (2 pi 60 L)) is its conductor's, whatever its length or paralleling
+    ratios = np.array([c["R_per_km"] / c["X_per_km"] for c in conductor_table()])
+    for ln in raw["line"]:
+        rx = ln["R"] / (2 * np.pi * 60.0 * ln["L"])
+        assert np.min(np.abs(ratios / rx - 1)) < 1e-9, ln["name"]
+
+
+@settings(max_examples=20, deadline=None)
+@given(buses=st.sampled_from([33, 60, 100, 200, 500, 1000]), per_dg=st.integers(5, 40),
+       seed=st.integers(0, 100_000), meshed=st.integers(0, 4))
+def test_generated_feeders_meet_the_planning_criteria(buses, per_dg, seed, meshed):
+    from dcmg.generate import DG_RATIO_RANGE, OVERHEAD_BRANCHING, feeder_statistics
+
+    dgs = max(1, buses // per_dg)
+    raw = generate(buses, dgs, seed=seed, meshed=meshed)
+    _planning_criteria(raw)
+    _conductor_of_every_line(raw)
+    s = feeder_statistics(raw)
+    assert DG_RATIO_RANGE[0] <= s["dg_ratio"] <= DG_RATIO_RANGE[1]
+    if meshed == 0:            # the degree targets hold for the tree (ties add degree)
+        lo, hi = OVERHEAD_BRANCHING[0]
+        slack = 3 * np.sqrt(0.25 / buses) + 2 / buses      # sampling and the sum's nudges
+        assert lo - slack <= s["degree_3"] <= hi + slack
+        assert s["degree_4_plus"] <= OVERHEAD_BRANCHING[1][1] + slack
+        assert s["degree_mean"] == pytest.approx(2 - 2 / buses)
+
+
+@pytest.mark.parametrize("buses", [3000, 10000])
+def test_large_generated_feeders_meet_the_planning_criteria(buses):
+    raw = generate(buses, buses // 10, seed=1)
+    case, eq = _planning_criteria(raw)
+    assert case.network.n_bus == buses
+
+
+def test_ieee33_sits_inside_the_generated_distribution():
+    from dcmg.cases import builtin_raw
+    from dcmg.generate import feeder_statistics
+
+    ref = feeder_statistics(builtin_raw("ieee33"))
+    gen = [feeder_statistics(generate(33, 6, seed=s)) for s in range(200)]
+    for key in ("degree_1", "degree_2", "degree_3", "degree_4_plus", "hops_mean", "hops_max",
+                "R_median_ohm", "R_p90_ohm", "load_median_kW", "load_p90_kW", "load_total_kW",
+                "dg_ratio"):
+        vals = np.array([g[key] for g in gen])
+        lo, hi = np.percentile(vals, [2, 98])
+        assert lo <= ref[key] <= hi, f"{key}: ieee33 {ref[key]:.4g} outside [{lo:.4g}, {hi:.4g}]"
+
+
+def test_cable_style_follows_the_published_degree_mixture():
+    from scipy import optimize, stats
+
+    from dcmg.generate import DEGREE_MIXTURE, feeder_statistics
+
+    # the reference: the mixture's ceil-discretized pmf from scipy's Gamma, tilted here (by root
+    # finding on the tilt itself, not on its logarithm) to a tree's mean degree
+    n = 10_000
+    k = np.arange(1, 31)
+    pmf = sum(w * (stats.gamma.cdf(k, a, scale=b) - stats.gamma.cdf(k - 1, a, scale=b))
+              for w, a, b in DEGREE_MIXTURE)
+    t = optimize.brentq(lambda t: (k * pmf * t ** k).sum() / (pmf * t ** k).sum()
+                        - (2 - 2 / n), 1e-6, 10.0)
+    ref = pmf * t ** k / (pmf * t ** k).sum()
+    s = feeder_statistics(generate(n, 100, seed=2, style="cable"))
+    assert s["degree_1"] == pytest.approx(ref[0], abs=0.015)
+    assert s["degree_2"] == pytest.approx(ref[1], abs=0.015)
+    assert s["degree_3"] == pytest.approx(ref[2], abs=0.015)
+    assert s["degree_4_plus"] == pytest.approx(ref[3:].sum(), abs=0.015)
+
+
+def test_stress_options_change_what_they_say():
+    from dcmg.generate import feeder_statistics
+
+    base = feeder_statistics(generate(200, 10, seed=5, dg_ratio=1.5))
+    heavy = feeder_statistics(generate(200, 10, seed=5, dg_ratio=1.5, loading=1.4))
+    assert heavy["load_total_kW"] == pytest.approx(1.4 * base["load_total_kW"], rel=1e-12)
+    assert base["dg_ratio"] == pytest.approx(1.5, rel=1e-12)
+    assert heavy["dg_ratio"] == pytest.approx(1.5 / 1.4, rel=1e-12)
+    short = generate(200, 10, seed=5, dg_ratio=0.8, loading=1.5)
+    eq = dcmg.equilibrium(build_case(short, "short"))
+    assert eq.to_dict()["I_G_pu"][0] > 1.0          # every DG above its rating: stressed

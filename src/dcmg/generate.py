@@ -2,10 +2,14 @@
 
 The statistics and their sources (docs/feeders.md cites each):
 
-- **Topology.** A random tree with a prescribed degree sequence (a Pruefer sequence). The node
-  degrees are drawn from the two-Gamma mixture that Schweitzer et al. (2017) fitted to about 100
-  Dutch MV feeders (weight 0.85 on Gamma(1.49, 0.65), 0.15 on Gamma(4.42, 1.67), rounded up).
-  Bus B1 is the substation end.
+- **Topology.** A random tree with a prescribed degree sequence (a Pruefer sequence), bus B1
+  (a leaf) the substation end. Two styles:
+  - ``overhead`` (default): chains with laterals like the Baran & Wu feeder; the fractions of
+    degree-3 and degree->=4 nodes are drawn from ranges around its 3/33 and 0, the leaves follow
+    from a tree's mean degree, and the rest are chain nodes;
+  - ``cable``: the two-Gamma degree mixture Schweitzer et al. (2017) fitted to about 100 Dutch MV
+    feeders (weight 0.85 on Gamma(1.49, 0.65), 0.15 on Gamma(4.42, 1.67), rounded up),
+    exponentially tilted to a tree's mean degree (:func:`cable_degree_pmf`).
 - **Loads.** Per bus, a lognormal active power with a median of 60 kW and a log-deviation of 0.6,
   and Q/P uniform on 0.4-0.8. Both are fitted to the Baran & Wu feeder (IEEE 33-bus: median
   60 kW, Q/P 0.62 overall). Scaled by ``loading``. The substation bus carries no load.
@@ -56,9 +60,12 @@ DEGREE_MIXTURE = ((0.85, 1.49, 0.65), (0.15, 4.42, 1.67))
 #: Schweitzer et al. (2017): current utilization I / I_nom of MV cables, exponential mean
 UTILIZATION_MEAN = 0.31
 #: per-bus load, fitted to Baran & Wu (1989): lognormal median [W], log-deviation; Q/P range
-LOAD_MEDIAN_W, LOAD_SIGMA, QP_RANGE = 60e3, 0.6, (0.4, 0.8)
+LOAD_MEDIAN_W, LOAD_SIGMA, QP_RANGE = 75e3, 0.7, (0.3, 0.9)
+#: the DG rating over the load current at V_n, drawn when not given (Baran & Wu as converted for
+#: case study 4: 1.59)
+DG_RATIO_RANGE = (1.3, 1.8)
 #: line lengths [km]: lognormal median, log-deviation, clip range
-LENGTH_MEDIAN_KM, LENGTH_SIGMA, LENGTH_RANGE_KM = 0.3, 0.7, (0.05, 3.0)
+LENGTH_MEDIAN_KM, LENGTH_SIGMA, LENGTH_RANGE_KM = 0.35, 0.7, (0.05, 3.0)
 MILE_KM = 1.609344
 #: IEEE radial test feeders (Kersting 2001), Table 3: name, R at 50 C [ohm/mile], GMR [ft],
 #: ampacity [A]; positive-sequence X from GMR at the spacing-500 D_eq = 4.29 ft
@@ -76,24 +83,67 @@ def conductor_table() -> list[dict]:
             for n, r, gmr, a in CONDUCTORS]
 
 
-def _degrees(rng: np.random.Generator, n: int) -> np.ndarray:
-    """A degree sequence of a tree on ``n`` nodes drawn from :data:`DEGREE_MIXTURE`."""
-    (w1, a1, b1), (_, a2, b2) = DEGREE_MIXTURE
-    first = rng.random(n) < w1
-    x = np.where(first, rng.gamma(a1, b1, n), rng.gamma(a2, b2, n))
-    d = np.maximum(1, np.ceil(x)).astype(int)
+#: "overhead" style: the fraction of branch nodes of degree 3 and of degree >= 4 (uniform
+#: ranges), fitted to the Baran & Wu feeder (3 of 33 nodes of degree 3, none above); the leaf
+#: fraction then follows from the tree's mean degree 2 - 2/N
+OVERHEAD_BRANCHING = ((0.04, 0.16), (0.0, 0.03))
+STYLES = ("overhead", "cable")
+
+
+def cable_degree_pmf(n: int, k_max: int = 30) -> np.ndarray:
+    """P(degree = 1..k_max) of the "cable" style: the published mixture discretized as
+    ``ceil(X)`` (its mean is 2.47), exponentially tilted to the mean degree 2 - 2/n that every
+    tree on n nodes has (the distribution nearest to the published one, in relative entropy,
+    that a tree can have)."""
+    from scipy import optimize, stats
+
+    k = np.arange(1, k_max + 1)
+    pmf = sum(w * (stats.gamma.cdf(k, a, scale=b) - stats.gamma.cdf(k - 1, a, scale=b))
+              for w, a, b in DEGREE_MIXTURE)
+    pmf = pmf / pmf.sum()
+    target = 2.0 - 2.0 / max(n, 2)
+
+    def mean(logt):
+        q = pmf * np.exp(logt * (k - 1))
+        return float((k * q).sum() / q.sum()) - target
+
+    logt = optimize.brentq(mean, -20.0, 5.0)
+    q = pmf * np.exp(logt * (k - 1))
+    return q / q.sum()
+
+
+def _degrees(rng: np.random.Generator, n: int, style: str = "overhead") -> np.ndarray:
+    """A degree sequence of a tree on ``n`` nodes: the "cable" style draws each degree from
+    :data:`DEGREE_MIXTURE` (Schweitzer's MV cable feeders); the "overhead" style draws the
+    fractions of degree-3 and degree->=4 nodes from :data:`OVERHEAD_BRANCHING`, the leaves from
+    the tree's mean degree, and the rest are chain nodes of degree 2."""
+    if style == "cable":
+        pmf = cable_degree_pmf(n)
+        d = rng.choice(np.arange(1, pmf.size + 1), size=n, p=pmf)
+    else:
+        f3 = rng.uniform(*OVERHEAD_BRANCHING[0])
+        f4 = rng.uniform(*OVERHEAD_BRANCHING[1])
+        f1 = min(0.9, f3 + 2 * f4 + 2.0 / n)
+        p = np.array([f1, max(0.0, 1 - f1 - f3 - f4), f3, f4])
+        d = rng.choice([1, 2, 3, 4], size=n, p=p / p.sum())
     d = np.minimum(d, n - 1)
     target = 2 * (n - 1)
-    while d.sum() != target:            # nudge random nodes until the sum fits a tree
-        i = int(rng.integers(n))
-        if d.sum() > target and d[i] > 1:
-            d[i] -= 1
-        elif d.sum() < target and d[i] < n - 1:
-            d[i] += 1
+    excess = int(d.sum() - target)
+    while excess != 0:                  # nudge random nodes until the sum fits a tree
+        i = rng.integers(n, size=max(1, abs(excess)))
+        if excess > 0:
+            i = i[d[i] > 1][:excess]
+            np.subtract.at(d, i, 1)
+        else:
+            i = i[d[i] < n - 1][:-excess]
+            np.add.at(d, i, 1)
+        d = np.clip(d, 1, n - 1)
+        excess = int(d.sum() - target)
     return d
 
 
-def _tree(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
+def _tree(rng: np.random.Generator, n: int, style: str = "overhead"
+          ) -> tuple[np.ndarray, np.ndarray]:
     """A random tree with the degree sequence of :func:`_degrees`: BFS order from a root of
     degree 1 where there is one, and the parent of each node (-1 for the root)."""
     import networkx as nx
@@ -102,7 +152,7 @@ def _tree(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
         return np.array([0]), np.array([-1])
     if n == 2:
         return np.array([0, 1]), np.array([-1, 0])
-    d = _degrees(rng, n)
+    d = _degrees(rng, n, style)
     seq = np.repeat(np.arange(n), d - 1)
     rng.shuffle(seq)
     g = nx.from_prufer_sequence(seq.tolist())
@@ -178,8 +228,8 @@ def _centroid(parent: np.ndarray, nodes: np.ndarray, head: int, w: np.ndarray) -
 
 
 def generate(buses: int, dgs: int, meshed: int = 0, seed: int = 0, t_end: float = 10.0,
-             V_n: float = 12.66e3, loading: float = 1.0, dg_ratio: float = 1.5,
-             drop_limit: float = 0.03) -> dict:
+             V_n: float = 12.66e3, loading: float = 1.0, dg_ratio: float | None = None,
+             drop_limit: float = 0.03, style: str = "overhead") -> dict:
     """A raw dcmg case of a synthetic feeder (see the module docstring).
 
     Parameters
@@ -196,11 +246,15 @@ def generate(buses: int, dgs: int, meshed: int = 0, seed: int = 0, t_end: float 
         Nominal voltage [V].
     loading : float
         Factor on every load after the design (1: nominal; > 1 stresses the grid).
-    dg_ratio : float
-        Total DG rating over the total load current at V_n (< 1 leaves the DGs short).
+    dg_ratio : float, optional
+        Total DG rating over the total load current at V_n (< 1 leaves the DGs short); drawn
+        from :data:`DG_RATIO_RANGE` when not given.
     drop_limit : float
         Largest deviation of a bus voltage from the mean in the nominal flow, as a fraction of
         V_n, that the design accepts.
+    style : str
+        ``overhead`` (default: US overhead feeders like Baran & Wu's, long chains with laterals)
+        or ``cable`` (Schweitzer's Dutch MV cable feeders, many short spurs).
 
     Returns
     -------
@@ -210,8 +264,11 @@ def generate(buses: int, dgs: int, meshed: int = 0, seed: int = 0, t_end: float 
     for name, val in (("buses", buses), ("dgs", dgs), ("meshed", meshed), ("seed", seed)):
         require_number(val, name, "generate", integer=True)
     for name, val in (("t_end", t_end), ("V_n", V_n), ("loading", loading),
-                      ("dg_ratio", dg_ratio), ("drop_limit", drop_limit)):
+                      ("drop_limit", drop_limit)):
         require_number(val, name, "generate")
+    require_number(dg_ratio, "dg_ratio", "generate", none_ok=True)
+    if style not in STYLES:
+        raise InputError(f"style = {style!r}: must be one of {', '.join(STYLES)}")
     if not (1 <= buses <= MAX_BUSES) or not (1 <= dgs <= buses) or meshed < 0:
         raise InputError(f"buses = {buses}, dgs = {dgs}, meshed = {meshed}: need 1 <= buses <= "
                          f"{MAX_BUSES}, 1 <= dgs <= buses and meshed >= 0")
@@ -225,13 +282,15 @@ def generate(buses: int, dgs: int, meshed: int = 0, seed: int = 0, t_end: float 
     if not (2 < t_end <= 1e6) or not (1.0 <= V_n <= 1e6):
         raise InputError(f"t_end = {t_end!r}, V_n = {V_n!r}: need 2 s < t_end <= 1e6 s (control "
                          "starts at 1 s) and 1 V <= V_n <= 1 MV")
-    if not (0.05 <= loading <= 10) or not (0.2 <= dg_ratio <= 10) or not (0.001 <= drop_limit
-                                                                         <= 0.2):
+    if not (0.05 <= loading <= 10) or not (dg_ratio is None or 0.2 <= dg_ratio <= 10) \
+            or not (0.001 <= drop_limit <= 0.2):
         raise InputError(f"loading = {loading!r}, dg_ratio = {dg_ratio!r}, drop_limit = "
                          f"{drop_limit!r}: need 0.05 <= loading <= 10, 0.2 <= dg_ratio <= 10 and "
                          "0.001 <= drop_limit <= 0.2")
     rng = np.random.default_rng(seed)
-    _, parent = _tree(rng, buses)
+    drawn_ratio = float(rng.uniform(*DG_RATIO_RANGE))
+    dg_ratio = drawn_ratio if dg_ratio is None else float(dg_ratio)
+    _, parent = _tree(rng, buses, style)
     n = buses
     # loads (the substation bus has none)
     P = LOAD_MEDIAN_W * np.exp(LOAD_SIGMA * rng.standard_normal(n))
