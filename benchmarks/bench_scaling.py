@@ -1,8 +1,10 @@
 """Benchmark: cost of a 10-s scenario against grid size, dcmg beside scipy and SUNDIALS.
 
 Synthetic radial feeders (``dcmg generate``, seed 0) of N = 100 ... 10,000 buses with one DG per 10
-buses and ideal communication on a ring: control from t = 1 s, the largest load x1.25 at t = 5 s,
-101 output points. Every run is its own process (after a warm-up run of its kernels), reporting
+buses: the realistic feeders (nominal loading, unsaturated equilibrium within the band) and,
+side by side, the same feeders stressed (``--loading 1.6 --dg-ratio 1.0``: every DG at 1.6 times
+its rating); control from t = 1 s, the largest load x1.25 at t = 5 s, 101 output points.
+Every run is its own process (after a warm-up run of its kernels), reporting
 wall time, steps, LU factorizations, peak resident memory and, up to ``--ref-max`` buses, the
 largest deviation from a tight reference (dcmg's Rodas3 at rtol = atol = 1e-10), normalized per
 state by its largest magnitude. Then the fitted exponent of dcmg's time against N.
@@ -13,7 +15,8 @@ the same windows and outputs), and SUNDIALS CVODE (BDF, Newton) with its sparse 
 (SuperLU_MT) given the same Jacobian, through scikit-sundae (``pip install dcmg[bench]``).
 
 "before" is dcmg as of commit 3ae4275 (a Python step loop around SuperLU above 200 states),
-measured with this script's scenario on this machine on 2026-12-15: a record, not a rerun.
+measured with this script's scenario on this machine on 2026-12-15 on the feeders of the
+generator of that time (a record, not a rerun; those feeders were pathological: docs/feeders.md).
 
 Run:  python benchmarks/bench_scaling.py [--sizes 100,300,1000,3000,10000] [--peer-max 1000]
 Targets (issue 14): 3,000 buses under 10 s; 10,000 under 60 s with peak memory under 2 GiB;
@@ -41,7 +44,8 @@ from dcmg.casefile import build_case
 from dcmg.generate import generate
 from dcmg.model import Layout
 N, who, want_ref = int(sys.argv[1]), sys.argv[2], sys.argv[3] == "1"
-case = build_case(generate(N, max(1, N // 10), seed=0), f"synthetic{N}")
+stress = {"loading": 1.6, "dg_ratio": 1.0} if sys.argv[5] == "stressed" else {}
+case = build_case(generate(N, max(1, N // 10), seed=0, **stress), f"synthetic{N}")
 t_eval = np.linspace(0, 10, 101)
 lay = Layout.of(case.network)
 if who == "cvode":
@@ -68,13 +72,13 @@ print(json.dumps({"N": N, "who": who, "states": lay.n, "wall_s": wall, "steps": 
 """
 
 
-def run(N: int, who: str, ref: bool, timeout: float | None) -> dict:
+def run(N: int, who: str, ref: bool, timeout: float | None, grid: str = "realistic") -> dict:
     from pathlib import Path
 
     here = str(Path(__file__).parent)
     try:
         out = subprocess.run([sys.executable, "-c", CHILD, str(N), who, "1" if ref else "0",
-                              here], capture_output=True, text=True, timeout=timeout)
+                              here, grid], capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
         return {"N": N, "who": who, "timeout": timeout}
     if out.returncode != 0:
@@ -115,9 +119,12 @@ def main():
     for N in (int(s) for s in a.sizes.split(",")):
         r = run(N, "dcmg", N <= a.ref_max, None)
         rows[N] = r
+        z = run(N, "dcmg", N <= a.ref_max, None, "stressed")
         line = f"N = {N:5d} ({r['states']:6d} states): dcmg {_fmt(r)}"
+        if "wall_s" in z:
+            line += f" | stressed {_fmt(z)} ({z['wall_s'] / r['wall_s']:.2f}x)"
         if N in BEFORE:
-            line += f" | before {BEFORE[N]:6.2f} s ({BEFORE[N] / r['wall_s']:.1f}x)"
+            line += f" | before (old feeders) {BEFORE[N]:6.2f} s"
         print(line, flush=True)
         if N <= a.peer_max:
             for p in peers:
@@ -139,11 +146,6 @@ def main():
             t = rows[N]["wall_s"]
             print(f"target N = {N} under {lim:.0f} s: {'met' if t < lim else 'NOT met'} "
                   f"({t:.1f} s, peak {rows[N]['peak_MiB']:.0f} MiB)")
-    for N in (100, 300):
-        if N in rows:
-            x = BEFORE[N] / rows[N]["wall_s"]
-            print(f"target N = {N} 5x faster than before: {'met' if x >= 5 else 'NOT met'} "
-                  f"({x:.1f}x)")
 
 
 if __name__ == "__main__":
