@@ -386,9 +386,17 @@ def test_generated_feeders_meet_the_planning_criteria(buses, per_dg, seed, meshe
 
 @pytest.mark.parametrize("buses", [3000, 10000])
 def test_large_generated_feeders_meet_the_planning_criteria(buses):
+    from dcmg.generate import DG_RATIO_RANGE, OVERHEAD_BRANCHING, feeder_statistics
+
     raw = generate(buses, buses // 10, seed=1)
     case, eq = _planning_criteria(raw)
     assert case.network.n_bus == buses
+    _conductor_of_every_line(raw)
+    s = feeder_statistics(raw)
+    assert DG_RATIO_RANGE[0] <= s["dg_ratio"] <= DG_RATIO_RANGE[1]
+    slack = 3 * np.sqrt(0.25 / buses) + 2 / buses
+    assert OVERHEAD_BRANCHING[0][0] - slack <= s["degree_3"] <= OVERHEAD_BRANCHING[0][1] + slack
+    assert s["degree_4_plus"] <= OVERHEAD_BRANCHING[1][1] + slack
 
 
 def test_ieee33_sits_inside_the_generated_distribution():
