@@ -10,10 +10,10 @@ The statistics and their sources (docs/feeders.md cites each):
   - ``cable``: the two-Gamma degree mixture Schweitzer et al. (2017) fitted to about 100 Dutch MV
     feeders (weight 0.85 on Gamma(1.49, 0.65), 0.15 on Gamma(4.42, 1.67), rounded up),
     exponentially tilted to a tree's mean degree (:func:`cable_degree_pmf`).
-- **Loads.** Per bus, a lognormal active power with a median of 60 kW and a log-deviation of 0.6,
-  and Q/P uniform on 0.4-0.8. Both are fitted to the Baran & Wu feeder (IEEE 33-bus: median
-  60 kW, Q/P 0.62 overall). Scaled by ``loading``. The substation bus carries no load.
-- **Line lengths.** Lognormal with a median of 0.3 km and a log-deviation of 0.7, clipped to
+- **Loads.** Per bus, a lognormal active power with a median of 75 kW and a log-deviation of 0.7,
+  and Q/P uniform on 0.3-0.9. Both are fitted to the Baran & Wu feeder (IEEE 33-bus: 45-420 kW,
+  Q/P 0.62 overall). Scaled by ``loading``. The substation bus carries no load.
+- **Line lengths.** Lognormal with a median of 0.35 km and a log-deviation of 0.7, clipped to
   0.05-3 km. Baran & Wu's branch resistances, read as lengths of the conductors below, span this
   range.
 - **Conductors.** Overhead ACSR from the IEEE radial test feeders' conductor table (Kersting
@@ -24,9 +24,9 @@ The statistics and their sources (docs/feeders.md cites each):
   paralleled past the largest conductor, where the nominal voltage drop needs it.
 - **DGs.** The tree is split into ``dgs`` connected regions of equal load: each step splits the
   heaviest region at the subtree closest to half its load. Each region's DG sits at the region's
-  load-weighted median (its weighted centroid). The DG is rated ``dg_ratio`` times the region's
-  load current at V_n, so at nominal load every DG runs at the same share ``1 / dg_ratio`` of its
-  rating, and power flows stay local.
+  load-weighted median (its weighted centroid). The DG is rated ``dg_ratio`` (drawn in 1.3-1.8
+  when not given) times the region's load current at V_n, so at nominal load every DG runs at
+  the same share ``1 / dg_ratio`` of its rating, and power flows stay local.
 - **Voltage design.** The nominal flow (DG currents at the common share, constant-conductance
   loads) must keep every bus within ``drop_limit`` (3 % of V_n by default) of the mean, inside
   the controller's +-5 % band with room for its knees. Until it does, the branch carrying the
