@@ -1,5 +1,6 @@
 """IEEE 33-bus data, MATPOWER / pandapower import, synthetic feeders, sparse paths."""
 
+import os
 from importlib import resources
 
 import networkx as nx
@@ -364,7 +365,7 @@ def _conductor_of_every_line(raw):
         assert np.min(np.abs(ratios / rx - 1)) < 1e-9, ln["name"]
 
 
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=int(os.environ.get("DCMG_FEEDER_EXAMPLES", "20")), deadline=None)
 @given(buses=st.sampled_from([33, 60, 100, 200, 500, 1000]), per_dg=st.integers(5, 40),
        seed=st.integers(0, 100_000), meshed=st.integers(0, 4))
 def test_generated_feeders_meet_the_planning_criteria(buses, per_dg, seed, meshed):

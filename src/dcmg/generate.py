@@ -27,9 +27,12 @@ The statistics and their sources (docs/feeders.md cites each):
   load-weighted median (its weighted centroid). The DG is rated ``dg_ratio`` (drawn in 1.3-1.8
   when not given) times the region's load current at V_n, so at nominal load every DG runs at
   the same share ``1 / dg_ratio`` of its rating, and power flows stay local.
+- **DG filters.** R = 0.5 % of each DG's base impedance V_n / I_rated and L / R = 2 ms, so
+  that a large DG's filter drops as little as a small one's.
 - **Voltage design.** The nominal flow (DG currents at the common share, constant-conductance
-  loads) must keep every bus within ``drop_limit`` (3 % of V_n by default) of the mean, inside
-  the controller's +-5 % band with room for its knees. Until it does, the branch carrying the
+  loads) must keep every bus within ``drop_limit`` (3 % of V_n by default) of the DG buses' mean
+  voltage, which the controller holds near the middle of its +-5 % band, with room for its
+  knees. Until it does, the branch carrying the
   largest drop on the worst bus's path is upgraded.
 - ``meshed`` adds tie lines between buses of neighbouring regions, with the conductor and a
   length of the lognormal.
@@ -61,6 +64,9 @@ DEGREE_MIXTURE = ((0.85, 1.49, 0.65), (0.15, 4.42, 1.67))
 UTILIZATION_MEAN = 0.31
 #: per-bus load, fitted to Baran & Wu (1989): lognormal median [W], log-deviation; Q/P range
 LOAD_MEDIAN_W, LOAD_SIGMA, QP_RANGE = 75e3, 0.7, (0.3, 0.9)
+#: each DG's output filter: R as a fraction of its base impedance V_n / I_rated, and L / R [s]
+#: (the feeder import's 0.5 ohm and 1 mH have the same L / R)
+DG_FILTER_R_PU, DG_FILTER_L_OVER_R = 0.005, 2e-3
 #: the DG rating over the load current at V_n, drawn when not given (Baran & Wu as converted for
 #: case study 4: 1.59)
 DG_RATIO_RANGE = (1.3, 1.8)
@@ -250,8 +256,8 @@ def generate(buses: int, dgs: int, meshed: int = 0, seed: int = 0, t_end: float 
         Total DG rating over the total load current at V_n (< 1 leaves the DGs short); drawn
         from :data:`DG_RATIO_RANGE` when not given.
     drop_limit : float
-        Largest deviation of a bus voltage from the mean in the nominal flow, as a fraction of
-        V_n, that the design accepts.
+        Largest deviation of a bus voltage from the DG buses' mean voltage in the nominal flow,
+        as a fraction of V_n, that the design accepts.
     style : str
         ``overhead`` (default: US overhead feeders like Baran & Wu's, long chains with laterals)
         or ``cable`` (Schweitzer's Dutch MV cable feeders, many short spurs).
@@ -319,8 +325,9 @@ def generate(buses: int, dgs: int, meshed: int = 0, seed: int = 0, t_end: float 
     lengths = np.array(lengths)
     cond = conductor_table()
     util = np.clip(rng.exponential(UTILIZATION_MEAN, len(br)), 0.05, 0.9)
+    R_dg = DG_FILTER_R_PU * V_n / dg_I
     kind, parallel = _design(n, br, lengths, util, cond, dg_bus, dg_I, I_load, V_n, dg_ratio,
-                             drop_limit)
+                             drop_limit, R_dg)
     Rkm = np.array([c["R_per_km"] for c in cond])
     Xkm = np.array([c["X_per_km"] for c in cond])
     R = Rkm[kind] * lengths / parallel
@@ -336,6 +343,10 @@ def generate(buses: int, dgs: int, meshed: int = 0, seed: int = 0, t_end: float 
     raw = feeder_to_raw(f, dg_list, comm="ring", name=f"synthetic{n}",
                         description=f"synthetic {kind_name} feeder, {n} buses, {dgs} DGs, seed "
                                     f"{seed}, loading {loading:g}, DG ratio {dg_ratio:g}")
+    by_bus = {int(b) + 1: float(r) for b, r in zip(dg_bus, R_dg, strict=True)}
+    for d in raw["dg"]:
+        r = by_bus[int(d["bus"][1:])]
+        d["R"], d["L"] = r, r * DG_FILTER_L_OVER_R
     # communication between the DGs of neighbouring regions (the links a planner lays along
     # the feeder), which also keeps the graph's algebraic connectivity from collapsing as a ring
     # of many DGs would
@@ -393,7 +404,7 @@ def _flow(n, br, R, G_load, inj):
     return spl.spsolve(Y.tocsc(), inj)
 
 
-def _design(n, br, lengths, util, cond, dg_bus, dg_I, I_load, V_n, dg_ratio, drop_limit):
+def _design(n, br, lengths, util, cond, dg_bus, dg_I, I_load, V_n, dg_ratio, drop_limit, R_dg):
     """Conductor per branch (index into ``cond``) and parallel count: the smallest conductor
     that carries the nominal branch current at the drawn utilization, then upgrades until every
     bus is within ``drop_limit`` of the mean voltage in the nominal flow."""
@@ -418,7 +429,10 @@ def _design(n, br, lengths, util, cond, dg_bus, dg_I, I_load, V_n, dg_ratio, dro
     for _ in range(50 + 5 * int(math.sqrt(m))):
         R = Rkm[kind] * lengths / parallel
         V = _flow(n, br, R, G_load, inj)
-        dev = np.abs(V - V.mean()) / V_n
+        # the DGs hold their terminals (behind their filters) near V*, the middle of the band:
+        # every bus must stay within the limit of the terminals' mean voltage
+        terminal = V[dg_bus] + R_dg * dg_I / dg_ratio
+        dev = np.abs(V - terminal.mean()) / V_n
         if dev.max() <= drop_limit:
             break
         # upgrade the branches that carry the most drop (the worst tenth, at least one)
