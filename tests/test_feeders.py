@@ -365,7 +365,10 @@ def _conductor_of_every_line(raw):
         assert np.min(np.abs(ratios / rx - 1)) < 1e-9, ln["name"]
 
 
-@settings(max_examples=int(os.environ.get("DCMG_FEEDER_EXAMPLES", "20")), deadline=None)
+# CI runs a fixed set of 20 examples (derandomized, so that it is repeatable); set
+# DCMG_FEEDER_EXAMPLES=300 to explore fresh random ones
+@settings(max_examples=int(os.environ.get("DCMG_FEEDER_EXAMPLES", "20")), deadline=None,
+          derandomize="DCMG_FEEDER_EXAMPLES" not in os.environ)
 @given(buses=st.sampled_from([33, 60, 100, 200, 500, 1000]), per_dg=st.integers(5, 40),
        seed=st.integers(0, 100_000), meshed=st.integers(0, 4))
 def test_generated_feeders_meet_the_planning_criteria(buses, per_dg, seed, meshed):
