@@ -322,6 +322,29 @@ def test_droop_case_needs_no_communication_but_others_do():
         case_of(raw)
 
 
+@pytest.mark.parametrize("ctrl", ["nested", "secondary"])
+def test_a_lone_communicating_dg_needs_no_communication_table(ctrl):
+    """One DG on a communicating controller has nobody to talk to: no [communication] table is
+    needed, and its equilibrium is the grid's with the consensus terms gone (the lone DG carries
+    the whole load: KCL at the bus)."""
+    raw = grid_raw(2, [(0, 1)], [0], controller={"type": ctrl})
+    del raw["communication"]
+    case = case_of(raw)
+    assert case.network.n_link == 0
+    eq = dcmg.equilibrium(case)
+    V = eq.block("V_N")
+    net = case.network
+    load = np.sum(net.G_load * V[net.load_bus] + net.I_load)
+    assert eq.block("I_G")[0] == pytest.approx(load, rel=1e-8)
+    # a second DG on the same controller needs the links again; on droop it does not
+    raw2 = grid_raw(2, [(0, 1)], [0, 1], controller={"type": [ctrl, "droop"]})
+    del raw2["communication"]
+    assert case_of(raw2).network.n_link == 0
+    raw2["controller"]["type"] = ctrl
+    with pytest.raises(dcmg.InputError, match="communication: required"):
+        case_of(raw2)
+
+
 def test_certificate_is_not_applicable_to_other_controllers():
     case = dcmg.load_case("paper4", overrides={"controller.type": "droop"})
     cert = dcmg.certify(case, points=3, samples=0, search=False)

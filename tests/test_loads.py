@@ -160,6 +160,83 @@ def test_resistive_line_existence_limit():
     assert eq.loadability * P / 2 == pytest.approx(E**2 / (4 * (R + 2.0 / 10.0)), rel=2e-3)
 
 
+def nested_cpl(P: float, V_P: float) -> dict:
+    """The nested controller's DG (u = V* = 48 V at its equilibrium: one DG, so v = 0) feeding a
+    constant-power load over R = 0.001 + 1.0 ohm, with a set-point range (0-200 A) far above
+    what the line can carry."""
+    raw = one_dg(P, R_dg=0.001, R_line=1.0, V_P=V_P)
+    raw["dg"][0]["I_rated"] = 100.0
+    raw["controller"] = {"type": "nested", "B_v": 1e-5, "B_zeta": 1e-3}
+    raw["communication"] = {"links": []}
+    return raw
+
+
+R_NESTED, E_NESTED = 1.001, 48.0
+
+
+def threshold_power(V_P: float) -> float:
+    """The constant power at which the bus of the one-line circuit reaches ``V_P``: there
+    ``(E - V_P) / R = s P V_P / m(V_P)^2`` with the smooth maximum ``m(V_P) = V_P (1 + W_P ln 2)``
+    of docs/model.md (the load draws 97.3 % of ``s P`` at its threshold)."""
+    m = V_P * (1.0 + W_P * np.log(2.0))
+    return (E_NESTED - V_P) / R_NESTED * m**2 / V_P
+
+
+def test_demand_beyond_the_grid_is_not_served_as_constant_power(tmp_path):
+    """2000 W over 1.001 ohm from 48 V (P_max = 575 W): the equilibrium that exists has the bus
+    below the threshold V_P = 33.6 V, and the result says the demand is not served; the
+    loadability limit is the end of the constant-power branch (the bus reaching V_P, above the
+    nose voltage E / 2), below 1, at the closed form; the CLI says so in words."""
+    from click.testing import CliRunner
+
+    from dcmg.casewriter import write_case
+    from dcmg.cli import cli
+
+    P, V_P = 2000.0, 33.6
+    raw = nested_cpl(P, V_P)
+    case = case_of(raw)
+    eq = dcmg.equilibrium(case)
+    V = eq.block("V_N")[1]
+    I = eq.block("I_G")[0]
+    assert eq.u[0] == pytest.approx(E_NESTED, abs=1e-6)
+    assert I == pytest.approx((E_NESTED - V) / R_NESTED, rel=1e-9)      # KCL over the line
+    cp = eq.constant_power
+    assert V < V_P and not cp["served"]
+    assert [r["load"] for r in cp["below_threshold"]] == ["D0"]
+    assert cp["drawn_W"] == pytest.approx(V * I, rel=1e-9)               # what the load takes
+    assert cp["drawn_W"] < E_NESTED**2 / (4 * R_NESTED) < P
+    assert eq.loadability < 1.0
+    assert eq.loadability * P == pytest.approx(threshold_power(V_P), rel=1e-3)
+    assert eq.loadability_end.startswith("threshold") and "V_P" in eq.loadability_end
+    f = write_case(raw, tmp_path / "cpl.toml")
+    r = CliRunner().invoke(cli, ["equilibrium", str(f)])
+    assert r.exit_code == 0, r.output
+    assert "cannot be served as constant power" in r.output and "below the threshold" in r.output
+    assert f"{eq.loadability * P:.6g} W" in r.output                    # what it can serve
+    assert "beyond 100x" not in r.output
+
+
+@pytest.mark.parametrize("P", [500.0, 2000.0])
+def test_constant_power_branch_ends_at_the_fold_below_the_nose_threshold(P):
+    """With the threshold below the nose voltage E / 2 the constant-power branch ends at the fold,
+    P_max = E^2 / (4 R), whether the demand is served (500 W: the margin beyond it) or not
+    (2000 W: the share the grid can serve)."""
+    eq = dcmg.equilibrium(case_of(nested_cpl(P, 14.4)))
+    assert eq.constant_power["served"] == (P < E_NESTED**2 / (4 * R_NESTED))
+    assert eq.loadability * P == pytest.approx(E_NESTED**2 / (4 * R_NESTED), rel=1e-3)
+    assert eq.loadability_end.startswith("fold")
+
+
+def test_served_demand_ends_at_the_threshold_not_in_the_conductance_regime():
+    """400 W served as constant power, threshold 33.6 V above the nose: the branch's end is the
+    bus reaching V_P (the conductance regime beyond it is not the constant-power branch)."""
+    P, V_P = 400.0, 33.6
+    eq = dcmg.equilibrium(case_of(nested_cpl(P, V_P)))
+    assert eq.constant_power["served"] and eq.block("V_N")[1] > V_P
+    assert eq.loadability * P == pytest.approx(threshold_power(V_P), rel=1e-3)
+    assert eq.loadability_end.startswith("threshold")
+
+
 @pytest.mark.parametrize("P", [100.0, 400.0, 700.0, 900.0, 1100.0])
 def test_lc_filter_constant_power_stability(P):
     """A source behind R, L feeding a capacitor C with a constant-power load P and conductance G:

@@ -139,6 +139,29 @@ def test_peak_after_separates_the_overshoot_from_the_step():
     assert np.isclose(pk.overshoot_pu, 3.0 / case.network.I_rated[1], rtol=1e-3)
 
 
+def test_peak_names_the_dg_of_the_per_unit_overshoot():
+    """When the largest overshoot in amperes and the largest per unit of the rating belong to
+    different DGs, the per-unit figure is labelled with its own DG (and its own amperes)."""
+    case = dcmg.load_case("paper4", scheme="4")
+    rated = case.network.I_rated                      # DG2 4 A, DG4 8 A
+    assert rated[3] > rated[1]
+
+    def currents(t):
+        out = np.full((t.size, 4), 5.0)
+        after = t >= 150.0
+        bump = np.exp(-((t[after] - 150.02) / 0.005) ** 2)
+        out[after, 1] = 6.0 + 2.0 * bump               # DG2: 2 A = 50 % of 4 A
+        out[after, 3] = 6.0 + 3.0 * bump               # DG4: 3 A = 37.5 % of 8 A
+        return out
+
+    tr = _synthetic_traj(case, lambda t: np.full((t.size, 4), 48.0), currents,
+                         extra=150.0 + np.linspace(0.0, 0.1, 401))
+    pk = peak_after(tr, 150.0)
+    assert pk.dg == 3 and np.isclose(pk.overshoot, 3.0, rtol=1e-3)          # amperes: DG4
+    assert pk.dg_pu == 1 and np.isclose(pk.overshoot_pu, 2.0 / rated[1], rtol=1e-3)
+    assert np.isclose(pk.overshoot_pu_A, 2.0, rtol=1e-3)                   # DG2's own amperes
+
+
 def test_line_entries_of_a_constructed_matrix():
     S = np.array([[[1.0, 0.3, -0.2], [0.3, 0.5, 0.0], [-0.2, 0.0, 2.0]]])
     st = line_entries(S)

@@ -557,10 +557,14 @@ def _build_case(raw: dict, source: str = "<case>", variant: str | None = None,
     scenario = _build_scenario(cin, net, source)
     if any(e.kind == "link" and e.field in LINK_FIELDS for e in scenario.events):
         net = replace(net, link_model=net.link_model.replace(copies=True))   # links change later
-    talk = sorted({t for t in ctrl.types if CONTROLLERS[t].communicates})
+    # a communicating controller needs links only when it runs on two DGs or more: a lone DG has
+    # nobody to talk to
+    talk = sorted(t for t, idx in ctrl.groups.items()
+                  if CONTROLLERS[t].communicates and len(idx) > 1)
     if talk and cin.communication.links is None and cin.communication.adjacency is None:
         raise InputError(f"{source}: communication: required (give links or adjacency): the "
-                         f"controller(s) {', '.join(talk)} communicate")
+                         f"controller(s) {', '.join(talk)} communicate between "
+                         f"{', '.join(str(len(ctrl.groups[t])) for t in talk)} DGs")
     try:
         windows(net, scenario, ctrl.comm_groups())
     except ModelError as e:

@@ -717,13 +717,8 @@ def equilibrium_cmd(case, scheme, sets, at, as_json, out):
                f"{'yes' if d['bus_voltage_ok'] else 'NO'}")
     if d["conditioning"]:
         click.echo(f"note: {d['conditioning']}")
-    if d["branch"]:
-        lim = d["loadability"]
-        click.echo(f"constant-power loads {d['constant_power_W']:.6g} W: {d['branch']}; "
-                   + ("loadability limit: not computed" if lim is None else
-                      "loadability limit: beyond 100x the constant power" if lim == float("inf")
-                      else f"loadability limit {lim:.4g}x the constant power (margin "
-                           f"{100 * (lim - 1):.3g} %; {d['loadability_end']})"))
+    for line in eq.constant_power_lines():
+        click.echo(line)
 
 
 @cli.command("certify")

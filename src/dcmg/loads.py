@@ -52,3 +52,11 @@ def d_cpl_current(V, P, V_P, w):
     m = _smooth_max(V, V_P, w)
     s = 0.5 * (1.0 + np.tanh(0.5 * (V - V_P) / w))       # dm/dV, the logistic function
     return P * (1.0 / (m * m) - 2.0 * V * s / (m * m * m))
+
+
+def drawn_power(V, P, V_P):
+    """Power [W] the constant-power part ``P`` [W] draws at bus voltage ``V`` [V] (threshold
+    ``V_P`` [V]): ``P`` in the constant-power regime ``V >= V_P`` (to within the smooth
+    transition's deviation), ``P V^2 / V_P^2`` below it. Plain numpy (not compiled)."""
+    V, P, V_P = (np.asarray(x, float) for x in (V, P, V_P))
+    return V * cpl_current(V, P, V_P, W_P * V_P)

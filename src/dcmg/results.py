@@ -18,6 +18,7 @@ from .controllers import integration_error
 from .events import Window
 from .model import Layout
 from .operating import Operating
+from .steady import LOADABILITY_MAX
 
 
 def _lambda_star(c) -> float | None:
@@ -211,10 +212,14 @@ class Equilibrium:
 
     ``residual`` is the max abs of the right-hand side at ``y`` (SI units per second);
     ``sigma_min`` the smallest singular value of the scaled Jacobian relative to the largest.
-    With constant-power loads, ``loadability`` is the factor on every load's constant power at
-    which the equilibrium branch through ``y`` ends (``inf`` beyond the search range, None when not
-    computed), ``loadability_end`` what ends the branch there (a fold, or a solver stall that makes
-    the value a lower bound) and ``branch`` says which equilibrium ``y`` is.
+    With constant-power loads, ``constant_power`` says whether the demand is served as constant
+    power (``served``: every such load's bus at or above its threshold ``V_P``), the power
+    demanded and drawn, and the loads below their threshold; ``loadability`` is the factor on
+    every load's constant power at which the constant-power branch ends (``inf`` beyond the search
+    range, None when not computed; below 1 when the demand cannot be served as constant power),
+    ``loadability_end`` what ends the branch there (``threshold``, ``fold``, ``set-point range``,
+    or a ``solver stall`` that makes the value a lower bound: the label before the colon) and
+    ``branch`` says which equilibrium ``y`` is.
     """
 
     case: Case
@@ -229,6 +234,7 @@ class Equilibrium:
     loadability: float | None = None
     loadability_end: str | None = None
     branch: str | None = None
+    constant_power: dict | None = None
 
     @cached_property
     def layout(self) -> Layout:
@@ -302,9 +308,42 @@ class Equilibrium:
             "lambda_star": _lambda_star(self.case.controller),
             "constant_power_W": float(np.sum(self.op.P_on)),
             "loadability": self.loadability, "loadability_end": self.loadability_end,
-            "branch": self.branch,
+            "branch": self.branch, "constant_power": self.constant_power,
             "converters": self._converters(),
         }
+
+    def constant_power_lines(self) -> list[str]:
+        """Plain-language lines on the constant-power loads (none without them): whether the
+        demand is served as constant power, the loadability limit and what ends it, and which
+        equilibrium this is."""
+        cp = self.constant_power
+        if cp is None:
+            return []
+        out = []
+        if cp["served"]:
+            out.append(f"constant-power loads: {cp['demand_W']:.6g} W, served as constant power "
+                       "(every such load's bus at or above its threshold V_P)")
+        else:
+            worst = min(cp["below_threshold"], key=lambda r: r["V"] - r["V_P"])
+            out.append(
+                f"constant-power loads: the demand of {cp['demand_W']:.6g} W cannot be served as "
+                f"constant power: {', '.join(r['load'] for r in cp['below_threshold'])} below "
+                f"the threshold V_P (e.g. {worst['load']}'s bus at {worst['V']:.4g} V < V_P = "
+                f"{worst['V_P']:.4g} V), where a load draws the conductance P / V_P^2; the loads "
+                f"draw {cp['drawn_W']:.6g} W")
+        lim = self.loadability
+        if lim is None:
+            out.append("loadability limit: not computed")
+        elif lim == float("inf"):
+            out.append(f"loadability limit: beyond {LOADABILITY_MAX:g}x the constant power")
+        elif lim < 1.0:
+            out.append(f"as constant power the grid can serve at most {lim:.4g}x the demand "
+                       f"({lim * cp['demand_W']:.6g} W): {self.loadability_end}")
+        else:
+            out.append(f"loadability limit {lim:.4g}x the constant power (margin "
+                       f"{100 * (lim - 1):.3g} %): {self.loadability_end}")
+        out.append(f"equilibrium: {self.branch}")
+        return out
 
     def _converters(self) -> dict | None:
         """The averaged converters' output voltages and duty cycles (None when all zero-order)."""

@@ -44,6 +44,7 @@ from .case import Case
 from .controllers import CONTROLLERS
 from .errors import ModelError, NonUniqueEquilibrium, SolverError
 from .events import normal_operation
+from .loads import drawn_power
 from .model import Model
 
 #: relative singular-value threshold below which the Jacobian counts as singular: the equilibrium is
@@ -145,7 +146,7 @@ def _solve_network(model: Model, y0: np.ndarray, tol: float = 1e-10) -> np.ndarr
 def continue_power(model: Model, y0: np.ndarray, s_end: float, solve, s0: float = 0.0,
                    h0: float = 0.25, rel_tol: float = 1e-4, dv_max: float = 0.05,
                    fallback=None, leap: float = 0.0, info: dict | None = None,
-                   model_at=scaled_power):
+                   model_at=scaled_power, stop=None):
     """Natural-parameter continuation of a steady state in the scale ``s`` of every load's
     constant power, from ``(s0, y0)`` towards ``s_end``.
 
@@ -160,40 +161,50 @@ def continue_power(model: Model, y0: np.ndarray, s_end: float, solve, s0: float 
     ``fallback`` once at ``s (1 + leap)``: next to a DG deep in saturation with a tiny alpha every
     solve can stall in a narrow band of ``s`` on a branch that goes on, and a point beyond the band
     within ``dv_max`` of the last one continues the branch (the leaps are counted in
-    ``info["leaps"]``). Returns ``(s, y, reached)``: the last point on the branch and whether it is
+    ``info["leaps"]``). ``stop(model_at_s, y)``, when given, ends the branch at the first point
+    where it is true (a constant-power load leaving its regime, :func:`constant_power_loads`):
+    such a point is refused like a failed solve, so the end is located to ``rel_tol`` as well,
+    and ``info["stopped"]`` tells whether the last refusal was the predicate's (no leap is tried
+    then). Returns ``(s, y, reached)``: the last point on the branch and whether it is
     ``s_end``; when not, the branch ends (the loadability limit) within ``rel_tol s`` above ``s``
     (or, with leaps, between ``s`` and ``s (1 + leap)``).
     """
     lay, Vn = model.layout, model.net.V_n
     s, y, h = s0, y0, h0
     budget = 3                  # failed fallback solves allowed (each can be slow) per call
+    info = {} if info is None else info
+    info["stopped"] = False
 
-    def accept(y1):
-        return y1 is not None and np.all(np.isfinite(y1)) and \
+    def accept(y1, ms):         # sets info["stopped"]: refused by the predicate
+        ok = y1 is not None and np.all(np.isfinite(y1)) and \
             float(np.max(np.abs(y1[lay.V_N] - y[lay.V_N]), initial=0.0)) <= dv_max * Vn
+        info["stopped"] = bool(ok and stop is not None and stop(ms, y1))
+        return ok and not info["stopped"]
 
     while s < s_end:
         s1 = min(s + h, s_end)
         ms = model_at(model, s1)
         y1 = solve(ms, y)
-        ok = accept(y1)
-        if not ok and fallback is not None and budget > 0 and h <= 1e-2 * max(s, 1e-3):
+        ok = accept(y1, ms)
+        if not ok and not info["stopped"] and fallback is not None and budget > 0 \
+                and h <= 1e-2 * max(s, 1e-3):
             y1 = fallback(ms, y)
-            ok = accept(y1)
+            ok = accept(y1, ms)
             budget -= not ok
         if ok:
             s, y, h = s1, y1, min(2.0 * h, 4.0 * h0 * max(1.0, s1))
         else:
             h *= 0.5
             if h <= rel_tol * max(s, 1e-3):
-                if leap > 0 and fallback is not None and budget > 0 and s * (1 + leap) < s_end:
+                if leap > 0 and fallback is not None and budget > 0 and not info["stopped"] \
+                        and s * (1 + leap) < s_end:
                     budget -= 1
                     s1 = s * (1 + leap)
-                    y1 = fallback(model_at(model, s1), y)
-                    if accept(y1):
+                    ms = model_at(model, s1)
+                    y1 = fallback(ms, y)
+                    if accept(y1, ms):
                         s, y, h = s1, y1, h0
-                        if info is not None:
-                            info["leaps"] = info.get("leaps", 0) + 1
+                        info["leaps"] = info.get("leaps", 0) + 1
                         continue
                 return s, y, False
     return s, y, True
@@ -509,19 +520,27 @@ def _equilibrium_with_converters(model: Model, tol: float, margin: bool) -> dict
 LOADABILITY_MAX = 100.0
 
 
-def solve_equilibrium_cpl(model: Model, tol: float = 1e-9, margin: bool = True) -> dict:
-    """:func:`solve_equilibrium` for a model with constant-power loads, on the branch continued from
-    the linear network with each constant-power part replaced by its conductance at V_n
-    (:func:`power_homotopy`; the high-voltage, operable equilibrium: the nose curve's lower
-    branch, and any equilibrium off this branch, are not returned).
+def constant_power_loads(model: Model, y: np.ndarray) -> dict:
+    """The connected loads of ``model`` with a constant-power part, at the state ``y``.
 
-    Adds to the result ``loadability``: the factor on every load's constant power at which that
-    branch ends (a fold of the network's nose curve, or the end of the controllers' set-point
-    range, where lambda runs off to infinity; to a relative 1e-4; ``inf`` when it continues beyond
-    :data:`LOADABILITY_MAX`), or None with ``margin=False``; and ``branch``, a sentence saying
-    which equilibrium was returned. Raises :class:`SolverError` when the branch ends before the
-    loads' nominal power.
+    Returns ``index`` (load indices), ``V`` (their bus voltages [V]), ``V_P`` (thresholds [V]),
+    ``P`` (demand [W]), ``drawn`` (the power each draws [W], :func:`dcmg.loads.drawn_power`) and
+    ``served``: whether each is in its constant-power regime, ``V >= V_P`` (below the threshold
+    the load draws a conductance ``P / V_P^2`` instead of its demand).
     """
+    net, op = model.net, model.op
+    q = np.flatnonzero((op.P_on != 0) & op.bus_on[net.load_bus])
+    V = np.asarray(y)[model.layout.V_N][net.load_bus[q]]
+    VP, P = net.V_P_load[q], op.P_on[q]
+    return {"index": q, "V": V, "V_P": VP, "P": P, "drawn": drawn_power(V, P, VP),
+            "served": V >= VP}
+
+
+def _leaves_regime(m: Model, y: np.ndarray) -> bool:
+    return not bool(np.all(constant_power_loads(m, y)["served"]))
+
+
+def _branch_solvers(tol: float):
     def solve(m, y):            # Newton from the previous point of the branch (a close guess)
         return _solve_network(m, y, tol)
 
@@ -531,42 +550,173 @@ def solve_equilibrium_cpl(model: Model, tol: float = 1e-9, margin: bool = True) 
         except SolverError:
             return None
 
-    base = power_homotopy(model, 0.0)
-    y0 = solve_equilibrium(base, tol=tol, check_unique=False)["y"]
-    s, y, done = continue_power(model, y0, 1.0, solve, fallback=robust, model_at=power_homotopy)
+    return solve, robust
+
+
+def _from_conductance(model: Model, tol: float):
+    """The point continued along :func:`power_homotopy` from the loads' equivalent conductance at
+    V_n to their constant power: ``(s, y, reached)``."""
+    solve, robust = _branch_solvers(tol)
+    y0 = solve_equilibrium(power_homotopy(model, 0.0), tol=tol, check_unique=False)["y"]
+    return continue_power(model, y0, 1.0, solve, fallback=robust, model_at=power_homotopy)
+
+
+def _constant_power_end(model: Model, y: np.ndarray, s0: float, s_end: float, tol: float,
+                        leap: float = 0.0):
+    """Continue the constant-power branch of ``model`` in the factor ``s`` on every load's
+    constant power from ``(s0, y)`` (a point in the constant-power regime) towards ``s_end``,
+    ending where a load leaves its regime. Returns ``(s, y, reached, info)``."""
+    solve, robust = _branch_solvers(tol)
+    info: dict = {}
+    s, y1, reached = continue_power(model, y, s_end, solve, s0=s0, fallback=robust, leap=leap,
+                                    info=info, stop=_leaves_regime)
+    return s, y1, reached, info
+
+
+def _light_start(model: Model, tol: float):
+    """A point of the constant-power branch at a light load: the loads' constant power scaled by
+    ``f`` (0.1, then smaller), reached from their equivalent conductance, and in the regime.
+    Returns ``(f, y)`` or None."""
+    f = 0.1
+    for _ in range(8):
+        try:
+            s, y, done = _from_conductance(scaled_power(model, f), tol)
+        except SolverError:
+            done = False
+        if done and not _leaves_regime(model, y):
+            return f, y
+        f *= 0.25
+    return None
+
+
+def constant_power_capacity(model: Model, tol: float = 1e-9) -> dict | None:
+    """How much of every load's constant power the grid can serve as constant power: the factor
+    ``s`` at which the constant-power branch continued from a light load ends (a load's bus
+    reaching its threshold ``V_P``, a fold, the current set-point range, or a solver stall), and
+    the state there. None when no light-load point of the branch is found.
+
+    Returns ``{"factor", "end", "reached", "y"}``; ``reached`` when the branch continues
+    beyond the nominal power (``factor`` is then 1).
+    """
+    start = _light_start(model, tol)
+    if start is None:
+        return None
+    f0, y0 = start
+    s, y, reached, info = _constant_power_end(model, y0, f0, 1.0, tol)
+    end = None if reached else _branch_end(model, s, y, info, tol)
+    return {"factor": float(s), "end": end, "reached": reached, "y": y}
+
+
+def _capacity_sentence(model: Model, cap: dict | None) -> str:
+    """What the grid can serve as constant power (for a message)."""
+    if cap is None:
+        return "no point of the constant-power branch was found even at a light load"
+    P = float(np.sum(model.op.P_on))
+    return (f"as constant power the grid can serve at most {cap['factor']:.4g}x the demand "
+            f"({cap['factor'] * P:.6g} W of {P:.6g} W; {cap['end']})")
+
+
+def solve_equilibrium_cpl(model: Model, tol: float = 1e-9, margin: bool = True) -> dict:
+    """:func:`solve_equilibrium` for a model with constant-power loads, on the branch continued from
+    the linear network with each constant-power part replaced by its conductance at V_n
+    (:func:`power_homotopy`; the high-voltage, operable equilibrium: the nose curve's lower
+    branch, and any equilibrium off this branch, are not returned).
+
+    Adds to the result ``constant_power``: whether every constant-power load is served as constant
+    power there (its bus at or above its threshold ``V_P``; ``served``) and, when not, the loads
+    below their threshold; and ``loadability``: the factor on every load's constant power at which
+    the constant-power branch ends (a load's bus reaching its threshold ``V_P``, a fold of the
+    network's nose curve, or the end of the controllers' set-point range, where lambda runs off to
+    infinity; to a relative 1e-4; ``inf`` when it continues beyond :data:`LOADABILITY_MAX`; below
+    1 when the demand cannot be served as constant power), or None with ``margin=False``;
+    ``loadability_end`` what ends it; and ``branch``, a sentence saying which equilibrium was
+    returned. Raises :class:`SolverError` when no equilibrium branch reaches the loads' nominal
+    power (saying how much of it the grid can serve as constant power).
+    """
+    s, y, done = _from_conductance(model, tol)
+    cap = None
+    if not done or _leaves_regime(model, y):
+        cap = constant_power_capacity(model, tol) if (margin or not done) else None
+        if cap is not None and cap["reached"]:
+            y, done = cap["y"], True      # the constant-power branch reaches the demand itself
     if not done:
         raise SolverError(
             f"no equilibrium at the loads' nominal constant power: continued from their "
             f"equivalent conductance at V_n, the equilibrium branch ends at s = {s:.4g} of the "
-            f"way (the loadability limit of this operating state is below the nominal power: a "
-            f"fold of the network, or the DGs' current set-point range exhausted)")
+            f"way; {_capacity_sentence(model, cap)}")
     sol = solve_equilibrium(model, y0=y, tol=tol)
-    sol["loadability"] = None
-    if margin:
-        info: dict = {}
-        s_star, y_star, reached = continue_power(model, sol["y"], LOADABILITY_MAX, solve, s0=1.0,
-                                                 fallback=robust, leap=0.01, info=info)
+    cp = constant_power_loads(model, sol["y"])
+    served = bool(np.all(cp["served"]))
+    below = ~cp["served"]
+    sol["constant_power"] = {
+        "served": served, "demand_W": float(np.sum(cp["P"])), "drawn_W": float(np.sum(cp["drawn"])),
+        "below_threshold": [{"load": model.net.loads[q], "V": float(v), "V_P": float(vp),
+                             "P": float(pq), "drawn_W": float(d)}
+                            for q, v, vp, pq, d in zip(cp["index"][below], cp["V"][below],
+                                                       cp["V_P"][below], cp["P"][below],
+                                                       cp["drawn"][below], strict=True)]}
+    sol["loadability"] = sol["loadability_end"] = None
+    if margin and served:
+        s_star, y_star, reached, info = _constant_power_end(model, sol["y"], 1.0, LOADABILITY_MAX,
+                                                            tol, leap=0.01)
         sol["loadability"] = float("inf") if reached else float(s_star)
-        sol["loadability_end"] = None if reached else _branch_end(model, s_star, y_star, sol)
+        sol["loadability_end"] = None if reached else _branch_end(model, s_star, y_star, info, tol)
+    elif margin and cap is not None:
+        sol["loadability"], sol["loadability_end"] = cap["factor"], cap["end"]
     sol["branch"] = ("the high-voltage equilibrium, continued from the loads' equivalent "
                      "conductance at V_n (with constant-power loads other equilibria generally "
                      "exist too)")
     return sol
 
 
-def _branch_end(model: Model, s: float, y: np.ndarray, sol: dict) -> str:
-    """What ends the branch at ``s``: a fold (the scaled Jacobian's smallest singular value falls
-    by two orders of magnitude from the nominal point, or the DGs' set-points at the end of their
-    range) or a solver stall (neither: ``s`` is then a lower bound of the limit)."""
+def _voltage_elasticity(model: Model, s: float, y: np.ndarray) -> float:
+    """``s max_k |dV_k / ds| / V_n`` at the point ``(s, y)`` of the constant-power branch: the
+    continuation's tangent from the Jacobian (the residual is affine in ``s``); infinite at a
+    fold."""
     sysm = _System(scaled_power(model, s))
-    _, J = sysm.fun_jac(sysm.z_of_state(y))
-    s_end, _ = _smallest_singular(J)
+    z = sysm.z_of_state(y)
+    F, J = sysm.fun_jac(z)
+    dF = _System(scaled_power(model, 2.0 * s)).fun(z) - F        # s dF/ds
+    try:
+        with np.errstate(all="ignore"):
+            dz = spla.splu(J.tocsc()).solve(-dF)                  # s dz/ds
+    except (RuntimeError, ValueError):
+        return float("inf")
+    vz = sysm.free.copy()
+    vz[:] = False
+    vz[model.layout.V_N] = True
+    e = float(np.max(np.abs(dz[vz[sysm.free]]), initial=0.0))   # z holds V / V_n
+    return e if np.isfinite(e) else float("inf")
+
+
+def _branch_end(model: Model, s: float, y: np.ndarray, info: dict, tol: float) -> str:
+    """What ends the constant-power branch at ``s``: ``threshold`` (a load's bus reaches its
+    ``V_P``, below which the load is a conductance), ``set-point range`` (the nested DGs' current
+    set-points at the top of their range: the factor rises to a limit as lambda grows without
+    bound, the branch does not fold back), ``fold`` (the nose of the power-voltage curve: the
+    bus voltages' sensitivity to the load grows like ``(s_fold - s)^(-1/2)``, so at the end it is
+    more than 3 times its value 1 % earlier on the branch) or ``solver stall`` (none of these:
+    ``s`` is then a lower bound of the limit). The label comes first, before a colon."""
+    if info.get("stopped"):
+        cp = constant_power_loads(model, y)
+        k = int(np.argmin(cp["V"] - cp["V_P"]))
+        q = int(cp["index"][k])
+        bus = model.net.buses[model.net.load_bus[q]]
+        return (f"threshold: bus {bus} reaches {model.net.loads[q]}'s threshold V_P = "
+                f"{cp['V_P'][k]:.4g} V, below which the load draws a conductance instead of its "
+                "power")
     c, lay = model.ctrl, model.layout
     on = model.op.dg_on & c.nested_family & model.op.control_on
     sig = ctl.sigma(y[lay.lam], c.K_I, c.D_I)
-    edge = bool(on.any() and np.any(sig[on] >= (c.K_I + 0.98 * c.D_I)[on]))
-    if s_end <= 1e-2 * sol["sigma_min"] or edge:
-        return "fold" + (" (current set-points at the top of their range)" if edge else "")
+    if on.any() and np.any(sig[on] >= (c.K_I + 0.98 * c.D_I)[on]):
+        return ("set-point range: the DGs' current set-points approach the top of their range "
+                "(1 + phi p.u.); the factor rises to this limit as lambda grows without bound "
+                "(the branch does not fold back)")
+    e_end = _voltage_elasticity(model, s, y)
+    y_back = _solve_network(scaled_power(model, 0.99 * s), y, tol)
+    e_back = _voltage_elasticity(model, 0.99 * s, y_back) if y_back is not None else np.nan
+    if e_end > 3.0 * e_back:
+        return "fold: the nose of the power-voltage curve (the Jacobian becomes singular)"
     return ("solver stall: the branch goes on but Newton-type solves stall (a DG deep in "
             "saturation with a tiny alpha); the limit is above this value")
 

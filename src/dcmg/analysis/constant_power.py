@@ -35,8 +35,8 @@ def _point(case: Case, share: float, simulate: bool, loadability: bool = True) -
     from .equilibrium import equilibrium
 
     c = with_constant_power(case, share)
-    row = {"share": float(share), "equilibrium": True, "loadability": np.nan, "limit_end": "",
-           "max_real": np.nan,
+    row = {"share": float(share), "equilibrium": True, "served": np.nan, "loadability": np.nan,
+           "limit_end": "", "max_real": np.nan,
            "damping_min": np.nan, "stable": False, "u_in_band": np.nan, "bus_min_pu": np.nan,
            "spread_end_max": np.nan, "departs": np.nan, "note": ""}
     try:
@@ -49,7 +49,12 @@ def _point(case: Case, share: float, simulate: bool, loadability: bool = True) -
     k = int(np.argmax(lam.real))
     with np.errstate(divide="ignore", invalid="ignore"):
         zeta = -lam.real / np.abs(lam)
-    row.update(loadability=eq.loadability if eq.loadability is not None else np.inf,
+    cp = eq.constant_power
+    if cp is not None and not cp["served"]:
+        below = ", ".join(r["load"] for r in cp["below_threshold"])
+        row["note"] = f"demand not served as constant power: {below} below the threshold V_P"
+    row.update(served=bool(cp["served"]) if cp is not None else np.nan,
+               loadability=eq.loadability if eq.loadability is not None else np.inf,
                limit_end=(eq.loadability_end or "").split(":")[0],
                max_real=float(lam.real[k]), stable=bool(er.stable),
                damping_min=float(np.nanmin(zeta[np.abs(lam.imag) > 1e-9], initial=np.inf)))
@@ -138,11 +143,14 @@ def stability_limit(case: Case, tol: float = 1e-3, grid=None) -> dict:
 def cpl_sweep(case: Case, shares=None, simulate: bool = True, limit: bool = True):
     """The closed loop of ``case`` with a growing constant-power share of every load.
 
-    At each share: the equilibrium (continued from the loads' equivalent conductance) and its
-    loadability limit, the rightmost non-conserved eigenvalue and the smallest damping ratio, and
-    with ``simulate`` the scenario's DG-voltage containment, lowest bus voltage and worst window-end
-    sharing spread, and the eigenvalue verdict checked by simulation (``departs``: a nudged run started at the
-    equilibrium leaves it).
+    At each share: the equilibrium (continued from the loads' equivalent conductance), whether it
+    serves the demand as constant power (``served``: every constant-power load's bus at or above
+    its threshold ``V_P``), the loadability limit (the factor on the constant power where the
+    constant-power branch ends; ``limit_end`` what ends it), the rightmost non-conserved
+    eigenvalue and the smallest damping ratio, and with ``simulate`` the scenario's DG-voltage
+    containment, lowest bus voltage and worst window-end sharing spread, and the eigenvalue
+    verdict checked by simulation (``departs``: a nudged run started at the equilibrium leaves
+    it).
     With ``limit`` also the share where small-signal stability (or the equilibrium) is lost
     (:func:`stability_limit`).
 

@@ -57,4 +57,5 @@ def equilibrium(case: Case, at: float | None = None, op: Operating | None = None
                        residual_scaled=sol["residual_scaled"], method=sol["method"],
                        nfev=sol["nfev"], sigma_min=sol["sigma_min"],
                        conditioning=sol["conditioning"], loadability=sol.get("loadability"),
-                       loadability_end=sol.get("loadability_end"), branch=sol.get("branch"))
+                       loadability_end=sol.get("loadability_end"), branch=sol.get("branch"),
+                       constant_power=sol.get("constant_power"))

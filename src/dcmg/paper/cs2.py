@@ -210,8 +210,11 @@ def claims(data: dict, ctx: Context) -> list[Claim]:
         for t in (DG1_OUT, LOAD4_OUT):
             pk = peaks[sc][t]
             checks.append(Check(f"Scheme {sc}, t = {t:g} s",
-                                f"overshoot {pk.overshoot:.2f} A = {pk.overshoot_pu:.1%} of "
-                                f"{trajs[sc].case.network.dgs[pk.dg]}'s rating, "
+                                f"largest per-unit overshoot {pk.overshoot_pu_A:.2f} A = "
+                                f"{pk.overshoot_pu:.1%} of "
+                                f"{trajs[sc].case.network.dgs[pk.dg_pu]}'s rating; largest in "
+                                f"amperes {pk.overshoot:.2f} A "
+                                f"({trajs[sc].case.network.dgs[pk.dg]}), "
                                 f"{1e3 * pk.time:.2g} ms after the event",
                                 pk.overshoot_pu > NEGLIGIBLE))
     out.append(Claim(

@@ -260,14 +260,17 @@ def beyond(data: dict) -> tuple[list[Figure], list[Table]]:
                    "A share of every load's demand at V_n turned into constant power "
                    "(`dcmg cpl-sweep paper4 -s S`). Left: the rightmost non-conserved eigenvalue "
                    "(dotted: the share where stability is lost, by bisection to 1e-3). Right: the "
-                   "factor on the constant power where the equilibrium branch ends (missing: no "
-                   "end found up to 100; see the table for folds and solver stalls).", fig)]
+                   "factor on the constant power where the constant-power branch ends: a bus at "
+                   "its load's threshold V_P, a fold, or the DGs' set-point range (missing: no "
+                   "end found up to 100; see the table for what ends it and for solver stalls).",
+                   fig)]
     rows = []
     for s, sw in sweeps.items():
         lim = sw.limit or {}
         for share, r in sw.to_frame().iterrows():
             rows.append({"scheme": s, "share": share, "stable": r["stable"],
                          "max Re [1/s]": r["max_real"], "departs when nudged": r["departs"],
+                         "served as constant power": r["served"],
                          "loadability [x P]": r["loadability"], "branch end": r["limit_end"],
                          "u in band (scenario)": r["u_in_band"],
                          "bus min [p.u.]": r["bus_min_pu"],

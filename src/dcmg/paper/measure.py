@@ -106,10 +106,12 @@ class Peak:
     deviation: float    # largest |I_G(t) - I_G(t_event^-)| in the span [A] (the step included)
     overshoot: float    # largest excursion beyond the level the current settles to (its value
     #                     at t_event + span), in the direction of the step [A]: the peak
-    overshoot_pu: float  # the same, per unit of that DG's rating
-    dg: int             # the DG of the largest overshoot
+    dg: int             # the DG of that largest overshoot in amperes
     time: float         # when it occurs after the event [s]
     error_peak: float   # largest |Lambda I_G - sigma(lambda)| in the span [p.u.]
+    overshoot_pu: float  # largest overshoot per unit of its own DG's rating (over the DGs)
+    dg_pu: int          # the DG of that largest per-unit overshoot (not always ``dg``)
+    overshoot_pu_A: float  # that DG's overshoot [A]
 
 
 def peak_after(traj: Trajectory, t_event: float, span: float = 2.0) -> Peak:
@@ -119,7 +121,7 @@ def peak_after(traj: Trajectory, t_event: float, span: float = 2.0) -> Peak:
     sel = np.flatnonzero((t >= t_event) & (t <= t_event + span))
     nan = float("nan")
     if not before.size or not sel.size:
-        return Peak(nan, nan, nan, -1, nan, nan)
+        return Peak(nan, nan, -1, nan, nan, nan, -1, nan)
     on = traj.dg_on[sel]
     I = traj.I_G[sel]
     I0, I1 = traj.I_G[before[-1]], I[-1]
@@ -130,9 +132,11 @@ def peak_after(traj: Trajectory, t_event: float, span: float = 2.0) -> Peak:
     over = np.where(on, np.maximum(beyond, 0.0), 0.0)
     k, i = np.unravel_index(int(np.argmax(over)), over.shape)
     err = np.where(on, np.abs(traj.integration_error[sel]), 0.0)
-    rated = traj.case.network.I_rated
-    return Peak(float(dev.max()), float(over.max()), float((over / rated).max()), int(i),
-                float(t[sel][k] - t_event), float(err.max()))
+    per_dg = over.max(axis=0)                       # each DG's overshoot [A]
+    pu = per_dg / traj.case.network.I_rated
+    j = int(np.argmax(pu))
+    return Peak(float(dev.max()), float(over.max()), int(i), float(t[sel][k] - t_event),
+                float(err.max()), float(pu[j]), j, float(per_dg[j]))
 
 
 def common_mode_time_constant(case) -> float:

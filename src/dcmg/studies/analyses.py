@@ -94,7 +94,13 @@ METRICS: dict[str, dict[str, tuple[str, str]]] = {
         "u_min": ("float", "lowest DG output voltage [V]"),
         "u_max": ("float", "highest DG output voltage [V]"),
         "residual_scaled": ("float", "scaled residual of the solve"),
-        "loadability": ("float", "loadability limit of the constant-power loads (NaN without)"),
+        "constant_power_served": ("bool", "every constant-power load served as constant power "
+                                  "(its bus at or above its threshold V_P; empty without)"),
+        "loadability": ("float", "factor on the constant power where the constant-power branch "
+                        "ends (below 1: the demand cannot be served as constant power; NaN "
+                        "without)"),
+        "loadability_end": ("str", "what ends the constant-power branch: threshold, fold, "
+                            "set-point range or solver stall (empty without)"),
     },
     "certify": {
         "passed": ("bool", "Assumptions 1, 2 and 4 hold"),
@@ -254,7 +260,11 @@ def run_analysis(kind: str, case, options: dict) -> dict[str, Any]:
                 "voltage_ok": bool(d["voltage_ok"]), "bus_voltage_ok": bool(d["bus_voltage_ok"]),
                 "saturated": int(np.sum(d["saturated"])), "bus_min": float(V.min()),
                 "bus_max": float(V.max()), "u_min": float(u.min()), "u_max": float(u.max()),
-                "residual_scaled": _f(d["residual_scaled"]), "loadability": _f(d["loadability"])}
+                "residual_scaled": _f(d["residual_scaled"]),
+                "constant_power_served": (None if d["constant_power"] is None
+                                          else bool(d["constant_power"]["served"])),
+                "loadability": _f(d["loadability"]),
+                "loadability_end": (d["loadability_end"] or "").split(":")[0]}
     if kind == "certify":
         c = certify(case, lambda_min=o.lambda_min, lambda_max=o.lambda_max, points=o.points,
                     samples=o.samples, search=o.search, seed=o.seed)
