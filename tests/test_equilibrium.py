@@ -6,11 +6,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import dcmg
+from dcmg import control, steady
 from dcmg.errors import NonUniqueEquilibrium
 from dcmg.events import operating_at
 from dcmg.integrate import Options, integrate_window
 from dcmg.model import Model
 from dcmg.steady import p_of_v, v_of_p
+
+from .conftest import case_of
+from .test_physics import _random_grid
 
 
 def test_scheme4_optimal_sharing(paper4_cases):
@@ -139,3 +143,98 @@ def test_random_grid_equilibria_satisfy_kcl(n_bus, seed):
     assert np.isclose(eq.block("I_G").sum(), np.sum(eq.op.G_bus * V + eq.op.I_bus), rtol=1e-9)
     if not eq.saturated.any():  # unsaturated: proportional sharing up to the B_v leakage
         assert eq.sharing_spread < 1e-5
+
+
+def _sum_bounds_from_tables(raw: dict, case) -> tuple[float, float]:
+    """Extremes of sum_i I_G,i / I_rated,i over DG outputs in [V_min, V_max], by nodal analysis
+    of the raw tables (independent of dcmg's model): each DG a source u_i behind R_i, loads G and
+    I_cte, lines R; I_G,i = (u_i - V_k) / R_i with V = Y^-1 (sum_i u_i / R_i e_k - I_cte)."""
+    buses = [b["name"] for b in raw["bus"]]
+    k = {b: q for q, b in enumerate(buses)}
+    n = len(buses)
+    Y = np.zeros((n, n))
+    for ln in raw["line"]:
+        a, b, g = k[ln["from"]], k[ln["to"]], 1.0 / ln["R"]
+        Y[a, a] += g
+        Y[b, b] += g
+        Y[a, b] -= g
+        Y[b, a] -= g
+    Ic = np.zeros(n)
+    for ld in raw["load"]:
+        Y[k[ld["bus"]], k[ld["bus"]]] += ld["G"]
+        Ic[k[ld["bus"]]] += ld["I_cte"]
+    dgs = raw["dg"]
+    B = np.zeros((n, len(dgs)))
+    for i, d in enumerate(dgs):
+        Y[k[d["bus"]], k[d["bus"]]] += 1.0 / d["R"]
+        B[k[d["bus"]], i] = 1.0 / d["R"]
+    Yi = np.linalg.inv(Y)
+    # I_G = D (u - B^T-selection of V), V = Yi (B u - Ic)
+    S = np.zeros((len(dgs), n))
+    for i, d in enumerate(dgs):
+        S[i, k[d["bus"]]] = 1.0
+    R = np.array([d["R"] for d in dgs])
+    w = 1.0 / np.array([d["I_rated"] for d in dgs])
+    gain = (w / R) @ (np.eye(len(dgs)) - S @ Yi @ B)       # d(sum w I) / du
+    off = (w / R) @ (S @ Yi @ Ic)
+    c = case.controller
+    lo, hi = c.V_star - c.D1 - c.D2, c.V_star + c.D1 + c.D2
+    return (off + float(np.sum(np.minimum(gain * lo, gain * hi))),
+            off + float(np.sum(np.maximum(gain * lo, gain * hi))))
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(1, 6), st.integers(0, 3), st.integers(0, 10_000), st.floats(-1.5, 2.0))
+def test_an_equilibrium_obeys_the_sum_rule_and_its_absence_is_told_at_once(n_bus, extra, seed,
+                                                                           log_load):
+    """With B_lambda = 0 the per-unit DG currents sum to the set-points' sum at an equilibrium, so
+    that sum lies in (sum(1 - phi), sum(1 + phi)): on random grids with loads scaled by up to 100,
+    every equilibrium found satisfies the rule with the sum inside the extremes computed from the
+    tables, and where the extremes exclude the rule the solve says so at once (no Jacobian
+    evaluated)."""
+    raw, _, _ = _random_grid(n_bus, extra, seed)
+    for ld in raw["load"]:
+        ld["G"] *= 10.0**log_load
+        ld["I_cte"] *= 10.0**log_load
+    case = case_of(raw)
+    s_min, s_max = _sum_bounds_from_tables(raw, case)
+    phi = case.controller.phi
+    top, bottom = float(np.sum(1 + phi)), float(np.sum(1 - phi))
+    hopeless = s_min >= top or s_max <= bottom
+    calls = []
+    fun_jac = steady._System.fun_jac
+
+    def counted(self, z):
+        calls.append(1)
+        return fun_jac(self, z)
+
+    steady._System.fun_jac = counted
+    try:
+        eq = dcmg.equilibrium(case)
+    except NonUniqueEquilibrium:
+        return
+    except dcmg.SolverError as e:
+        if hopeless:
+            assert "no equilibrium: the load" in str(e) and not calls
+        return
+    finally:
+        steady._System.fun_jac = fun_jac
+    assert not hopeless
+    total = float(np.sum(eq.block("I_G") / case.network.I_rated))
+    sigma = control.sigma(eq.block("lambda"), case.controller.K_I, case.controller.D_I)
+    assert total == pytest.approx(float(np.sum(sigma)), rel=1e-6, abs=1e-9)
+    assert s_min - 1e-6 <= total <= s_max + 1e-6
+
+
+def test_a_hopeless_load_fails_fast_with_the_reason(monkeypatch):
+    """ieee33 with one load's conductance at 1 S (160 MW at 12.66 kV against 7.25 MVA of DGs):
+    no equilibrium, said before any Newton iteration (the fuzz suite's slowest input took 14.6 s
+    of solver work before ending in the same answer)."""
+    case = dcmg.load_case("ieee33", overrides={"load.Load30.G": 1.0})
+    calls = []
+    fun_jac = steady._System.fun_jac
+    monkeypatch.setattr(steady._System, "fun_jac",
+                        lambda self, z: (calls.append(1), fun_jac(self, z))[1])
+    with pytest.raises(dcmg.SolverError, match="no equilibrium: the load needs"):
+        dcmg.equilibrium(case)
+    assert not calls

@@ -1,6 +1,7 @@
-"""Fuzz suites: generated case files, raw TOML texts and CLI argument vectors, each run under a time
-limit; every one must end in a result or a typed dcmg error (one line, exit 0-3 in the CLI), never a
-traceback, an internal error or a hang.
+"""Fuzz suites: generated case files, raw TOML texts and CLI argument vectors, each run under a limit
+of process CPU time (not wall time: another process's load must not fail the suite); every one must
+end in a result or a typed dcmg error (one line, exit 0-3 in the CLI), never a traceback, an
+internal error or a hang.
 
 The inputs are seeded mutations of the shipped cases and of valid command lines (types, NaN/inf,
 1e+-300, unknown keys, unicode, deep nesting, non-UTF-8 bytes, huge counts). Counts per class are in
@@ -13,6 +14,7 @@ import copy
 import os
 import random
 import signal
+import time
 import warnings
 from contextlib import contextmanager
 from importlib import resources
@@ -31,7 +33,8 @@ SCALE = float(os.environ.get("DCMG_FUZZ_SCALE", "1"))
 #: inputs per class (x DCMG_FUZZ_SCALE)
 N = {"case_dicts": 7000, "computed": 100, "numeric": 250, "toml_texts": 1500, "cli_vectors": 1300,
      "study_files": 400}
-LIMIT_S = 10          # per input
+#: process CPU seconds per input (generous: the slowest input of the suite takes about 4 s)
+LIMIT_S = 30
 
 JUNK = [0, -1, 1, 1e300, -1e300, 1e-300, float("nan"), float("inf"), -float("inf"), "x", "", "V*",
         "1e400", True, False, [], [1, 2], {}, {"a": 1}, "é☃\u202e", None, 2 ** 70, -2 ** 70, 0.0,
@@ -44,17 +47,21 @@ class _Timeout(Exception):
 
 
 @contextmanager
-def time_limit(seconds: int):
+def time_limit(seconds: float):
+    """Raise :class:`_Timeout` after ``seconds`` of this process's CPU time (user + system, every
+    thread: ``ITIMER_PROF``), which load on the machine does not consume."""
     def on_alarm(signum, frame):
         raise _Timeout()
 
-    old = signal.signal(signal.SIGALRM, on_alarm)
-    signal.alarm(seconds)
+    old = signal.signal(signal.SIGPROF, on_alarm)
+    signal.setitimer(signal.ITIMER_PROF, seconds)
+    t0 = time.process_time()
     try:
         yield
     finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, old)
+        signal.setitimer(signal.ITIMER_PROF, 0)
+        signal.signal(signal.SIGPROF, old)
+        CPU_MAX[0] = max(CPU_MAX[0], time.process_time() - t0)
 
 
 def _paths(d, prefix=()):
@@ -110,6 +117,8 @@ def _bases():
 
 #: outcomes per class, printed at the end of each test (pytest -s shows them)
 TALLY: dict = {}
+#: the largest CPU time one input took so far [s] (printed with the tallies)
+CPU_MAX = [0.0]
 
 
 def _count(cls: str, outcome: str) -> None:
@@ -153,7 +162,8 @@ def test_fuzz_case_dicts():
         computed = TALLY.get("case_dicts", {}).get("computed", 0) + \
             sum(v for key, v in TALLY.get("case_dicts", {}).items() if key.startswith("Solver"))
         _run_case(raw, compute=computed < budget, failures=failures, where=f"case dict #{k}")
-    print("\nfuzz case dicts:", n, TALLY.get("case_dicts"))
+    print("\nfuzz case dicts:", n, TALLY.get("case_dicts"),
+          f"slowest input {CPU_MAX[0]:.2f} s CPU")
     assert not failures, failures[:10]
 
 
@@ -199,7 +209,8 @@ def test_fuzz_study_files():
             failures.append((k, "time limit"))
         except Exception as e:  # noqa: BLE001 - the point of the test
             failures.append((k, f"{type(e).__name__}: {str(e)[:160]}"))
-    print("\nfuzz study files:", n, TALLY.get("study_files"))
+    print("\nfuzz study files:", n, TALLY.get("study_files"),
+          f"slowest input so far {CPU_MAX[0]:.2f} s CPU")
     assert not failures, failures[:10]
 
 
@@ -251,7 +262,8 @@ def test_fuzz_numeric_extremes():
             failures.append((k, "time limit"))
         except Exception as e:  # noqa: BLE001
             failures.append((k, f"{type(e).__name__}: {str(e)[:120]}"))
-    print("\nfuzz numeric:", int(N["numeric"] * SCALE), TALLY.get("numeric"))
+    print("\nfuzz numeric:", int(N["numeric"] * SCALE), TALLY.get("numeric"),
+          f"slowest input so far {CPU_MAX[0]:.2f} s CPU")
     assert not failures, failures[:10]
 
 
@@ -293,7 +305,8 @@ def test_fuzz_toml_texts(tmp_path):
             failures.append((k, "time limit"))
         except Exception as e:  # noqa: BLE001
             failures.append((k, f"{type(e).__name__}: {str(e)[:120]}"))
-    print("\nfuzz TOML texts:", int(N["toml_texts"] * SCALE), TALLY.get("toml_texts"))
+    print("\nfuzz TOML texts:", int(N["toml_texts"] * SCALE), TALLY.get("toml_texts"),
+          f"slowest input so far {CPU_MAX[0]:.2f} s CPU")
     assert not failures, failures[:10]
 
 
@@ -368,7 +381,8 @@ def test_fuzz_cli_vectors(tmp_path, monkeypatch):
         if r.exit_code not in (0, 1, 2, 3) or bad_exc or "Traceback" in r.output or \
                 any("internal error" in e for e in err):
             failures.append((args, r.exit_code, (err or [""])[-1][:160]))
-    print("\nfuzz CLI vectors:", int(N["cli_vectors"] * SCALE), TALLY.get("cli_vectors"))
+    print("\nfuzz CLI vectors:", int(N["cli_vectors"] * SCALE), TALLY.get("cli_vectors"),
+          f"slowest input so far {CPU_MAX[0]:.2f} s CPU")
     assert not failures, failures[:10]
 
 
@@ -409,5 +423,5 @@ def test_api_misuse_raises_typed_errors(tmp_path, monkeypatch):
                     failures.append((name, arg, repr(bad), "time limit"))
                 except Exception as e:  # noqa: BLE001
                     failures.append((name, arg, repr(bad)[:40], f"{type(e).__name__}: {str(e)[:80]}"))
-    print(f"\nAPI misuse: {n} calls")
+    print(f"\nAPI misuse: {n} calls, slowest input so far {CPU_MAX[0]:.2f} s CPU")
     assert not failures, failures[:12]

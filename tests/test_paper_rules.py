@@ -80,7 +80,8 @@ def test_vocabulary_states_every_threshold_the_rules_use():
 # --- measurements ---------------------------------------------------------------------------------
 
 def _synthetic_traj(case, u_fn, I_fn=None, extra=()):
-    """A Trajectory of ``case`` with hand-made DG voltages and currents on its event windows."""
+    """A Trajectory of ``case`` with hand-made DG voltages and currents on its event windows; v
+    is the state that gives those voltages (u = V* + D1 tanh(v / D1), D2 = 0)."""
     wins = windows(case.network, case.scenario)
     t = np.linspace(0.0, case.scenario.t_end, 4001)
     t = np.unique(np.concatenate([t, [w.start for w in wins], extra]))
@@ -89,8 +90,11 @@ def _synthetic_traj(case, u_fn, I_fn=None, extra=()):
     y = np.zeros((t.size, lay.n))
     if I_fn is not None:
         y[:, lay.I_G] = I_fn(t)
+    c = case.controller
+    u = u_fn(t)
+    y[:, lay.v] = c.D1 * np.arctanh(np.clip((u - c.V_star) / c.D1, -1 + 1e-15, 1 - 1e-15))
     ends = [y[np.flatnonzero(idx == k)[-1]] for k in range(len(wins))]
-    return Trajectory(case=case, t=t, y=y, u=u_fn(t), window_index=idx, windows=wins,
+    return Trajectory(case=case, t=t, y=y, u=u, window_index=idx, windows=wins,
                       window_end_states=np.array(ends))
 
 
@@ -283,3 +287,28 @@ def test_headline_counts_and_summary():
     assert "4 statements" in h.summary() and "2 reproduced, 1 not reproduced, 1 not checkable" \
         in h.summary()
     assert h.paper == ["c2"] and not h.findings and "alternative" not in h.summary()
+
+
+def test_saturated_means_one_thing_in_simulate_and_in_the_report():
+    """The simulate summary and the report's window table list the same DGs as saturated, during
+    each window and at its end, and both lists follow the stated definition (the leakage active:
+    v beyond the knees v_pos = D atanh((V_max - v_tol - V*) / D), v_neg likewise), recomputed
+    here from the states."""
+    case = dcmg.load_case("paper4", scheme="5")
+    tr = dcmg.simulate(case)
+    c = case.controller
+    D = c.D
+    v_pos = D * np.arctanh((c.V_max - c.v_tol - c.V_star) / D)
+    v_neg = D * np.arctanh((c.V_min + c.v_tol - c.V_star) / D)
+    v = tr.block("v")
+    names = np.array(case.network.dgs)
+    stats = window_stats(tr)
+    for k, (w, ws) in enumerate(zip(tr.summary()["windows"], stats, strict=True)):
+        sel = tr.window_index == k
+        on = tr.dg_on[sel]
+        sat = on & ((v[sel] > v_pos) | (v[sel] < v_neg))
+        assert w["saturated_during"] == list(names[sat.any(axis=0)]) == ws.saturated
+        end = tr.window_end_states[k][tr.layout.v]
+        assert w["saturated_end"] == list(names[tr.windows[k].op.dg_on
+                                                & ((end > v_pos) | (end < v_neg))]) == ws.leak_end
+    assert any(w.saturated for w in stats)            # the run does saturate: the test bites

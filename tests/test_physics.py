@@ -140,8 +140,8 @@ def test_kcl_and_ohm_at_every_equilibrium_of_random_grids(n_bus, extra, seed):
         eq = dcmg.equilibrium(case)
     except dcmg.NonUniqueEquilibrium:
         return
-    except dcmg.SolverError as e:        # only where no equilibrium can exist
-        assert "no equilibrium may exist" in str(e)
+    except dcmg.SolverError as e:        # only where no equilibrium can (or may) exist
+        assert "no equilibrium may exist" in str(e) or "no equilibrium: the load" in str(e)
         return
     V, IE, IG, u = eq.block("V_N"), eq.block("I_E"), eq.block("I_G"), eq.u
     scale = 1e-7 * max(1.0, float(np.max(np.abs(IG))))

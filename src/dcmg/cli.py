@@ -253,13 +253,14 @@ def simulate_cmd(case, scheme, sets, t_end, out, fmt, rtol, atol, method, max_st
                + (f"; outside for up to {bv['time_outside_s']:.3g} s at one bus" if not
                   bv["within_band"] else "") + ")")
     click.echo(f"{'window [s]':>16s}  {'events':32s} {'sharing spread':>14s} {'lambda spread':>13s}"
-               "  saturated")
+               "  saturated (leakage active): during the window / at its end")
     for w in s["windows"]:
         ev = "; ".join(w["events"]) or "-"
         lam = w["lambda_spread_end"]
         lam = f"{lam:13.3e}" if np.isfinite(lam) else f"{'-':>13s}"
         click.echo(f"{w['start']:7g}-{w['end']:<8g}  {ev[:32]:32s} {w['sharing_spread_end']:14.3e} "
-                   f"{lam}  {','.join(w['saturated_end']) or '-'}")
+                   f"{lam}  {','.join(w['saturated_during']) or '-'} / "
+                   f"{','.join(w['saturated_end']) or '-'}")
     from .plotting import PANELS
 
     click.echo(f"results in {out}/ (timeseries.{fmt}, summary.json"

@@ -39,7 +39,9 @@ def voltage_containment(u: np.ndarray, on: np.ndarray, V_min: float, V_max: floa
 
 
 def saturated(v: np.ndarray, v_pos: float, v_neg: float) -> np.ndarray:
-    """DGs whose anti-windup leakage is active (``v`` beyond the knees ``v_pos`` / ``v_neg``)."""
+    """Saturated DGs: their anti-windup leakage is active, ``v`` beyond a knee (``v > v_pos`` or
+    ``v < v_neg``). The one definition of "saturated" in dcmg (docs/model.md, Saturation); with
+    ``D1 = D`` and ``D2 = 0`` it is the DG voltage within ``v_tol`` of a band edge."""
     v = np.asarray(v)
     return (v > v_pos) | (v < v_neg)
 

@@ -95,6 +95,14 @@ class Trajectory:
         per_win = np.array([w.op.dg_on for w in self.windows])
         return per_win[self.window_index]
 
+    @cached_property
+    def saturated(self) -> np.ndarray:
+        """(T, n_dg) the DGs saturated at each output time: connected, on the nested controller
+        or its predecessor, with the anti-windup leakage active (``v`` beyond a knee ``v_pos``
+        or ``v_neg``; :func:`dcmg.metrics.saturated`, the one definition dcmg uses)."""
+        c = self.case.controller
+        return self.dg_on & c.nested_family & metrics.saturated(self.block("v"), c.v_pos, c.v_neg)
+
     @property
     def integration_error(self) -> np.ndarray:
         """``Lambda I_G - sigma(lambda)`` per DG, (T, n_dg) (NaN outside the nested family)."""
@@ -139,7 +147,8 @@ class Trajectory:
         ok, lo, hi = metrics.voltage_containment(self.u, self.dg_on, c.V_min, c.V_max)
         lay = self.layout
         wins = []
-        for w, ye in zip(self.windows, self.window_end_states, strict=True):
+        sat = self.saturated
+        for k, (w, ye) in enumerate(zip(self.windows, self.window_end_states, strict=True)):
             on = w.op.dg_on
             IG = ye[lay.I_G]
             err = integration_error(c, IG, net.I_rated, ye[lay.lam])
@@ -155,6 +164,8 @@ class Trajectory:
                                                   else None),
                 "saturated_end": [net.dgs[i] for i in np.flatnonzero(
                     fam & metrics.saturated(ye[lay.v], c.v_pos, c.v_neg))],
+                "saturated_during": [net.dgs[i] for i in np.flatnonzero(
+                    sat[self.window_index == k].any(axis=0))],
             })
         bus_on = np.array([w.op.bus_on for w in self.windows])[self.window_index]
         bands = metrics.band_report(self.t, self.V_N, bus_on, c.V_min, c.V_max)

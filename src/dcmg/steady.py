@@ -415,6 +415,9 @@ def solve_equilibrium(model: Model, y0: np.ndarray | None = None, tol: float = 1
     sysm = _System(model)
     if check_unique:
         _structural_uniqueness(model)
+    why = _certainly_infeasible(model)
+    if why:
+        raise SolverError(f"no equilibrium: {why}")
     y0 = _initial_guess(model) if y0 is None else np.asarray(y0, float)
     z0 = sysm.z_of_state(y0)
     solve = _newton_sparse if z0.size > DENSE_MAX else _root_dense
@@ -769,6 +772,62 @@ def _feasibility_hint(model: Model) -> str:
         return (f"; no equilibrium may exist: even with every DG at V_max the load takes only "
                 f"{hi:.3g} p.u. of the ratings, below the set-point range's bottom 1 - phi = "
                 f"{bottom:.3g}")
+    return ""
+
+
+def _certainly_infeasible(model: Model) -> str:
+    """Why no equilibrium can exist, when that is certain without a solve ('' otherwise): a
+    nested fleet without the virtual leakage (B_lambda = 0) and without constant-power loads.
+
+    Summed over the connected DGs the lambda equations give ``sum_i Lambda_i I_G,i = sum_i
+    sigma_i`` (the Laplacian terms cancel), and each ``sigma_i`` lies strictly inside
+    ``(K_I - D_I, K_I + D_I)``. The network with Z and I loads is linear, so ``sum_i Lambda_i
+    I_G,i`` is affine in the DG outputs ``u``, each confined to ``[V* - D1 - D2, V* + D1 + D2]``
+    by the tanh containment; its exact extremes over that box (one sparse LU, one column per DG)
+    decide: when the smallest is at least ``sum (K_I + D_I)``, or the largest at most
+    ``sum (K_I - D_I)``, no equilibrium exists, and the solve need not be tried.
+    """
+    net, c, op = model.net, model.ctrl, model.op
+    on = op.dg_on
+    if not (op.control_on and on.any() and c.uniform == "nested") or has_constant_power(model) \
+            or np.any(c.B_lambda[on] != 0):
+        return ""
+    base = Model(net.zero_order(), c, op.replace(control_on=False))
+    lay, free = base.layout, ~base.held
+    idx = np.flatnonzero(on)
+    pos = np.full(lay.n, -1)
+    pos[free] = np.arange(int(free.sum()))
+    rows = pos[lay.I_G.start + idx]
+    rhs = np.zeros((int(free.sum()), idx.size + 1))
+    c0 = base.c.copy()
+    c0[lay.I_G] = 0.0                               # u enters the I_G rows as u / L_G
+    rhs[:, 0] = c0[free]
+    rhs[rows, 1 + np.arange(idx.size)] = base._iLG[idx]
+    try:
+        with np.errstate(all="ignore"):
+            X = -spla.splu(base.A.tocsc()[free][:, free]).solve(rhs)
+    except (RuntimeError, ValueError):
+        return ""
+    w = 1.0 / net.I_rated[idx]
+    b, g = float(w @ X[rows, 0]), w @ X[rows, 1:]     # sum_i Lambda_i I_G,i = b + g . u
+    lo, hi = c.V_star - c.D1[idx] - c.D2[idx], c.V_star + c.D1[idx] + c.D2[idx]
+    s_min = b + float(np.sum(np.minimum(g * lo, g * hi)))
+    s_max = b + float(np.sum(np.maximum(g * lo, g * hi)))
+    top = float(np.sum((c.K_I + c.D_I)[idx]))
+    bottom = float(np.sum((c.K_I - c.D_I)[idx]))
+    if not (np.isfinite(s_min) and np.isfinite(s_max)):
+        return ""
+    n = idx.size
+    if s_min >= top:
+        return (f"the load needs the {n} connected DGs' per-unit currents to sum to at least "
+                f"{s_min:.4g} with every DG output anywhere in its band, above the most their "
+                f"current set-points can sum to, sum(K_I + D_I) = {top:.4g} (with B_lambda = 0 "
+                "the two sums are equal at an equilibrium)")
+    if s_max <= bottom:
+        return (f"the load takes the {n} connected DGs' per-unit currents to a sum of at most "
+                f"{s_max:.4g} with every DG output anywhere in its band, below the least their "
+                f"current set-points can sum to, sum(K_I - D_I) = {bottom:.4g} (with B_lambda = "
+                "0 the two sums are equal at an equilibrium)")
     return ""
 
 

@@ -40,8 +40,9 @@ VOCABULARY = {
         f"positive: above {FIGURE_TOL:.0%} of the largest plotted magnitude; negative: below "
         f"minus that; zero in between; constant: changes by at most {FIGURE_TOL:.0%}",
     "much larger than (time scales)": f"at least {MUCH_LARGER:g} times larger",
-    "reaches the saturation level (a voltage)":
-        "within v_tol of a band edge (with D2 = 0 this is where the anti-windup leakage is active)",
+    "saturated (a DG; its voltage reaches the saturation level)":
+        "the anti-windup leakage is active, v beyond a knee v_pos or v_neg (with D2 = 0: the "
+        "voltage within v_tol of a band edge); the same definition as `dcmg simulate`'s",
 }
 
 

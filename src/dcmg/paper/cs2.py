@@ -81,11 +81,11 @@ def claims(data: dict, ctx: Context) -> list[Claim]:
         "cs2_s4_saturation", "CS2", "Sec. V-B, Fig. 4(a)",
         "Scheme 4: the DG voltages reach their maximum or minimum saturation levels only when DG1 "
         "and Load 4 are disconnected",
-        "per event window after activation: reproduced if a DG voltage is at a saturation level "
-        "(within v_tol of a band edge) in the DG1-out and Load4-out windows and in no other (a "
-        "saturation carried over from an earlier window counts: the paper's voltages leave "
-        "saturation when the outages end)",
-        f"{sum(bool(w.saturated) for w in st4)} of {len(st4)} windows at a saturation level; "
+        "per event window after activation: reproduced if a DG is saturated (its leakage active: "
+        "v beyond a knee, which with D2 = 0 is its voltage within v_tol of a band edge) in the "
+        "DG1-out and Load4-out windows and in no other (a saturation carried over from an "
+        "earlier window counts: the paper's voltages leave saturation when the outages end)",
+        f"{sum(bool(w.saturated) for w in st4)} of {len(st4)} windows with a DG saturated; "
         f"{len(bad)} disagree with the paper", verdict_of_checks(checks), checks=checks,
         study="CS2", reason="" if not bad else _saturation_reason(bad, trajs["4"])))
 
@@ -107,7 +107,7 @@ def claims(data: dict, ctx: Context) -> list[Claim]:
         "cs2_s5_faster", "CS2", "Sec. V-B, Fig. 4(a),(d)",
         "Scheme 5: the DGs reach voltage saturation more rapidly than under Scheme 4",
         f"at each disconnection (DG1 at 150 s, Load 4 at 300 s): reproduced if a DG that is not "
-        f"saturated at the event reaches a saturation level at least {NEGLIGIBLE:.0%} sooner "
+        f"saturated at the event saturates (leakage active) at least {NEGLIGIBLE:.0%} sooner "
         "under Scheme 5 than under Scheme 4 (crossing times interpolated between output times); "
         "an event at which no DG can newly saturate under either scheme is reported, not counted",
         _joined(checks), verdict_of_checks(checks), checks=checks, study="CS2",
@@ -312,7 +312,7 @@ def _both_saturated(traj) -> tuple[list[str], float, float]:
 
 def _sat_text(w) -> str:
     if not w.saturated:
-        return "no DG at a saturation level"
+        return "no DG saturated"
     parts = []
     if w.carried:
         parts.append(f"carried over from before the event: {', '.join(w.carried)}")

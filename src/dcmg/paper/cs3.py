@@ -55,8 +55,8 @@ def compute(ctx: Context) -> dict:
 
 
 def saturated_time(traj) -> float | None:
-    """The output time (in the DG1-outage window, else any window) with the most DGs at a
-    saturation level, the latest such time: a saturated state of the run."""
+    """The output time (in the DG1-outage window, else any window) with the most DGs saturated
+    (leakage active), the latest such time: a saturated state of the run."""
     sat = saturation_level_mask(traj).sum(axis=1)
     if not sat.any():
         return None

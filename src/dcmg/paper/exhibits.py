@@ -100,7 +100,8 @@ def _window_rows(stats: dict) -> list[dict]:
                          "max |integration error| at end [p.u.]": w.error_end,
                          "sharing spread at end [p.u.]": w.sharing_end,
                          "lambda spread at end [-]": w.lambda_spread_end,
-                         "DGs at a saturation level": ", ".join(w.saturated) or "-"})
+                         "DGs saturated during the window": ", ".join(w.saturated) or "-",
+                         "DGs saturated at its end": ", ".join(w.leak_end) or "-"})
     return rows
 
 
@@ -120,8 +121,9 @@ def cs2(data: dict) -> tuple[list[Figure], list[Table]]:
         fig4_simulations(trajs))]
     tabs = [Table("cs2_windows", "CS2", "Case Study 2: the end of every event window",
                   "Largest |integration error| and sharing spread max(I/I_rated) - min(I/I_rated) at "
-                  "the end of each window, the lambda spread, and the DGs whose voltage reaches a "
-                  "saturation level (within v_tol of a band edge) inside the window.",
+                  "the end of each window, the lambda spread, and the DGs saturated (anti-windup "
+                  "leakage active: v beyond a knee; with D2 = 0 the voltage within v_tol of a "
+                  "band edge) during the window and at its end, as `dcmg simulate` lists them.",
                   pd.DataFrame(_window_rows(data["stats"])))]
     return figs, tabs
 

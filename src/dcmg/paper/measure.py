@@ -25,29 +25,30 @@ class WindowStats:
     sharing_end: float         # max - min of I_i / I_rated,i at the window's end [p.u.]
     lambda_mean_end: float     # mean lambda over the connected DGs at the window's end
     lambda_spread_end: float
-    saturated: list[str]       # DGs whose voltage is at a saturation level somewhere in the window
+    saturated: list[str]       # DGs saturated (leakage active: v beyond a knee; with D2 = 0 the
+    #                            voltage within v_tol of a band edge) somewhere in the window
     carried: list[str]         # ... already at the window's start (carried over from before)
-    onset: float               # time after the start at which a DG not at the level at the start
-    #                            first reaches it (interpolated) [s]; nan if none does
-    onset_dgs: list[str]       # the DGs that newly reach it in the window
-    leak_end: list[str]        # DGs whose leakage is active (v beyond the knees) at the end
+    onset: float               # time after the start at which a DG not saturated at the start
+    #                            first saturates (interpolated) [s]; nan if none does
+    onset_dgs: list[str]       # the DGs that newly saturate in the window
+    leak_end: list[str]        # DGs saturated at the end (Trajectory.summary's saturated_end)
     dg_off: np.ndarray         # the window's switch states
     load_off: np.ndarray
 
 
 def saturation_margin(traj: Trajectory) -> np.ndarray:
-    """(T, n_dg): distance [V] of each connected DG voltage from its nearer saturation level
-    (``V_max - v_tol`` or ``V_min + v_tol``); at or below zero = at a saturation level. +inf for
-    disconnected DGs."""
+    """(T, n_dg): distance of each connected nested-family DG's ``v`` from its nearer leakage
+    knee (``v_pos - v`` or ``v - v_neg``); at or below zero = saturated, the definition of
+    :func:`dcmg.metrics.saturated` (+inf for disconnected DGs and other controllers)."""
     c = traj.case.controller
-    u = traj.u
-    m = np.minimum(c.V_max - c.v_tol - u, u - (c.V_min + c.v_tol))
-    return np.where(traj.dg_on, m, np.inf)
+    v = traj.block("v")
+    m = np.minimum(c.v_pos - v, v - c.v_neg)
+    return np.where(traj.dg_on & c.nested_family, m, np.inf)
 
 
 def saturation_level_mask(traj: Trajectory) -> np.ndarray:
-    """(T, n_dg): connected DG voltage within ``v_tol`` of a band edge (the leakage knee's level)."""
-    return saturation_margin(traj) <= 0.0
+    """(T, n_dg): the DGs saturated at each output time (:attr:`Trajectory.saturated`)."""
+    return traj.saturated
 
 
 def _onset(t: np.ndarray, m: np.ndarray) -> float:
