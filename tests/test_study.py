@@ -438,7 +438,7 @@ def test_results_table_aggregates_and_plots(tmp_path):
     heat = res.aggregate("max_real", x="controller.tau_p", y="scheme")
     assert len(heat) == 6
     ax = res.plot("max_real", x="controller.tau_p", y="scheme").axes[0]
-    assert (ax.get_xlabel(), ax.get_ylabel()) == ("controller.tau_p", "scheme")
+    assert (ax.get_xlabel(), ax.get_ylabel()) == ("controller.tau_p [s]", "scheme")
     ax = res.plot("max_real", x="scheme", by="controller.tau_p").axes[0]     # text on x
     assert [t.get_text() for t in ax.get_xticklabels()] == ["4", "5"]
     with pytest.raises(InputError, match="not a parameter"):
@@ -456,6 +456,69 @@ def test_results_table_aggregates_and_plots(tmp_path):
     assert any(s.name == "results.csv" for s in saved)
     # the store is a Parquet dataset any reader takes as one table
     assert len(pd.read_parquet(tmp_path / "o" / "results")) == 6
+
+
+def _synthetic_study(root: Path, nx: int = 40, ny: int = 50) -> Path:
+    """A finished eig study over a log-spaced nx x ny grid of tau_p, tau_d, written straight into a
+    store (no analysis run): max_real = -1 / (tau_p + tau_d)."""
+    tp, td = np.meshgrid(np.logspace(-1, 2, nx), np.logspace(-1, 2, ny), indexing="ij")
+    pts = pd.DataFrame({"controller.tau_p": tp.ravel(), "controller.tau_d": td.ravel()})
+    cols = {"point": "int", "controller.tau_p": "float", "controller.tau_d": "float",
+            "status": "str", "max_real": "float", "stable": "bool", "error": "str",
+            "wall_s": "float", "worker": "str"}
+    info = {"name": "synthetic", "description": "", "digest": "0", "points": len(pts),
+            "analysis": "eig", "params": ["controller.tau_p", "controller.tau_d"],
+            "metrics": ["max_real", "stable"], "columns": cols}
+    st = Store.prepare(root, info, "", pts, resume=False)
+    st.write([{"point": k, "controller.tau_p": a, "controller.tau_d": b, "status": "ok",
+               "max_real": -1.0 / (a + b), "stable": True, "error": None, "wall_s": 0.0,
+               "worker": "w"} for k, (a, b) in enumerate(zip(tp.ravel(), td.ravel(),
+                                                             strict=True))])
+    return root
+
+
+def _labels(axis, minor: bool = False) -> list:
+    """Tick labels drawn on ``axis`` (non-empty, inside the view)."""
+    lo, hi = sorted(axis.get_view_interval())
+    ticks = axis.get_minor_ticks() if minor else axis.get_major_ticks()
+    return [t.label1 for t in ticks if t.label1.get_visible() and t.label1.get_text()
+            and lo <= t.get_loc() <= hi]
+
+
+def test_a_large_heat_map_has_few_readable_ticks_and_units(tmp_path):
+    res = open_study(_synthetic_study(tmp_path / "s"))
+    fig = res.plot("max_real", x="controller.tau_p", y="controller.tau_d")
+    fig.canvas.draw()
+    ax, cbar = fig.axes
+    r = fig.canvas.get_renderer()
+    for axis in (ax.xaxis, ax.yaxis):
+        shown = _labels(axis) + _labels(axis, minor=True)
+        assert 2 <= len(shown) <= 10
+        boxes = [t.get_window_extent(r) for t in shown]
+        assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:])
+    assert (ax.get_xlabel(), ax.get_ylabel()) == ("controller.tau_p [s]", "controller.tau_d [s]")
+    assert "max_real [1/s]" in cbar.get_ylabel()
+    # the cells sit at the parameter values: the corner cells hold the corner points
+    lo, hi = ax.get_xlim()
+    assert lo < 0.1 < hi and lo < 100.0 < hi and ax.get_xscale() == "log"
+
+
+def test_study_plot_prints_a_summary_of_a_large_table(tmp_path):
+    root = _synthetic_study(tmp_path / "s")
+    r = CliRunner().invoke(cli, ["study-plot", str(root), "max_real", "--x", "controller.tau_p",
+                                 "--y", "controller.tau_d"])
+    assert r.exit_code == 0, r.output
+    lines = r.output.strip().splitlines()
+    assert len(lines) <= 20
+    assert "2000 rows" in lines[0] and "median" in r.output
+    m = -1.0 / (np.logspace(-1, 2, 40)[:, None] + np.logspace(-1, 2, 50)[None, :])
+    assert f"min {m.min():.6g} 1/s" in r.output and f"max {m.max():.6g} 1/s" in r.output
+    table = Path(lines[-2].removeprefix("table: ").split(" (")[0])
+    assert len(pd.read_csv(table)) == 2000
+    assert Path(lines[-1].removeprefix("figure: ")).is_file()
+    # a table of a few rows is printed whole
+    r = CliRunner().invoke(cli, ["study-plot", str(root), "stable"])
+    assert r.exit_code == 0 and "2000" in r.output and "median" not in r.output
 
 
 def test_parse_study_from_text_relative_case_file(tmp_path):

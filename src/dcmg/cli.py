@@ -545,15 +545,18 @@ def study_cmd(study_file, scheduler, workers, serial, out, resume, chunk, connec
               help="Second parameter (with --x: a heat map of the mean).")
 @click.option("--by", default=None, metavar="PARAM", help="One line per value of this parameter.")
 @click.option("--out", default=None, type=_Path(dir_okay=False),
-              help="Figure file (default: DIRECTORY/plots/<metric>[-<x>][-<y>].png).")
+              help="Figure file (default: DIRECTORY/plots/<metric>[-<x>][-<y>].png); the "
+                   "aggregated table is written beside it as a .csv of the same name.")
 @_guard
 def study_plot_cmd(directory, metric, x, y, by, out):
     """Plot METRIC of the study in DIRECTORY against one parameter (--x; lines, one per --by
     value, with the min-max band over the other parameters), two (--x and --y: a heat map of the
-    mean) or none (a histogram over the points), and print the aggregated table."""
+    mean) or none (a histogram over the points). The aggregated table (mean, min, max, count)
+    goes to a CSV beside the figure; it is printed when it has at most 20 rows, else a summary:
+    min, median and max of the mean and the three lowest and highest rows."""
     from pathlib import Path
 
-    from .io import check_output_file, save_figure
+    from .io import check_output_file, save_figure, write_frame
     from .studies import open_study
 
     if y is not None and x is None:
@@ -567,8 +570,12 @@ def study_plot_cmd(directory, metric, x, y, by, out):
     fig = res.plot(metric, x, y, by)
     name = "-".join(k.replace("/", "_") for k in (metric, x, y, by) if k)
     path = Path(out) if out else Path(directory) / "plots" / f"{name}.png"
+    table = path.with_suffix(".csv")
+    check_output_file(table)
     save_figure(fig, check_output_file(path))
-    click.echo(agg.to_string(float_format=lambda v: f"{v:.6g}"))
+    write_frame(agg, table)
+    click.echo(res.describe(agg, metric))
+    click.echo(f"table: {table} ({len(agg)} rows: mean, min, max, count)")
     click.echo(f"figure: {path}")
 
 

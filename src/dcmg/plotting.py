@@ -23,18 +23,57 @@ PANELS = {
 }
 
 
+#: panels with more units (DGs, buses) than this colour them by number along :data:`UNIT_CMAP`
+#: with a colour bar as the key, instead of the default colour cycle and a legend of names (which
+#: would cover the data and repeat colours)
+LEGEND_MAX = 8
+UNIT_CMAP = "viridis"
+
+
+def unit_colors(n: int) -> list:
+    """``n`` distinct colours for ``n`` units: the default cycle while ``n <= LEGEND_MAX``, else
+    :data:`UNIT_CMAP` sampled at ``n`` evenly spaced points."""
+    if n <= LEGEND_MAX:
+        return [f"C{i}" for i in range(n)]
+    cmap = plt.get_cmap(UNIT_CMAP)
+    return [cmap(k / max(n - 1, 1)) for k in range(n)]
+
+
+def unit_key(fig, axes, names, noun: str):
+    """The colour key of a panel (or panels) of many units: a discrete colour bar ``noun``
+    number 1..n beside ``axes`` (None, and nothing drawn, while ``len(names) <= LEGEND_MAX``: a
+    legend names them)."""
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+    from matplotlib.ticker import MaxNLocator
+
+    n = len(names)
+    if n <= LEGEND_MAX:
+        return None
+    sm = ScalarMappable(BoundaryNorm(np.arange(0.5, n + 1.0), n),
+                        ListedColormap(unit_colors(n)))
+    cb = fig.colorbar(sm, ax=axes, pad=0.01,
+                      label=f"{noun} number, 1 = {names[0]} ... {n} = {names[-1]}")
+    ticks = MaxNLocator(nbins=10, integer=True, min_n_ticks=2).tick_values(1, n)
+    cb.set_ticks([int(t) for t in ticks if 1 <= t <= n])
+    cb.minorticks_off()
+    return cb
+
+
 def _panel(ax, traj, key, legend: bool = True):
-    """One panel of the paper's simulation figure; disconnected units are drawn as gaps."""
+    """One panel of the paper's simulation figure; disconnected units are drawn as gaps. Up to
+    :data:`LEGEND_MAX` units are named in a legend; more are coloured by number, with a colour
+    bar beside the panel when ``legend`` (else the caller draws one key for several panels,
+    :func:`unit_key`)."""
     net, c = traj.case.network, traj.case.controller
     if key == "bus_voltages":
         bus_on = np.array([w.op.bus_on for w in traj.windows])[traj.window_index]
         V = np.where(bus_on, traj.V_N, np.nan)
-        many = net.n_bus > 8
-        cmap = plt.get_cmap("viridis")
-        for k, name in enumerate(net.buses):
-            ax.plot(traj.t, V[:, k], lw=0.6 if many else 0.9,
-                    color=cmap(k / max(net.n_bus - 1, 1)) if many else None,
+        many = net.n_bus > LEGEND_MAX
+        for k, (name, col) in enumerate(zip(net.buses, unit_colors(net.n_bus), strict=True)):
+            ax.plot(traj.t, V[:, k], lw=0.6 if many else 0.9, color=col,
                     label=None if many else name)
+        names, noun = net.buses, "bus"
     else:
         data = {"dg_voltages": traj.u, "dg_currents": traj.I_G,
                 "integration_errors": traj.integration_error,
@@ -42,12 +81,19 @@ def _panel(ax, traj, key, legend: bool = True):
         on = traj.dg_on
         cv = set(net.converter.idx.tolist()) if key == "dg_voltages" else set()
         vo = traj.output_voltage if cv else None
-        for i, name in enumerate(net.dgs):
+        many = net.n_dg > LEGEND_MAX
+        first_cv = True
+        for i, (name, col) in enumerate(zip(net.dgs, unit_colors(net.n_dg), strict=True)):
             yv = np.where(on[:, i], data[:, i], np.nan)
-            (ln,) = ax.plot(traj.t, yv, lw=1.0, label=name + (" u" if cv else ""))
+            ax.plot(traj.t, yv, lw=0.8 if many else 1.0, color=col,
+                    label=None if many else name + (" u" if cv else ""))
             if i in cv:           # an averaged converter's output beside its set-point
                 ax.plot(traj.t, np.where(on[:, i], vo[:, i], np.nan), lw=0.7, ls=":",
-                        color=ln.get_color(), label=f"{name} v_C")
+                        color=col, label=(f"{name} v_C" if not many else
+                                          "v_C (dotted) of averaged converters"
+                                          if first_cv else None))
+                first_cv = False
+        names, noun = net.dgs, "DG"
     if key in ("dg_voltages", "bus_voltages"):
         for lim in (c.V_min, c.V_max):
             ax.axhline(lim, color="k", ls="--", lw=0.7,
@@ -59,8 +105,19 @@ def _panel(ax, traj, key, legend: bool = True):
     ax.set_ylabel(ylabel)
     ax.set_xlabel("t [s]")
     ax.grid(alpha=0.3)
-    if legend and ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=7, ncol=min(4, net.n_dg), loc="best")
+    if legend:
+        unit_key(ax.figure, ax, names, noun)
+        labelled = ax.get_legend_handles_labels()[0]
+        if labelled:
+            ax.legend(fontsize=7, ncol=min(4, len(labelled)), loc="best")
+
+
+def show_time_ticks(axes) -> None:
+    """Tick labels on the time axis of every panel (a shared x axis hides them above the bottom
+    row, and on a panel with no panel below it they would be nowhere)."""
+    for ax in np.ravel(axes):
+        if ax.axison:
+            ax.tick_params(axis="x", labelbottom=True)
 
 
 def plot_trajectory(traj, which: str = "all"):
@@ -282,16 +339,25 @@ def plot_comparison(cmp, quantity: str):
         nrow = int(np.ceil(len(specs) / ncol)) or 1
         fig, axes = plt.subplots(nrow, ncol, figsize=(6.2 * ncol, 3.3 * nrow), sharex=True,
                                  sharey=True, squeeze=False, layout="constrained")
-        for ax, spec in zip(axes.flat, specs, strict=False):
-            _panel(ax, cmp.runs[spec], quantity, legend=ax is axes.flat[0])
+        used = list(axes.flat)[:len(specs)]
+        for ax, spec in zip(used, specs, strict=True):
+            _panel(ax, cmp.runs[spec], quantity, legend=False)
             ax.set_title(spec + (" (failed)" if spec in cmp.errors else ""), fontsize=10)
-        for i, ax in enumerate(list(axes.flat)[:len(specs)]):
+        for i, ax in enumerate(used):
             if i + ncol < len(specs):       # a panel below shares this x axis: label it once
                 ax.set_xlabel("")
             if i % ncol:                    # shared y axis: label the first column only
                 ax.set_ylabel("")
         for ax in list(axes.flat)[len(specs):]:
             ax.axis("off")
+        show_time_ticks(used)
+        if used:                            # one key for every panel: a legend, or a colour bar
+            net = cmp.runs[specs[0]].case.network
+            names, noun = (net.buses, "bus") if quantity == "bus_voltages" else (net.dgs, "DG")
+            unit_key(fig, list(axes.flat), names, noun)
+            h, lab = used[0].get_legend_handles_labels()
+            if h:
+                used[0].legend(h, lab, fontsize=7, ncol=min(4, len(h)), loc="best")
         fig.suptitle(f"{title}: {cmp.case.label}", fontsize=11)
         return fig
     fig, ax = plt.subplots(figsize=(9, 3.8), layout="constrained")
@@ -394,10 +460,18 @@ def plot_converter_sweep(sw):
     return fig
 
 
-def plot_study(res, metric: str, x, y, by, agg, values):
+#: most labelled ticks on each axis of a study's heat map
+HEAT_TICKS = 8
+
+
+def plot_study(res, metric: str, x, y, by, agg, values, labels: dict | None = None):
     """A study's metric: lines against ``x`` (one per ``by`` value, min-max band), a heat map of
-    the mean over ``x`` and ``y``, or a histogram over every point."""
-    import matplotlib.pyplot as plt
+    the mean over ``x`` and ``y``, or a histogram over every point. ``labels`` maps a parameter
+    or metric to its axis label (with its unit; default: the name)."""
+    from matplotlib.ticker import MaxNLocator
+
+    def lab(k):
+        return (labels or {}).get(k, k)
 
     fig, ax = plt.subplots(figsize=(6.8, 4.0), layout="constrained")
     name = res.info.get("name", "")
@@ -405,45 +479,118 @@ def plot_study(res, metric: str, x, y, by, agg, values):
         v = values[np.isfinite(values)]
         ax.hist(v, bins=min(50, max(10, int(np.sqrt(v.size)))) if v.size else 10,
                 color="tab:blue", alpha=0.8)
-        ax.set_xlabel(metric)
+        ax.set_xlabel(lab(metric))
         ax.set_ylabel("points")
         ax.set_title(f"study {name}: {metric} over {v.size} points", fontsize=10)
+        mark_negligible(ax, v, axis="x")
     elif y is None:
         groups = [(None, agg)] if by is None else list(agg.groupby(level=0))
-        xs_all, labels = _positions(agg.index.get_level_values(-1))
+        xs_all, names = _positions(agg.index.get_level_values(-1))
         where = dict(zip(agg.index.get_level_values(-1), xs_all, strict=True))
         for key, g in groups:
             xs = np.array([where[v] for v in g.index.get_level_values(-1)], float)
             order = np.argsort(xs)
             line, = ax.plot(xs[order], g["mean"].to_numpy(float)[order], "o-", ms=3, lw=1.1,
-                            label=None if key is None else f"{by} = {key}")
+                            label=None if key is None else f"{by} = {_tick(key)}")
             if (g["count"] > 1).any():
                 ax.fill_between(xs[order], g["min"].to_numpy(float)[order],
                                 g["max"].to_numpy(float)[order], color=line.get_color(),
                                 alpha=0.15, lw=0)
-        if labels is not None:
-            ticks = sorted(set(where.values()))
-            ax.set_xticks(ticks, [labels[int(t)] for t in ticks])
-        elif xs_all.size and xs_all.min() > 0 and xs_all.max() / xs_all.min() > 50:
+        if names is not None:
+            _index_ticks(ax.xaxis, names)
+        elif _log_spaced(xs_all):
             ax.set_xscale("log")
         if by is not None:
-            ax.legend(fontsize=8)
-        ax.set_xlabel(x)
-        ax.set_ylabel(metric)
+            ax.legend(fontsize=8, ncol=max(1, len(groups) // 12 + 1))
+        ax.set_xlabel(lab(x))
+        ax.set_ylabel(lab(metric) + ("\nmean, band: min-max" if (agg["count"] > 1).any()
+                                     else ""))
         ax.grid(alpha=0.3, which="both")
         ax.set_title(f"study {name}: {metric} against {x}", fontsize=10)
+        mark_negligible(ax, agg[["mean", "min", "max"]].to_numpy(float))
     else:
-        mean = agg["mean"].unstack(level=-1).T        # rows y, columns x
+        mean = agg["mean"].unstack(level=-1).T.sort_index(axis=0).sort_index(axis=1)
         X, Y = list(mean.columns), list(mean.index)
-        im = ax.pcolormesh(np.arange(len(X) + 1), np.arange(len(Y) + 1), mean.to_numpy(float),
-                           shading="flat", cmap="viridis")
-        ax.set_xticks(np.arange(len(X)) + 0.5, [_tick(v) for v in X], rotation=45, fontsize=7)
-        ax.set_yticks(np.arange(len(Y)) + 0.5, [_tick(v) for v in Y], fontsize=7)
-        ax.set_xlabel(x)
-        ax.set_ylabel(y)
-        fig.colorbar(im, ax=ax, label=f"{metric} (mean)")
+        xe, xnames, xlog = _cell_edges(X)
+        ye, ynames, ylog = _cell_edges(Y)
+        im = ax.pcolormesh(xe, ye, mean.to_numpy(float), shading="flat", cmap="viridis")
+        for axis, nm, log in ((ax.xaxis, xnames, xlog), (ax.yaxis, ynames, ylog)):
+            if nm is not None:
+                _index_ticks(axis, nm)
+            elif log:
+                (ax.set_xscale if axis is ax.xaxis else ax.set_yscale)("log")
+            else:
+                axis.set_major_locator(MaxNLocator(nbins=HEAT_TICKS))
+        ax.tick_params(axis="x", labelrotation=30)
+        ax.set_xlabel(lab(x))
+        ax.set_ylabel(lab(y))
+        fig.colorbar(im, ax=ax, label=f"{lab(metric)}, mean over the other parameters"
+                     if len(res.params) > 2 else lab(metric))
         ax.set_title(f"study {name}: {metric} over {x} and {y}", fontsize=10)
     return fig
+
+
+def _log_spaced(xs) -> bool:
+    xs = np.asarray(xs, float)
+    return bool(xs.size and xs.min() > 0 and xs.max() / xs.min() > 50)
+
+
+def _cell_edges(values) -> tuple[np.ndarray, list | None, bool]:
+    """Edges of heat-map cells centred on parameter values (midway between neighbours, in log
+    space when the values are positive and span more than a factor 50), or on 0, 1, ... for text
+    values (with their names); and whether the axis is logarithmic."""
+    xs, names = _positions(values)
+    if names is not None:
+        return np.arange(len(names) + 1) - 0.5, names, False
+    xs = np.sort(xs)
+    log = _log_spaced(xs)
+    z = np.log10(xs) if log else xs
+    if z.size == 1:
+        half = 0.5 if z[0] == 0 else 0.1 * abs(z[0])
+        e = np.array([z[0] - half, z[0] + half])
+    else:
+        mid = 0.5 * (z[1:] + z[:-1])
+        e = np.concatenate([[z[0] - (mid[0] - z[0])], mid, [z[-1] + (z[-1] - mid[-1])]])
+    return (10.0 ** e if log else e), None, log
+
+
+def _index_ticks(axis, names: list) -> None:
+    """At most :data:`HEAT_TICKS` labelled ticks at positions 0, 1, ... of text values."""
+    n = len(names)
+    idx = np.unique(np.round(np.linspace(0, n - 1, min(n, HEAT_TICKS))).astype(int))
+    axis.set_ticks(idx, [names[i] for i in idx])
+
+
+def mark_negligible(ax, values, rel: float = 1e-4, axis: str = "y") -> bool:
+    """When the finite ``values`` drawn on ``axis`` vary by at most ``rel`` of their magnitude,
+    say so: plain tick labels (no offset such as ``+9.284e-2`` over a few ticks of nothing), the
+    limits widened to +-5 % around the values, and a note in the panel with the range. Returns
+    whether the panel was marked."""
+    v = np.asarray(values, float).ravel()
+    v = v[np.isfinite(v)]
+    if v.size < 2:
+        return False
+    lo, hi = float(v.min()), float(v.max())
+    scale = max(abs(lo), abs(hi))
+    if hi - lo > rel * scale:
+        return False
+    if scale == 0:
+        note = "constant: 0"
+    else:
+        mid = 0.5 * (lo + hi)
+        lim = (mid - 0.05 * scale, mid + 0.05 * scale)
+        if (ax.get_yscale() if axis == "y" else ax.get_xscale()) == "log":
+            lim = (mid / 1.05, mid * 1.05)
+        (ax.set_ylim if axis == "y" else ax.set_xlim)(*lim)
+        note = (f"constant: {lo:.6g}" if hi == lo else
+                f"varies by only {(hi - lo) / scale:.1e} relative ({lo:.6g} to {hi:.6g}): "
+                "negligible")
+    if (ax.get_yscale() if axis == "y" else ax.get_xscale()) == "linear":
+        ax.ticklabel_format(axis=axis, useOffset=False, style="plain")
+    ax.text(0.02, 0.04, note, transform=ax.transAxes, fontsize=7.5, ha="left", va="bottom",
+            bbox={"boxstyle": "round,pad=0.25", "fc": "white", "ec": "0.6", "alpha": 0.9},
+            gid="negligible-variation")
+    return True
 
 
 def _tick(v) -> str:

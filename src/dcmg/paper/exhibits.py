@@ -130,10 +130,18 @@ def cs3(data: dict) -> tuple[list[Figure], list[Table]]:
     import pandas as pd
 
     from .cs3 import TAU_BASE
-    from .figures import fig5_alpha, fig5_margins, fig5_tau
+    from .figures import NEGLIGIBLE_REL, fig5_alpha, fig5_margins, fig5_tau, sweep_damping
 
     st, sa, case = data["tau_sweep"], data["alpha_sweep"], data["case"]
     cap = controller_caption(case)
+    flat = []
+    for what, v in (("slowest decay rate", -st.max_real), ("smallest damping ratio",
+                                                           sweep_damping(st))):
+        lo, hi = float(np.nanmin(v)), float(np.nanmax(v))
+        if hi - lo <= NEGLIGIBLE_REL * max(abs(lo), abs(hi)):
+            flat.append(f" The {what} changes by only {(hi - lo) / max(abs(lo), abs(hi), 1e-300):.1e} "
+                        f"of its value over the sweep ({lo:.6g} to {hi:.6g}): negligible; its "
+                        "panel spans +-5 % of the value.")
     figs = [
         Figure("fig5ab_tau_sweep", "CS3", "Fig. 5(a)-(b): eigenvalues over tau_p = tau_d",
                f"{st.values.size} log-spaced values in [{st.values.min():g}, {st.values.max():g}] s, "
@@ -141,7 +149,8 @@ def cs3(data: dict) -> tuple[list[Figure], list[Table]]:
                "value, dots: the largest, red crosses: the base case. " + cap, fig5_tau(st, TAU_BASE)),
         Figure("fig5_margins", "CS3", "dcmg's reading of Fig. 5(a)-(b): margins over tau_p = tau_d",
                "The slowest decay rate -max Re and the smallest damping ratio of the oscillatory "
-               "modes at each point of the sweep above.", fig5_margins(st, TAU_BASE)),
+               "modes at each point of the sweep above." + "".join(flat),
+               fig5_margins(st, TAU_BASE)),
     ]
     ptp, _ = eigen_spread(sa.eigenvalues)
     figs.append(Figure(

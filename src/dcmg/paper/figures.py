@@ -6,7 +6,15 @@ legends outside the data, axes in the paper's symbols with units, disconnected u
 
 from __future__ import annotations
 
-from ..plotting import PANELS, _panel, plot_monotonicity_grid, plot_sweep, plt
+from ..plotting import (
+    PANELS,
+    _panel,
+    mark_negligible,
+    plot_monotonicity_grid,
+    plot_sweep,
+    plt,
+    show_time_ticks,
+)
 from .measure import eigen_spread
 
 plt.rcParams.update({"font.size": 9, "axes.titlesize": 9.5, "axes.labelsize": 9,
@@ -37,6 +45,7 @@ def fig4_simulations(trajs: dict):
             ax.set_title(f"({letter}) {name}: {PANELS[key][0]}")
             if ax not in axes[-1]:
                 ax.set_xlabel("")
+    show_time_ticks(axes)
     h, lab = axes[0][0].get_legend_handles_labels()
     fig.legend(h, lab, loc="outside upper center", ncol=len(lab))
     return fig
@@ -58,22 +67,36 @@ def fig5_alpha(sa, title: str):
     return fig
 
 
-def fig5_margins(st, tau_base: float):
-    """dcmg's reading of Fig. 5(a)-(b): the slowest decay rate and the smallest damping ratio over
-    the sweep of tau_p = tau_d."""
+def sweep_damping(st):
+    """The smallest damping ratio of the oscillatory modes at each point of a sweep [-]."""
+    import numpy as np
+
     from .cs3 import _min_damping
 
+    return np.array([_min_damping(ev) for ev in st.eigenvalues])
+
+
+#: a margin that changes by less than this fraction over the sweep is stated as negligible
+NEGLIGIBLE_REL = 1e-4
+
+
+def fig5_margins(st, tau_base: float):
+    """dcmg's reading of Fig. 5(a)-(b): the slowest decay rate and the smallest damping ratio over
+    the sweep of tau_p = tau_d; a margin that changes by less than :data:`NEGLIGIBLE_REL` of its
+    value is drawn on a +-5 % axis with a note saying so (not on an offset axis that magnifies
+    nothing into a curve)."""
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(12.5, 3.6), layout="constrained")
     a1.loglog(st.values, -st.max_real, color="k")
     a1.set_ylabel(r"slowest decay rate $-\max\,$Re [1/s]")
-    damp = [_min_damping(ev) for ev in st.eigenvalues]
+    damp = sweep_damping(st)
     a2.semilogx(st.values, damp, color="k")
     a2.set_ylabel("smallest damping ratio [-]")
-    for ax in (a1, a2):
+    for ax, v in ((a1, -st.max_real), (a2, damp)):
         ax.axvline(tau_base, color="#d62728", ls=":", lw=1.2, label=f"base case {tau_base:g} s")
         ax.set_xlabel(r"$\tau_p = \tau_d$ [s]")
         ax.grid(alpha=0.3, which="both")
         ax.legend(loc="best")
+        mark_negligible(ax, v, rel=NEGLIGIBLE_REL)
     return fig
 
 
@@ -94,4 +117,5 @@ def fig6_ieee33(traj):
             fig.colorbar(sm, ax=ax, label="bus number along the feeder", pad=0.01)
         if ax is not axes[-1]:
             ax.set_xlabel("")
+    show_time_ticks(axes)
     return fig

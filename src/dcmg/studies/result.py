@@ -85,14 +85,77 @@ class StudyResult:
             return vals.agg(["mean", "min", "max", "count"]).to_frame().T
         return vals.groupby([df[k] for k in keys]).agg(["mean", "min", "max", "count"])
 
+    def unit(self, name: str) -> str | None:
+        """The unit of a parameter (a controller parameter's from the registry, ``-`` for a
+        ``scale.*`` factor) or of a metric (the ``[unit]`` its analysis declares); None where
+        none is known."""
+        import re
+
+        from ..controllers.registry import PARAMS
+        from .analyses import COMPARE_COLUMNS, METRICS
+
+        if name in self.params:
+            p = PARAMS.get(name.removeprefix("controller.")) if name.startswith(
+                "controller.") else None
+            return (p.unit or "-") if p is not None else "-" if name.startswith("scale.") else None
+        kind = self.info.get("analysis")
+        decl = (COMPARE_COLUMNS.get(name.split(".", 1)[-1]) if kind == "compare"
+                else METRICS.get(kind, {}).get(name))
+        if decl is None or decl[0] not in ("float", "int"):
+            return None
+        m = re.search(r"\[([^\],]+)\]", decl[1])
+        return m.group(1) if m else None
+
+    def label(self, name: str) -> str:
+        """``name [unit]`` (``name`` alone where no unit is known; a boolean metric averages to
+        the fraction of points where it holds)."""
+        if name in self.metrics and self.info.get("columns", {}).get(name) == "bool":
+            return f"{name} (fraction of points)"
+        u = self.unit(name)
+        return f"{name} [{u}]" if u else name
+
     def plot(self, metric: str, x: str | None = None, y: str | None = None, by: str | None = None):
         """``metric`` against one parameter (lines, one per value of ``by``, with the min-max
-        band over the other parameters), two (a heat map of the mean) or none (a histogram)."""
+        band over the other parameters), two (a heat map of the mean) or none (a histogram);
+        axes labelled with their units where known (:meth:`label`)."""
         from ..plotting import plot_study
 
         agg = self.aggregate(metric, x, y, by)
         ok = self.results["status"] == "ok"
-        return plot_study(self, metric, x, y, by, agg, self.results.loc[ok, metric].astype(float))
+        labels = {k: self.label(k) for k in (metric, x, y, by) if k is not None}
+        return plot_study(self, metric, x, y, by, agg, self.results.loc[ok, metric].astype(float),
+                          labels=labels)
+
+    def describe(self, agg, metric: str, full_up_to: int = 20, extremes: int = 3) -> str:
+        """A short text of an aggregated table (:meth:`aggregate`): the table itself when it has at
+        most ``full_up_to`` rows, else its size, the points behind it, the min, median and max of
+        the mean, and the ``extremes`` rows of the lowest and of the highest mean."""
+        import numpy as np
+
+        def fmt(df):
+            flat = df.reset_index() if any(n is not None for n in df.index.names) else df
+            return flat.to_string(index=flat is df, float_format=lambda v: f"{v:.6g}")
+
+        c = self.counts
+        head = (f"{metric}: {len(agg)} rows from {c['done'] - c['failed']} points that succeeded "
+                f"({c['failed']} failed, {c['remaining']} not run)")
+        if len(agg) <= full_up_to:
+            return head + "\n" + fmt(agg)
+        m = agg["mean"].to_numpy(float)
+        fin = np.isfinite(m)
+        lines = [head]
+        if not fin.any():
+            return "\n".join([*lines, "the mean is NaN in every row"])
+        u = self.unit(metric)
+        unit = f" {u}" if u else ""
+        lines.append(f"mean per row: min {np.min(m[fin]):.6g}{unit}, median "
+                     f"{np.median(m[fin]):.6g}{unit}, max {np.max(m[fin]):.6g}{unit}"
+                     + (f"; NaN in {int((~fin).sum())} rows" if not fin.all() else ""))
+        order = agg.iloc[np.flatnonzero(fin)].sort_values("mean", kind="stable")
+        k = min(extremes, len(order) // 2)
+        lines += [f"lowest {k} rows:", fmt(order.head(k)), f"highest {k} rows:",
+                  fmt(order.tail(k).iloc[::-1])]
+        return "\n".join(lines)
 
     def save(self, out: str | Path) -> list[Path]:
         """``results.csv``, ``results.parquet`` and ``summary.json`` into ``out``."""
