@@ -5,6 +5,7 @@ import hashlib
 import json
 import os
 
+import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
@@ -12,7 +13,7 @@ from click.testing import CliRunner
 import dcmg
 from dcmg.cli import cli
 from dcmg.errors import InputError
-from dcmg.io import MANIFEST, check_output_dir, output_dir, save
+from dcmg.io import MANIFEST, check_output_dir, output_dir, save, to_json
 
 
 def _manifest_ok(d):
@@ -116,3 +117,96 @@ def test_a_solver_failure_names_the_state_and_keeps_the_partial_trajectory(tmp_p
     assert len(p.stderr.strip().splitlines()) == 1 and "marked incomplete" in p.stderr
     m = json.loads((out / MANIFEST).read_text())
     assert m["complete"] is False and (out / "timeseries.csv").exists()
+
+
+# --- output selection and thinning ---------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def paper4_run():
+    return dcmg.simulate(dcmg.load_case("paper4"), t_end=60.0)
+
+
+def _windows(traj):
+    """First and last row of every event window."""
+    w = traj.window_index
+    first = [int(i) for i in np.flatnonzero(np.r_[True, w[1:] != w[:-1]])]
+    last = [*(i - 1 for i in first[1:]), traj.t.size - 1]
+    return list(zip(first, last, strict=True))
+
+
+def test_selected_and_thinned_output_keeps_what_was_asked(tmp_path, paper4_run):
+    tr = paper4_run
+    net = tr.case.network
+    full = tr.to_frame()
+    tr.save(tmp_path / "full", figures=False)
+    tr.save(tmp_path / "thin", figures=False, select="dg,buses", every=10)
+    thin = pd.read_csv(tmp_path / "thin" / "timeseries.csv", index_col=0,
+                       float_precision="round_trip")
+    want = (["window"] + [f"u[{d}]" for d in net.dgs]
+            + [f"integration_error[{d}]" for d in net.dgs] + [f"I_G[{d}]" for d in net.dgs]
+            + [f"V_N[{b}]" for b in net.buses])
+    assert list(thin.columns) == want
+    # the rows: every 10th of each window counted from its first, and each window's last
+    rows = sorted({i for a, b in _windows(tr) for i in [*range(a, b + 1, 10), b]})
+    assert len(thin) == len(rows) < tr.t.size / 5
+    np.testing.assert_array_equal(thin.index.to_numpy(float), tr.t[rows])
+    np.testing.assert_allclose(thin.to_numpy(float), full.iloc[rows][want].to_numpy(float),
+                               rtol=1e-9, atol=1e-12)
+    # summary.json comes from the whole run, which a summary of the kept rows would not match
+    s_full = json.loads((tmp_path / "full" / "summary.json").read_text())
+    s_thin = json.loads((tmp_path / "thin" / "summary.json").read_text())
+    assert s_thin == s_full
+    sub = dcmg.Trajectory(tr.case, tr.t[rows], tr.y[rows], tr.u[rows], tr.window_index[rows],
+                          tr.windows, tr.window_end_states, tr.stats)
+    assert json.loads(to_json(sub.summary())) != s_full
+
+
+def test_thinning_by_a_time_spacing(paper4_run):
+    tr = paper4_run
+    df = tr.to_frame(select=["V_N"], dt=0.5)
+    assert list(df.columns) == ["window"] + [f"V_N[{b}]" for b in tr.case.network.buses]
+    t = df.index.to_numpy(float)
+    ends = {tr.t[i] for ab in _windows(tr) for i in ab}
+    assert ends <= set(t)                              # event instants and window ends kept
+    others = np.array([x for x in t if x not in ends])
+    k = np.floor(others / 0.5)
+    assert len(set(k)) == len(k)                       # at most one more time per 0.5 s
+    assert len(set(np.floor(t / 0.5))) >= 0.9 * 60 / 0.5
+    assert len(t) < 0.1 * tr.t.size
+
+
+def test_bad_selections_are_one_line_errors(paper4_run, tmp_path):
+    for kw, match in (({"select": "V_N,nope"}, "'nope': not a quantity or group"),
+                      ({"select": "v_C"}, "no v_C states"),
+                      ({"select": ""}, "give quantity or group names"),
+                      ({"every": 0}, "every = 0"), ({"dt": -1.0}, "dt = -1.0"),
+                      ({"every": 2, "dt": 1.0}, "not both")):
+        with pytest.raises(InputError, match=match):
+            paper4_run.save(tmp_path / "x", **kw)
+    assert not (tmp_path / "x").exists()                # refused before anything is written
+
+
+def test_simulate_cli_save_and_thinning(tmp_path):
+    base = ["simulate", "paper4", "--t-end", "12", "--no-figures"]
+    r = CliRunner().invoke(cli, [*base, "--out", str(tmp_path / "full")])
+    assert r.exit_code == 0, r.output
+    r = CliRunner().invoke(cli, [*base, "--format", "parquet", "--save", "u,lambda",
+                                 "--dt-out", "1", "--out", str(tmp_path / "thin")])
+    assert r.exit_code == 0, r.output
+    df = pd.read_parquet(tmp_path / "thin" / "timeseries.parquet")
+    net = dcmg.load_case("paper4").network
+    assert list(df.columns) == (["window"] + [f"u[{d}]" for d in net.dgs]
+                                + [f"lambda[{d}]" for d in net.dgs])
+    assert len(df) < 40 and f"{len(df)} of " in r.output
+    s_full = json.loads((tmp_path / "full" / "summary.json").read_text())
+    s_thin = json.loads((tmp_path / "thin" / "summary.json").read_text())
+    s_full.pop("stats"), s_thin.pop("stats")           # wall times differ between runs
+    assert s_thin == s_full
+    _manifest_ok(tmp_path / "thin")
+    for args, match in ((["--save", "nope"], "'nope'"), (["--every", "2", "--dt-out", "1"],
+                                                          "give one of them")):
+        r = CliRunner().invoke(cli, [*base, *args, "--out", str(tmp_path / "bad")])
+        assert r.exit_code == 2 and match in r.output, r.output
+        assert len(r.output.strip().splitlines()) == 1
+    assert not (tmp_path / "bad").exists()

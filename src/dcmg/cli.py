@@ -200,19 +200,38 @@ def cases_cmd():
 @click.option("--max-steps", type=click.IntRange(min=1), default=1_000_000, show_default=True,
               help="Step limit per event window.")
 @click.option("--no-figures", is_flag=True, help="Skip the PNG panels.")
+@click.option("--save", "select", default=None, metavar="QUANTITY,...",
+              help="Columns of the time series (default: all): groups dg (u, integration_error, "
+                   "I_G), buses (V_N), lines (I_E), controllers (v, lambda, zeta), converters, "
+                   "links, or single quantities (u, I_G, V_N, lambda, ...). summary.json and the "
+                   "figures still use every state.")
+@click.option("--every", type=click.IntRange(min=1), default=None, metavar="N",
+              help="Keep every N-th output time of each event window in the time series (the "
+                   "first and last time of every window always kept).")
+@click.option("--dt-out", "dt_out", type=click.FloatRange(min=0, min_open=True), default=None,
+              metavar="T", help="Keep the first output time in each interval of T seconds "
+                                "(window ends kept); not with --every.")
 @click.option("--json", "as_json", is_flag=True, help="Print summary.json to stdout.")
 @_guard
 def simulate_cmd(case, scheme, sets, t_end, out, fmt, rtol, atol, method, max_steps, no_figures,
-                 as_json):
-    """Simulate CASE (built-in name or TOML file) through its event scenario."""
+                 select, every, dt_out, as_json):
+    """Simulate CASE (built-in name or TOML file) through its event scenario. The time series
+    holds every state at every output time unless --save, --every or --dt-out say otherwise
+    (a generated 3,000-bus feeder: 6,180 columns, 261 MB of Parquet; docs/model.md)."""
     from pathlib import Path
 
     from .io import check_output_dir, to_json
     from .simulate import simulate
 
+    if every is not None and dt_out is not None:
+        raise InputError("--every and --dt-out: give one of them")
     c = _load(case, scheme, sets)
     out = Path(out) if out else Path("out") / (c.name + (f"-{c.variant}" if c.variant else ""))
     check_output_dir(out)                 # before the computation, not after it
+    if select is not None:                # the names, before the computation
+        from .results import output_quantities
+
+        output_quantities(c.network, select)
     progress = _progress_bar(c.scenario.t_end if t_end is None else t_end)
     try:
         with progress as cb:
@@ -223,11 +242,13 @@ def simulate_cmd(case, scheme, sets, t_end, out, fmt, rtol, atol, method, max_st
         if part is not None and part.t.size:
             from .io import save, write_trajectory
 
-            save(out, lambda d: write_trajectory(part, d, fmt=fmt, figures=False), complete=False)
+            save(out, lambda d: write_trajectory(part, d, fmt=fmt, figures=False, select=select,
+                                                 every=every, dt=dt_out), complete=False)
             raise SolverError(f"{e} (the trajectory up to t = {part.t[-1]:.6g} s is in {out}/, "
                               "marked incomplete in its manifest)") from None
         raise
-    traj.save(out, fmt=fmt, figures=not no_figures)
+    paths = traj.save(out, fmt=fmt, figures=not no_figures, select=select, every=every,
+                      dt=dt_out)
     s = traj.summary()
     if as_json:
         click.echo(to_json(s))
@@ -264,6 +285,18 @@ def simulate_cmd(case, scheme, sets, t_end, out, fmt, rtol, atol, method, max_st
 
     click.echo(f"results in {out}/ (timeseries.{fmt}, summary.json"
                + ("".join(f", {k}.png" for k in PANELS) + ")" if not no_figures else ")"))
+    ts = next(p for p in paths if p.name == f"timeseries.{fmt}")
+    rows, cols = traj.output_shape(select, every, dt_out)
+    qs = traj.output_quantities(select)
+    thin = (f"1 in {every} times of each window" if every else f"one time per {dt_out:g} s"
+            if dt_out else "every output time")
+    click.echo(f"timeseries.{fmt}: {ts.stat().st_size / 1e6:.3g} MB, {rows} of {traj.t.size} "
+               f"output times ({thin}{', window ends kept' if every or dt_out else ''}) x {cols} "
+               f"columns ({', '.join(qs) if select else 'every state'})")
+    if select is None and every is None and dt_out is None and rows * cols > 10_000_000:
+        click.echo("note: a large table; --save (columns, e.g. --save dg,buses) and --every N or "
+                   "--dt-out T (times) write less; summary.json is computed from the whole run "
+                   "either way")
 
 
 @cli.command("cpl-sweep")

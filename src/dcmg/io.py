@@ -222,9 +222,12 @@ def _savez(path: Path, data: dict) -> None:
         np.savez(f, **{k: (v.astype(str) if v.dtype == object else v) for k, v in data.items()})
 
 
-def write_trajectory(traj, out: Path, fmt: str = "csv", figures: bool = True) -> list[Path]:
-    """``timeseries.<fmt>``, ``summary.json`` and the three PNG panels of the paper's figure."""
-    frame = traj.to_frame()
+def write_trajectory(traj, out: Path, fmt: str = "csv", figures: bool = True, select=None,
+                     every: int | None = None, dt: float | None = None) -> list[Path]:
+    """``timeseries.<fmt>`` (the columns and times that ``select``, ``every`` and ``dt`` keep:
+    :meth:`~dcmg.results.Trajectory.to_frame`), ``summary.json`` and the PNG panels of the
+    paper's figure, both of these from the whole trajectory."""
+    frame = traj.to_frame(select=select, every=every, dt=dt)
     if fmt == "csv":  # times at full precision (the data columns keep 10 digits)
         frame.index = [repr(float(t)) for t in frame.index]
         frame.index.name = "t"

@@ -32,6 +32,54 @@ def _slots(c, i: int) -> tuple[str, str, str]:
     return tuple(slot_name(c, i, q) for q in range(3))
 
 
+#: groups of time-series columns that :meth:`Trajectory.to_frame` (``select=``) and
+#: ``dcmg simulate --save`` may name, besides the single quantities: ``u`` and
+#: ``integration_error`` (per DG) and the state blocks (``I_G``, ``I_E``, ``V_N``, ``v``,
+#: ``lambda``, ``zeta``; ``i_L``, ``v_C``, ``x_v``, ``x_c`` of averaged converters; ``rx`` of the
+#: receivers' copies of sampled links); ``all`` is every column
+OUTPUT_GROUPS = {
+    "dg": ("u", "integration_error", "I_G"),
+    "lines": ("I_E",),
+    "buses": ("V_N",),
+    "controllers": ("v", "lambda", "zeta"),
+    "converters": ("i_L", "v_C", "x_v", "x_c"),
+    "links": ("rx",),
+}
+
+
+def output_quantities(network, select=None) -> list[str]:
+    """The time-series quantities of ``network``'s runs that ``select`` names, in the table's
+    order: ``None`` or ``"all"`` for every one, else names of quantities or of
+    :data:`OUTPUT_GROUPS` (a comma-separated string or a list). A group the grid lacks
+    (``converters`` without averaged converters) is empty; an unknown name, or a quantity the
+    grid lacks, is a one-line InputError."""
+    from .errors import InputError
+
+    have = ["u", "integration_error", *Layout.of(network).blocks]
+    if select is None:
+        return have
+    names = ([p.strip() for p in select.split(",")] if isinstance(select, str)
+             else list(select) if isinstance(select, list | tuple) else None)
+    if not names or not all(isinstance(n, str) and n for n in names):
+        raise InputError(f"output selection {select!r:.80}: give quantity or group names "
+                         f"(one of: all, {', '.join(OUTPUT_GROUPS)}, {', '.join(have)})")
+    want: set[str] = set()
+    for n in names:
+        if n == "all":
+            want.update(have)
+        elif n in OUTPUT_GROUPS:
+            want.update(q for q in OUTPUT_GROUPS[n] if q in have)
+        elif n in have:
+            want.add(n)
+        else:
+            lacking = n in OUTPUT_GROUPS["converters"] + OUTPUT_GROUPS["links"]
+            why = (f"this case has no {n} states (no averaged converters or sampled links)"
+                   if lacking else "not a quantity or group")
+            raise InputError(f"output selection {n!r}: {why} (one of: all, "
+                             f"{', '.join(OUTPUT_GROUPS)}, {', '.join(have)})")
+    return [q for q in have if q in want]
+
+
 @dataclass(eq=False)
 class Trajectory:
     """A simulated run.
@@ -176,27 +224,92 @@ class Trajectory:
             "stats": dict(self.stats),
         }
 
-    def to_frame(self):
-        """pandas DataFrame indexed by time: DG voltages, integration errors and every state."""
+    def output_quantities(self, select=None) -> list[str]:
+        """The quantities that ``select`` names (:func:`output_quantities`)."""
+        return output_quantities(self.case.network, select)
+
+    def output_shape(self, select=None, every: int | None = None,
+                     dt: float | None = None) -> tuple[int, int]:
+        """Rows and columns (the window column included) of :meth:`to_frame` with these
+        arguments, without building it."""
+        lay, n_dg = self.layout, self.case.network.n_dg
+        qs = self.output_quantities(select)
+        cols = 1 + sum(n_dg for q in qs if q in ("u", "integration_error")) + sum(
+            lay.sizes[lay.blocks.index(q)] for q in qs if q in lay.blocks)
+        return int(self.output_rows(every, dt).size), int(cols)
+
+    def output_rows(self, every: int | None = None, dt: float | None = None) -> np.ndarray:
+        """Indices of the output times a thinned table keeps: every ``every``-th time of each
+        event window counted from its first, or (``dt`` [s]) the first time in each interval
+        ``[k dt, (k + 1) dt)``; the first and last time of every window (the event instants and
+        the window ends) are always kept. Neither: every time."""
+        from .errors import InputError
+
+        n = self.t.size
+        if every is not None and dt is not None:
+            raise InputError("thinning: give every or dt, not both")
+        if every is None and dt is None:
+            return np.arange(n)
+        if every is not None and (isinstance(every, bool) or not isinstance(every, int | np.integer)
+                                  or every < 1):
+            raise InputError(f"thinning: every = {every!r}: must be an integer >= 1")
+        if dt is not None and not (isinstance(dt, int | float | np.number)
+                                   and not isinstance(dt, bool) and np.isfinite(dt) and dt > 0):
+            raise InputError(f"thinning: dt = {dt!r}: must be a positive number of seconds")
+        keep = np.zeros(n, bool)
+        if n == 0:
+            return np.flatnonzero(keep)
+        wi = np.asarray(self.window_index)
+        first = np.flatnonzero(np.r_[True, wi[1:] != wi[:-1]])
+        last = np.r_[first[1:] - 1, n - 1]
+        keep[first] = keep[last] = True
+        if every is not None:
+            for a, b in zip(first, last, strict=True):
+                keep[a:b + 1:int(every)] = True
+        else:
+            k = np.floor(self.t / float(dt))
+            keep |= np.r_[True, k[1:] != k[:-1]]
+        return np.flatnonzero(keep)
+
+    def to_frame(self, select=None, every: int | None = None, dt: float | None = None):
+        """pandas DataFrame indexed by time: the event window, DG voltages ``u``, integration
+        errors and every state; ``select`` keeps some quantities (:meth:`output_quantities`),
+        ``every`` or ``dt`` thins the times (:meth:`output_rows`)."""
         import pandas as pd
 
         net = self.case.network
-        cols = {"window": self.window_index}
-        for i, d in enumerate(net.dgs):
-            cols[f"u[{d}]"] = self.u[:, i]
-        err = self.integration_error
-        for i, d in enumerate(net.dgs):
-            cols[f"integration_error[{d}]"] = err[:, i]
-        for k, nm in enumerate(self.names):
-            cols[nm] = self.y[:, k]
-        df = pd.DataFrame(cols, index=pd.Index(self.t, name="t"))
+        qs = self.output_quantities(select)
+        rows = self.output_rows(every, dt)
+        names = self.names
+        parts, cols = [], []
+        if "u" in qs:
+            parts.append(self.u[rows])
+            cols += [f"u[{d}]" for d in net.dgs]
+        if "integration_error" in qs:
+            parts.append(integration_error(self.case.controller, self.I_G[rows], net.I_rated,
+                                           self.lam[rows]))
+            cols += [f"integration_error[{d}]" for d in net.dgs]
+        idx = np.concatenate([np.arange(self.layout.n)[self.layout.slice(b)]
+                              for b in self.layout.blocks if b in qs] or [np.zeros(0, int)])
+        parts.append(self.y[np.ix_(rows, idx)])
+        cols += [names[k] for k in idx]
+        df = pd.DataFrame(np.hstack(parts) if parts else np.zeros((rows.size, 0)), columns=cols,
+                          index=pd.Index(self.t[rows], name="t"))
+        df.insert(0, "window", np.asarray(self.window_index)[rows])
         return df
 
-    def save(self, out: str | Path, fmt: str = "csv", figures: bool = True) -> list[Path]:
-        """Write ``timeseries.<csv|parquet>``, ``summary.json`` and (optionally) the PNG panels."""
+    def save(self, out: str | Path, fmt: str = "csv", figures: bool = True, select=None,
+             every: int | None = None, dt: float | None = None) -> list[Path]:
+        """Write ``timeseries.<csv|parquet>``, ``summary.json`` and (optionally) the PNG panels.
+        ``select``, ``every`` and ``dt`` choose the table's columns and times
+        (:meth:`to_frame`); ``summary.json`` and the figures always come from every output time
+        and state."""
         from .io import save, write_trajectory
 
-        return save(out, lambda d: write_trajectory(self, d, fmt=fmt, figures=figures))
+        self.output_quantities(select)          # bad arguments fail before anything is written
+        self.output_rows(every, dt)
+        return save(out, lambda d: write_trajectory(self, d, fmt=fmt, figures=figures,
+                                                    select=select, every=every, dt=dt))
 
     def plot(self, which: str = "all"):
         """Matplotlib figure of the paper's panels: DG voltages, DG currents, integration errors."""
