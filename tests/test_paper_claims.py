@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import dcmg
-from dcmg.control import sigma
+from dcmg.control import omega2, sigma
 from dcmg.events import windows
 from dcmg.model import Layout
 from dcmg.paper import cs1, cs2
@@ -62,12 +62,25 @@ def _run(scheme, onset=1.0, lam_out=0.0, err_out=(0.0, 0.0), spike=0.3, carry=Fa
                       window_end_states=ends)
 
 
+def _with_v(tr):
+    """Set each DG's inner state v to the value that gives its voltage u (u = V* + D1 tanh(v / D1)
+    - omega2): "saturated" is defined on v (docs/model.md), and these runs are told in u."""
+    c, net, lay = tr.case.controller, tr.case.network, tr.layout
+    w2 = c.D2 * omega2(tr.y[:, lay.lam], tr.y[:, lay.I_G], 1.0 / net.I_rated, 1.0, c.k_p)
+    x = np.clip((tr.u - c.V_star + w2) / c.D1, -1 + 1e-15, 1 - 1e-15)
+    tr.y[:, lay.v] = c.D1 * np.arctanh(x)
+    for k in range(len(tr.windows)):
+        tr.window_end_states[k] = tr.y[np.flatnonzero(tr.window_index == k)[-1]]
+    return tr
+
+
 def _cs2(**over):
     base = {"4": {}, "5": {"onset": 0.5, "lam_out": 0.1, "err_out": (0.16, 0.30)},
             "pi": {"spike": 0.15}}
     trajs = {k: _run(k, **{**kw, **over.get(k, {})}) for k, kw in base.items()}
     if "pi_edge" not in over.get("pi", {}):   # the PI run stays away from the band edges
         trajs["pi"].u[:] = np.clip(trajs["pi"].u, 46.5, 49.5)
+    trajs = {k: _with_v(tr) for k, tr in trajs.items()}
     data = {"trajs": trajs, "stats": {s: window_stats(tr) for s, tr in trajs.items()}}
     return {c.id: c for c in cs2.claims(data, Context())}
 
@@ -100,6 +113,7 @@ def test_an_event_where_no_dg_can_newly_saturate_is_not_counted():
     for s in ("4", "5"):                   # DG4 already at the level when Load 4 goes at 300 s
         tr = trajs[s]
         tr.u[(tr.t >= 290) & (tr.t < 370), 3] = c.V_max - c.v_tol + 0.05
+    trajs = {k: _with_v(tr) for k, tr in trajs.items()}
     data = {"trajs": trajs, "stats": {s: window_stats(tr) for s, tr in trajs.items()}}
     claim = {k.id: k for k in cs2.claims(data, Context())}["cs2_s5_faster"]
     by = {ch.label.split(" (")[0]: ch for ch in claim.checks}

@@ -312,3 +312,70 @@ def test_saturated_means_one_thing_in_simulate_and_in_the_report():
         assert w["saturated_end"] == list(names[tr.windows[k].op.dg_on
                                                 & ((end > v_pos) | (end < v_neg))]) == ws.leak_end
     assert any(w.saturated for w in stats)            # the run does saturate: the test bites
+
+
+def test_headline_lists_what_reproduces_beside_the_failures():
+    """The conclusion names the key claims that reproduce (their plain-language summary, else the
+    paper's words) beside the findings of those that do not."""
+    from dcmg.paper.report import _conclusion
+
+    cl = [Claim("ok_key", "CS1", "Sec. X", "the paper says A", "r", "m", REPRODUCED, key=True,
+                summary="A holds: measured so."),
+          Claim("ok_plain", "CS2", "Sec. Y", "the paper says B", "r", "m", REPRODUCED, key=True),
+          Claim("ok_minor", "CS2", "w", "C", "r", "m", REPRODUCED),
+          Claim("bad", "CS1", "w", "D", "r", "m", NOT_REPRODUCED, key=True, finding="D fails.")]
+    h = headline(cl)
+    assert h.reproduced == [("ok_key", "A holds: measured so."),
+                            ("ok_plain", "the paper says B (Sec. Y)"), ("ok_minor", "C (w)")]
+    html = _conclusion(types.SimpleNamespace(headline=h))
+    assert "What reproduces" in html and "A holds: measured so." in html and "D fails." in html
+    assert html.index("ok_key") < html.index("ok_minor")            # the key claims first
+
+
+def _fake_probe(reached, rate, over, v_peak, i_peak):
+    reached = np.asarray(reached, bool)
+    n = reached.size
+    return types.SimpleNamespace(
+        samples=n, reached=reached, eig_rate=rate, overshoot=np.full(n, over),
+        peaks={"v": np.full(n, v_peak), "I_G": np.full(n, i_peak)},
+        metrics=lambda: {"reached": int(reached.sum()), "samples": n, "failed": 0,
+                         "rate_median": rate, "overshoot_max": over})
+
+
+def test_global_probe_claim_counts_schemes_4_and_5_and_says_it_in_plain_words():
+    """Reproduced when every start of Schemes 4 and 5 reaches the equilibrium (PI reported, not
+    counted); the conclusion's sentence carries the counts, the slowest time constant in days
+    and the largest overshoot with the states that carry it."""
+    from dcmg.paper import ges
+
+    data = {"samples": 4, "probes": {"4": _fake_probe([1, 1, 1, 1], 1.3e-6, 150.0, 600.0, 7.0),
+                                     "5": _fake_probe([1, 1, 1, 1], 1e-4, 120.0, 500.0, 6.0),
+                                     "pi": _fake_probe([1, 0, 1, 1], 1.4e-6, 180.0, 800.0, 5.0)}}
+    (c,) = ges.claims(data, None)
+    assert c.verdict == REPRODUCED and c.key and not c.finding
+    days = 1.0 / 1.3e-6 / 86400.0
+    assert "11 of 12" in c.summary and f"{days:.2g} days" in c.summary
+    assert "180 times" in c.summary and "800 D" in c.summary and "7 ratings" in c.summary
+    data["probes"]["5"] = _fake_probe([1, 1, 0, 1], 1e-4, 120.0, 500.0, 6.0)
+    (c,) = ges.claims(data, None)
+    assert c.verdict == NOT_REPRODUCED and "Scheme 5" in c.finding
+
+
+def test_hedged_claims_are_marked_and_scored_as_possibilities():
+    """A hedge of the paper is scored as the possibility it states: the average-voltage claims
+    reproduce on one instance, a transient excursion included; the report marks them."""
+    from dcmg.paper import intro
+    from dcmg.paper.context import Context
+
+    ctx = Context(quick=True)
+    data = intro.compute(ctx)
+    by = {c.id: c for c in intro.claims(data, ctx)}
+    lim = by["intro_average_voltage_limits"]
+    assert lim.hedged and by["intro_average_voltage"].hedged and "hedge" in lim.rule
+    outside = False                     # recomputed from the secondary control's trajectories
+    for name in intro.GRIDS:
+        tr = data["compare"][name].runs["secondary"]
+        c = tr.case.controller
+        on = tr.dg_on & np.array([w.op.control_on for w in tr.windows])[tr.window_index][:, None]
+        outside |= bool(np.any(on & ((tr.u < c.V_min) | (tr.u > c.V_max))))
+    assert (lim.verdict == REPRODUCED) == outside

@@ -61,7 +61,7 @@ def test_every_claim_obeys_its_own_rule(report):
     r, _ = report
     ids = [c.id for c in r.claims]
     assert len(ids) == len(set(ids)) >= 30
-    assert {c.case_study for c in r.claims} == {"CS1", "CS2", "CS3", "CS4", "INTRO"}
+    assert {c.case_study for c in r.claims} == {"CS1", "CS2", "CS3", "CS4", "GES", "INTRO"}
     for c in r.claims:
         assert c.verdict in VERDICTS
         assert c.where.startswith(("Sec. V", "Sec. I")) and c.paper and c.rule and c.measured
@@ -110,7 +110,8 @@ def test_quick_report_files_and_page(report):
     for f in r.figures:
         assert (out / "figures" / f"{f.id}.png").stat().st_size > 0
         assert (out / "figures" / f"{f.id}.pdf").stat().st_size > 0
-        assert re.match(r"(Fig\. [3-6]|dcmg's reading of Fig\. 5|Beyond the paper)", f.title)
+        assert re.match(r"(Fig\. [3-6]|dcmg's reading of Fig\. 5|Beyond the paper|Theorem 2, "
+                        r"probed)", f.title)
     for t in r.tables:
         df = pd.read_csv(out / "tables" / f"{t.id}.csv")
         assert len(df) == len(t.frame)

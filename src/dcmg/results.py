@@ -1198,6 +1198,8 @@ class Probe:
     a failed run stopped); ``rate[k]`` its fitted exponential rate [1/s]; ``reached[k]`` whether
     its final distance is below ``reach_tol``. ``eig_rate`` is the linearization's slowest rate,
     ``certificate`` the case's :class:`Certificate` (None when not computed or not applicable).
+    ``peaks[block][k]`` is sample k's largest deviation from the equilibrium in that state block
+    over its run, in units of the states' scales (NaN for a failed run).
     """
 
     case: Case
@@ -1215,6 +1217,7 @@ class Probe:
     eig_rate: float
     certificate: Certificate | None
     y_eq: np.ndarray
+    peaks: dict = field(default_factory=dict)
 
     @property
     def samples(self) -> int:
@@ -1266,14 +1269,17 @@ class Probe:
                                   for row in self.to_frame().reset_index().to_dict("records")]}
 
     def to_frame(self):
-        """One row per sample: status, initial, peak and final distance, reached, fitted rate."""
+        """One row per sample: status, initial, peak and final distance, reached, fitted rate,
+        and each state block's peak deviation (``peak_<block>``, in units of its scale)."""
         import pandas as pd
 
         return pd.DataFrame({"sample": np.arange(self.samples), "status": self.status,
                              "distance_start": self.distance[:, 0],
                              "distance_peak": np.nanmax(self.distance, axis=1),
                              "distance_end": self.distance[:, -1], "reached": self.reached,
-                             "rate": self.rate, "error": self.errors}).set_index("sample")
+                             "rate": self.rate,
+                             **{f"peak_{b}": v for b, v in self.peaks.items()},
+                             "error": self.errors}).set_index("sample")
 
     def save(self, out: str | Path) -> list[Path]:
         """``probe.json``, ``samples.csv``, ``distance.csv`` and ``probe.png``."""

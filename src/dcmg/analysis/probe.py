@@ -186,6 +186,9 @@ def probe(case: Case, samples: int = 16, box: dict | None = None, seed: int = 0,
     atol = rtol * scale
     floor = 100.0 * rtol
     D = np.full((samples, t_eval.size), np.nan)
+    lay = m.layout
+    blocks = [b for b in lay.blocks if b != "rx"]
+    peaks = {b: np.full(samples, np.nan) for b in blocks}
     status, errors = [], []
     for k in range(samples):
         try:
@@ -199,6 +202,10 @@ def probe(case: Case, samples: int = 16, box: dict | None = None, seed: int = 0,
                 D[k, :n] = _distance(part.y, eq.y, scale, moving)
             continue
         D[k] = _distance(tr.y, eq.y, scale, moving)
+        E = np.abs(tr.y - eq.y) / scale
+        for b in blocks:
+            sl = lay.slice(b)
+            peaks[b][k] = float(np.max(E[:, sl][:, moving[sl]], initial=0.0))
         status.append("ok")
         errors.append("")
     d_end = D[:, -1]
@@ -211,7 +218,7 @@ def probe(case: Case, samples: int = 16, box: dict | None = None, seed: int = 0,
     return Probe(case=case, t=t_eval, distance=D, initial=Y0, reached=reached, rate=rates,
                  status=status, errors=errors, box=box, seed=int(seed), reach_tol=float(reach_tol),
                  rtol=float(rtol), eig_rate=float(slowest), certificate=cert,
-                 y_eq=eq.y.copy())
+                 y_eq=eq.y.copy(), peaks=peaks)
 
 
 def _distance(Y: np.ndarray, y_eq: np.ndarray, scale: np.ndarray, moving: np.ndarray

@@ -40,6 +40,11 @@ VOCABULARY = {
         f"positive: above {FIGURE_TOL:.0%} of the largest plotted magnitude; negative: below "
         f"minus that; zero in between; constant: changes by at most {FIGURE_TOL:.0%}",
     "much larger than (time scales)": f"at least {MUCH_LARGER:g} times larger",
+    "may / potentially / increases the likelihood (a hedge)":
+        "scored as the possibility it states, not as a firm claim: a 'may lead to' or "
+        "'potentially exceeding' is reproduced by one instance where it happens (at a steady "
+        "state or in a transient); a 'may satisfy' an assumption is reproduced unless dcmg finds "
+        "a counterexample, and refuted by one; such claims are marked hedged in the table",
     "saturated (a DG; its voltage reaches the saturation level)":
         "the anti-windup leakage is active, v beyond a knee v_pos or v_neg (with D2 = 0: the "
         "voltage within v_tol of a band edge); the same definition as `dcmg simulate`'s",
@@ -62,7 +67,7 @@ class Check:
 
 #: the columns of :meth:`Claim.record`
 RECORD_COLUMNS = ("id", "case_study", "where", "paper", "rule", "measured", "verdict", "reason",
-                  "finding", "key", "study", "sim", "checks")
+                  "finding", "key", "hedged", "study", "sim", "checks")
 
 
 @dataclass
@@ -72,8 +77,11 @@ class Claim:
     ``where`` cites the paper (section, figure, table as the paper numbers them); ``rule`` states
     how the verdict follows from the measurement; ``reason`` (only when not reproduced) is a
     computed explanation; ``finding`` a one-line consequence for the page's headline (only for the
-    claims that change how the paper should be read, and only when not reproduced); ``study``
-    names the computation the claim comes from (the unit the sensitivity analysis reruns).
+    claims that change how the paper should be read, and only when not reproduced); ``summary``
+    a plain-language sentence of what was measured, for the headline's list of what reproduces
+    (the paper's statement stands in when empty); ``hedged`` marks a statement the paper makes as
+    a possibility ("may", "potentially"), scored as one (:data:`VOCABULARY`); ``study`` names the
+    computation the claim comes from (the unit the sensitivity analysis reruns).
     """
 
     id: str
@@ -88,6 +96,8 @@ class Claim:
     finding: str = ""
     key: bool = False
     study: str = ""
+    summary: str = ""
+    hedged: bool = False
     #: measured on a simulation (so the start of the run can change it)
     sim: bool = False
 

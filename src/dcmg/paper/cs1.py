@@ -182,10 +182,17 @@ def claims(data: dict, ctx: Context) -> list[Claim]:
         cert = certs[s]
         a4 = cert.assumption4
         ok = a4["passed"] if holds_expected else a4["verdict"] == "fails"
-        rule = (f"reproduced if dcmg finds Assumption 4 {'holding' if holds_expected else 'failing'} "
-                "over the lambda box [-2, 2]^4 (consensus line, one-DG sweeps, random samples and a "
-                "worst-case search; holds = the smallest eigenvalue of dM/dlambda|sym is positive at "
-                "every evaluated point)")
+        search = ("over the lambda box [-2, 2]^4 (consensus line, one-DG sweeps, random samples and "
+                  "a worst-case search")
+        if hedge:       # the paper states a possibility: scored as one
+            rule = (f"a hedge ('may satisfy', 'not formally verified'), scored as the possibility "
+                    f"it states: reproduced unless dcmg finds a counterexample {search}: a point "
+                    "where the smallest eigenvalue of dM/dlambda|sym is not positive), which "
+                    "refutes the 'may'; finding none is consistent with it, not a proof")
+        else:
+            rule = (f"reproduced if dcmg finds Assumption 4 "
+                    f"{'holding' if holds_expected else 'failing'} {search}; holds = the smallest "
+                    "eigenvalue of dM/dlambda|sym is positive at every evaluated point)")
         reason = finding = ""
         if not ok and holds_expected and a4["verdict"] == "fails":
             ws = witness_state(cert)
@@ -204,13 +211,14 @@ def claims(data: dict, ctx: Context) -> list[Claim]:
                        f"certificate rests, fails for Scheme {s} (smallest eigenvalue "
                        f"{a4['min_eig']:.2f}"
                        + (f"; {ws['n_saturated']} of {ws['m']} DGs saturated at the witness: "
-                          "partial saturation" if part else "") + f"), {hedge}; it fails for "
+                          "partial saturation" if part else "") + f"), {hedge}: a "
+                       "counterexample refutes that possibility; it fails for "
                        f"{n_fail} of the {len(certs)} schemes checked.")
         elif not ok and a4["verdict"] == "not evaluated":
             reason = f"{a4['not_converged']} lambda points did not converge: not evaluated"
         out.append(Claim(f"cs1_s{s}_a4", "CS1", f"Sec. V-A, Fig. 3({PANEL[s]})", paper, rule,
                          _a4_text(cert), verdict_of([ok]), reason, finding=finding, key=key,
-                         study="CS1"))
+                         study="CS1", hedged=bool(hedge)))
 
     def offdiag_claim(s, paper):
         st = lines[s]

@@ -204,6 +204,34 @@ def cs4(data: dict) -> tuple[list[Figure], list[Table]]:
     return figs, tabs
 
 
+def ges(data: dict) -> tuple[list[Figure], list[Table]]:
+    """The global-stability probe: each scheme's distance curves and the summary table."""
+    import pandas as pd
+
+    from .ges import DAY
+
+    figs, rows = [], []
+    for s, p in data["probes"].items():
+        name = "PI" if s == "pi" else f"Scheme {s}"
+        figs.append(Figure(
+            f"ges_probe_{s}", "GES", f"Theorem 2, probed: global stability of paper4, {name}",
+            f"`dcmg probe paper4 -s {s} --samples {p.samples}`: the scaled RMS distance of every "
+            "random start to the normal-operation equilibrium (blue: reached, red: not; dotted: "
+            "the reach tolerance; dashed: the linearization's slowest mode).", p.plot()))
+        m = p.metrics()
+        rows.append({"scheme": name, "samples": m["samples"], "reached": m["reached"],
+                     "failed runs": m["failed"], "slowest mode [1/s]": p.eig_rate,
+                     "slowest time constant [days]": 1.0 / p.eig_rate / DAY,
+                     "fitted rate, median [1/s]": m["rate_median"],
+                     "largest overshoot [x initial distance]": m["overshoot_max"],
+                     "run length [s]": m["t_end"]})
+    tabs = [Table("ges_probe", "GES", "Theorem 2's conclusion, probed",
+                  "Random initial states far from the equilibrium, each simulated for ten of the "
+                  "linearization's slowest time constants (docs/studies.md, The global-stability "
+                  "probe): evidence, not a proof.", pd.DataFrame(rows))]
+    return figs, tabs
+
+
 def intro(data: dict) -> tuple[list[Figure], list[Table]]:
     """The controllers compared on the paper's grids (Sec. I)."""
     import pandas as pd

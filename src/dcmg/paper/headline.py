@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from .claims import NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED, Claim
 
@@ -10,8 +10,10 @@ from .claims import NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED, Claim
 @dataclass
 class Headline:
     """``counts`` per verdict; ``findings``: (claim id, sentence, alternatives under which it
-    reproduces); ``completion``: unreproduced claims that some alternative reproduces;
-    ``paper``: those no alternative tried reproduces."""
+    reproduces); ``reproduced``: (claim id, sentence) of the claims that reproduce, the key ones
+    first, in plain words (the claim's summary, else the paper's statement); ``completion``:
+    unreproduced claims that some alternative reproduces; ``paper``: those no alternative tried
+    reproduces."""
 
     counts: dict
     total: int
@@ -19,6 +21,7 @@ class Headline:
     completion: list
     paper: list
     sensitivity_run: bool
+    reproduced: list = field(default_factory=list)
 
     def summary(self) -> str:
         """One paragraph, plain text."""
@@ -43,5 +46,8 @@ def headline(claims: list[Claim], sensitivity=None) -> Headline:
     findings = [(c.id, c.finding, under(c.id)) for c in bad if c.key and c.finding]
     completion = [(c.id, under(c.id)) for c in bad if under(c.id)]
     paper = [c.id for c in bad if not under(c.id)]
+    ok = [c for c in claims if c.verdict == REPRODUCED]
+    reproduced = [(c.id, c.summary or f"{c.paper} ({c.where})")
+                  for c in sorted(ok, key=lambda c: not c.key)]       # the key claims first
     return Headline(counts=counts, total=len(claims), findings=findings, completion=completion,
-                    paper=paper, sensitivity_run=sensitivity is not None)
+                    paper=paper, sensitivity_run=sensitivity is not None, reproduced=reproduced)

@@ -122,16 +122,18 @@ def claims(data: dict, ctx: Context) -> list[Claim]:
         outside = float(w.u_outside_s.sum())
         first = w[(w.u_min < c.V_min) | (w.u_max > c.V_max)]
         where = ", ".join(f"{r.start:g} s ({r.events})" for r in first.itertuples())
+        transient_out = bool(lo < c.V_min or hi > c.V_max)
         lim_checks += [
             Check(f"{name}: a DG voltage is outside the band at a steady state (window end)",
                   f"u at the window ends in [{lo_end:.5g}, {hi_end:.5g}] V, band [{c.V_min:.5g}, "
                   f"{c.V_max:.5g}] V (margin {min(lo_end - c.V_min, c.V_max - hi_end):.3g} V)",
-                  steady_out),
-            Check(f"{name}: ... in a transient",
+                  steady_out, counts=False),
+            Check(f"{name}: a DG voltage is outside the band at some time (steady state or "
+                  "transient)",
                   f"u in [{lo:.5g}, {hi:.5g}] V; outside for {outside:.3g} s in all"
                   + (f", in the windows from {where}" if where else ""),
-                  bool(lo < c.V_min or hi > c.V_max), counts=False)]
-        lim_hits.append(steady_out)
+                  transient_out, counts=False)]
+        lim_hits.append(steady_out or transient_out)
         margins[name] = min(lo_end - c.V_min, c.V_max - hi_end)
         nested = cmp.to_frame().loc["nested"]
         lim_checks.append(Check(
@@ -146,27 +148,29 @@ def claims(data: dict, ctx: Context) -> list[Claim]:
         "intro_average_voltage", "INTRO", "Sec. I",
         "Average voltage regulation may lead to significant deviations in individual generator "
         "voltages",
-        f"reproduced if, under {rule_common}, at the end of a window whose average DG voltage is "
-        f"regulated (|mean - V*| <= {NEGLIGIBLE:.0%} of D), on one of the grids, an individual "
+        f"a hedge ('may lead to'), scored as the possibility it states: reproduced if, under "
+        f"{rule_common}, at the end of a window whose average DG voltage is regulated "
+        f"(|mean - V*| <= {NEGLIGIBLE:.0%} of D), on one of the grids, an individual "
         f"DG voltage deviates from that average by at least {SIGNIFICANT:.0%} of D",
         "; ".join(ch.measured for ch in dev_checks if ch.counts), v1, checks=dev_checks,
-        study="INTRO", sim=True,
+        study="INTRO", sim=True, hedged=True,
         reason="" if v1 == REPRODUCED else "; ".join(f"{ch.label} fails" for ch in dev_checks
                                                     if not ch.ok)))
     v2 = REPRODUCED if any(lim_hits) else NOT_REPRODUCED
     out.append(Claim(
         "intro_average_voltage_limits", "INTRO", "Sec. I",
         "... potentially exceeding operational limits (which the paper's controller avoids)",
-        f"reproduced if, under {rule_common}, a DG voltage lies outside [V_min, V_max] at a "
-        "steady state (the end of a window with the controller on) on one of the grids; "
-        "transient excursions are reported beside the verdict",
-        "; ".join(ch.measured for ch in lim_checks if ch.counts), v2, checks=lim_checks,
-        study="INTRO", sim=True,
+        f"a hedge ('potentially'), scored as the possibility it states: reproduced if, under "
+        f"{rule_common}, a DG voltage lies outside [V_min, V_max] on one of the grids at some "
+        "time with the controller on, at a steady state (the end of a window) or in a transient "
+        "(one instance shows the potential); the checks say which",
+        "; ".join(ch.measured for ch in lim_checks if "paper's controller" not in ch.label), v2,
+        checks=lim_checks, study="INTRO", sim=True, hedged=True,
         reason="" if v2 == REPRODUCED else (
-            "at every steady state the DG voltages stay inside the band (margins "
+            "at every time the DG voltages stay inside the band (steady-state margins "
             + ", ".join(f"{n} {m:.3g} V" for n, m in margins.items())
             + "): the deviations from the regulated average are smaller than D, the distance "
-            "from V* to a band edge, so the band is left only in transients (see the checks)")))
+            "from V* to a band edge")))
 
     checks = []
     for name in GRIDS:

@@ -53,6 +53,7 @@ _TITLES = {"CS1": "Case Study 1 (Sec. V-A): parameter-setting schemes and Assump
            "CS3": "Case Study 3 (Sec. V-C): small-signal stability analysis",
            "CS4": "Case Study 4 (Sec. V-D): the modified IEEE 33-bus feeder",
            "INTRO": "Sec. I: the paper's controller beside the alternatives it argues with",
+           "GES": "Theorem 2's conclusion tested empirically: the global-stability probe",
            "BEYOND": "Beyond the paper: constant-power loads, converters with inner loops, delayed "
                      "and lossy links (its future work; measurements, no claims)"}
 
@@ -104,6 +105,12 @@ def _conclusion(r) -> str:
                     if h.sensitivity_run else "")
             parts.append(f"<li>{_e(text)}{_e(tail)} <a href='#claim-{cid}'>({cid})</a></li>")
         parts.append("</ul>")
+    if h.reproduced:
+        parts.append(f"<p><b>What reproduces</b> ({len(h.reproduced)} statements; the key ones "
+                     "first):</p><ul>")
+        for cid, text in h.reproduced:
+            parts.append(f"<li>{_e(text)} <a href='#claim-{cid}'>({cid})</a></li>")
+        parts.append("</ul>")
     if h.completion:
         parts.append("<p><b>Gaps that an alternative completion closes</b> (they may belong to "
                      "dcmg's completion of the paper, not to the paper): "
@@ -127,7 +134,9 @@ def _claims_table(r) -> str:
                       f"{sum(not ch.counts for ch in c.checks)} reported</summary><ul>{items}"
                       "</ul></details>")
         rows.append(f"<tr class='{_cls(c.verdict)}' id='claim-{c.id}'><td>{c.id}</td>"
-                    f"<td>{_e(c.where)}</td><td>{_e(c.paper)}</td><td>{_e(c.rule)}</td>"
+                    f"<td>{_e(c.where)}</td><td>{_e(c.paper)}"
+                    + (" <i>(hedged: scored as the possibility it states)</i>" if c.hedged else "")
+                    + f"</td><td>{_e(c.rule)}</td>"
                     f"<td>{_e(c.measured)}{detail}</td><td class='verdict'>{c.verdict}</td>"
                     f"<td>{_e(c.reason)}</td></tr>")
     return "<table id='claims-table'>" + "".join(rows) + "</table>"
