@@ -111,7 +111,8 @@ METRICS: dict[str, dict[str, tuple[str, str]]] = {
         "dd_margin": ("float", "smallest diagonal-dominance margin"),
         "epsilon_s": ("float", "time-scale separation epsilon [s]"),
         "rate": ("float", "Theorem 2 rate over the box [1/s]"),
-        "rate_at_equilibrium": ("float", "Theorem 2 rate at the equilibrium [1/s]"),
+        "rate_at_equilibrium": ("float", "Theorem 2's fast-subsystem (boundary-layer) rate at the "
+                                "equilibrium [1/s]; not a rate of the whole loop"),
     },
     "eig": {
         "max_real": ("float", "largest real part of the modes [1/s] (conserved sums left out)"),
@@ -137,7 +138,9 @@ METRICS: dict[str, dict[str, tuple[str, str]]] = {
         "certificate_passed": ("bool", "the certificate passed"),
         "assumption4": ("str", "Assumption 4 verdict"),
         "certificate_rate": ("float", "Theorem 2 rate over the box [1/s]"),
-        "certificate_rate_at_equilibrium": ("float", "Theorem 2 rate at the equilibrium [1/s]"),
+        "certificate_rate_at_equilibrium": ("float", "Theorem 2's fast-subsystem (boundary-layer) "
+                                            "rate at the equilibrium [1/s]; not a rate of the "
+                                            "whole loop"),
     },
 }
 
