@@ -40,9 +40,18 @@ def test_shipped_data_matches_published_totals():
     assert nx.is_tree(nx.Graph(f.branches))
 
 
-def _same_network(a, b):
+def _same_network(a, b, shift=0):
+    """The same grid; ``shift`` is added to every bus number of ``a`` (pandapower's 0-based bus
+    indices against MATPOWER's 1-based bus numbers)."""
+    import re
+
     na, nb = a.network, b.network
-    assert na.buses == nb.buses and na.lines == nb.lines and na.dgs == nb.dgs
+
+    def renumber(name):
+        return re.sub(r"\d+", lambda m: str(int(m.group(0)) + shift), name)
+
+    assert [renumber(n) for n in na.buses] == list(nb.buses) and na.dgs == nb.dgs
+    assert [renumber(n) for n in na.lines] == list(nb.lines)
     for attr in ("C", "R_line", "L_line", "R_dg", "L_dg", "I_rated", "line_from", "line_to",
                  "dg_bus", "links"):
         np.testing.assert_allclose(getattr(na, attr), getattr(nb, attr), rtol=1e-12, err_msg=attr)
@@ -50,17 +59,23 @@ def _same_network(a, b):
 
 
 def test_import_gives_the_builtin_grid(ieee33, tmp_path):
+    # the built-in case's filters are the paper completion's 0.5 ohm and 1 mH (docs/model.md),
+    # not the import's per-unit default
     out = tmp_path / "imp.toml"
     r = CliRunner().invoke(cli, ["import", str(M_FILE), *sum((["--dg", f"{b}:{s:g}"] for b, s in DGS),
-                                                          []), "--out", str(out)])
+                                                          []), "--r-dg", "0.5", "--l-dg", "1e-3",
+                                 "--out", str(out)])
     assert r.exit_code == 0, r.output
     _same_network(load_case(out), ieee33)
 
 
 def test_independent_pandapower_data_gives_the_same_grid(ieee33):
+    """pandapower's copy of the feeder numbers its buses from 0: the DGs are placed by those
+    indices, and bus i of pandapower is bus i + 1 of MATPOWER."""
     pn = pytest.importorskip("pandapower.networks")
-    raw = feeder_to_raw(from_pandapower(pn.case33bw(), name="pp33"), DGS)
-    _same_network(build_case(raw, "pp33"), ieee33)
+    raw = feeder_to_raw(from_pandapower(pn.case33bw(), name="pp33"), [(b - 1, s) for b, s in DGS],
+                        R_dg=0.5, L_dg=1e-3)
+    _same_network(build_case(raw, "pp33"), ieee33, shift=1)
 
 
 def test_dc_conversion_and_settings(ieee33):

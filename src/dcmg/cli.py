@@ -930,15 +930,20 @@ def eig_cmd(case, scheme, sets, sweep_spec, tie, opname, at, state_at, delay, as
 @cli.command("import")
 @click.argument("file", type=_Path(dir_okay=False))
 @click.option("--dg", "dgs", multiple=True, required=True, metavar="BUS:RATING_VA",
-              help="A DG on BUS (the file's bus number) rated RATING_VA; repeatable.")
+              help="A DG on BUS rated RATING_VA; repeatable. BUS is the source's own bus "
+                   "identifier: MATPOWER's bus number (BUS_I), pandapower's bus index "
+                   "(net.bus.index, from 0).")
 @click.option("--comm", default="ring", show_default=True,
               help="Communication graph over the DGs: ring, path, complete, or a file of 1-based "
                    "DG position pairs.")
 @click.option("--out", required=True, type=_Path(dir_okay=False), help="Case file to write.")
 @click.option("--name", default=None, help="Case name (default: the file's stem).")
 @click.option("--f-hz", type=float, default=60.0, show_default=True, help="L = X / (2 pi f).")
-@click.option("--r-dg", type=float, default=0.5, show_default=True, help="DG filter R [ohm].")
-@click.option("--l-dg", type=float, default=1e-3, show_default=True, help="DG filter L [H].")
+@click.option("--r-dg", type=float, default=None,
+              help="DG filter R [ohm] of every DG (default: per DG, 0.5 % of its base impedance "
+                   "V_n / I_rated, at any voltage level).")
+@click.option("--l-dg", type=float, default=None,
+              help="DG filter L [H] of every DG (default: per DG, R x 2 ms).")
 @click.option("--c-bus", type=float, default=10e-6, show_default=True, help="Bus capacitance [F].")
 @click.option("--branch-units", type=click.Choice(["pu", "ohm"]), default=None,
               help="MATPOWER branch R, X units (default: detected, else pu).")

@@ -28,7 +28,8 @@ The statistics and their sources (docs/feeders.md cites each):
   when not given) times the region's load current at V_n, so at nominal load every DG runs at
   the same share ``1 / dg_ratio`` of its rating, and power flows stay local.
 - **DG filters.** R = 0.5 % of each DG's base impedance V_n / I_rated and L / R = 2 ms, so
-  that a large DG's filter drops as little as a small one's.
+  that a large DG's filter drops as little as a small one's (:func:`dcmg.importers.dg_filter`,
+  the import's default too).
 - **Voltage design.** The nominal flow (DG currents at the common share, constant-conductance
   loads) must keep every bus within ``drop_limit`` (3 % of V_n by default) of the DG buses' mean
   voltage, which the controller holds near the middle of its +-5 % band, with room for its
@@ -52,7 +53,7 @@ import numpy as np
 
 from .case import require_number
 from .errors import InputError
-from .importers import Feeder, feeder_to_raw
+from .importers import Feeder, dg_filter, feeder_to_raw
 
 #: the largest feeder generate makes, and the most tie lines
 MAX_BUSES = 100_000
@@ -64,9 +65,6 @@ DEGREE_MIXTURE = ((0.85, 1.49, 0.65), (0.15, 4.42, 1.67))
 UTILIZATION_MEAN = 0.31
 #: per-bus load, fitted to Baran & Wu (1989): lognormal median [W], log-deviation; Q/P range
 LOAD_MEDIAN_W, LOAD_SIGMA, QP_RANGE = 75e3, 0.7, (0.3, 0.9)
-#: each DG's output filter: R as a fraction of its base impedance V_n / I_rated, and L / R [s]
-#: (the feeder import's 0.5 ohm and 1 mH have the same L / R)
-DG_FILTER_R_PU, DG_FILTER_L_OVER_R = 0.005, 2e-3
 #: the DG rating over the load current at V_n, drawn when not given (Baran & Wu as converted for
 #: case study 4: 1.59)
 DG_RATIO_RANGE = (1.3, 1.8)
@@ -325,7 +323,7 @@ def generate(buses: int, dgs: int, meshed: int = 0, seed: int = 0, t_end: float 
     lengths = np.array(lengths)
     cond = conductor_table()
     util = np.clip(rng.exponential(UTILIZATION_MEAN, len(br)), 0.05, 0.9)
-    R_dg = DG_FILTER_R_PU * V_n / dg_I
+    R_dg, _ = dg_filter(V_n, dg_I)
     kind, parallel = _design(n, br, lengths, util, cond, dg_bus, dg_I, I_load, V_n, dg_ratio,
                              drop_limit, R_dg)
     Rkm = np.array([c["R_per_km"] for c in cond])
@@ -343,10 +341,6 @@ def generate(buses: int, dgs: int, meshed: int = 0, seed: int = 0, t_end: float 
     raw = feeder_to_raw(f, dg_list, comm="ring", name=f"synthetic{n}",
                         description=f"synthetic {kind_name} feeder, {n} buses, {dgs} DGs, seed "
                                     f"{seed}, loading {loading:g}, DG ratio {dg_ratio:g}")
-    by_bus = {int(b) + 1: float(r) for b, r in zip(dg_bus, R_dg, strict=True)}
-    for d in raw["dg"]:
-        r = by_bus[int(d["bus"][1:])]
-        d["R"], d["L"] = r, r * DG_FILTER_L_OVER_R
     # communication between the DGs of neighbouring regions (the links a planner lays along
     # the feeder), which also keeps the graph's algebraic connectivity from collapsing as a ring
     # of many DGs would

@@ -10,6 +10,12 @@ The AC-to-DC conversion is the paper's (docs/model.md, Completion of the IEEE 33
 ``G_k = sqrt(P_k^2 + Q_k^2) / V_n^2``, ``R_line = R``, ``L_line = X / (2 pi f)``, no
 constant-current loads; only in-service branches are kept. DG placement, ratings
 (``I_rated = S / V_n``), filters, bus capacitances and the communication graph are options.
+
+Buses keep the source's own identifiers: MATPOWER bus number ``BUS_I`` k and pandapower bus index
+k (``net.bus.index``) both become bus ``B{k}``, and a DG is placed by that identifier. A DG filter
+not given is sized per unit of the DG (:func:`dg_filter`: 0.5 % of its base impedance
+``V_n / I_rated``, ``L / R`` = 2 ms), so that it drops the same share of the voltage on a 400 V
+feeder as on a 12.66 kV one.
 """
 
 from __future__ import annotations
@@ -107,9 +113,32 @@ FEEDER_CONTROLLER = {"mu": 0.05, "phi": 1.0, "tau": 0.1, "tau_p": 1.0, "tau_d": 
                      "B_v": 1e-5, "B_zeta": 1e-3, "B_lambda": 0.0}
 
 
+#: each DG's output filter when none is given: R as a fraction of its base impedance
+#: V_n / I_rated, and L / R [s] (the IEEE 33-bus case's 0.5 ohm and 1 mH have the same L / R)
+DG_FILTER_R_PU, DG_FILTER_L_OVER_R = 0.005, 2e-3
+
+
+def dg_filter(V_n: float, I_rated, R: float | None = None, L: float | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """Each DG's output filter ``(R [ohm], L [H])``.
+
+    ``R`` defaults to :data:`DG_FILTER_R_PU` of each DG's base impedance ``V_n / I_rated`` (at its
+    rated current the filter drops 0.5 % of V_n, whatever the voltage level or the DG's size);
+    ``L`` defaults to ``R`` times :data:`DG_FILTER_L_OVER_R`. A value given is used for every DG.
+    """
+    I_rated = np.asarray(I_rated, float)
+    r = DG_FILTER_R_PU * V_n / I_rated if R is None else np.full(I_rated.shape, float(R))
+    ell = r * DG_FILTER_L_OVER_R if L is None else np.full(I_rated.shape, float(L))
+    return r, ell
+
+
 @dataclass
 class Feeder:
-    """An AC network's tables in engineering units, ready for the DC conversion."""
+    """An AC network's tables in engineering units, ready for the DC conversion.
+
+    ``bus_ids`` are the source's own bus identifiers (bus ``B{id}`` of the case), and ``id_rule``
+    says what they are, for error messages.
+    """
 
     name: str
     V_n: float                       # [V]
@@ -122,6 +151,19 @@ class Feeder:
     source: str = ""
     open_branches: int = 0
     notes: list[str] = field(default_factory=list)
+    id_rule: str = "the feeder's bus numbers"
+
+
+def id_summary(ids) -> str:
+    """The identifiers ``ids`` in a few characters: ``1-33`` when consecutive, else the first few
+    and the count."""
+    u = sorted(set(int(i) for i in ids))
+    if not u:
+        return "none"
+    if u[-1] - u[0] == len(u) - 1:
+        return f"{u[0]}-{u[-1]}" if len(u) > 1 else f"{u[0]}"
+    head = ", ".join(str(i) for i in u[:6])
+    return f"{head}, ... ({len(u)} in all)" if len(u) > 6 else head
 
 
 def _matrix(body: str, name: str, source: str, line: int) -> np.ndarray:
@@ -211,7 +253,12 @@ def read_matpower(path: str | Path, branch_units: str | None = None,
                          f"(got {sorted(set(kv.tolist()))}); transformers are not supported")
     V_n = float(kv[0]) * 1e3
     zbase = V_n**2 / (base_mva * 1e6)
-    ids = [int(b) for b in bus[:, 0]]
+    bus_i = bus[:, 0]
+    bad = bus_i[(bus_i != np.round(bus_i)) | (bus_i < 1)]
+    if bad.size or np.unique(bus_i).size != bus_i.size:
+        what = f"{bad[0]:g} is not a positive integer" if bad.size else "a number repeats"
+        raise InputError(f"{src}: mpc.bus BUS_I must be distinct positive integers ({what})")
+    ids = [int(b) for b in bus_i]
     lscale = 1e3 if load_units == "kW" else 1e6
     on = br[:, 10] != 0
     R = br[on, 2] * (1.0 if branch_units == "ohm" else zbase)
@@ -219,13 +266,15 @@ def read_matpower(path: str | Path, branch_units: str | None = None,
     return Feeder(name=p.stem, V_n=V_n, bus_ids=ids, P=bus[:, 2] * lscale, Q=bus[:, 3] * lscale,
                   branches=[(int(a), int(b)) for a, b in br[on, :2]], R=R, X=X, source=src,
                   open_branches=int((~on).sum()),
-                  notes=[f"branch impedances in {branch_units}, loads in {load_units}"])
+                  notes=[f"branch impedances in {branch_units}, loads in {load_units}"],
+                  id_rule="the file's MATPOWER bus numbers (BUS_I)")
 
 
 def from_pandapower(net, name: str = "pandapower") -> Feeder:
     """A pandapower network (single voltage level, lines and loads) as a :class:`Feeder`.
 
-    pandapower bus index i becomes bus ``B{i+1}`` (1-based, as in MATPOWER)."""
+    pandapower bus index i (``net.bus.index``) becomes bus ``B{i}``: DGs are placed by the
+    network's own indices."""
     try:
         return _from_pandapower(net, name)
     except InputError:
@@ -241,7 +290,7 @@ def _from_pandapower(net, name: str) -> Feeder:
     kv = net.bus.vn_kv.to_numpy()
     if np.ptp(kv) > 1e-9 * kv.max():
         raise InputError(f"{name}: buses have different nominal voltages {sorted(set(kv))}")
-    ids = [int(i) + 1 for i in net.bus.index]
+    ids = [int(i) for i in net.bus.index]
     P = np.zeros(len(ids))
     Q = np.zeros(len(ids))
     pos = {b: k for k, b in enumerate(net.bus.index)}
@@ -254,9 +303,10 @@ def _from_pandapower(net, name: str) -> Feeder:
     par = lines.parallel.to_numpy() if "parallel" in lines else 1.0
     R = lines.r_ohm_per_km.to_numpy() * lines.length_km.to_numpy() / par
     X = lines.x_ohm_per_km.to_numpy() * lines.length_km.to_numpy() / par
-    br = [(int(a) + 1, int(b) + 1) for a, b in zip(lines.from_bus, lines.to_bus, strict=True)]
+    br = [(int(a), int(b)) for a, b in zip(lines.from_bus, lines.to_bus, strict=True)]
     return Feeder(name=name, V_n=float(kv[0]) * 1e3, bus_ids=ids, P=P, Q=Q, branches=br, R=R, X=X,
-                  source=name, open_branches=int((~net.line.in_service).sum()))
+                  source=name, open_branches=int((~net.line.in_service).sum()),
+                  id_rule="the network's pandapower bus indices (net.bus.index)")
 
 
 #: the (module, class) pairs a pandapower network file may name: anything else is refused before
@@ -376,31 +426,37 @@ def comm_links(kind: str, n: int, source: str = "--comm") -> list[tuple[int, int
 
 
 def feeder_to_raw(f: Feeder, dgs: list[tuple[int, float]], comm: str = "ring", f_hz: float = 60.0,
-                  R_dg: float = 0.5, L_dg: float = 1e-3, C_bus: float = 10e-6,
+                  R_dg: float | None = None, L_dg: float | None = None, C_bus: float = 10e-6,
                   loads_on_every_bus: bool = True, name: str | None = None,
                   description: str | None = None, controller: dict | None = None,
                   zip_shares: tuple[float, float, float] = (1.0, 0.0, 0.0)) -> dict:
     """A raw dcmg case (TOML-ready dict) from a feeder, with the paper's DC conversion.
 
-    Every bus gets a load entry (zero where the feeder has none), so events can name any bus's
-    load. ``controller`` defaults to the paper's case-study-4 settings (:data:`FEEDER_CONTROLLER`).
-    ``zip_shares = (z, i, p)`` splits each load's apparent power ``|S|`` at ``V_n`` into a
-    constant conductance ``z |S| / V_n^2``, a constant current ``i |S| / V_n`` and a constant power
-    ``p |S|`` (shares >= 0 summing to 1; the default is the paper's conversion, all conductance).
+    ``dgs`` lists ``(bus, rating_VA)`` with the feeder's own bus identifiers (``f.bus_ids``).
+    ``R_dg`` [ohm] and ``L_dg`` [H], when given, are every DG's filter; by default each DG's is
+    sized per unit of its rating (:func:`dg_filter`). Every bus gets a load entry (zero where the
+    feeder has none), so events can name any bus's load. ``controller`` defaults to the paper's
+    case-study-4 settings (:data:`FEEDER_CONTROLLER`). ``zip_shares = (z, i, p)`` splits each
+    load's apparent power ``|S|`` at ``V_n`` into a constant conductance ``z |S| / V_n^2``, a
+    constant current ``i |S| / V_n`` and a constant power ``p |S|`` (shares >= 0 summing to 1; the
+    default is the paper's conversion, all conductance).
     """
     z_s, i_s, p_s = check_zip_shares(zip_shares, f.source)
     if not dgs:
         raise InputError(f"{f.source}: at least one --dg BUS:RATING_VA is required")
     idset = set(f.bus_ids)
-    for b, _ in dgs:
+    for b, s in dgs:
         if b not in idset:
-            raise InputError(f"{f.source}: --dg bus {b} is not a bus of the feeder")
+            raise InputError(f"{f.source}: --dg {b}:{s:g}: bus {b} is not one of {f.id_rule}: "
+                             f"{id_summary(f.bus_ids)}")
     if len({b for b, _ in dgs}) != len(dgs):
         raise InputError(f"{f.source}: --dg lists a bus twice")
     for q, v in (("f_hz", f_hz), ("R_dg", R_dg), ("L_dg", L_dg), ("C_bus", C_bus)):
-        if not (v > 0 and math.isfinite(v)):
+        if v is not None and not (v > 0 and math.isfinite(v)):
             raise InputError(f"{f.source}: {q} = {v!r}: must be > 0")
     Vn = f.V_n
+    I_rated = [s / Vn for _, s in dgs]
+    R_G, L_G = dg_filter(Vn, I_rated, R_dg, L_dg)
     G = np.sqrt(f.P**2 + f.Q**2) / Vn**2
     raw = {
         "case": {"name": name or f.name,
@@ -411,8 +467,8 @@ def feeder_to_raw(f: Feeder, dgs: list[tuple[int, float]], comm: str = "ring", f
         "line": [{"name": f"L{a}-{b}", "from": f"B{a}", "to": f"B{b}", "R": float(r),
                   "L": float(x) / (2 * math.pi * f_hz)}
                  for (a, b), r, x in zip(f.branches, f.R, f.X, strict=True)],
-        "dg": [{"name": f"DG{k + 1}", "bus": f"B{b}", "I_rated": s / Vn, "R": R_dg, "L": L_dg}
-               for k, (b, s) in enumerate(dgs)],
+        "dg": [{"name": f"DG{k + 1}", "bus": f"B{b}", "I_rated": i, "R": float(r), "L": float(ell)}
+               for k, ((b, _), i, r, ell) in enumerate(zip(dgs, I_rated, R_G, L_G, strict=True))],
         "load": [_zip_load(b, g, Vn, z_s, i_s, p_s)
                  for b, g in zip(f.bus_ids, G, strict=True) if g > 0 or loads_on_every_bus],
         "communication": {"links": [[f"DG{a + 1}", f"DG{b + 1}"]
@@ -460,7 +516,8 @@ def import_case(path: str | Path, dgs: list[tuple[int, float]], comm: str = "rin
                 out: str | Path | None = None, **kw) -> dict:
     """Import a MATPOWER ``.m`` file (or a pandapower ``.json`` network) as a dcmg case.
 
-    ``dgs`` lists ``(bus, rating_VA)``; ``kw`` are the options of :func:`feeder_to_raw` plus
+    ``dgs`` lists ``(bus, rating_VA)``, ``bus`` the source's own identifier (MATPOWER's bus number
+    ``BUS_I``, pandapower's bus index); ``kw`` are the options of :func:`feeder_to_raw` plus
     ``branch_units`` / ``load_units`` for MATPOWER files. Writes ``out`` (TOML) when given and
     returns the raw case (validated by building it once).
     """
@@ -479,6 +536,7 @@ def import_case(path: str | Path, dgs: list[tuple[int, float]], comm: str = "rin
     units = {k: kw.pop(k) for k in ("branch_units", "load_units") if k in kw}
     if p.suffix == ".json":
         feeder = from_pandapower(read_pandapower_json(p), name=p.stem)
+        feeder.source = str(p)            # errors name the file
     else:
         feeder = read_matpower(p, **units)
     raw = feeder_to_raw(feeder, dgs, comm=comm, **kw)
@@ -487,8 +545,16 @@ def import_case(path: str | Path, dgs: list[tuple[int, float]], comm: str = "rin
     if out is not None:
         from . import __version__
 
+        R_dg, L_dg = kw.get("R_dg"), kw.get("L_dg")
         dg_text = " ".join(f"--dg {b}:{r:g}" for b, r in dgs)
+        dg_text += "".join(f" {o} {v:g}" for o, v in (("--r-dg", R_dg), ("--l-dg", L_dg))
+                           if v is not None)
+        filt = ("R = " + (f"{R_dg:g} ohm" if R_dg is not None else
+                          f"{100 * DG_FILTER_R_PU:g} % of V_n / I_rated")
+                + ", " + (f"L = {L_dg:g} H" if L_dg is not None else
+                          f"L / R = {1e3 * DG_FILTER_L_OVER_R:g} ms"))
         write_case(raw, out, f"# Imported by dcmg {__version__} from {p.name}: {dg_text} --comm "
                              f"{comm if isinstance(comm, str) else 'pairs'}\n"
-                             f"# {'; '.join(feeder.notes) or 'no notes'} (docs/feeders.md)")
+                             f"# {'; '.join([*feeder.notes, f'DG filters {filt}'])} "
+                             "(docs/feeders.md)")
     return raw
