@@ -403,6 +403,58 @@ def test_generated_feeders_meet_the_planning_criteria(buses, per_dg, seed, meshe
         assert s["degree_mean"] == pytest.approx(2 - 2 / buses)
 
 
+def _run_keeps_the_promise(raw):
+    """The generated scenario's own run (docs/feeders.md, What generate promises): after the
+    activation no DG saturated at any output time, the DG voltages within the band throughout,
+    and a sharing spread below 1e-2 at t_end."""
+    from dcmg import metrics
+
+    case = build_case(raw, "gen")
+    t_act = next(e["t"] for e in raw["event"] if e["action"] == "activate")
+    t_end = case.scenario.t_end
+    tr = dcmg.simulate(case, t_eval=np.linspace(0.0, t_end, 1001))
+    c = case.controller
+    sat = metrics.saturated(tr.block("v"), c.v_pos, c.v_neg) & c.nested_family & tr.dg_on
+    sat[tr.t < t_act] = False
+    hit = np.flatnonzero(sat.any(axis=1))
+    assert not hit.size, (f"{sat[hit[0]].sum()} of {case.network.n_dg} DGs saturated at "
+                          f"t = {tr.t[hit[0]]:g} s")
+    s = tr.summary()
+    assert s["voltage_containment"], (s["u_min"], s["u_max"])
+    spread = metrics.sharing_spread(tr.I_G[-1], case.network.I_rated, tr.dg_on[-1])
+    assert tr.t[-1] == t_end and spread < 1e-2, f"sharing spread {spread:.3g} at t = {t_end:g} s"
+
+
+def test_the_generated_scenario_of_the_issue_keeps_the_promise():
+    """``dcmg generate --buses 200 --dgs 20`` simulated: from lambda = 0 (the former scenario) 17
+    of its 20 DGs were saturated at t = 10 s and the spread was 0.17."""
+    _run_keeps_the_promise(generate(200, 20, seed=0))
+
+
+@settings(max_examples=int(os.environ.get("DCMG_FEEDER_EXAMPLES", "6")), deadline=None,
+          derandomize="DCMG_FEEDER_EXAMPLES" not in os.environ)
+@given(buses=st.sampled_from([33, 60, 100, 200, 500, 1000]), per_dg=st.integers(1, 40),
+       seed=st.integers(0, 100_000), meshed=st.integers(0, 4),
+       style=st.sampled_from(["overhead", "cable"]),
+       loading=st.just(1.0) | st.floats(0.3, 1.0), dg_ratio=st.none() | st.floats(1.0, 2.0))
+def test_generated_scenarios_keep_the_promise(buses, per_dg, seed, meshed, style, loading,
+                                              dg_ratio):
+    """Both promises on the same unstressed grid: its nominal equilibrium and its own run."""
+    raw = generate(buses, max(1, buses // per_dg), seed=seed, meshed=meshed, style=style,
+                   loading=loading, dg_ratio=dg_ratio)
+    _planning_criteria(raw)
+    _run_keeps_the_promise(raw)
+
+
+@pytest.mark.parametrize("loading,dg_ratio", [(10.0, 0.2), (1.6, 1.0)])
+def test_stressed_generated_scenarios_run(loading, dg_ratio):
+    """A stressed grid may have no equilibrium to start warm from (here the load needs up to 50
+    times the DGs' ratings): its scenario must still run to its end."""
+    case = build_case(generate(60, 6, seed=0, loading=loading, dg_ratio=dg_ratio), "stressed")
+    tr = dcmg.simulate(case, t_eval=np.linspace(0.0, 10.0, 11))
+    assert tr.t[-1] == 10.0
+
+
 @pytest.mark.parametrize("buses", [3000, 10000])
 def test_large_generated_feeders_meet_the_planning_criteria(buses):
     from dcmg.generate import DG_RATIO_RANGE, OVERHEAD_BRANCHING, feeder_statistics

@@ -40,8 +40,26 @@ The statistics and their sources (docs/feeders.md cites each):
 
 Stressed grids on purpose: ``loading`` (> 1 loads every bus beyond what the design was made for)
 and ``dg_ratio`` (< 1 leaves the DGs short of the load). The design loop always uses the nominal
-loading, and the loading factor is applied afterwards. The scenario: control from t = 1 s, the
-largest load stepped x1.25 at half time.
+loading, and the loading factor is applied afterwards.
+
+**The scenario.** Control from t = 1 s, the largest load stepped x1.25 at half time. When the
+DGs carry at most their ratings (``loading / dg_ratio <= 1``: every unstressed grid) the
+controller starts warm, ``scenario.lambda0 = "equilibrium"``: lambda and zeta start at the
+nominal equilibrium, v at zero. From lambda = 0 instead, ``sigma(0)`` = 1 p.u. asks every DG
+for its whole rating (the design loads it to ``1 / dg_ratio``), every integrator winds up
+against the top of the band, and the case-study-4 leakages (alpha = 1e-11, B_v = 1e-5) take
+``tau / B_v`` = 1e4 s to unwind it. A stressed grid starts from lambda = 0: the equilibrium a
+warm start needs may not exist.
+
+**What is promised** (docs/feeders.md; tests/test_feeders.py checks it) for a grid that is not
+stressed (``loading <= 1``, ``dg_ratio >= 1``): (1) the nominal equilibrium has no saturated DG,
+every DG and bus voltage within the band, and a sharing spread below 1e-3; (2) the scenario's
+own run, at the default ``t_end`` of 10 s, has no DG saturated at any time after the
+activation, and a sharing spread below 1e-2 at ``t_end`` (the load step's disturbance decays
+with the consensus over many DGs: 1.2e-3 left at 10,000 buses). The DG voltages stay in the
+band by the controller's construction; the bus voltages in the run are not promised: after the
+load step the DGs hold their current set-points and the voltage level comes back only through
+the leakage B_v. Nothing is promised for a stressed grid.
 """
 
 from __future__ import annotations
@@ -245,7 +263,8 @@ def generate(buses: int, dgs: int, meshed: int = 0, seed: int = 0, t_end: float 
     seed : int
         Seed of every draw (the same seed gives the same feeder).
     t_end : float
-        Length of the scenario [s].
+        Length of the scenario [s] (control from 1 s, the load step at ``t_end / 2``; the run's
+        promise is checked at the default 10 s).
     V_n : float
         Nominal voltage [V].
     loading : float
@@ -263,7 +282,8 @@ def generate(buses: int, dgs: int, meshed: int = 0, seed: int = 0, t_end: float 
     Returns
     -------
     dict
-        The raw case (:func:`feeder_statistics` measures it).
+        The raw case (:func:`feeder_statistics` measures it). Its scenario starts the controller
+        warm unless the grid is stressed (:func:`warm_start`).
     """
     for name, val in (("buses", buses), ("dgs", dgs), ("meshed", meshed), ("seed", seed)):
         require_number(val, name, "generate", integer=True)
@@ -351,10 +371,19 @@ def generate(buses: int, dgs: int, meshed: int = 0, seed: int = 0, t_end: float 
         raw["communication"] = {"links": [[f"DG{a + 1}", f"DG{b + 1}"] for a, b in pairs]}
     big = int(np.argmax(P)) + 1
     raw["scenario"] = {"t_end": float(t_end)}
+    if warm_start(loading, dg_ratio):
+        raw["scenario"]["lambda0"] = "equilibrium"
     raw["event"] = [{"t": 1.0, "action": "activate"},
                     {"t": float(t_end) / 2, "action": "scale", "target": f"load.Load{big}.G",
                      "factor": 1.25}]
     return raw
+
+
+def warm_start(loading: float, dg_ratio: float) -> bool:
+    """Whether the generated scenario starts the controller warm (``scenario.lambda0 =
+    "equilibrium"``): when at nominal voltage every DG carries at most its rating, ``loading /
+    dg_ratio <= 1`` (see the module docstring, The scenario)."""
+    return loading / dg_ratio <= 1.0
 
 
 def _ties(rng, parent: np.ndarray, label: np.ndarray, k: int) -> list[tuple[int, int]]:
