@@ -28,7 +28,8 @@ The statistics and their sources (docs/feeders.md cites each):
   when not given) times the region's load current at V_n, so at nominal load every DG runs at
   the same share ``1 / dg_ratio`` of its rating, and power flows stay local.
 - **DG filters.** R = 0.5 % of each DG's base impedance V_n / I_rated and L / R = 2 ms, so
-  that a large DG's filter drops as little as a small one's.
+  that a large DG's filter drops as little as a small one's (:func:`dcmg.importers.dg_filter`,
+  the import's default too).
 - **Voltage design.** The nominal flow (DG currents at the common share, constant-conductance
   loads) must keep every bus within ``drop_limit`` (3 % of V_n by default) of the DG buses' mean
   voltage, which the controller holds near the middle of its +-5 % band, with room for its
@@ -39,8 +40,26 @@ The statistics and their sources (docs/feeders.md cites each):
 
 Stressed grids on purpose: ``loading`` (> 1 loads every bus beyond what the design was made for)
 and ``dg_ratio`` (< 1 leaves the DGs short of the load). The design loop always uses the nominal
-loading, and the loading factor is applied afterwards. The scenario: control from t = 1 s, the
-largest load stepped x1.25 at half time.
+loading, and the loading factor is applied afterwards.
+
+**The scenario.** Control from t = 1 s, the largest load stepped x1.25 at half time. When the
+DGs carry at most their ratings (``loading / dg_ratio <= 1``: every unstressed grid) the
+controller starts warm, ``scenario.lambda0 = "equilibrium"``: lambda and zeta start at the
+nominal equilibrium, v at zero. From lambda = 0 instead, ``sigma(0)`` = 1 p.u. asks every DG
+for its whole rating (the design loads it to ``1 / dg_ratio``), every integrator winds up
+against the top of the band, and the case-study-4 leakages (alpha = 1e-11, B_v = 1e-5) take
+``tau / B_v`` = 1e4 s to unwind it. A stressed grid starts from lambda = 0: the equilibrium a
+warm start needs may not exist.
+
+**What is promised** (docs/feeders.md; tests/test_feeders.py checks it) for a grid that is not
+stressed (``loading <= 1``, ``dg_ratio >= 1``): (1) the nominal equilibrium has no saturated DG,
+every DG and bus voltage within the band, and a sharing spread below 1e-3; (2) the scenario's
+own run, at the default ``t_end`` of 10 s, has no DG saturated at any time after the
+activation, and a sharing spread below 1e-2 at ``t_end`` (the load step's disturbance decays
+with the consensus over many DGs: 1.2e-3 left at 10,000 buses). The DG voltages stay in the
+band by the controller's construction; the bus voltages in the run are not promised: after the
+load step the DGs hold their current set-points and the voltage level comes back only through
+the leakage B_v. Nothing is promised for a stressed grid.
 """
 
 from __future__ import annotations
@@ -52,7 +71,7 @@ import numpy as np
 
 from .case import require_number
 from .errors import InputError
-from .importers import Feeder, feeder_to_raw
+from .importers import Feeder, dg_filter, feeder_to_raw
 
 #: the largest feeder generate makes, and the most tie lines
 MAX_BUSES = 100_000
@@ -64,9 +83,6 @@ DEGREE_MIXTURE = ((0.85, 1.49, 0.65), (0.15, 4.42, 1.67))
 UTILIZATION_MEAN = 0.31
 #: per-bus load, fitted to Baran & Wu (1989): lognormal median [W], log-deviation; Q/P range
 LOAD_MEDIAN_W, LOAD_SIGMA, QP_RANGE = 75e3, 0.7, (0.3, 0.9)
-#: each DG's output filter: R as a fraction of its base impedance V_n / I_rated, and L / R [s]
-#: (the feeder import's 0.5 ohm and 1 mH have the same L / R)
-DG_FILTER_R_PU, DG_FILTER_L_OVER_R = 0.005, 2e-3
 #: the DG rating over the load current at V_n, drawn when not given (Baran & Wu as converted for
 #: case study 4: 1.59)
 DG_RATIO_RANGE = (1.3, 1.8)
@@ -247,7 +263,8 @@ def generate(buses: int, dgs: int, meshed: int = 0, seed: int = 0, t_end: float 
     seed : int
         Seed of every draw (the same seed gives the same feeder).
     t_end : float
-        Length of the scenario [s].
+        Length of the scenario [s] (control from 1 s, the load step at ``t_end / 2``; the run's
+        promise is checked at the default 10 s).
     V_n : float
         Nominal voltage [V].
     loading : float
@@ -265,7 +282,8 @@ def generate(buses: int, dgs: int, meshed: int = 0, seed: int = 0, t_end: float 
     Returns
     -------
     dict
-        The raw case (:func:`feeder_statistics` measures it).
+        The raw case (:func:`feeder_statistics` measures it). Its scenario starts the controller
+        warm unless the grid is stressed (:func:`warm_start`).
     """
     for name, val in (("buses", buses), ("dgs", dgs), ("meshed", meshed), ("seed", seed)):
         require_number(val, name, "generate", integer=True)
@@ -325,7 +343,7 @@ def generate(buses: int, dgs: int, meshed: int = 0, seed: int = 0, t_end: float 
     lengths = np.array(lengths)
     cond = conductor_table()
     util = np.clip(rng.exponential(UTILIZATION_MEAN, len(br)), 0.05, 0.9)
-    R_dg = DG_FILTER_R_PU * V_n / dg_I
+    R_dg, _ = dg_filter(V_n, dg_I)
     kind, parallel = _design(n, br, lengths, util, cond, dg_bus, dg_I, I_load, V_n, dg_ratio,
                              drop_limit, R_dg)
     Rkm = np.array([c["R_per_km"] for c in cond])
@@ -343,10 +361,6 @@ def generate(buses: int, dgs: int, meshed: int = 0, seed: int = 0, t_end: float 
     raw = feeder_to_raw(f, dg_list, comm="ring", name=f"synthetic{n}",
                         description=f"synthetic {kind_name} feeder, {n} buses, {dgs} DGs, seed "
                                     f"{seed}, loading {loading:g}, DG ratio {dg_ratio:g}")
-    by_bus = {int(b) + 1: float(r) for b, r in zip(dg_bus, R_dg, strict=True)}
-    for d in raw["dg"]:
-        r = by_bus[int(d["bus"][1:])]
-        d["R"], d["L"] = r, r * DG_FILTER_L_OVER_R
     # communication between the DGs of neighbouring regions (the links a planner lays along
     # the feeder), which also keeps the graph's algebraic connectivity from collapsing as a ring
     # of many DGs would
@@ -357,10 +371,19 @@ def generate(buses: int, dgs: int, meshed: int = 0, seed: int = 0, t_end: float 
         raw["communication"] = {"links": [[f"DG{a + 1}", f"DG{b + 1}"] for a, b in pairs]}
     big = int(np.argmax(P)) + 1
     raw["scenario"] = {"t_end": float(t_end)}
+    if warm_start(loading, dg_ratio):
+        raw["scenario"]["lambda0"] = "equilibrium"
     raw["event"] = [{"t": 1.0, "action": "activate"},
                     {"t": float(t_end) / 2, "action": "scale", "target": f"load.Load{big}.G",
                      "factor": 1.25}]
     return raw
+
+
+def warm_start(loading: float, dg_ratio: float) -> bool:
+    """Whether the generated scenario starts the controller warm (``scenario.lambda0 =
+    "equilibrium"``): when at nominal voltage every DG carries at most its rating, ``loading /
+    dg_ratio <= 1`` (see the module docstring, The scenario)."""
+    return loading / dg_ratio <= 1.0
 
 
 def _ties(rng, parent: np.ndarray, label: np.ndarray, k: int) -> list[tuple[int, int]]:
