@@ -9,9 +9,9 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from dcmg.events import case_windows
+from dcmg.events import case_windows, normal_operation
 from dcmg.model import Model
-from dcmg.steady import network_steady_state, with_lambda_star
+from dcmg.steady import equilibrium_of, network_steady_state, with_lambda_star
 
 
 def run_solve_ivp(case, t_eval, method="BDF", rtol=1e-6, atol=1e-6, analytic_jac=False,
@@ -53,13 +53,20 @@ def cvode_available() -> bool:
 
 
 def _window_loop(case, t_eval, t_end, solve):
-    """The scenario window by window; ``solve(model, y0, start, end, t_out)`` returns
+    """The scenario window by window, started as ``dcmg.simulate`` starts it (``scenario.start``
+    and ``scenario.lambda0``); ``solve(model, y0, start, end, t_out)`` returns
     ``(Y at t_out, y at end, stats)``. Returns ``(Y at t_eval, stats summed, wall time)``."""
     case = with_lambda_star(case)
-    net, ctrl = case.network, case.controller
+    net, ctrl, scen = case.network, case.controller, case.scenario
     wins = case_windows(case)
-    t_end = case.scenario.t_end if t_end is None else t_end
-    y = network_steady_state(Model(net, ctrl, wins[0].op.replace(control_on=False)))
+    t_end = scen.t_end if t_end is None else t_end
+    warm = scen.start == "equilibrium" or scen.lambda0 == "equilibrium"
+    y_eq = equilibrium_of(Model(net, ctrl, normal_operation(case)))["y"] if warm else None
+    if scen.start == "equilibrium":
+        y = y_eq.copy()
+    else:
+        y = network_steady_state(Model(net, ctrl, wins[0].op.replace(control_on=False)))
+    started = False
     Ys, st = [], {}
     t0 = time.perf_counter()
     for w in wins:
@@ -69,6 +76,11 @@ def _window_loop(case, t_eval, t_end, solve):
         m = Model(net, ctrl, w.op)
         lay = m.layout
         y = y.copy()
+        if scen.lambda0 == "equilibrium" and w.op.control_on and not started:
+            fam = ctrl.nested_family            # lambda, zeta from the equilibrium at activation
+            y[lay.lam] = np.where(fam, y_eq[lay.lam], y[lay.lam])
+            y[lay.zeta] = np.where(fam, y_eq[lay.zeta], y[lay.zeta])
+        started = started or w.op.control_on
         y[lay.I_G][~w.op.dg_on] = 0.0
         y[lay.I_E][~w.op.line_on] = 0.0
         if lay.n_cv:                      # an averaged converter is off with its DG
