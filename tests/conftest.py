@@ -62,3 +62,16 @@ def paper4_raw():
 @pytest.fixture(scope="session")
 def paper4_cases():
     return {s: load_case("paper4", scheme=s) for s in SCHEMES}
+
+
+def random_grid(n_bus: int, extra: int, seed: int):
+    """A random connected grid of ``n_bus`` buses (a random tree plus ``extra`` chords), DGs on a
+    random subset of the buses, a path communication graph: ``(raw, lines, dg_buses)``."""
+    rng = np.random.default_rng(seed)
+    lines = [(k, int(rng.integers(0, k))) for k in range(1, n_bus)]
+    for _ in range(extra if n_bus > 1 else 0):
+        a, b = rng.choice(n_bus, 2, replace=False)
+        lines.append((int(b), int(a)))
+    dg_buses = sorted(rng.choice(n_bus, int(rng.integers(1, n_bus + 1)), replace=False).tolist())
+    comm = [(i, i + 1) for i in range(len(dg_buses) - 1)]
+    return grid_raw(n_bus, lines, dg_buses, comm=comm, seed=seed), lines, dg_buses

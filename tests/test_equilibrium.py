@@ -6,15 +6,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import dcmg
-from dcmg import control, steady
+from dcmg import control
 from dcmg.errors import NonUniqueEquilibrium
 from dcmg.events import operating_at
 from dcmg.integrate import Options, integrate_window
 from dcmg.model import Model
 from dcmg.steady import p_of_v, v_of_p
 
-from .conftest import case_of
-from .test_physics import _random_grid
+from .conftest import case_of, random_grid
 
 
 def test_scheme4_optimal_sharing(paper4_cases):
@@ -146,7 +145,7 @@ def test_random_grid_equilibria_satisfy_kcl(n_bus, seed):
 
 
 def _sum_bounds_from_tables(raw: dict, case) -> tuple[float, float]:
-    """Extremes of sum_i I_G,i / I_rated,i over DG outputs in [V_min, V_max], by nodal analysis
+    """Extremes of sum_i I_G,i / I_rated,i over DG outputs in V* +- (D1 + D2), by nodal analysis
     of the raw tables (independent of dcmg's model): each DG a source u_i behind R_i, loads G and
     I_cte, lines R; I_G,i = (u_i - V_k) / R_i with V = Y^-1 (sum_i u_i / R_i e_k - I_cte)."""
     buses = [b["name"] for b in raw["bus"]]
@@ -192,7 +191,7 @@ def test_an_equilibrium_obeys_the_sum_rule_and_its_absence_is_told_at_once(n_bus
     every equilibrium found satisfies the rule with the sum inside the extremes computed from the
     tables, and where the extremes exclude the rule the solve says so at once (no Jacobian
     evaluated)."""
-    raw, _, _ = _random_grid(n_bus, extra, seed)
+    raw, _, _ = random_grid(n_bus, extra, seed)
     for ld in raw["load"]:
         ld["G"] *= 10.0**log_load
         ld["I_cte"] *= 10.0**log_load
@@ -202,13 +201,13 @@ def test_an_equilibrium_obeys_the_sum_rule_and_its_absence_is_told_at_once(n_bus
     top, bottom = float(np.sum(1 + phi)), float(np.sum(1 - phi))
     hopeless = s_min >= top or s_max <= bottom
     calls = []
-    fun_jac = steady._System.fun_jac
+    jac = Model.jac
 
-    def counted(self, z):
+    def counted(self, t, y):
         calls.append(1)
-        return fun_jac(self, z)
+        return jac(self, t, y)
 
-    steady._System.fun_jac = counted
+    Model.jac = counted
     try:
         eq = dcmg.equilibrium(case)
     except NonUniqueEquilibrium:
@@ -218,7 +217,7 @@ def test_an_equilibrium_obeys_the_sum_rule_and_its_absence_is_told_at_once(n_bus
             assert "no equilibrium: the load" in str(e) and not calls
         return
     finally:
-        steady._System.fun_jac = fun_jac
+        Model.jac = jac
     assert not hopeless
     total = float(np.sum(eq.block("I_G") / case.network.I_rated))
     sigma = control.sigma(eq.block("lambda"), case.controller.K_I, case.controller.D_I)
@@ -232,9 +231,8 @@ def test_a_hopeless_load_fails_fast_with_the_reason(monkeypatch):
     of solver work before ending in the same answer)."""
     case = dcmg.load_case("ieee33", overrides={"load.Load30.G": 1.0})
     calls = []
-    fun_jac = steady._System.fun_jac
-    monkeypatch.setattr(steady._System, "fun_jac",
-                        lambda self, z: (calls.append(1), fun_jac(self, z))[1])
+    jac = Model.jac
+    monkeypatch.setattr(Model, "jac", lambda self, t, y: (calls.append(1), jac(self, t, y))[1])
     with pytest.raises(dcmg.SolverError, match="no equilibrium: the load needs"):
         dcmg.equilibrium(case)
     assert not calls

@@ -227,6 +227,33 @@ def test_constant_power_branch_ends_at_the_fold_below_the_nose_threshold(P):
     assert eq.loadability_end.startswith("fold")
 
 
+def test_fold_is_told_when_the_set_point_range_is_just_above_the_fold_current():
+    """I_rated = 12.5 A (set-points up to 25 A) against the fold current E / (2 R) = 24 A: the
+    branch still ends at the fold, P_max = E^2 / (4 R), and is labelled so (not a solver stall)."""
+    raw = nested_cpl(500.0, 14.4)
+    raw["dg"][0]["I_rated"] = 12.5
+    eq = dcmg.equilibrium(case_of(raw))
+    assert eq.loadability * 500.0 == pytest.approx(E_NESTED**2 / (4 * R_NESTED), rel=1e-3)
+    assert eq.loadability_end.startswith("fold")
+
+
+def test_an_equilibrium_the_linear_stand_in_misses_is_found_and_its_limit_is_the_set_points():
+    """100 W with I_rated = 4.28 A and phi = 0.5: the load's conductance at V_n would draw too
+    little current for the set-points' lower end (0.5 p.u.), so the continuation's linear start
+    has no equilibrium, but the grid has one: V = (E + sqrt(E^2 - 4 P R)) / 2 at u = V*. Its
+    branch ends where the set-points reach their top, (1 + phi) I_rated = I_top, at
+    P = I_top (E - R I_top)."""
+    raw = nested_cpl(100.0, 33.6)
+    raw["dg"][0]["I_rated"] = 4.28
+    raw["controller"]["phi"] = 0.5
+    eq = dcmg.equilibrium(case_of(raw))
+    V = (E_NESTED + np.sqrt(E_NESTED**2 - 4 * 100.0 * R_NESTED)) / 2
+    assert eq.block("V_N")[1] == pytest.approx(V, rel=1e-6) and eq.constant_power["served"]
+    I_top = 1.5 * 4.28
+    assert eq.loadability * 100.0 == pytest.approx(I_top * (E_NESTED - R_NESTED * I_top), rel=2e-3)
+    assert eq.loadability_end.startswith("set-point range")
+
+
 def test_served_demand_ends_at_the_threshold_not_in_the_conductance_regime():
     """400 W served as constant power, threshold 33.6 V above the nose: the branch's end is the
     bus reaching V_P (the conductance regime beyond it is not the constant-power branch)."""

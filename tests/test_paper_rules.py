@@ -317,7 +317,7 @@ def test_saturated_means_one_thing_in_simulate_and_in_the_report():
 def test_headline_lists_what_reproduces_beside_the_failures():
     """The conclusion names the key claims that reproduce (their plain-language summary, else the
     paper's words) beside the findings of those that do not."""
-    from dcmg.paper.report import _conclusion
+    from dcmg.paper.report import conclusion_html
 
     cl = [Claim("ok_key", "CS1", "Sec. X", "the paper says A", "r", "m", REPRODUCED, key=True,
                 summary="A holds: measured so."),
@@ -327,7 +327,7 @@ def test_headline_lists_what_reproduces_beside_the_failures():
     h = headline(cl)
     assert h.reproduced == [("ok_key", "A holds: measured so."),
                             ("ok_plain", "the paper says B (Sec. Y)"), ("ok_minor", "C (w)")]
-    html = _conclusion(types.SimpleNamespace(headline=h))
+    html = conclusion_html(types.SimpleNamespace(headline=h))
     assert "What reproduces" in html and "A holds: measured so." in html and "D fails." in html
     assert html.index("ok_key") < html.index("ok_minor")            # the key claims first
 
@@ -337,6 +337,7 @@ def _fake_probe(reached, rate, over, v_peak, i_peak):
     n = reached.size
     return types.SimpleNamespace(
         samples=n, reached=reached, eig_rate=rate, overshoot=np.full(n, over),
+        t=np.geomspace(1e-4, min(10.0 / rate, 1e7), 50),
         peaks={"v": np.full(n, v_peak), "I_G": np.full(n, i_peak)},
         metrics=lambda: {"reached": int(reached.sum()), "samples": n, "failed": 0,
                          "rate_median": rate, "overshoot_max": over})
@@ -372,10 +373,16 @@ def test_hedged_claims_are_marked_and_scored_as_possibilities():
     by = {c.id: c for c in intro.claims(data, ctx)}
     lim = by["intro_average_voltage_limits"]
     assert lim.hedged and by["intro_average_voltage"].hedged and "hedge" in lim.rule
-    outside = False                     # recomputed from the secondary control's trajectories
+    outside, contained = False, True    # recomputed from the trajectories
     for name in intro.GRIDS:
-        tr = data["compare"][name].runs["secondary"]
+        runs = data["compare"][name].runs
+        tr = runs["secondary"]
         c = tr.case.controller
-        on = tr.dg_on & np.array([w.op.control_on for w in tr.windows])[tr.window_index][:, None]
+        counted = np.array([w.op.control_on and not any("activation" in e.describe()
+                                                         for e in w.events)
+                            for w in tr.windows])[tr.window_index]
+        on = tr.dg_on & counted[:, None]
         outside |= bool(np.any(on & ((tr.u < c.V_min) | (tr.u > c.V_max))))
-    assert (lim.verdict == REPRODUCED) == outside
+        nested = runs["nested"]
+        contained &= bool(np.all(~nested.dg_on | ((nested.u >= c.V_min) & (nested.u <= c.V_max))))
+    assert (lim.verdict == REPRODUCED) == (outside and contained)

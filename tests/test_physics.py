@@ -12,7 +12,7 @@ from dcmg.model import Model
 from dcmg.operating import Operating
 from dcmg.steady import network_steady_state
 
-from .conftest import case_of, grid_raw
+from .conftest import case_of, grid_raw, random_grid
 from .test_jacobian import random_state
 
 
@@ -35,23 +35,12 @@ def stored_rate(m, y):
             + np.sum(net.C * y[lay.V_N] * f[lay.V_N]))
 
 
-def _random_grid(n_bus, extra, seed):
-    rng = np.random.default_rng(seed)
-    lines = [(k, int(rng.integers(0, k))) for k in range(1, n_bus)]
-    for _ in range(extra if n_bus > 1 else 0):
-        a, b = rng.choice(n_bus, 2, replace=False)
-        lines.append((int(b), int(a)))
-    dg_buses = sorted(rng.choice(n_bus, int(rng.integers(1, n_bus + 1)), replace=False).tolist())
-    comm = [(i, i + 1) for i in range(len(dg_buses) - 1)]
-    return grid_raw(n_bus, lines, dg_buses, comm=comm, seed=seed), lines, dg_buses
-
-
 @settings(max_examples=40, deadline=None)
 @given(st.integers(1, 8), st.integers(0, 4), st.integers(0, 10_000))
 def test_power_balance_identity_random_grids(n_bus, extra, seed):
     """dE/dt = sum u I_G - losses at any state: checks every sign of the incidence matrices."""
     rng = np.random.default_rng(seed)
-    raw, _, _ = _random_grid(n_bus, extra, seed)
+    raw, _, _ = random_grid(n_bus, extra, seed)
     case = case_of(raw)
     m = Model(case.network, case.controller, Operating.base(case.network))
     y = random_state(m, rng, saturated=bool(seed % 2))
@@ -134,7 +123,7 @@ def test_band_report_closed_form():
 def test_kcl_and_ohm_at_every_equilibrium_of_random_grids(n_bus, extra, seed):
     """At any equilibrium of a random grid, from the case's own tables (not the model's matrices):
     Ohm's law on every line and DG filter, and KCL at every bus."""
-    raw, lines, dg_buses = _random_grid(n_bus, extra, seed)
+    raw, lines, dg_buses = random_grid(n_bus, extra, seed)
     case = case_of(raw)
     try:
         eq = dcmg.equilibrium(case)
@@ -164,7 +153,7 @@ def test_the_source_free_network_is_passive(n_bus, extra, seed):
     """With the sources off (u = 0, no constant-current loads) the stored energy
     E = 1/2 (sum L I^2 + sum C V^2) can only fall: dE/dt = -sum R I^2 - sum G V^2 <= 0, at any
     state of any grid."""
-    raw, _, _ = _random_grid(n_bus, extra, seed)
+    raw, _, _ = random_grid(n_bus, extra, seed)
     for ld in raw["load"]:
         ld["I_cte"] = 0.0
     case = case_of(raw)

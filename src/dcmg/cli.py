@@ -522,9 +522,10 @@ def probe_cmd(case, scheme, sets, samples, box, seed, t_end, reach_tol, no_certi
                f"largest overshoot {m['overshoot_max']:.3g}x the initial distance")
     if m["certificate_passed"] is not None:
         click.echo(f"  certificate: {'passed' if m['certificate_passed'] else 'not passed'} "
-                   f"(Assumption 4 {m['assumption4']}); Theorem 2 rate {m['certificate_rate']:.3g} "
-                   f"1/s globally, {m['certificate_rate_at_equilibrium']:.3g} 1/s at the "
-                   "equilibrium")
+                   f"(Assumption 4 {m['assumption4']}); Theorem 2's fast-subsystem "
+                   f"(boundary-layer) rate {m['certificate_rate']:.3g} 1/s over the lambda set, "
+                   f"{m['certificate_rate_at_equilibrium']:.3g} 1/s at the equilibrium: not a rate "
+                   "of the whole loop (compare the slowest rate above)")
     click.echo(f"results in {out}/ (probe.json, samples.csv, distance.csv, probe.png)")
 
 
@@ -837,7 +838,8 @@ def certify_cmd(case, scheme, sets, lambda_min, lambda_max, points, samples, no_
     click.echo(f"  Theorem 2 bounds: nu = {b['nu']:.3g}, Phi = {b['Phi']:.3g}, gamma = {b['gamma']:.3g}, "
                f"rate = {b['rate']:.3g} (at the equilibrium: nu = {b['at_equilibrium']['nu']:.3g}, "
                f"Phi = {b['at_equilibrium']['Phi']:.3g}, rate = {b['at_equilibrium']['rate']:.3g}); "
-               "the verdict covers Assumptions 1, 2 and 4, the bounds are reported beside it")
+               "the rate is the fast (boundary-layer) subsystem's, not the whole loop's; the "
+               "verdict covers Assumptions 1, 2 and 4, the bounds are reported beside it")
     cv = d.get("converter")
     if cv:
         dr = cv["duty_range"]

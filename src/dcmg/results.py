@@ -78,6 +78,9 @@ def output_quantities(network, select=None) -> list[str]:
                    if lacking else "not a quantity or group")
             raise InputError(f"output selection {n!r}: {why} (one of: all, "
                              f"{', '.join(OUTPUT_GROUPS)}, {', '.join(have)})")
+    if not want:
+        raise InputError(f"output selection {select!r:.80}: this case has none of these "
+                         f"quantities (it has: {', '.join(have)})")
     return [q for q in have if q in want]
 
 
@@ -455,17 +458,21 @@ class Equilibrium:
                 f"the threshold V_P (e.g. {worst['load']}'s bus at {worst['V']:.4g} V < V_P = "
                 f"{worst['V_P']:.4g} V), where a load draws the conductance P / V_P^2; the loads "
                 f"draw {cp['drawn_W']:.6g} W")
-        lim = self.loadability
+        lim, end = self.loadability, self.loadability_end or ""
+        drawn = cp.get("limit_drawn_W")
+        there = (f", of which the loads draw {drawn:.6g} W there" if drawn is not None
+                 and abs(drawn - (lim or 0) * cp["demand_W"]) > 1e-6 * cp["demand_W"] else "")
+        bound = "at least" if end.startswith("solver stall") else "at most"
         if lim is None:
-            out.append("loadability limit: not computed")
+            out.append(f"loadability limit: {end or 'not computed'}")
         elif lim == float("inf"):
             out.append(f"loadability limit: beyond {LOADABILITY_MAX:g}x the constant power")
         elif lim < 1.0:
-            out.append(f"as constant power the grid can serve at most {lim:.4g}x the demand "
-                       f"({lim * cp['demand_W']:.6g} W): {self.loadability_end}")
+            out.append(f"as constant power the grid can serve {bound} {lim:.4g}x the demand "
+                       f"({lim * cp['demand_W']:.6g} W demanded{there}): {end}")
         else:
-            out.append(f"loadability limit {lim:.4g}x the constant power (margin "
-                       f"{100 * (lim - 1):.3g} %): {self.loadability_end}")
+            out.append(f"loadability limit {lim:.4g}x the constant power ({lim * cp['demand_W']:.6g}"
+                       f" W demanded{there}; margin {100 * (lim - 1):.3g} %): {end}")
         out.append(f"equilibrium: {self.branch}")
         return out
 

@@ -406,7 +406,10 @@ def _initial_guess(model: Model) -> np.ndarray:
 def solve_equilibrium(model: Model, y0: np.ndarray | None = None, tol: float = 1e-9,
                       check_unique: bool = True, settle: bool = True) -> dict:
     """Solve ``rhs(y) = 0`` over the free states of ``model`` (``settle``: when Newton stalls,
-    retry from the state the closed loop settles to, a time integration).
+    retry from the state the closed loop settles to, a time integration). ``check_unique``: the
+    uniqueness tests and the certain-infeasibility test before the solve
+    (:func:`_certainly_infeasible`), off for the internal solves on stand-in models (the
+    continuation's linear start), whose answers are not the user's grid's.
 
     Returns a dict with ``y``, ``residual`` (max abs unscaled RHS), ``residual_scaled``,
     ``nfev``, ``method``, ``sigma_min`` (smallest singular value of the scaled Jacobian relative to
@@ -415,9 +418,9 @@ def solve_equilibrium(model: Model, y0: np.ndarray | None = None, tol: float = 1
     sysm = _System(model)
     if check_unique:
         _structural_uniqueness(model)
-    why = _certainly_infeasible(model)
-    if why:
-        raise SolverError(f"no equilibrium: {why}")
+        why = _certainly_infeasible(model)
+        if why:
+            raise SolverError(f"no equilibrium: {why}")
     y0 = _initial_guess(model) if y0 is None else np.asarray(y0, float)
     z0 = sysm.z_of_state(y0)
     solve = _newton_sparse if z0.size > DENSE_MAX else _root_dense
@@ -560,7 +563,10 @@ def _from_conductance(model: Model, tol: float):
     """The point continued along :func:`power_homotopy` from the loads' equivalent conductance at
     V_n to their constant power: ``(s, y, reached)``."""
     solve, robust = _branch_solvers(tol)
-    y0 = solve_equilibrium(power_homotopy(model, 0.0), tol=tol, check_unique=False)["y"]
+    try:
+        y0 = solve_equilibrium(power_homotopy(model, 0.0), tol=tol, check_unique=False)["y"]
+    except SolverError:         # the linear stand-in has no equilibrium: no branch to follow
+        return 0.0, None, False
     return continue_power(model, y0, 1.0, solve, fallback=robust, model_at=power_homotopy)
 
 
@@ -582,10 +588,7 @@ def _light_start(model: Model, tol: float):
     Returns ``(f, y)`` or None."""
     f = 0.1
     for _ in range(8):
-        try:
-            s, y, done = _from_conductance(scaled_power(model, f), tol)
-        except SolverError:
-            done = False
+        s, y, done = _from_conductance(scaled_power(model, f), tol)
         if done and not _leaves_regime(model, y):
             return f, y
         f *= 0.25
@@ -606,8 +609,9 @@ def constant_power_capacity(model: Model, tol: float = 1e-9) -> dict | None:
         return None
     f0, y0 = start
     s, y, reached, info = _constant_power_end(model, y0, f0, 1.0, tol)
-    end = None if reached else _branch_end(model, s, y, info, tol)
-    return {"factor": float(s), "end": end, "reached": reached, "y": y}
+    end = None if reached else _branch_end(model, s, y, info, tol, (f0, y0))
+    drawn = float(np.sum(constant_power_loads(scaled_power(model, s), y)["drawn"]))
+    return {"factor": float(s), "end": end, "reached": reached, "y": y, "drawn_W": drawn}
 
 
 def _capacity_sentence(model: Model, cap: dict | None) -> str:
@@ -615,8 +619,10 @@ def _capacity_sentence(model: Model, cap: dict | None) -> str:
     if cap is None:
         return "no point of the constant-power branch was found even at a light load"
     P = float(np.sum(model.op.P_on))
-    return (f"as constant power the grid can serve at most {cap['factor']:.4g}x the demand "
-            f"({cap['factor'] * P:.6g} W of {P:.6g} W; {cap['end']})")
+    bound = "at least" if (cap["end"] or "").startswith("solver stall") else "at most"
+    return (f"as constant power the grid can serve {bound} {cap['factor']:.4g}x the demand "
+            f"({cap['factor'] * P:.6g} W of {P:.6g} W, of which the loads draw "
+            f"{cap['drawn_W']:.6g} W there; {cap['end']})")
 
 
 def solve_equilibrium_cpl(model: Model, tol: float = 1e-9, margin: bool = True) -> dict:
@@ -637,16 +643,30 @@ def solve_equilibrium_cpl(model: Model, tol: float = 1e-9, margin: bool = True) 
     power (saying how much of it the grid can serve as constant power).
     """
     s, y, done = _from_conductance(model, tol)
+    how = ("the high-voltage equilibrium, continued from the loads' equivalent conductance at V_n "
+           "(with constant-power loads other equilibria generally exist too)")
+    if not done:                # the linear stand-in, or its branch, fails: a direct solve
+        try:
+            y1 = solve_equilibrium(model, tol=tol, check_unique=False)["y"]
+        except SolverError:
+            y1 = None
+        if y1 is not None and not _leaves_regime(model, y1):
+            y, done = y1, True
+            how = ("an equilibrium found by a direct solve from the network's steady state under "
+                   "u = V* (the branch continued from the loads' equivalent conductance at V_n "
+                   "does not reach it; with constant-power loads other equilibria generally exist "
+                   "too)")
     cap = None
     if not done or _leaves_regime(model, y):
         cap = constant_power_capacity(model, tol) if (margin or not done) else None
         if cap is not None and cap["reached"]:
             y, done = cap["y"], True      # the constant-power branch reaches the demand itself
     if not done:
+        where = (f"the equilibrium branch ends at s = {s:.4g} of the way" if y is not None else
+                 "the grid has no equilibrium even then")
         raise SolverError(
             f"no equilibrium at the loads' nominal constant power: continued from their "
-            f"equivalent conductance at V_n, the equilibrium branch ends at s = {s:.4g} of the "
-            f"way; {_capacity_sentence(model, cap)}")
+            f"equivalent conductance at V_n, {where}; {_capacity_sentence(model, cap)}")
     sol = solve_equilibrium(model, y0=y, tol=tol)
     cp = constant_power_loads(model, sol["y"])
     served = bool(np.all(cp["served"]))
@@ -663,12 +683,17 @@ def solve_equilibrium_cpl(model: Model, tol: float = 1e-9, margin: bool = True) 
         s_star, y_star, reached, info = _constant_power_end(model, sol["y"], 1.0, LOADABILITY_MAX,
                                                             tol, leap=0.01)
         sol["loadability"] = float("inf") if reached else float(s_star)
-        sol["loadability_end"] = None if reached else _branch_end(model, s_star, y_star, info, tol)
+        sol["loadability_end"] = None if reached else _branch_end(model, s_star, y_star, info, tol,
+                                                                  (1.0, sol["y"]))
+        sol["constant_power"]["limit_drawn_W"] = (None if reached else float(np.sum(
+            constant_power_loads(scaled_power(model, s_star), y_star)["drawn"])))
     elif margin and cap is not None:
         sol["loadability"], sol["loadability_end"] = cap["factor"], cap["end"]
-    sol["branch"] = ("the high-voltage equilibrium, continued from the loads' equivalent "
-                     "conductance at V_n (with constant-power loads other equilibria generally "
-                     "exist too)")
+        sol["constant_power"]["limit_drawn_W"] = cap["drawn_W"]
+    elif margin:
+        sol["loadability_end"] = ("no light-load point of the constant-power branch was found: "
+                                  "the limit is unknown")
+    sol["branch"] = how
     return sol
 
 
@@ -692,14 +717,16 @@ def _voltage_elasticity(model: Model, s: float, y: np.ndarray) -> float:
     return e if np.isfinite(e) else float("inf")
 
 
-def _branch_end(model: Model, s: float, y: np.ndarray, info: dict, tol: float) -> str:
+def _branch_end(model: Model, s: float, y: np.ndarray, info: dict, tol: float,
+                start: tuple[float, np.ndarray]) -> str:
     """What ends the constant-power branch at ``s``: ``threshold`` (a load's bus reaches its
     ``V_P``, below which the load is a conductance), ``set-point range`` (the nested DGs' current
     set-points at the top of their range: the factor rises to a limit as lambda grows without
     bound, the branch does not fold back), ``fold`` (the nose of the power-voltage curve: the
     bus voltages' sensitivity to the load grows like ``(s_fold - s)^(-1/2)``, so at the end it is
-    more than 3 times its value 1 % earlier on the branch) or ``solver stall`` (none of these:
-    ``s`` is then a lower bound of the limit). The label comes first, before a colon."""
+    more than 3 times its value 1 % earlier on the branch, or, where no point can be solved
+    there, at the branch's ``start``) or ``solver stall`` (none of these: ``s`` is then a lower
+    bound of the limit). The label comes first, before a colon."""
     if info.get("stopped"):
         cp = constant_power_loads(model, y)
         k = int(np.argmin(cp["V"] - cp["V_P"]))
@@ -716,12 +743,17 @@ def _branch_end(model: Model, s: float, y: np.ndarray, info: dict, tol: float) -
                 "(1 + phi p.u.); the factor rises to this limit as lambda grows without bound "
                 "(the branch does not fold back)")
     e_end = _voltage_elasticity(model, s, y)
-    y_back = _solve_network(scaled_power(model, 0.99 * s), y, tol)
-    e_back = _voltage_elasticity(model, 0.99 * s, y_back) if y_back is not None else np.nan
-    if e_end > 3.0 * e_back:
+    solve, robust = _branch_solvers(tol)
+    m_back = scaled_power(model, 0.99 * s)
+    y_back = solve(m_back, y)
+    if y_back is None:
+        y_back = robust(m_back, y)
+    s_ref, y_ref = (0.99 * s, y_back) if y_back is not None else start
+    if e_end > 3.0 * _voltage_elasticity(model, s_ref, y_ref):
         return "fold: the nose of the power-voltage curve (the Jacobian becomes singular)"
-    return ("solver stall: the branch goes on but Newton-type solves stall (a DG deep in "
-            "saturation with a tiny alpha); the limit is above this value")
+    return ("solver stall: the continuation stopped with no fold, threshold or set-point limit "
+            "in sight (Newton-type solves can stall there, e.g. next to a DG deep in saturation "
+            "with a tiny alpha); the limit is above this value")
 
 
 def _settled_state(model: Model, y0: np.ndarray) -> np.ndarray | None:
@@ -802,7 +834,7 @@ def _certainly_infeasible(model: Model) -> str:
     c0 = base.c.copy()
     c0[lay.I_G] = 0.0                               # u enters the I_G rows as u / L_G
     rhs[:, 0] = c0[free]
-    rhs[rows, 1 + np.arange(idx.size)] = base._iLG[idx]
+    rhs[rows, 1 + np.arange(idx.size)] = 1.0 / net.L_dg[idx]
     try:
         with np.errstate(all="ignore"):
             X = -spla.splu(base.A.tocsc()[free][:, free]).solve(rhs)
@@ -820,12 +852,14 @@ def _certainly_infeasible(model: Model) -> str:
     n = idx.size
     if s_min >= top:
         return (f"the load needs the {n} connected DGs' per-unit currents to sum to at least "
-                f"{s_min:.4g} with every DG output anywhere in its band, above the most their "
+                f"{s_min:.4g} with every DG output anywhere in its range V* +- (D1 + D2), above "
+                "the most their "
                 f"current set-points can sum to, sum(K_I + D_I) = {top:.4g} (with B_lambda = 0 "
                 "the two sums are equal at an equilibrium)")
     if s_max <= bottom:
         return (f"the load takes the {n} connected DGs' per-unit currents to a sum of at most "
-                f"{s_max:.4g} with every DG output anywhere in its band, below the least their "
+                f"{s_max:.4g} with every DG output anywhere in its range V* +- (D1 + D2), below "
+                "the least their "
                 f"current set-points can sum to, sum(K_I - D_I) = {bottom:.4g} (with B_lambda = "
                 "0 the two sums are equal at an equilibrium)")
     return ""

@@ -181,7 +181,10 @@ def claims(data: dict, ctx: Context) -> list[Claim]:
     def a4_claim(s, paper, holds_expected, key=False, hedge=""):
         cert = certs[s]
         a4 = cert.assumption4
-        ok = a4["passed"] if holds_expected else a4["verdict"] == "fails"
+        if hedge:       # a possibility: only a counterexample refutes it
+            ok = a4["verdict"] != "fails"
+        else:
+            ok = a4["passed"] if holds_expected else a4["verdict"] == "fails"
         search = ("over the lambda box [-2, 2]^4 (consensus line, one-DG sweeps, random samples and "
                   "a worst-case search")
         if hedge:       # the paper states a possibility: scored as one

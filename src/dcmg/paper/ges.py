@@ -56,19 +56,22 @@ def evidence(data: dict) -> str:
     v_s, v_peak = _peak(probes, "v")
     i_s, i_peak = _peak(probes, "I_G")
     box = DEFAULT_BOX
-    every = "every one" if reached == n else f"{reached}"
-    return (f"Empirically the global claim holds where it was probed: {every} of {n} random "
-            f"initial states ({data['samples']} per scheme, {', '.join(map(_scheme, probes))}), "
-            f"drawn up to {box['I']:g} rating from equilibrium in every current, "
-            f"{box['V']:g} V_n in every bus voltage and {box['lambda']:g} p.u. in lambda and zeta, "
-            f"{'reaches' if reached == 1 else 'reach'} the equilibrium. Convergence is slow: the "
-            f"slowest mode ({_scheme(slow_s)}) decays at {slow:.2g} 1/s, a time constant of "
-            f"{1.0 / slow / DAY:.2g} days, and every run lasts ten of its scheme's slowest time "
-            f"constants. The largest overshoot of the scaled distance to the equilibrium is "
+    lead = (f"every one of {n} random initial states" if reached == n else
+            f"{reached} of {n} random initial states")
+    verb = "reaches" if reached == n or reached == 1 else "reach"
+    t_end = max(float(p.t[-1]) for p in probes.values())
+    return (f"Empirically the global claim holds where it was probed: {lead} "
+            f"({data['samples']} per scheme, {', '.join(map(_scheme, probes))}), drawn up to "
+            f"{box['I']:g} rating from equilibrium in every current, {box['V']:g} V_n in every bus "
+            f"voltage, {box['v']:g} D in v and {box['lambda']:g} p.u. in lambda and zeta, "
+            f"{verb} the equilibrium. Convergence is slow: the slowest mode ({_scheme(slow_s)}) "
+            f"decays at {slow:.2g} 1/s, a time constant of {1.0 / slow / DAY:.2g} days; each run "
+            "lasts ten of its scheme's slowest time constants (at most 1e7 s; the longest here "
+            f"{t_end:.2g} s). The largest overshoot of the scaled distance to the equilibrium is "
             f"{over:.3g} times its initial value ({_scheme(over_s)}): the inner integrators wind "
-            f"up (v up to {v_peak:.3g} D from its equilibrium value, {_scheme(v_s)}) while the DG "
-            f"voltages stay in their band, and the DG currents swing up to {i_peak:.3g} ratings "
-            f"from equilibrium ({_scheme(i_s)}). This is evidence from "
+            f"up (v up to {v_peak:.3g} D from its equilibrium value, {_scheme(v_s)}; the DG "
+            "voltages cannot leave their band, tanh bounds them), and the DG currents swing up to "
+            f"{i_peak:.3g} ratings from equilibrium ({_scheme(i_s)}). This is evidence from "
             "sampled starts, not a proof.")
 
 

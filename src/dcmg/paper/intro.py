@@ -18,7 +18,15 @@ import numpy as np
 from ..analysis.compare import compare
 from ..analysis.equilibrium import equilibrium
 from ..errors import NonUniqueEquilibrium, SolverError
-from .claims import NEGLIGIBLE, NOT_REPRODUCED, REPRODUCED, SIGNIFICANT, Check, Claim
+from .claims import (
+    NEGLIGIBLE,
+    NOT_REPRODUCED,
+    REPRODUCED,
+    SIGNIFICANT,
+    Check,
+    Claim,
+    verdict_of_checks,
+)
 from .context import Context
 
 GRIDS = ("paper4", "ieee33")
@@ -118,9 +126,12 @@ def claims(data: dict, ctx: Context) -> list[Claim]:
         dev_hits.append(significant)
         lo_end, hi_end = _window_end_u(tr)
         steady_out = lo_end < c.V_min or hi_end > c.V_max
-        lo, hi = float(w.u_min.min()), float(w.u_max.max())
-        outside = float(w.u_outside_s.sum())
-        first = w[(w.u_min < c.V_min) | (w.u_max > c.V_max)]
+        # transients after the grid's events; the windows the controller's activation opens are
+        # left out (a transient of dcmg's start rule, not of average-voltage regulation)
+        ev = w[~w.events.astype(str).str.contains("activation")]
+        lo, hi = float(ev.u_min.min()), float(ev.u_max.max())
+        outside = float(ev.u_outside_s.sum())
+        first = ev[(ev.u_min < c.V_min) | (ev.u_max > c.V_max)]
         where = ", ".join(f"{r.start:g} s ({r.events})" for r in first.itertuples())
         transient_out = bool(lo < c.V_min or hi > c.V_max)
         lim_checks += [
@@ -128,8 +139,8 @@ def claims(data: dict, ctx: Context) -> list[Claim]:
                   f"u at the window ends in [{lo_end:.5g}, {hi_end:.5g}] V, band [{c.V_min:.5g}, "
                   f"{c.V_max:.5g}] V (margin {min(lo_end - c.V_min, c.V_max - hi_end):.3g} V)",
                   steady_out, counts=False),
-            Check(f"{name}: a DG voltage is outside the band at some time (steady state or "
-                  "transient)",
+            Check(f"{name}: ... in a transient after a grid event (the activation's window left "
+                  "out)",
                   f"u in [{lo:.5g}, {hi:.5g}] V; outside for {outside:.3g} s in all"
                   + (f", in the windows from {where}" if where else ""),
                   transient_out, counts=False)]
@@ -137,10 +148,10 @@ def claims(data: dict, ctx: Context) -> list[Claim]:
         margins[name] = min(lo_end - c.V_min, c.V_max - hi_end)
         nested = cmp.to_frame().loc["nested"]
         lim_checks.append(Check(
-            f"{name}: the paper's controller on the same events",
+            f"{name}: the paper's controller on the same events stays in the band",
             f"u in [{nested.u_min:.5g}, {nested.u_max:.5g}] V: "
             + ("inside the band" if nested.u_contained else "LEAVES the band"),
-            bool(nested.u_contained), counts=False))
+            bool(nested.u_contained)))
     rule_common = ("the distributed secondary control (Nasirian et al. 2015, dcmg's default "
                    "gains) on the paper's grids and events")
     v1 = REPRODUCED if any(dev_hits) else NOT_REPRODUCED
@@ -156,21 +167,29 @@ def claims(data: dict, ctx: Context) -> list[Claim]:
         study="INTRO", sim=True, hedged=True,
         reason="" if v1 == REPRODUCED else "; ".join(f"{ch.label} fails" for ch in dev_checks
                                                     if not ch.ok)))
-    v2 = REPRODUCED if any(lim_hits) else NOT_REPRODUCED
+    lim_checks.insert(0, Check(
+        "on one of the grids, under the secondary control: a DG voltage outside the band (one "
+        "instance shows the potential)", "yes" if any(lim_hits) else "no", any(lim_hits)))
+    v2 = verdict_of_checks(lim_checks)
+    avoided = all(ch.ok for ch in lim_checks if ch.counts and "paper's controller" in ch.label)
     out.append(Claim(
         "intro_average_voltage_limits", "INTRO", "Sec. I",
         "... potentially exceeding operational limits (which the paper's controller avoids)",
         f"a hedge ('potentially'), scored as the possibility it states: reproduced if, under "
-        f"{rule_common}, a DG voltage lies outside [V_min, V_max] on one of the grids at some "
-        "time with the controller on, at a steady state (the end of a window) or in a transient "
-        "(one instance shows the potential); the checks say which",
-        "; ".join(ch.measured for ch in lim_checks if "paper's controller" not in ch.label), v2,
-        checks=lim_checks, study="INTRO", sim=True, hedged=True,
-        reason="" if v2 == REPRODUCED else (
-            "at every time the DG voltages stay inside the band (steady-state margins "
-            + ", ".join(f"{n} {m:.3g} V" for n, m in margins.items())
-            + "): the deviations from the regulated average are smaller than D, the distance "
-            "from V* to a band edge")))
+        f"{rule_common}, a DG voltage lies outside [V_min, V_max] on one of the grids with the "
+        "controller on, at a steady state (the end of a window) or in a transient after a grid "
+        "event (one instance shows the potential; the windows opened by the controller's "
+        "activation are left out, their transient belongs to dcmg's start rule), and the paper's "
+        "controller stays in the band on the same events on both grids",
+        "; ".join(ch.measured for ch in lim_checks[1:] if "paper's controller" not in ch.label),
+        v2, checks=lim_checks, study="INTRO", sim=True, hedged=True,
+        reason="" if v2 == REPRODUCED else "; ".join(filter(None, [
+            "" if any(lim_hits) else (
+                "after every grid event the DG voltages stay inside the band (steady-state "
+                "margins " + ", ".join(f"{n} {m:.3g} V" for n, m in margins.items())
+                + "): the deviations from the regulated average are smaller than D, the "
+                "distance from V* to a band edge"),
+            "" if avoided else "the paper's controller leaves the band too"]))))
 
     checks = []
     for name in GRIDS:

@@ -93,7 +93,8 @@ def _kv_table(d: dict, key: str = "item", val: str = "value") -> str:
     return f"<table><tr><th>{key}</th><th>{val}</th></tr>{rows}</table>"
 
 
-def _conclusion(r) -> str:
+def conclusion_html(r) -> str:
+    """The page's opening conclusion (HTML) of the report ``r``."""
     h = r.headline
     parts = ["<div class='conclusion' id='conclusion'><h2 style='margin-top:.3em'>Conclusion</h2>",
              f"<p>{_e(h.summary())}</p>"]
@@ -205,7 +206,7 @@ def write_report(r, out, progress=None) -> list[Path]:
              "verdict; the paper's gaps are completed as documented in docs/model.md of the dcmg "
              "repository, and the sensitivity table shows how each unreproduced verdict moves "
              "under the other plausible completions.</p>",
-             _conclusion(r),
+             conclusion_html(r),
              f"<h2 id='claims'>Claims ({h.total})</h2>",
              f"<p>{h.counts[REPRODUCED]} {REPRODUCED}, {h.counts[NOT_REPRODUCED]} {NOT_REPRODUCED}, "
              f"{h.counts[NOT_CHECKABLE]} {NOT_CHECKABLE}. Where the paper speaks of several events "
