@@ -170,7 +170,10 @@ def test_per_link_override_and_bad_event(paper4_raw):
 
 # --- continuous delayed links and delay margins --------------------------------------------------
 
-from dcmg.analysis.delays import margin_of, rightmost_roots  # noqa: E402
+from scipy.special import lambertw  # noqa: E402
+
+from dcmg.analysis import delays  # noqa: E402
+from dcmg.analysis.delays import count_roots, margin_of, rightmost_roots  # noqa: E402
 
 
 def delayed_consensus_verdict(L):
@@ -215,6 +218,98 @@ def test_spectral_roots_converge_and_match_the_characteristic_equation():
     errs = [abs(rightmost_roots(A0, [A1], [d], N=N, k=1, refine=False)[0][0] - s)
             for N in (4, 8, 16)]
     assert errs[0] > errs[1] > errs[2] and errs[2] < 1e-8
+
+
+def scalar_roots(alpha, tau, branches=400):
+    """The characteristic roots of x' = -alpha x(t - tau), s + alpha exp(-s tau) = 0: s tau
+    exp(s tau) = -alpha tau, so s = W_k(-alpha tau) / tau on the branches k of Lambert's W (the
+    principal branch k = 0 gives the rightmost root)."""
+    return np.array([lambertw(-alpha * tau, k) / tau for k in range(-branches, branches + 1)])
+
+
+@pytest.mark.parametrize("alpha,tau,a", [(1.0, 1.0, -0.5), (1.0, 2.0, -1.0), (1.0, 2.0, -2.0),
+                                         (0.3, 10.0, -0.5), (0.3, 10.0, -0.05), (2.0, 0.5, -1.0),
+                                         (2.0, 0.5, -0.05)])
+def test_root_count_matches_lambert_w(alpha, tau, a):
+    """The argument-principle count of the roots right of Re s = a equals the number of Lambert-W
+    roots there (an independent closed form), from none to 142."""
+    ref = int(np.sum(scalar_roots(alpha, tau).real > a))
+    assert count_roots(np.zeros((1, 1)), [np.array([[-alpha]])], [tau], a) == ref
+
+
+def test_root_count_declines_an_unaffordable_line():
+    """A line where the delayed loop gain stays large up to high frequencies would need more
+    evaluations than allowed: the count says so (None) instead of guessing."""
+    assert count_roots(np.zeros((1, 1)), [np.array([[-0.3]])], [10.0], -2.0) is None
+
+
+@pytest.mark.parametrize("alpha,tau", [(1.0, 1.0), (1.2, 2.0), (0.3, 10.0)])
+def test_sparse_rightmost_roots_match_lambert_w(alpha, tau):
+    """The sparse search (shift-invert Arnoldi on the generator, checked by the count) returns
+    the Lambert-W rightmost roots, as the dense one does."""
+    ref = scalar_roots(alpha, tau)
+    ref = ref[np.argsort(-ref.real)][:4]                  # two conjugate pairs
+    for solver in ("sparse", "dense"):
+        info = {}
+        r, _ = rightmost_roots(np.zeros((1, 1)), [np.array([[-alpha]])], [tau], N=96, k=4,
+                               solver=solver, info=info)
+        assert info["solver"] == solver and info["verified"] is True
+        assert np.allclose(np.sort_complex(r), np.sort_complex(ref), rtol=1e-10, atol=1e-12)
+        assert np.all(np.abs(r + alpha * np.exp(-r * tau)) < 1e-12)
+
+
+def same_roots(r, q, rtol=1e-9):
+    """Equal up to the member of a conjugate pair a truncation to k roots keeps."""
+    r = r[np.lexsort((np.abs(r.imag), r.real))]
+    q = q[np.lexsort((np.abs(q.imag), q.real))]
+    return (np.allclose(r.real, q.real, rtol=rtol, atol=1e-12)
+            and np.allclose(np.abs(r.imag), np.abs(q.imag), rtol=rtol, atol=1e-12))
+
+
+def paper4_delayed(delay, **over):
+    c = dcmg.load_case("paper4", scheme="4", overrides=over or None)
+    _, m, y = delays.delayed_model(c, delay)
+    return delays.delay_system(m, y)[:3]
+
+
+@pytest.mark.parametrize("delay,over", [(0.78, {"controller.tau_d": 0.2}), (0.05, {}),
+                                        (1.0, {})])
+def test_sparse_and_dense_rightmost_roots_agree_on_paper4(delay, over):
+    """On paper4's 793-row generator (N = 96) the sparse search finds the same rightmost roots as
+    LAPACK's dense eigenvalues, and the count confirms both (one near the delay margin)."""
+    A0, As, taus = paper4_delayed(delay, **over)
+    out = {}
+    for solver in ("sparse", "dense"):
+        info = {}
+        out[solver] = rightmost_roots(A0, As, taus, N=96, k=6, solver=solver, info=info)[0]
+        assert info["solver"] == solver and info["size"] == 793
+        assert info["verified"] is True and info["count"] == info["found"]
+    assert same_roots(out["sparse"], out["dense"])
+
+
+def test_sparse_search_falls_back_to_dense_when_the_count_disagrees(monkeypatch):
+    """When the count finds more roots right of the line than the sparse search did (here a
+    count forced one higher), the dense eigenvalues are taken and the result says it is not
+    verified."""
+    A0, As, taus = paper4_delayed(0.5)
+    true_count = delays.count_roots
+    monkeypatch.setattr(delays, "count_roots", lambda *a, **k: true_count(*a, **k) + 1)
+    info = {}
+    r, _ = rightmost_roots(A0, As, taus, N=96, k=6, solver="sparse", info=info)
+    assert info["solver"] == "dense (fallback)" and info["verified"] is False
+    monkeypatch.setattr(delays, "count_roots", true_count)
+    ref, _ = rightmost_roots(A0, As, taus, N=96, k=6, solver="dense")
+    assert same_roots(r, ref)
+
+
+def test_delay_eig_reports_the_root_count():
+    """delay_eig's roots are trusted because the count right of the line equals the roots found;
+    the JSON says so."""
+    dm = dcmg.delay_eig(dcmg.load_case("paper4", scheme="4"), 0.5)
+    assert dm.verified is True and dm.converged
+    assert dm.check["count"] == dm.check["found"] >= 6
+    assert dm.check["abscissa"] < dm.roots.real.min()
+    assert dm.to_dict()["check"]["count"] == dm.check["count"]
 
 
 def test_delay_zero_is_the_ordinary_eigenproblem():

@@ -869,10 +869,18 @@ def eig_cmd(case, scheme, sets, sweep_spec, tie, opname, at, state_at, delay, as
             return
         what = (f"every link delayed by {delay:g} s" if delay is not None else
                 f"its own links' delays plus half their periods (largest {dm.delay:g} s)")
+        ck = dm.check
+        if dm.verified is not None:
+            how = (f"{'verified' if dm.verified else 'NOT verified'}: {ck['count']} roots right "
+                   f"of Re = {ck['abscissa']:.4g} by the argument principle, {ck['found']} found")
+        elif dm.rightmost_2N is not None:
+            how = (f"{'converged' if dm.converged else 'NOT converged'}: rightmost root with 2N "
+                   f"nodes {dm.rightmost_2N.real:.6g} {dm.rightmost_2N.imag:+.6g}j")
+        else:
+            how = "no delay: the ordinary eigenproblem"
         click.echo(f"{c.label}, {what}: max Re = {dm.max_real:.4g} 1/s "
                    f"-> {'stable' if dm.stable else 'UNSTABLE'} (spectral method, N = {dm.N} "
-                   f"nodes, {'converged' if dm.converged else 'NOT converged'}: rightmost root "
-                   f"with 2N nodes {dm.rightmost_2N.real:.6g} {dm.rightmost_2N.imag:+.6g}j)")
+                   f"nodes, {how})")
         click.echo(dm.to_frame().head(8).to_string(float_format=lambda x: f"{x:.5g}"))
         return
     er = eig(c, operating_point=opname, at=at, state_at=state_at)

@@ -453,8 +453,11 @@ class ConverterSweep:
 class DelayModes:
     """Result of :func:`dcmg.delay_eig`: the rightmost characteristic roots of the linearization
     with every link delayed by ``delay`` [s] (refined, with their relative residuals), the
-    verdict without the conserved modes, and whether the spectral discretization converged (its
-    rightmost root with ``N`` and ``2 N`` nodes agree to 1e-6)."""
+    verdict without the conserved modes, and whether they are trusted (``converged``): the
+    argument principle counted as many roots right of a line left of them as the discretization
+    found (``verified``; ``check`` has the line ``abscissa``, the ``count``, the ``found`` and the
+    eigen-``solver``), or, when no count could be made, the rightmost root with ``2 N`` nodes
+    (``rightmost_2N``) agrees to 1e-6."""
 
     case: Case
     delay: float
@@ -464,7 +467,9 @@ class DelayModes:
     stable: bool
     converged: bool
     N: int
-    rightmost_2N: complex
+    rightmost_2N: complex | None
+    verified: bool | None = None
+    check: dict = field(default_factory=dict)
 
     def to_frame(self):
         import pandas as pd
@@ -476,7 +481,9 @@ class DelayModes:
     def to_dict(self) -> dict:
         return {"case": self.case.name, "scheme": self.case.variant, "delay_s": self.delay,
                 "stable": self.stable, "max_real": self.max_real, "converged": self.converged,
-                "N": self.N, "rightmost_2N": [self.rightmost_2N.real, self.rightmost_2N.imag],
+                "N": self.N, "verified": self.verified, "check": dict(self.check),
+                "rightmost_2N": (None if self.rightmost_2N is None else
+                                 [self.rightmost_2N.real, self.rightmost_2N.imag]),
                 "roots": [[float(z.real), float(z.imag)] for z in self.roots],
                 "residuals": self.residuals.tolist()}
 
