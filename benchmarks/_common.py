@@ -43,6 +43,20 @@ def best(f, repeat: int):
     return out, min(times)
 
 
+def interleaved_best(arms: dict, rounds: int) -> dict:
+    """``{name: (best wall time, best process CPU time)}`` of the callables ``arms``, run in
+    ``rounds`` interleaved rounds (each arm once per round, so a change of the machine's load hits
+    them alike). The CPU time is the process' (all its threads)."""
+    out = {k: (float("inf"), float("inf")) for k in arms}
+    for _ in range(rounds):
+        for k, f in arms.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            f()
+            w, c = time.perf_counter() - t0, time.process_time() - c0
+            out[k] = (min(out[k][0], w), min(out[k][1], c))
+    return out
+
+
 def cvode_available() -> bool:
     """Whether SUNDIALS (the ``scikit-sundae`` binding) can be imported."""
     try:

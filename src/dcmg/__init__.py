@@ -12,6 +12,7 @@ Public API::
     dm = dcmg.delay_margin(case)         # DelayMargin: the common link delay that destabilizes
     pr = dcmg.probe(case)                # Probe: random far initial states, the global claim tested
     st = dcmg.study("study.toml")        # StudyResult: sweeps and Monte Carlo, serial or on Dask
+    dcmg.set_blas_threads(2)             # BLAS threads of the dense solves (default 1; docs/model.md)
 """
 
 from .analysis.certificate import certify
@@ -45,6 +46,7 @@ from .results import (
 )
 from .simulate import simulate
 from .studies import StudyResult, open_study, study
+from .threads import blas_threads, set_blas_threads
 
 __version__ = "0.1.0"
 
@@ -70,8 +72,9 @@ __all__ = [
     "DcmgError", "DelayMargin", "DelayModes",
     "EigenResult", "Equilibrium",
     "InputError", "ModelError", "NonUniqueEquilibrium", "NotApplicable", "Probe", "SolverError",
-    "StudyResult", "SweepResult", "Trajectory", "__version__", "case_study_1", "cases", "certify", "compare",
+    "StudyResult", "SweepResult", "Trajectory", "__version__", "blas_threads", "case_study_1", "cases",
+    "certify", "compare",
     "converter_sweep", "cpl_sweep", "delay_eig", "delay_margin", "eig", "equilibrium", "generate",
-    "import_case", "load_case", "open_study", "probe", "simulate", "study",
+    "import_case", "load_case", "open_study", "probe", "set_blas_threads", "simulate", "study",
     "stability_limit", "sweep", "with_constant_power", "with_converter",
 ]

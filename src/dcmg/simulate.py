@@ -32,6 +32,7 @@ from .links import init_copies, refresh_copies, schedule, sources
 from .model import Model
 from .results import Trajectory
 from .steady import equilibrium_of, network_steady_state, with_lambda_star
+from .threads import dense_threads
 
 #: accepted integrator tolerances (relative; absolute in SI units of each state)
 RTOL_RANGE = (1e-12, 1e-2)
@@ -57,6 +58,7 @@ def _consensus_start(case: Case) -> tuple[np.ndarray, np.ndarray]:
     return y[m.layout.lam].copy(), y[m.layout.zeta].copy()
 
 
+@dense_threads
 def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None = None,
              rtol: float = 1e-6, atol: float | dict = 1e-6, h_max: float = np.inf,
              progress: Callable[[float, float], None] | None = None, method: str = "auto",

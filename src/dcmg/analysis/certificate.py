@@ -32,6 +32,7 @@ from ..errors import InputError
 from ..events import case_windows, normal_operation
 from ..model import Model
 from ..steady import with_lambda_star
+from ..threads import dense_threads
 from .equilibrium import equilibrium
 from .quasi_steady import FastSolution, FastSubsystem
 
@@ -190,6 +191,7 @@ def not_applicable(case: Case) -> str:
     return "; ".join(out)
 
 
+@dense_threads
 def certify(case: Case, lambda_min: float = -2.0, lambda_max: float = 2.0, points: int = 201,
             samples: int = 2000, search: bool = True, seed: int = 0, threshold: float = 10.0,
             maxiter: int = 60, tol: float = 1e-10, include: np.ndarray | None = None,

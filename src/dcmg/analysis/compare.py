@@ -23,6 +23,7 @@ from .. import metrics
 from ..case import Case, require_case, require_number
 from ..controllers import CONTROLLERS
 from ..errors import InputError, InputTypeError, SolverError
+from ..threads import dense_threads
 
 #: what a comparison runs when no controllers are named
 DEFAULT = ("nested", "predecessor", "droop", "secondary")
@@ -110,6 +111,7 @@ def window_metrics(traj) -> list[dict]:
     return rows
 
 
+@dense_threads
 def compare(case: Case, controllers: Sequence[str] = DEFAULT, t_end: float | None = None,
             rtol: float = 1e-6, atol: float = 1e-6,
             progress: Callable[[int, int], None] | None = None):

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..case import Case, require_case
 from ..errors import InputError, NonUniqueEquilibrium, SolverError
+from ..threads import dense_threads
 
 
 def with_constant_power(case: Case, share: float) -> Case:
@@ -94,6 +95,7 @@ def _departs(case: Case, eq, max_real: float) -> bool:
     return bool(np.max(dv, initial=0.0) > 0.01 * net.V_n)
 
 
+@dense_threads
 def stability_limit(case: Case, tol: float = 1e-3, grid=None) -> dict:
     """The smallest constant-power share at which the closed loop loses small-signal stability or
     its equilibrium: the verdict on ``grid`` (default 0, 0.1, ..., 1), then bisection to ``tol`` in
@@ -135,6 +137,7 @@ def stability_limit(case: Case, tol: float = 1e-3, grid=None) -> dict:
             "regained": regained, "points": n}
 
 
+@dense_threads
 def cpl_sweep(case: Case, shares=None, simulate: bool = True, limit: bool = True):
     """The closed loop of ``case`` with a growing constant-power share of every load.
 

@@ -34,6 +34,7 @@ from ..case import Case, require_case
 from ..errors import InputError
 from ..links import CHANNELS, sources
 from ..model import Model
+from ..threads import dense_threads
 
 
 def cheb(N: int) -> tuple[np.ndarray, np.ndarray]:
@@ -502,6 +503,7 @@ def equivalent_delays(case: Case) -> np.ndarray:
     return lm.delay + 0.5 * lm.period
 
 
+@dense_threads
 def delay_eig(case: Case, delay: float | None, N: int = 24, k: int = 12):
     """The rightmost characteristic roots of ``case`` linearized at its equilibrium with every
     link delayed by ``delay`` [s] (None: each link by its own :func:`equivalent_delays`), the
@@ -614,6 +616,7 @@ def _grows(case: Case, delay: float, max_real: float, y_ideal: np.ndarray | None
             "grows": bool(late > early)}
 
 
+@dense_threads
 def delay_margin(case: Case, d_max: float = 10.0, tol: float = 1e-3, N: int = 24,
                  simulate: bool = True, points: int = 24):
     """The common link delay at which ``case`` loses small-signal stability (every link delayed

@@ -29,6 +29,7 @@ from ..errors import InputError, InputTypeError
 from ..model import Model
 from ..operating import Operating
 from ..steady import _System, equilibrium_of, solve_equilibrium, with_lambda_star
+from ..threads import dense_threads
 
 
 def operating_state(case: Case, operating_point: str = "normal", at: float | None = None) -> Operating:
@@ -80,6 +81,7 @@ def _frozen_label(t: float) -> str:
     return f"state at t = {t:.10g} s (not an equilibrium)"
 
 
+@dense_threads
 def eig(case: Case, operating_point: str = "normal", at: float | None = None,
         state_at: float | None = None):
     """Linearize ``case`` at its equilibrium (normal operation, a named operating point, or the
@@ -149,6 +151,7 @@ def _fast_paths(case: Case, paths: list[str], values: np.ndarray):
     return setter
 
 
+@dense_threads
 def sweep(case: Case, path: str, values, tie: tuple[str, ...] | list[str] = (),
           operating_point: str = "normal", at: float | None = None, tol: float = 1e-9,
           progress=None, state_at: float | None = None):

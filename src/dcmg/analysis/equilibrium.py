@@ -11,8 +11,10 @@ from ..events import normal_operation, operating_at
 from ..model import Model
 from ..operating import Operating
 from ..steady import equilibrium_of, with_lambda_star
+from ..threads import dense_threads
 
 
+@dense_threads
 def equilibrium(case: Case, at: float | None = None, op: Operating | None = None,
                 tol: float = 1e-9, loadability: bool = True):
     """Equilibrium of ``case`` under normal operation (default), at the scenario's operating state

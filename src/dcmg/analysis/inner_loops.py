@@ -21,6 +21,7 @@ from ..converter import problems as converter_problems
 from ..errors import InputError, NonUniqueEquilibrium, SolverError
 from ..events import normal_operation
 from ..model import Model
+from ..threads import dense_threads
 
 #: relative growth of epsilon that counts as the inner loops setting the fast time scale
 SLOWDOWN = 1.1
@@ -128,6 +129,7 @@ def separation_limit(case: Case, grid: np.ndarray, rows: list[dict], eps0: float
     return float(np.sqrt(lo * hi))
 
 
+@dense_threads
 def converter_sweep(case: Case, f_v=None, simulate: bool = True):
     """``case`` with every DG's converter averaged, over a range of voltage-loop bandwidths.
 

@@ -19,6 +19,7 @@ from ..case import Case, require_case, require_number
 from ..errors import InputError, SolverError
 from ..events import Scenario, normal_operation
 from ..model import Layout, Model
+from ..threads import dense_threads
 
 #: the box's half-widths per state group, in units of each state's scale (see :func:`state_scales`)
 DEFAULT_BOX = {"I": 1.0, "V": 0.5, "v": 1.0, "lambda": 2.0, "zeta": 2.0, "x": 0.0}
@@ -116,6 +117,7 @@ def fit_rate(t: np.ndarray, d: np.ndarray, floor: float) -> float:
     return float(-slope)
 
 
+@dense_threads
 def probe(case: Case, samples: int = 16, box: dict | None = None, seed: int = 0,
           t_end: float | None = None, reach_tol: float = 1e-3, rtol: float = 1e-8,
           certificate: bool = True, certify_options: dict | None = None):

@@ -13,6 +13,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from .. import __version__
+from ..threads import dense_threads
 from . import beyond, cs1, cs2, cs3, cs4, exhibits, intro
 from .claims import NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED, Claim
 from .context import Context, alternatives
@@ -63,6 +64,7 @@ class Report:
         return save(out, lambda d: write_report(self, d, progress=progress))
 
 
+@dense_threads
 def reproduce(out: str | None = "out/reproduce", only: list[str] | None = None, quick: bool = False,
               progress: Callable[[str, float, float], None] | None = None,
               sensitivity: bool = True) -> Report:

@@ -6,8 +6,10 @@ from __future__ import annotations
 from ..analysis.certificate import certify
 from ..casefile import load_case, variant_names
 from ..errors import InputError, InputTypeError
+from ..threads import dense_threads
 
 
+@dense_threads
 def case_study_1(case: str = "paper4", schemes: list[str] | None = None,
                  overrides: dict | None = None, **kw):
     """The paper's Case Study 1: the certificate for each parameter scheme, side by side with what

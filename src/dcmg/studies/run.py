@@ -17,6 +17,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from ..errors import InputError, SolverError
+from ..threads import dense_threads
 from .analyses import coerce, metric_types
 from .spec import Study, load_study, split_point
 from .store import BOOK, Store, encode, value_kind
@@ -30,6 +31,7 @@ def _one_line(e: BaseException) -> str:
     return f"{type(e).__name__}: {msg}" if msg else type(e).__name__
 
 
+@dense_threads
 def evaluate(task: dict, raw_case: dict, items: list[tuple[int, dict]]) -> list[dict]:
     """Evaluate points ``items`` = [(point id, parameter values), ...] of a study ``task`` (the
     plain-data form of a :class:`Study`, :func:`task_of`): one results row per point. Runs on a
