@@ -5,19 +5,20 @@ Prints side by side, in one run:
 - a dense 1,225 x 1,225 ``numpy.linalg.eigvals`` (paper4's delay generator with N = 150 nodes:
   25 + 150 x 8 rows) with the BLAS pool at one thread per core (the library's default) and at one
   thread (dcmg's default, ``dcmg.threads``);
-- ``dcmg.delay_margin(paper4)`` (its CLI defaults: 24 delays up to 10 s) by the method before this
-  change -- every generator's eigenvalues dense, the rightmost root checked again with 2N nodes,
-  dense -- at one thread per core and at one thread, and by today's method (dense or shift-invert
-  Arnoldi by size, the rightmost roots checked by the argument-principle count instead of the 2N
-  generator) at one thread;
+- ``dcmg.delay_margin(paper4)`` (its CLI defaults: 24 delays up to 10 s) with the eigen-solve of
+  before issue 23 -- every generator's eigenvalues dense, the rightmost root checked again with
+  2N nodes, dense; the equilibrium and the Newton refinement are today's -- at one thread per
+  core and at one thread, and with today's (dense or shift-invert Arnoldi by size, the rightmost
+  roots checked by the argument-principle count instead of the 2N generator) at one thread;
 - the 6 rightmost roots of that 1,225-row generator (paper4 with every link delayed 0.5 s) at
   one thread: all its eigenvalues by LAPACK against shift-invert Arnoldi on the sparse matrix,
   each checked by the argument-principle count (``dcmg.analysis.delays.rightmost_roots``).
 
 Each arm is timed in interleaved rounds (every arm once per round, so a change of the machine's
 load hits them alike); the minimum over the rounds is printed, wall time and the process' CPU time
-(all its threads) side by side, with the load average before and after. ``--busy K`` runs K
-busy-loop processes during the measurement (the shared machine of the issue), stopped at the end.
+(all its threads) side by side, with the 1-minute load average at the start and after each round.
+``--busy K`` runs K busy-loop processes during the measurement (the shared machine of the issue),
+stopped at the end.
 
 Run:  python benchmarks/bench_threads.py [--rounds 3] [--busy 2]
 Run it without ``OPENBLAS_NUM_THREADS``/``OMP_NUM_THREADS`` in the environment: they cap the pool
@@ -30,7 +31,6 @@ import argparse
 import os
 import subprocess
 import sys
-import time
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -113,29 +113,30 @@ def main():
         (f"eigvals {G.shape[0]} x {G.shape[1]}, {cores} threads (library default)", cores,
          None, lambda: np.linalg.eigvals(G)),
         (f"eigvals {G.shape[0]} x {G.shape[1]}, 1 thread", 1, None, lambda: np.linalg.eigvals(G)),
-        (f"delay_margin(paper4), method before, {cores} threads", cores, method_before,
+        (f"delay_margin(paper4), eigen-solve before, {cores} threads", cores, method_before,
          dm("before, cores")),
-        ("delay_margin(paper4), method before, 1 thread", 1, method_before, dm("before, 1")),
-        ("delay_margin(paper4), today's method, 1 thread (default)", 1, None, dm("today, 1")),
+        ("delay_margin(paper4), eigen-solve before, 1 thread", 1, method_before, dm("before, 1")),
+        ("delay_margin(paper4), eigen-solve now, 1 thread (default)", 1, None, dm("now, 1")),
         (f"6 rightmost roots, N = 150 ({G.shape[0]} rows), dense, 1 thread", 1, None,
          roots("dense")),
         (f"6 rightmost roots, N = 150 ({G.shape[0]} rows), sparse, 1 thread", 1, None,
          roots("sparse")),
     ]
     busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(args.busy)]
+    loads = [os.getloadavg()[0]]
+    best = {name: (np.inf, np.inf) for name, *_ in arms}
     try:
-        time.sleep(1.0 if busy else 0.0)
-        load0 = os.getloadavg()
-        best = interleaved_best({name: arm(n, ctx, f) for name, n, ctx, f in arms}, args.rounds)
-        load1 = os.getloadavg()
+        for _ in range(args.rounds):
+            r = interleaved_best({name: arm(n, ctx, f) for name, n, ctx, f in arms}, 1)
+            best = {k: (min(best[k][0], r[k][0]), min(best[k][1], r[k][1])) for k in best}
+            loads.append(os.getloadavg()[0])
     finally:
         for p in busy:
             p.kill()
             p.wait()
     print(f"{cores} cores; BLAS at start: {blas_pool()}; {args.busy} busy-loop processes; "
-          f"load average (1, 5, 15 min) {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f} before, "
-          f"{load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f} after; minimum of {args.rounds} "
-          "interleaved rounds")
+          f"1-minute load average at the start and after each round: "
+          f"{' '.join(f'{v:.2f}' for v in loads)}; minimum of {args.rounds} interleaved rounds")
     w = max(len(a[0]) for a in arms)
     print(f"{'':{w}}  {'wall [s]':>9}  {'CPU [s]':>9}")
     for name, *_ in arms:

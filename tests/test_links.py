@@ -220,6 +220,14 @@ def test_spectral_roots_converge_and_match_the_characteristic_equation():
     assert errs[0] > errs[1] > errs[2] and errs[2] < 1e-8
 
 
+def same_roots(r, q, rtol=1e-9):
+    """Equal up to the member of a conjugate pair a truncation to k roots keeps."""
+    r = r[np.lexsort((np.abs(r.imag), r.real))]
+    q = q[np.lexsort((np.abs(q.imag), q.real))]
+    return (np.allclose(r.real, q.real, rtol=rtol, atol=1e-12)
+            and np.allclose(np.abs(r.imag), np.abs(q.imag), rtol=rtol, atol=1e-12))
+
+
 def scalar_roots(alpha, tau, branches=400):
     """The characteristic roots of x' = -alpha x(t - tau), s + alpha exp(-s tau) = 0: s tau
     exp(s tau) = -alpha tau, so s = W_k(-alpha tau) / tau on the branches k of Lambert's W (the
@@ -243,6 +251,32 @@ def test_root_count_declines_an_unaffordable_line():
     assert count_roots(np.zeros((1, 1)), [np.array([[-0.3]])], [10.0], -2.0) is None
 
 
+@pytest.mark.parametrize("seed", range(8))
+def test_root_count_with_two_delays_matches_the_discretization(seed):
+    """x' = A0 x + A1 x(t - d1) + A2 x(t - d2) on random systems (some states not delayed): the
+    argument-principle count and the eigenvalues of the 96-node generator (an unrelated method)
+    agree on the number of roots right of lines between the rightmost ones, and the sparse
+    search returns the dense search's roots."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 7))
+    A0 = rng.normal(size=(n, n)) - rng.uniform(0.5, 3.0) * np.eye(n)
+    delayed = rng.random(n) < 0.6
+    delayed[0] = True
+    As = [rng.normal(size=(n, n)) * delayed * rng.uniform(0.3, 1.5),
+          rng.normal(size=(n, n)) * delayed * rng.uniform(0.1, 1.0)]
+    taus = sorted(rng.uniform(0.1, 3.0, 2).tolist())
+    ev = np.linalg.eigvals(delays.generator(A0, As, taus, 96))
+    re = np.sort(ev.real)[::-1]
+    lines = [0.5 * (re[j - 1] + re[j]) for j in range(1, 9) if re[j - 1] - re[j] > 1e-6]
+    assert len(lines) >= 3
+    for a in lines:
+        assert count_roots(A0, As, taus, a) == int(np.sum(re > a))
+    info = {}
+    r, _ = rightmost_roots(A0, As, taus, N=48, k=4, solver="sparse", info=info)
+    assert info["verified"] is True
+    assert same_roots(r, rightmost_roots(A0, As, taus, N=48, k=4, solver="dense")[0])
+
+
 @pytest.mark.parametrize("alpha,tau", [(1.0, 1.0), (1.2, 2.0), (0.3, 10.0)])
 def test_sparse_rightmost_roots_match_lambert_w(alpha, tau):
     """The sparse search (shift-invert Arnoldi on the generator, checked by the count) returns
@@ -256,14 +290,6 @@ def test_sparse_rightmost_roots_match_lambert_w(alpha, tau):
         assert info["solver"] == solver and info["verified"] is True
         assert np.allclose(np.sort_complex(r), np.sort_complex(ref), rtol=1e-10, atol=1e-12)
         assert np.all(np.abs(r + alpha * np.exp(-r * tau)) < 1e-12)
-
-
-def same_roots(r, q, rtol=1e-9):
-    """Equal up to the member of a conjugate pair a truncation to k roots keeps."""
-    r = r[np.lexsort((np.abs(r.imag), r.real))]
-    q = q[np.lexsort((np.abs(q.imag), q.real))]
-    return (np.allclose(r.real, q.real, rtol=rtol, atol=1e-12)
-            and np.allclose(np.abs(r.imag), np.abs(q.imag), rtol=rtol, atol=1e-12))
 
 
 def paper4_delayed(delay, **over):
