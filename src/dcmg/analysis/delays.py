@@ -14,10 +14,12 @@ method of Breda, Maset and Vermiglio (SIAM J. Sci. Comput. 27, 2005): the DDE's 
 is discretized on ``N + 1`` Chebyshev nodes of ``[-d_max, 0]``, and the eigenvalues of that
 matrix approximate the roots (spectrally accurate in N for the rightmost ones). Only the states
 that enter delayed (the communicated ones) need a past, so the matrix has ``n + N |S|`` rows
-instead of ``n (N + 1)``. Each
-approximation is then refined by Newton's method on the characteristic matrix (with the
-eigenvector normalized), and the rightmost root is computed again with ``2 N`` nodes to show that
-the discretization has converged.
+instead of ``n (N + 1)``; it is sparse. Its eigenvalues come from LAPACK up to
+:data:`DENSE_MAX` rows and from shift-invert Arnoldi (ARPACK) above. Each approximation is then
+refined by Newton's method on the characteristic matrix (with the eigenvector normalized). That
+none of the rightmost roots was missed is checked by counting the roots right of a line left of
+them with the argument principle (:func:`count_roots`, independent of N and of the eigen-solver);
+when no count can be made, the rightmost root is computed again with ``2 N`` nodes.
 
 The delay margin is the smallest common delay at which the rightmost non-conserved root reaches
 the imaginary axis: a scan of delays, then bisection in the first interval where stability is
@@ -193,15 +195,18 @@ def count_roots(A0: np.ndarray, As: list[np.ndarray], taus: list[float], a: floa
     ``[0, Omega]`` by adaptive sampling (steps refined until successive phase increments agree
     with the phase derivative ``Re tr(M^-1 M')`` to pi/8 and stay below pi/2), where ``Omega`` is
     the frequency past which the delayed loop gain ``sum_l ||E_S^T (sI - A0)^-1 A_l E_S||
-    exp(-a tau_l)`` stays below 1/2 on the line (checked on a log grid with the resonances of A0,
-    and bounded by ``sum ||A_l|| exp(-a tau_l) / (|s| - ||A0||)`` past ``||A0|| + 2 sum
-    ||A_l|| exp(-a tau_l)``); beyond it the phase is that of ``det(sI - A0)`` (in closed form from
-    the eigenvalues of A0) plus the principal arguments of the eigenvalues of the small factor,
-    which stay in the right half-plane.
+    exp(-a tau_l)`` (``E_S``: the columns of the delayed states) stays below 1/2 on the line
+    (checked on a log grid with the resonances of A0, and bounded by ``sum ||A_l|| exp(-a tau_l)
+    / (|s| - ||A0||)`` past ``||A0|| + 2 sum ||A_l|| exp(-a tau_l)``); beyond it the phase is that
+    of ``det(sI - A0)`` (in closed form from the eigenvalues of A0) plus the principal arguments of
+    the eigenvalues of the small factor, which stay in the right half-plane.
 
-    Returns None when the count cannot be made: the line passes (numerically) through an
+    ``f`` is evaluated through the eigendecomposition of A0 (``det(sI - A0)`` times an
+    ``|S| x |S|`` determinant), checked against the full determinant at both ends of the tracked
+    interval. Returns None when the count cannot be made: the line passes (numerically) through an
     eigenvalue of A0 or a root, the eigenvectors of A0 are too ill-conditioned for the reduced
-    evaluation, or more than ``max_samples`` evaluations would be needed (very long delays).
+    evaluation (condition number above 1e10, or the check fails), or more than ``max_samples``
+    evaluations would be needed (very long delays).
     """
     A0 = np.asarray(A0, float)
     n = A0.shape[0]
@@ -224,7 +229,7 @@ def count_roots(A0: np.ndarray, As: list[np.ndarray], taus: list[float], a: floa
 
     def reduced(w: np.ndarray):
         """X(s) = sum_l exp(-s tau_l) E_S^T (sI - A0)^-1 A_l E_S, its derivative in s, and the
-        loop gain, at s = a + i w (batched)."""
+        blocks G_l(s) = E_S^T (sI - A0)^-1 A_l E_S, at s = a + i w (batched)."""
         s = a + 1j * w
         r = 1.0 / (s[:, None] - mu[None, :])                 # B x n
         G = (P[None] * r[:, None, :])[:, None] @ Q[None]     # B x L x m x m
@@ -294,7 +299,15 @@ def count_roots(A0: np.ndarray, As: list[np.ndarray], taus: list[float], a: floa
             p = np.concatenate([p, pm])[order]
             dp = np.concatenate([dp, dpm])[order]
         tracked = float(np.sum(np.angle(np.exp(1j * np.diff(p)))))
-    # past Omega: the closed-form phase of det(sI - A0) to i inf, minus the small factor's
+    # the reduced evaluation against the full determinant at both ends
+    for w_end in (0.0, Omega):
+        s_end = a + 1j * w_end
+        full = np.linalg.slogdet(s_end * np.eye(n) - A0 - sum(
+            A * np.exp(-s_end * t) for A, t in zip(As, taus, strict=True)))[0]
+        if abs(np.angle(full * np.exp(-1j * phase(np.array([w_end]))[0][0]))) > 1e-6:
+            return None
+    # past Omega the phase of det(sI - A0) goes to i inf in closed form, and the small factor's
+    # eigenvalues stay in the right half-plane: its phase there is the sum of their arguments
     tail_A = float(np.sum(np.where(d > 0, np.pi / 2, -1.5 * np.pi)
                           - (np.arctan((Omega - mu.imag) / d) + np.where(d < 0, -np.pi, 0.0))))
     X, _, _ = reduced(np.array([Omega]))
