@@ -1,10 +1,16 @@
 """Shared pieces of the benchmarks: run a case's scenario with scipy's solve_ivp or with SUNDIALS
 CVODE (through scikit-sundae) on dcmg's model (same windows, same state resets at events) for
-baselines, peers and references."""
+baselines, peers and references; time arms in interleaved rounds, wall and CPU time side by side;
+print the machine's load."""
 
 from __future__ import annotations
 
+import os
+import resource
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -33,28 +39,65 @@ def run_solve_ivp(case, t_eval, method="BDF", rtol=1e-6, atol=1e-6, analytic_jac
     return _window_loop(case, t_eval, t_end, solve)
 
 
-def best(f, repeat: int):
-    """``(result of the last call, best wall time)`` of ``repeat`` calls of ``f``."""
-    out, times = None, []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = f()
-        times.append(time.perf_counter() - t0)
-    return out, min(times)
+def cpu_time(children: bool = False) -> float:
+    """This process' CPU time, user + system over all its threads [s] (``time.process_time``).
+
+    With ``children``, plus the CPU time of its child processes that have ended and been waited
+    for (``resource.RUSAGE_CHILDREN``: a process pool's or a Dask cluster's workers once they are
+    joined, with their own waited-for children); a child still running is not counted.
+    """
+    c = time.process_time()
+    if children:
+        r = resource.getrusage(resource.RUSAGE_CHILDREN)
+        c += r.ru_utime + r.ru_stime
+    return c
+
+
+@dataclass
+class Timing:
+    """Wall and CPU time of an arm [s] (each the minimum over its calls) and the result of its
+    call with the least wall time."""
+
+    wall: float
+    cpu: float
+    out: Any = None
+
+
+def timed(f: Callable[[], Any], children: bool = False) -> Timing:
+    """One call of ``f``: wall time (``time.perf_counter``) and CPU time (:func:`cpu_time`)."""
+    t0, c0 = time.perf_counter(), cpu_time(children)
+    out = f()
+    return Timing(time.perf_counter() - t0, cpu_time(children) - c0, out)
+
+
+def interleaved(arms: dict[str, Callable[[], Any]], rounds: int,
+                children: bool = False) -> dict[str, Timing]:
+    """The callables ``arms`` run in ``rounds`` interleaved rounds (each arm once per round, so a
+    change of the machine's load hits them alike): per arm the minimum wall time and the minimum
+    CPU time over the rounds, and the result of its fastest call."""
+    out: dict[str, Timing] = {}
+    for _ in range(rounds):
+        for k, f in arms.items():
+            r, b = timed(f, children), out.get(k)
+            out[k] = r if b is None else Timing(min(b.wall, r.wall), min(b.cpu, r.cpu),
+                                                r.out if r.wall < b.wall else b.out)
+    return out
 
 
 def interleaved_best(arms: dict, rounds: int) -> dict:
-    """``{name: (best wall time, best process CPU time)}`` of the callables ``arms``, run in
-    ``rounds`` interleaved rounds (each arm once per round, so a change of the machine's load hits
-    them alike). The CPU time is the process' (all its threads)."""
-    out = {k: (float("inf"), float("inf")) for k in arms}
-    for _ in range(rounds):
-        for k, f in arms.items():
-            t0, c0 = time.perf_counter(), time.process_time()
-            f()
-            w, c = time.perf_counter() - t0, time.process_time() - c0
-            out[k] = (min(out[k][0], w), min(out[k][1], c))
-    return out
+    """``{name: (best wall time, best process CPU time)}`` of :func:`interleaved`."""
+    return {k: (v.wall, v.cpu) for k, v in interleaved(arms, rounds).items()}
+
+
+def load_line(when: str) -> str:
+    """The machine's 1-, 5- and 15-minute load averages and its cores, labelled ``when``."""
+    a = os.getloadavg()
+    return (f"load average {when}: {a[0]:.2f} {a[1]:.2f} {a[2]:.2f} (1, 5, 15 min) on "
+            f"{os.cpu_count()} cores")
+
+
+CPU_NOTE = ("CPU: this process' user + system time over all its threads (time.process_time); "
+            "each time is the minimum over the rounds")
 
 
 def cvode_available() -> bool:

@@ -9,6 +9,12 @@ tight reference (scipy Radau, rtol = atol = 1e-10) per controller. Compilation i
 warm-up run first). Without scikit-sundae installed (``pip install scikit-sundae``) the CVODE column
 says so and the rest runs.
 
+Every run (one nested run, the comparison, and each controller's run with dcmg and with each peer)
+is timed as a whole call in ``--repeat`` interleaved rounds (every run once per round, so a change
+of the machine's load hits them alike): the minimum wall time and the minimum process CPU time over
+the rounds, side by side, with the load average at the start and the end. dcmg's time per
+controller is a ``dcmg.simulate`` of that controller's case, as the comparison runs it.
+
 Run:  python benchmarks/bench_compare_paper4.py [--repeat 3] [--no-reference]
 Target (issue 11): the comparison under 1 s in total after compilation.
 """
@@ -24,7 +30,15 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from _common import best, cvode_available, deviation, run_cvode, run_solve_ivp  # noqa: E402
+from _common import (  # noqa: E402
+    CPU_NOTE,
+    cvode_available,
+    deviation,
+    interleaved,
+    load_line,
+    run_cvode,
+    run_solve_ivp,
+)
 
 import dcmg  # noqa: E402
 from dcmg.analysis.compare import DEFAULT, fleet  # noqa: E402
@@ -36,6 +50,7 @@ def main():
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-reference", action="store_true", help="skip the tight Radau reference")
     a = ap.parse_args()
+    print(load_line("at the start"), flush=True)
 
     case = dcmg.load_case("paper4")
     t = default_times(case.scenario)
@@ -43,56 +58,68 @@ def main():
     dcmg.compare(case, t_end=20.0)            # loads (or compiles) the kernels
     compile_s = time.perf_counter() - tc
 
-    _, t_nested = best(lambda: dcmg.simulate(case), a.repeat)
-    cmp, t_cmp = best(lambda: (lambda c: (c.to_frame(), c)[1])(dcmg.compare(case)), a.repeat)
-    print(f"paper4 (scheme {case.variant}), 0-{case.scenario.t_end:g} s, {len(DEFAULT)} controllers; "
-          f"warm-up (compilation or cache load) {compile_s:.2f} s, best of {a.repeat}")
-    print(f"  one nested-controller run (dcmg.simulate):        {t_nested:8.3f} s")
-    print(f"  dcmg.compare, four controllers + metrics:          {t_cmp:8.3f} s"
-          f"   {'under' if t_cmp < 1.0 else 'OVER'} the 1 s target")
-
     have_cvode = cvode_available()
-    rows = []
+    arms = {"nested": lambda: dcmg.simulate(case),
+            "compare": lambda: (lambda c: (c.to_frame(), c)[1])(dcmg.compare(case))}
     for spec in DEFAULT:
         ck = fleet(case, spec)
-        tr = cmp.runs[spec]
-        peers = {"Radau+J": lambda ck=ck: run_solve_ivp(ck, t, "Radau", analytic_jac=True),
-                 "BDF+J": lambda ck=ck: run_solve_ivp(ck, t, "BDF", analytic_jac=True)}
+        arms[spec, "dcmg"] = lambda ck=ck: dcmg.simulate(ck)
+        arms[spec, "Radau+J"] = lambda ck=ck: run_solve_ivp(ck, t, "Radau", analytic_jac=True)
+        arms[spec, "BDF+J"] = lambda ck=ck: run_solve_ivp(ck, t, "BDF", analytic_jac=True)
         if have_cvode:
-            peers["CVODE+J"] = lambda ck=ck: run_cvode(ck, t)
-        res = {k: best(f, 1) for k, f in peers.items()}       # (Y, stats), time
-        ref = None
-        if not a.no_reference:
-            ref = run_solve_ivp(ck, t, "Radau", rtol=1e-10, atol=1e-10, analytic_jac=True)[0]
-        rows.append((spec, cmp.wall_s[spec], tr.y, res, ref))
+            arms[spec, "CVODE+J"] = lambda ck=ck: run_cvode(ck, t)
+    T = interleaved(arms, a.repeat)
+    cmp = T["compare"].out
+    print(f"paper4 (scheme {case.variant}), 0-{case.scenario.t_end:g} s, {len(DEFAULT)} controllers; "
+          f"warm-up (compilation or cache load) {compile_s:.2f} s, minimum of {a.repeat} "
+          "interleaved rounds")
+    print(f"  {'':50s} {'wall [s]':>9s} {'CPU [s]':>9s}")
+    print(f"  {'one nested-controller run (dcmg.simulate):':50s} {T['nested'].wall:9.3f} "
+          f"{T['nested'].cpu:9.3f}")
+    print(f"  {'dcmg.compare, four controllers + metrics:':50s} {T['compare'].wall:9.3f} "
+          f"{T['compare'].cpu:9.3f}   {'under' if T['compare'].wall < 1.0 else 'OVER'} the 1 s "
+          "target")
+
     names = ["Radau+J", "BDF+J", "CVODE+J"]
-    head = f"  {'controller':12s} {'dcmg [s]':>9s}" + "".join(f" {k + ' [s]':>12s}" for k in names)
-    head += "".join(f" {k + '/dcmg':>13s}" for k in names)
+    refs = {}
     if not a.no_reference:
-        head += f" {'dev dcmg':>9s}" + "".join(f" {'dev ' + k:>12s}" for k in names)
-    print("\n" + head)
-    tot = dict.fromkeys(["dcmg", *names], 0.0)
-    for spec, td, Y, res, ref in rows:
-        tot["dcmg"] += td
-        line = f"  {spec:12s} {td:9.3f}"
-        for k in names:
-            line += f" {res[k][1]:12.3f}" if k in res else f" {'n/a':>12s}"
-            tot[k] += res[k][1] if k in res else np.nan
-        for k in names:
-            line += f" {res[k][1] / td:12.1f}x" if k in res else f" {'n/a':>13s}"
-        if ref is not None:
-            lay = cmp.runs[spec].layout
-            line += f" {deviation(Y, ref, lay)['normalized']:9.1e}"
+        refs = {spec: run_solve_ivp(fleet(case, spec), t, "Radau", rtol=1e-10, atol=1e-10,
+                                    analytic_jac=True)[0] for spec in DEFAULT}
+    for kind in ("wall", "cpu"):
+        label = "wall" if kind == "wall" else "CPU"
+        head = f"  {'controller':12s} {'dcmg [s]':>9s}" + "".join(f" {k + ' [s]':>12s}"
+                                                                 for k in names)
+        head += "".join(f" {k + '/dcmg':>13s}" for k in names)
+        if refs and kind == "wall":
+            head += f" {'dev dcmg':>9s}" + "".join(f" {'dev ' + k:>12s}" for k in names)
+        print(f"\n  {label} time\n" + head)
+        tot = dict.fromkeys(["dcmg", *names], 0.0)
+        for spec in DEFAULT:
+            td = getattr(T[spec, "dcmg"], kind)
+            tot["dcmg"] += td
+            line = f"  {spec:12s} {td:9.3f}"
             for k in names:
-                line += (f" {deviation(res[k][0][0], ref, lay)['normalized']:12.1e}" if k in res
-                         else f" {'n/a':>12s}")
-        print(line)
-    print(f"  {'all four':12s} {tot['dcmg']:9.3f}" + "".join(f" {tot[k]:12.3f}" for k in names)
-          + "".join(f" {tot[k] / tot['dcmg']:12.1f}x" for k in names))
+                v = getattr(T[spec, k], kind) if (spec, k) in T else np.nan
+                tot[k] += v
+                line += f" {v:12.3f}" if (spec, k) in T else f" {'n/a':>12s}"
+            for k in names:
+                line += (f" {getattr(T[spec, k], kind) / td:12.1f}x" if (spec, k) in T
+                         else f" {'n/a':>13s}")
+            if refs and kind == "wall":
+                lay = cmp.runs[spec].layout
+                line += f" {deviation(T[spec, 'dcmg'].out.y, refs[spec], lay)['normalized']:9.1e}"
+                for k in names:
+                    line += (f" {deviation(T[spec, k].out[0], refs[spec], lay)['normalized']:12.1e}"
+                             if (spec, k) in T else f" {'n/a':>12s}")
+            print(line)
+        print(f"  {'all four':12s} {tot['dcmg']:9.3f}" + "".join(f" {tot[k]:12.3f}" for k in names)
+              + "".join(f" {tot[k] / tot['dcmg']:12.1f}x" for k in names))
     if not have_cvode:
         print("  CVODE: n/a, scikit-sundae is not installed (pip install scikit-sundae)")
     print("  (dev: largest deviation from the tight reference, each state normalized by its largest "
           "magnitude; all at rtol = atol = 1e-6)")
+    print(f"  ({CPU_NOTE})")
+    print(load_line("at the end"))
 
 
 if __name__ == "__main__":

@@ -11,7 +11,10 @@ Prints, side by side in one run:
   with the copies updated in between (the same model, the same packets).
 
 Each restarted run's largest deviation from dcmg's sampled run is printed (normalized per state).
-Compilation is excluded (a warm-up run first); dcmg's times are the best of ``--repeat``.
+Compilation is excluded (a warm-up run first). Every run is timed as a whole call in ``--repeat``
+interleaved rounds (the 400-s runs together, then the 100-s comparison; every run once per round,
+so a change of the machine's load hits them alike): the minimum wall time and the minimum process
+CPU time over the rounds, side by side, with the load average at the start and the end.
 
 Run:  python benchmarks/bench_links_paper4.py [--repeat 3] [--t-end 400]
 Target: 400 s with every link at 10 Hz under 2 s after compilation.
@@ -29,7 +32,7 @@ from scipy.integrate import solve_ivp
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from _common import best, cvode_available  # noqa: E402
+from _common import CPU_NOTE, cvode_available, interleaved, load_line  # noqa: E402
 
 import dcmg  # noqa: E402
 from dcmg.events import case_windows  # noqa: E402
@@ -52,7 +55,7 @@ def _cvode_functions(m):
 def restarted(case, t_eval, solver: str):
     """The scenario with the integrator restarted at every sample (period on every link, no
     delay, jitter or loss): between samples the model is autonomous, at each sample the copies
-    take their sources' values. Returns ``(Y at t_eval, wall time, steps)``."""
+    take their sources' values. Returns ``(Y at t_eval, wall time of the loop, steps)``."""
     case = with_lambda_star(case)
     net, ctrl = case.network, case.controller
     T = float(net.link_model.period[0])
@@ -112,6 +115,7 @@ def main():
     ap.add_argument("--peers-t-end", type=float, default=100.0,
                     help="run length of the restarted runs [s]")
     a = ap.parse_args()
+    print(load_line("at the start"), flush=True)
     base = dcmg.load_case("paper4")
     sampled = base.with_overrides({"communication.period": 0.1})
     runs = {"ideal links (baseline)": base, "every link sampled at 10 Hz": sampled,
@@ -123,31 +127,42 @@ def main():
     for c in runs.values():
         dcmg.simulate(c, t_end=20.0)                 # loads (or compiles) the kernels
     t_end = a.t_end
-    print(f"paper4 (scheme {base.variant}), 0-{t_end:g} s, rtol = atol = 1e-6, best of {a.repeat}")
-    print(f"  {'run':36s} {'wall [s]':>9s} {'steps':>7s} {'x baseline':>11s}")
-    t0 = None
-    for k, c in runs.items():
-        tr, w = best(lambda c=c: dcmg.simulate(c, t_end=t_end), a.repeat)
-        t0 = w if t0 is None else t0
-        tgt = ("   " + ("within" if w < 2.0 else "NOT within") + " the 2 s target"
+    print(f"paper4 (scheme {base.variant}), 0-{t_end:g} s, rtol = atol = 1e-6, minimum of "
+          f"{a.repeat} interleaved rounds")
+    print(f"  {'run':36s} {'wall [s]':>9s} {'CPU [s]':>9s} {'steps':>7s} {'x baseline':>11s} "
+          f"{'CPU x':>7s}")
+    T = interleaved({k: (lambda c=c: dcmg.simulate(c, t_end=t_end)) for k, c in runs.items()},
+                    a.repeat)
+    b = T[next(iter(runs))]
+    for k in runs:
+        r = T[k]
+        tgt = ("   " + ("within" if r.wall < 2.0 else "NOT within") + " the 2 s target"
                if "sampled" in k and t_end >= 400 else "")
-        print(f"  {k:36s} {w:9.4f} {tr.stats['steps']:7d} {w / t0:10.2f}x{tgt}")
+        print(f"  {k:36s} {r.wall:9.4f} {r.cpu:9.4f} {r.out.stats['steps']:7d} "
+              f"{r.wall / b.wall:10.2f}x {r.cpu / b.cpu:6.2f}x{tgt}")
     te = a.peers_t_end
     t = np.linspace(0.0, te, 2001)
-    tr = dcmg.simulate(sampled, t_end=te, t_eval=t)
-    _, wall = best(lambda: dcmg.simulate(sampled, t_end=te, t_eval=t), a.repeat)
-    print(f"\n  0-{te:g} s with every link at 10 Hz: packets inside the integrator against "
-          "restarting at every sample")
-    print(f"  {'integrator':34s} {'wall [s]':>9s} {'x dcmg':>8s} {'deviation':>10s}")
-    print(f"  {'dcmg (packets in the loop)':34s} {wall:9.4f} {1.0:7.1f}x {0.0:10.1e}")
-    scale = np.maximum(np.max(np.abs(tr.y), axis=0), 1e-3)
     peers = ["dcmg", "BDF", "Radau"] + (["CVODE"] if cvode_available() else [])
     names = {"dcmg": "dcmg Rodas4, restarted", "BDF": "scipy BDF+J, restarted",
              "Radau": "scipy Radau+J, restarted", "CVODE": "CVODE+J, restarted"}
+    arms = {"loop": lambda: dcmg.simulate(sampled, t_end=te, t_eval=t)}
+    arms |= {p: (lambda p=p: restarted(sampled, t, p)) for p in peers}
+    T = interleaved(arms, a.repeat)
+    tr, d = T["loop"].out, T["loop"]
+    print(f"\n  0-{te:g} s with every link at 10 Hz: packets inside the integrator against "
+          "restarting at every sample")
+    print(f"  {'integrator':34s} {'wall [s]':>9s} {'CPU [s]':>9s} {'x dcmg':>8s} {'CPU x':>7s} "
+          f"{'deviation':>10s}")
+    print(f"  {'dcmg (packets in the loop)':34s} {d.wall:9.4f} {d.cpu:9.4f} {1.0:7.1f}x "
+          f"{1.0:6.1f}x {0.0:10.1e}")
+    scale = np.maximum(np.max(np.abs(tr.y), axis=0), 1e-3)
     for p in peers:
-        Y, w, _ = restarted(sampled, t, p)
-        dev = float(np.max(np.abs(Y - tr.y) / scale))
-        print(f"  {names[p]:34s} {w:9.4f} {w / wall:7.1f}x {dev:10.1e}")
+        r = T[p]
+        dev = float(np.max(np.abs(r.out[0] - tr.y) / scale))
+        print(f"  {names[p]:34s} {r.wall:9.4f} {r.cpu:9.4f} {r.wall / d.wall:7.1f}x "
+              f"{r.cpu / d.cpu:6.1f}x {dev:10.1e}")
+    print(f"  ({CPU_NOTE})")
+    print(load_line("at the end"))
     if not cvode_available():
         print("  CVODE+J: n/a, scikit-sundae is not installed (pip install scikit-sundae)")
 

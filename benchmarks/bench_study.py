@@ -18,6 +18,12 @@ Per-point overhead of a path = (its wall time x its processes - the points' own 
 the time a process spends on anything but computing points (start-up, scheduling, transfer and
 writing the store).
 
+CPU time beside wall time: for the serial path this process' (``time.process_time``); for Dask and
+the pool this process' plus that of its child processes once they have ended and been joined
+(``resource.RUSAGE_CHILDREN``: the Dask workers, the pool's workers; the Dask scheduler and client
+run in this process). Each path runs once (no rounds: a study is long); the load average is printed
+at the start and the end.
+
 Run:  python benchmarks/bench_study.py [--eig-points 2000] [--mc-points 200]
 Target (issue 15): a speed-up close to 2 with 2 workers on this 2-core machine.
 """
@@ -26,15 +32,19 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 import tempfile
-import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-import dcmg
-from dcmg.studies import parse_study
-from dcmg.studies.run import _chunk_size, evaluate, task_of
-from dcmg.studies.store import value_kind
+sys.path.insert(0, str(Path(__file__).parent))
+
+from _common import load_line, timed  # noqa: E402
+
+import dcmg  # noqa: E402
+from dcmg.studies import parse_study  # noqa: E402
+from dcmg.studies.run import _chunk_size, evaluate, task_of  # noqa: E402
+from dcmg.studies.store import value_kind  # noqa: E402
 
 
 def eig_study(n: int) -> str:
@@ -81,35 +91,31 @@ metrics = ["voltage_containment", "u_min", "u_max", "bus_min", "sharing_spread_e
 """
 
 
-def _pool_run(st, workers: int = 2) -> tuple[float, float]:
+def _pool_run(st, workers: int = 2) -> list[dict]:
     pts = st.points()
     kinds = {p: value_kind([v[p] for v in pts]) for p in st.params}
     task = task_of(st, kinds)
     size = _chunk_size(st, len(pts), workers, None)
     chunks = [[(i, pts[i]) for i in range(k, min(k + size, len(pts)))]
               for k in range(0, len(pts), size)]
-    t0 = time.perf_counter()
     with ProcessPoolExecutor(workers) as ex:
-        rows = [r for part in ex.map(evaluate, [task] * len(chunks), [st.raw_case] * len(chunks),
+        return [r for part in ex.map(evaluate, [task] * len(chunks), [st.raw_case] * len(chunks),
                                      chunks) for r in part]
-    wall = time.perf_counter() - t0
-    return wall, sum(r["wall_s"] for r in rows)
 
 
 def run(name: str, text: str, tmp: Path) -> dict:
     st = parse_study(text, f"<{name}>")
     n = st.n_points()
-    t0 = time.perf_counter()
-    ser = dcmg.study(st, out=tmp / f"{name}-serial", serial=True)
-    t_ser = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    par = dcmg.study(st, out=tmp / f"{name}-dask", workers=2)
-    t_dask = time.perf_counter() - t0
-    t_pool, work_pool = _pool_run(st, 2)
-    a, b = ser.to_frame(), par.to_frame()
+    ser = timed(lambda: dcmg.study(st, out=tmp / f"{name}-serial", serial=True), children=True)
+    par = timed(lambda: dcmg.study(st, out=tmp / f"{name}-dask", workers=2), children=True)
+    pool = timed(lambda: _pool_run(st, 2), children=True)
+    t_ser, t_dask, t_pool = ser.wall, par.wall, pool.wall
+    work_pool = sum(r["wall_s"] for r in pool.out)
+    a, b = ser.out.to_frame(), par.out.to_frame()
     same = all(a[m].astype(float).equals(b[m].astype(float)) for m in st.metrics)
     work_ser, work_dask = a["wall_s"].sum(), b["wall_s"].sum()
     return {"study": name, "points": n, "serial": t_ser, "dask": t_dask, "pool": t_pool,
+            "cpu_serial": ser.cpu, "cpu_dask": par.cpu, "cpu_pool": pool.cpu,
             "ovh_serial": (t_ser - work_ser) / n, "ovh_dask": (2 * t_dask - work_dask) / n,
             "ovh_pool": (2 * t_pool - work_pool) / n, "point_s": work_ser / n, "same": same,
             "failed": int((a["status"] != "ok").sum())}
@@ -120,6 +126,7 @@ def main():
     ap.add_argument("--eig-points", type=int, default=2000)
     ap.add_argument("--mc-points", type=int, default=200)
     a = ap.parse_args()
+    print(load_line("at the start"), flush=True)
     # warm the compiled kernels' cache once, so that no path pays for compiling them
     dcmg.simulate(dcmg.load_case("paper4", scheme="5"), t_end=60.0)
     dcmg.eig(dcmg.load_case("paper4", scheme="4"))
@@ -132,16 +139,20 @@ def main():
     print()
     print("| study | points | point [ms] | serial [s] | Dask, 2 workers [s] | speed-up | "
           "process pool, 2 [s] | speed-up | overhead per point [ms]: serial / Dask / pool | "
-          "Dask = serial |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "Dask = serial | CPU [s]: serial / Dask / pool |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['study']} | {r['points']} | {1e3 * r['point_s']:.1f} | {r['serial']:.1f} | "
               f"{r['dask']:.1f} | {r['serial'] / r['dask']:.2f}x | {r['pool']:.1f} | "
               f"{r['serial'] / r['pool']:.2f}x | {1e3 * r['ovh_serial']:.2f} / "
               f"{1e3 * r['ovh_dask']:.2f} / {1e3 * r['ovh_pool']:.2f} | "
-              f"{'yes' if r['same'] else 'NO'} |")
+              f"{'yes' if r['same'] else 'NO'} | {r['cpu_serial']:.1f} / {r['cpu_dask']:.1f} / "
+              f"{r['cpu_pool']:.1f} |")
     print("\nDask's time includes starting the local cluster and the store's writes; the pool "
-          "writes nothing. 'Dask = serial': every metric identical at every point.")
+          "writes nothing. 'Dask = serial': every metric identical at every point. CPU: this "
+          "process' user + system time, plus for Dask and the pool that of its joined worker "
+          "processes (resource.RUSAGE_CHILDREN).")
+    print(load_line("at the end"))
 
 
 if __name__ == "__main__":

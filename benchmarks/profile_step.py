@@ -1,44 +1,40 @@
 """Profile: where a step's time goes on a synthetic feeder (the scaling benchmark's scenario).
 
-Times each compiled kernel of a step on the last event window's Jacobian (best of 200 calls): the
-right-hand side, the Jacobian, the sparse LU's assembly and factorization, packing and one solve;
-then runs the 10-s scenario and multiplies the per-call times by the run's counts (right-hand sides,
-factorizations, solves including refinement iterations, per step), beside the measured time per
-step. The rest is the step loop's vector operations.
+Times each compiled kernel of a step on the last event window's Jacobian (the minimum over 200
+interleaved rounds, every kernel once per round, wall and process CPU time): the right-hand side,
+the Jacobian, the sparse LU's assembly and factorization, packing and one solve; then runs the 10-s
+scenario (the minimum of ``--rounds`` runs, the whole ``dcmg.simulate`` call) and multiplies the
+per-call times by the run's counts (right-hand sides, factorizations, solves including refinement
+iterations, per step), beside the measured time per step, wall and CPU. The rest is the step
+loop's vector operations. The load average is printed at the start and the end.
 
-Run:  python benchmarks/profile_step.py [--buses 3000,10000]
+Run:  python benchmarks/profile_step.py [--buses 3000,10000] [--rounds 3]
 """
 
 from __future__ import annotations
 
 import argparse
-import time
+import sys
+from pathlib import Path
 
 import numpy as np
 
-import dcmg
-from dcmg import integrate as I
-from dcmg import kernels as K
-from dcmg import sparselu as S
-from dcmg.casefile import build_case
-from dcmg.events import case_windows
-from dcmg.generate import generate
-from dcmg.model import Model
-from dcmg.steady import equilibrium_of, with_lambda_star
+sys.path.insert(0, str(Path(__file__).parent))
+
+from _common import CPU_NOTE, interleaved, load_line  # noqa: E402
+
+import dcmg  # noqa: E402
+from dcmg import integrate as I  # noqa: E402
+from dcmg import kernels as K  # noqa: E402
+from dcmg import sparselu as S  # noqa: E402
+from dcmg.casefile import build_case  # noqa: E402
+from dcmg.events import case_windows  # noqa: E402
+from dcmg.generate import generate  # noqa: E402
+from dcmg.model import Model  # noqa: E402
+from dcmg.steady import equilibrium_of, with_lambda_star  # noqa: E402
 
 
-def per_call(f, k: int = 200) -> float:
-    """Best time of ``k`` calls of ``f`` [s] (after one call)."""
-    f()
-    best = np.inf
-    for _ in range(k):
-        t0 = time.perf_counter()
-        f()
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
-def profile(N: int) -> None:
+def profile(N: int, rounds: int) -> None:
     case = with_lambda_star(build_case(generate(N, max(1, N // 10), seed=0), f"synthetic{N}"))
     m = Model(case.network, case.controller, case_windows(case)[-1].op)
     y = equilibrium_of(m)["y"]
@@ -56,36 +52,51 @@ def profile(N: int) -> None:
                  sym.last, sym.nol, S.PIVOT_TOL, d, rd, work)
         S.pack(val, rd, sym.lpos, sym.upos, sym.urow, lv, uv)
 
-    t = {"rhs": per_call(lambda: K.rhs(y, *m.rhs_args)),
-         "jac": per_call(lambda: K.jac_data(y, *m.jac_args)),
-         "factor": per_call(factor),
-         "solve": per_call(lambda: S.solve(lv, sym.lrow, sym.lcol, uv, sym.urow, sym.ucol, rd,
-                                           sym.perm, y))}
+    kernels = {"rhs": lambda: K.rhs(y, *m.rhs_args),
+               "jac": lambda: K.jac_data(y, *m.jac_args),
+               "factor": factor,
+               "solve": lambda: S.solve(lv, sym.lrow, sym.lcol, uv, sym.urow, sym.ucol, rd,
+                                        sym.perm, y)}
+    for f in kernels.values():                    # one call each first
+        f()
+    t = interleaved(kernels, 200)
     dcmg.simulate(case, t_end=1.5, t_eval=np.array([0.0]))
-    tr = dcmg.simulate(case, t_eval=np.linspace(0, 10, 101))
-    st = tr.stats
+    run = interleaved({"run": lambda: dcmg.simulate(case, t_eval=np.linspace(0, 10, 101))},
+                      rounds)["run"]
+    st = run.out.stats
     steps = st["steps"] + st["rejected_steps"]
     stages = pl.tableau.stages
     rows = [("right-hand sides", st["rhs_evals"] / steps, t["rhs"]),
             ("Jacobians", st["jac_evals"] / steps, t["jac"]),
             ("assemble, factor, pack", st["lu_decompositions"] / steps, t["factor"]),
             ("solves with refinement", stages + st["refinements"] / steps, t["solve"])]
-    wall = st["wall_s"] / steps
+    wall, cpu = run.wall / steps, run.cpu / steps
     print(f"N = {N} buses, {n} states, {pl.description}; {steps} steps, "
-          f"{wall * 1e3:.2f} ms per step measured")
-    total = 0.0
+          f"{wall * 1e3:.2f} ms wall, {cpu * 1e3:.2f} ms CPU per step measured (the whole run, "
+          f"minimum of {rounds})")
+    print(f"  {'':24s} {'count':>6s}   {'wall [us]':>9s}   {'wall [ms]':>9s} {'CPU [us]':>9s} "
+          f"{'CPU [ms]':>9s}")
+    total = total_c = 0.0
     for name, count, each in rows:
-        total += count * each
-        print(f"  {name:24s} {count:6.2f} x {each * 1e6:8.1f} us = {count * each * 1e3:6.3f} ms "
-              f"({each / n * 1e9:.1f} ns per state per call)")
-    print(f"  {'rest (vector operations)':24s} {(wall - total) * 1e3:29.3f} ms")
+        total += count * each.wall
+        total_c += count * each.cpu
+        print(f"  {name:24s} {count:6.2f} x {each.wall * 1e6:9.1f} = {count * each.wall * 1e3:9.3f} "
+              f"{each.cpu * 1e6:9.1f} {count * each.cpu * 1e3:9.3f} "
+              f"({each.wall / n * 1e9:.1f} ns per state per call)")
+    print(f"  {'rest (vector operations)':24s} {(wall - total) * 1e3:32.3f} {'':9s} "
+          f"{(cpu - total_c) * 1e3:9.3f}")
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--buses", default="3000,10000")
-    for N in (int(b) for b in ap.parse_args().buses.split(",")):
-        profile(N)
+    ap.add_argument("--rounds", type=int, default=3, help="runs of the scenario (minimum kept)")
+    a = ap.parse_args()
+    print(load_line("at the start"), flush=True)
+    for N in (int(b) for b in a.buses.split(",")):
+        profile(N, a.rounds)
+    print(f"(per call: the minimum over 200 interleaved rounds; {CPU_NOTE})")
+    print(load_line("at the end"))
 
 
 if __name__ == "__main__":
