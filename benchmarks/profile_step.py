@@ -5,8 +5,10 @@ interleaved rounds, every kernel once per round, wall and process CPU time): the
 the Jacobian, the sparse LU's assembly and factorization, packing and one solve; then runs the 10-s
 scenario (the minimum of ``--rounds`` runs, the whole ``dcmg.simulate`` call) and multiplies the
 per-call times by the run's counts (right-hand sides, factorizations, solves including refinement
-iterations, per step), beside the measured time per step, wall and CPU. The rest is the step
-loop's vector operations. The load average is printed at the start and the end.
+iterations, per step), beside the measured time per step, wall and CPU. A warm-started scenario
+(``lambda0 = "equilibrium"``, as ``dcmg generate`` writes it) solves the normal-operation
+equilibrium inside the run: it is timed on its own (same rounds) and shown per step. The rest is
+the step loop's vector operations. The load average is printed at the start and the end.
 
 Run:  python benchmarks/profile_step.py [--buses 3000,10000] [--rounds 3]
 """
@@ -28,7 +30,7 @@ from dcmg import integrate as I  # noqa: E402
 from dcmg import kernels as K  # noqa: E402
 from dcmg import sparselu as S  # noqa: E402
 from dcmg.casefile import build_case  # noqa: E402
-from dcmg.events import case_windows  # noqa: E402
+from dcmg.events import case_windows, normal_operation  # noqa: E402
 from dcmg.generate import generate  # noqa: E402
 from dcmg.model import Model  # noqa: E402
 from dcmg.steady import equilibrium_of, with_lambda_star  # noqa: E402
@@ -61,8 +63,13 @@ def profile(N: int, rounds: int) -> None:
         f()
     t = interleaved(kernels, 200)
     dcmg.simulate(case, t_end=1.5, t_eval=np.array([0.0]))
-    run = interleaved({"run": lambda: dcmg.simulate(case, t_eval=np.linspace(0, 10, 101))},
-                      rounds)["run"]
+    arms = {"run": lambda: dcmg.simulate(case, t_eval=np.linspace(0, 10, 101))}
+    warm = case.scenario.lambda0 == "equilibrium" or case.scenario.start == "equilibrium"
+    if warm:
+        m_eq = Model(case.network, case.controller, normal_operation(case))
+        arms["equilibrium"] = lambda: equilibrium_of(m_eq)
+    T = interleaved(arms, rounds)
+    run = T["run"]
     st = run.out.stats
     steps = st["steps"] + st["rejected_steps"]
     stages = pl.tableau.stages
@@ -83,6 +90,11 @@ def profile(N: int, rounds: int) -> None:
         print(f"  {name:24s} {count:6.2f} x {each.wall * 1e6:9.1f} = {count * each.wall * 1e3:9.3f} "
               f"{each.cpu * 1e6:9.1f} {count * each.cpu * 1e3:9.3f} "
               f"({each.wall / n * 1e9:.1f} ns per state per call)")
+    if warm:
+        e = T["equilibrium"]
+        total, total_c = total + e.wall / steps, total_c + e.cpu / steps
+        print(f"  {'warm start: equilibrium':24s} {'':6s}   {e.wall:7.3f} s {e.wall / steps * 1e3:11.3f} "
+              f"{e.cpu:7.3f} s {e.cpu / steps * 1e3:9.3f} (once per run, shown per step)")
     print(f"  {'rest (vector operations)':24s} {(wall - total) * 1e3:32.3f} {'':9s} "
           f"{(cpu - total_c) * 1e3:9.3f}")
 
