@@ -64,10 +64,17 @@ class Timing:
 
 
 def timed(f: Callable[[], Any], children: bool = False) -> Timing:
-    """One call of ``f``: wall time (``time.perf_counter``) and CPU time (:func:`cpu_time`)."""
-    t0, c0 = time.perf_counter(), cpu_time(children)
+    """One call of ``f``: wall time (``time.perf_counter``) and CPU time (:func:`cpu_time`).
+
+    The CPU clock is read outside the wall clock's interval: reading it is a system call of about
+    a microsecond, which would otherwise count in the wall time of a short call (it counts in its
+    CPU time instead, read through the wall clock's 0.1 us).
+    """
+    c0 = cpu_time(children)
+    t0 = time.perf_counter()
     out = f()
-    return Timing(time.perf_counter() - t0, cpu_time(children) - c0, out)
+    wall = time.perf_counter() - t0
+    return Timing(wall, cpu_time(children) - c0, out)
 
 
 def interleaved(arms: dict[str, Callable[[], Any]], rounds: int,
