@@ -815,8 +815,8 @@ def _certainly_infeasible(model: Model) -> str:
     sigma_i`` (the Laplacian terms cancel), and each ``sigma_i`` lies strictly inside
     ``(K_I - D_I, K_I + D_I)``. The network with Z and I loads is linear, so ``sum_i Lambda_i
     I_G,i`` is affine in the DG outputs ``u``, each confined to ``[V* - D1 - D2, V* + D1 + D2]``
-    by the tanh containment; its exact extremes over that box (one sparse LU, one column per DG)
-    decide: when the smallest is at least ``sum (K_I + D_I)``, or the largest at most
+    by the tanh containment; its exact extremes over that box (its coefficients from one adjoint
+    solve with a sparse LU) decide: when the smallest is at least ``sum (K_I + D_I)``, or the largest at most
     ``sum (K_I - D_I)``, no equilibrium exists, and the solve need not be tried.
     """
     net, c, op = model.net, model.ctrl, model.op
@@ -830,18 +830,17 @@ def _certainly_infeasible(model: Model) -> str:
     pos = np.full(lay.n, -1)
     pos[free] = np.arange(int(free.sum()))
     rows = pos[lay.I_G.start + idx]
-    rhs = np.zeros((int(free.sum()), idx.size + 1))
     c0 = base.c.copy()
     c0[lay.I_G] = 0.0                               # u enters the I_G rows as u / L_G
-    rhs[:, 0] = c0[free]
-    rhs[rows, 1 + np.arange(idx.size)] = 1.0 / net.L_dg[idx]
-    try:
-        with np.errstate(all="ignore"):
-            X = -spla.splu(base.A.tocsc()[free][:, free]).solve(rhs)
+    w = np.zeros(int(free.sum()))
+    w[rows] = 1.0 / net.I_rated[idx]
+    try:                        # the weighted sum w . I_G of y = -A^-1 (c0 + u / L_G): one adjoint
+        with np.errstate(all="ignore"):                # solve, z = A^-T w
+            z = spla.splu(base.A.tocsc()[free][:, free]).solve(w, trans="T")
     except (RuntimeError, ValueError):
         return ""
-    w = 1.0 / net.I_rated[idx]
-    b, g = float(w @ X[rows, 0]), w @ X[rows, 1:]     # sum_i Lambda_i I_G,i = b + g . u
+    b = -float(z @ c0[free])                        # sum_i Lambda_i I_G,i = b + g . u
+    g = -z[rows] / net.L_dg[idx]
     lo, hi = c.V_star - c.D1[idx] - c.D2[idx], c.V_star + c.D1[idx] + c.D2[idx]
     s_min = b + float(np.sum(np.minimum(g * lo, g * hi)))
     s_max = b + float(np.sum(np.maximum(g * lo, g * hi)))
