@@ -552,7 +552,8 @@ def study_cmd(study_file, scheduler, workers, serial, out, resume, chunk, connec
     Dask local cluster (or at --scheduler ADDRESS), and each finished point is written to a
     partitioned Parquet store in --out with its parameters, metrics, status, error and run time;
     a failing point is recorded and the study goes on; --resume skips what is done. A 2,000-point
-    eigenvalue study of paper4 takes 32-35 s on 2 workers (python benchmarks/bench_study.py)."""
+    eigenvalue study of paper4 takes about 42 s wall on 2 workers on a quiet 2-core machine
+    (python benchmarks/bench_study.py)."""
     from .studies import load_study, study
 
     st = load_study(study_file)
