@@ -317,7 +317,7 @@ def cpl_sweep_cmd(case, scheme, sets, shares, no_simulate, no_limit, out, as_jso
     """Turn a growing share of every load of CASE into constant power (same demand at V_n) and
     report, per share, the equilibrium's loadability limit, the rightmost mode and the scenario's
     containment and sharing, and the share where small-signal stability is lost. paper4 Scheme 4
-    with 11 shares takes about 14 s."""
+    with 11 shares takes about 15 s wall and CPU on a quiet 2-core machine."""
     from pathlib import Path
 
     from .analysis.constant_power import cpl_sweep
@@ -365,7 +365,8 @@ def converter_sweep_cmd(case, scheme, sets, f_v, no_simulate, out, as_json):
     and sweep the voltage-loop bandwidth: per bandwidth the rightmost mode and the fast
     subsystem's slowest time constant epsilon (Assumption 2) beside the zero-order model's, the
     bandwidth below which the inner loops slow it by more than 10 %, and the scenario with either
-    converter model. paper4 Scheme 4 with the defaults takes about 6 s."""
+    converter model. paper4 Scheme 4 with the defaults takes about 5 s wall and CPU on a quiet
+    2-core machine."""
     from pathlib import Path
 
     from .analysis.inner_loops import converter_sweep
@@ -418,8 +419,8 @@ def delay_margin_cmd(case, scheme, sets, d_max, no_simulate, out, as_json):
     """The common transport delay of every communication link at which CASE loses small-signal
     stability: rightmost roots of the delayed characteristic equation over a scan of delays, then
     bisection, and nudged simulations with the delayed links just below and above the margin.
-    paper4 Scheme 4 takes about 6 s (no margin up to 10 s); with --set controller.tau_d=0.2
-    about 10 s (a margin of 0.79 s, checked by simulation)."""
+    paper4 Scheme 4 takes about 4 s wall and CPU on a quiet 2-core machine (no margin up to
+    10 s), and so does --set controller.tau_d=0.2 (a margin of 0.79 s, checked by simulation)."""
     from pathlib import Path
 
     from .analysis.delays import delay_margin
@@ -496,8 +497,8 @@ def probe_cmd(case, scheme, sets, samples, box, seed, t_end, reach_tol, no_certi
     slowest time constants (--t-end); how many reach the equilibrium (final distance below
     --reach-tol), their fitted exponential rate beside the
     linearization's slowest rate, and the certificate's verdict and rate for the same case.
-    paper4 Scheme 5 with 16 samples takes about 6 s (25 s on the first run after installing,
-    which compiles the kernels)."""
+    paper4 Scheme 5 with 16 samples takes about 8 s wall and CPU on a quiet 2-core machine
+    (longer on the first run after installing, which compiles the kernels)."""
     from pathlib import Path
 
     from .analysis.probe import DEFAULT_BOX, probe
@@ -680,7 +681,8 @@ def compare_cmd(case, controllers, scheme, sets, t_end, out, rtol, atol, no_figu
     """Simulate CASE under each controller (same grid, same events) and tabulate the metrics:
     DG-voltage and bus-voltage containment, sharing spread, settling, current peaks and the
     average-voltage error. Four controllers over paper4's 400 s take about 0.2 s after the
-    one-time compilation (about 6 s from the shell, figures included)."""
+    one-time compilation (about 5.4 s wall and CPU from the shell, figures included, on a quiet
+    2-core machine)."""
     from pathlib import Path
 
     from .analysis.compare import compare
