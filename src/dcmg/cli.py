@@ -1090,8 +1090,8 @@ def generate_cmd(buses, dgs, meshed, seed, t_end, style, loading, dg_ratio, out)
 @click.option("--out", default="out/reproduce", show_default=True, type=_Path(file_okay=False))
 @click.option("--only", default=None, help="Comma-separated case studies: CS1,CS2,CS3,CS4,GES,INTRO,BEYOND.")
 @click.option("--quick", is_flag=True,
-              help="Coarser certificate grids and sweeps (measured on a 2-core machine, warm: "
-                   "about 70 s instead of 115 s).")
+              help="Coarser certificate grids and sweeps (measured on a quiet 2-core machine, "
+                   "warm: about 87 s instead of 130 s).")
 @click.option("--no-sensitivity", is_flag=True,
               help="Skip rerunning the unreproduced claims under the alternative completions.")
 @_guard
