@@ -227,35 +227,108 @@ def test_cli_generate(tmp_path):
     assert r.exit_code == 2
 
 
-def test_pandapower_json_is_checked_as_data_before_pandapower_reads_it(tmp_path, monkeypatch):
-    """A JSON that names any module outside the allow-list is refused without importing it."""
+def _planted(tmp_path, monkeypatch):
+    """A module on sys.path whose import would leave a marker file."""
+    marker = tmp_path / "imported"
+    (tmp_path / "evil_mod.py").write_text(f"open({str(marker)!r}, 'w').write('x')\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    return marker
+
+
+def _pp_doc(tables: dict) -> dict:
+    return {"_module": "pandapower.auxiliary", "_class": "pandapowerNet", "_object": tables}
+
+
+def _frame_env(columns, index, data, **extra) -> dict:
+    import json
+
+    return {"_module": "pandas.core.frame", "_class": "DataFrame", "orient": "split",
+            "_object": json.dumps({"columns": columns, "index": index, "data": data}),
+            "dtype": {}, "is_multiindex": False, "is_multicolumn": False, **extra}
+
+
+def _small_net() -> dict:
+    return {"bus": _frame_env(["vn_kv", "in_service"], [0, 1], [[0.4, True], [0.4, True]]),
+            "line": _frame_env(["from_bus", "to_bus", "length_km", "r_ohm_per_km",
+                                "x_ohm_per_km", "parallel", "in_service"], [0],
+                               [[0, 1, 0.1, 0.2, 0.1, 1, True]]),
+            "load": _frame_env(["bus", "p_mw", "q_mvar", "scaling", "in_service"], [0],
+                               [[1, 0.01, 0.002, 1.0, True]])}
+
+
+def test_pandapower_json_is_read_as_plain_data_and_never_imports_what_it_names(tmp_path,
+                                                                              monkeypatch):
+    """No input can make dcmg import a module it names: an object where a table belongs, objects
+    hidden in string cells, escaped or spaced keys, nested cells, duplicated keys, an extra
+    top-level key. Each is refused in one line, or (a string cell in a column dcmg does not read)
+    read as the plain string it is; the planted module is never imported."""
+    import json
+    import sys
+
+    from dcmg.importers import import_case
+
+    marker = _planted(tmp_path, monkeypatch)
+    evil = {"_module": "evil_mod", "_class": "Anything", "_object": "{}"}
+    f = tmp_path / "net.json"
+    good = _small_net()
+
+    def refused(text, rule):
+        f.write_text(text)
+        with pytest.raises(InputError, match=rule) as e:
+            import_case(f, [(0, 1e4)])
+        assert "\n" not in str(e.value)
+
+    refused(json.dumps(_pp_doc({**good, "bus": evil})), r"names an object \(evil_mod")
+    refused(json.dumps(_pp_doc({**good, "sgen": evil})), r"names an object \(evil_mod")
+    refused(json.dumps(_pp_doc({**good, "std_types": {"line": evil}})), "names an object")
+    refused(json.dumps(_pp_doc({**good, "bus": json.dumps(evil)})), "not a plain table")
+    # escaped keys: JSON decodes \u005f to "_", so this is the same envelope
+    refused(json.dumps(_pp_doc({**good, "sgen": evil})).replace('"_module": "evil',
+                                                                '"\\u005fmodule": "evil'),
+            r"names an object \(evil_mod")
+    # a key with a leading space is not a table's key: refused as a foreign object envelope
+    spaced = {" _module": "evil_mod", "_class": "X", "_object": "{}"}
+    refused(json.dumps(_pp_doc({**good, "sgen": spaced})), "names an object|not a plain table")
+    refused(json.dumps(_pp_doc({**good, " bus": good["bus"]})).replace('"bus": {', '"zbus": {'),
+            "no bus table")
+    # a nested cell (an object inside a table) is refused
+    nested = _frame_env(["vn_kv", "geo"], [0, 1], [[0.4, evil], [0.4, None]])
+    refused(json.dumps(_pp_doc({**good, "bus": nested})), "a cell must be a number")
+    # a string cell holding an encoded object, in a column dcmg does not read: a plain string
+    cell = _frame_env(["vn_kv", "name"], [0, 1], [[0.4, json.dumps(evil)], [0.4, "b"]])
+    f.write_text(json.dumps(_pp_doc({**good, "bus": cell})))
+    import_case(f, [(0, 1e4)])
+    # duplicated keys and extra top-level keys
+    refused(json.dumps(_pp_doc(good))[:-1] + ', "_object": {}}', "given twice")
+    refused(json.dumps({**_pp_doc(good), "_module2": "evil_mod"}), "not a pandapower network")
+    refused(json.dumps(_pp_doc(good)).replace("0.01", "NaN", 1), "not JSON")
+    for text, rule in (("", "empty file"), ('{"_module": "pandapower.aux', "not valid JSON"),
+                       ('{"a": 1}', "not a pandapower network"), ("[1, 2]", "not a pandapower")):
+        refused(text, rule)
+    with pytest.raises(InputError, match="cannot read"):
+        import_case(tmp_path / "missing.json", [(1, 1e6)])
+    assert not marker.exists() and "evil_mod" not in sys.modules
+
+
+def test_pandapower_values_are_checked(tmp_path):
+    """Bad values in the tables dcmg reads give one line naming the table, row and column."""
     import json
 
     from dcmg.importers import import_case
 
-    marker = tmp_path / "imported"
-    (tmp_path / "evil_mod.py").write_text(f"open({str(marker)!r}, 'w').write('x')\n")
-    monkeypatch.syspath_prepend(str(tmp_path))
-    doc = {"_module": "pandapower.auxiliary", "_class": "pandapowerNet",
-           "_object": {"bus": {"_module": "evil_mod", "_class": "Anything", "_object": "{}"}}}
     f = tmp_path / "net.json"
-    f.write_text(json.dumps(doc))
-    with pytest.raises(InputError, match="names objects dcmg does not load.*evil_mod"):
-        import_case(f, [(1, 1e6)])
-    assert not marker.exists()
-    # also when hidden inside a string-encoded object, as pandapower stores its tables
-    doc["_object"]["bus"] = json.dumps({"_module": "evil_mod", "_class": "X"})
-    f.write_text(json.dumps(doc))
-    with pytest.raises(InputError, match="evil_mod"):
-        import_case(f, [(1, 1e6)])
-    assert not marker.exists()
-    for text, rule in (("", "empty file"), ('{"_module": "pandapower.aux', "not valid JSON"),
-                       ('{"a": 1}', "not a pandapower network"), ("[1, 2]", "not a pandapower")):
-        f.write_text(text)
+    for table, col, val, rule in (("bus", "vn_kv", 0.0, "finite number > 0"),
+                                  ("bus", "vn_kv", "x", "must be a number"),
+                                  ("load", "p_mw", -0.1, "must draw power"),
+                                  ("line", "from_bus", 0.5, "must be an integer"),
+                                  ("line", "in_service", 1, "true or false")):
+        net = _small_net()
+        body = json.loads(net[table]["_object"])
+        body["data"][0][body["columns"].index(col)] = val
+        net[table]["_object"] = json.dumps(body)
+        f.write_text(json.dumps(_pp_doc(net)))
         with pytest.raises(InputError, match=rule):
-            import_case(f, [(1, 1e6)])
-    with pytest.raises(InputError, match="cannot read"):
-        import_case(tmp_path / "missing.json", [(1, 1e6)])
+            import_case(f, [(0, 1e4)])
 
 
 def test_a_real_pandapower_file_passes_the_check(tmp_path):
