@@ -589,3 +589,47 @@ def test_stress_options_change_what_they_say():
     short = generate(200, 10, seed=5, dg_ratio=0.8, loading=1.5)
     eq = dcmg.equilibrium(build_case(short, "short"))
     assert eq.to_dict()["I_G_pu"][0] > 1.0          # every DG above its rating: stressed
+
+
+_MP = """function mpc = t
+mpc.version = '2';
+mpc.baseMVA = 100;
+mpc.bus = [
+{bus}
+];
+mpc.branch = [
+{branch}
+];
+"""
+_LINE12 = "1 2 0.01 0.02 0 0 0 0 0 0 1 -360 360"
+
+
+@pytest.mark.parametrize("bus,branch,rule", [
+    ("", _LINE12, "mpc.bus is empty"),
+    ("1 3 0 0 0 0 1 1 0 1e300 1 1.1 0.9\n2 1 100 50 0 0 1 1 0 1e300 1 1.1 0.9", _LINE12,
+     r"BASE_KV = 1e\+300: must be in"),
+    ("1 3 0 0 0 0 1 1 0 12.66 1 1.1 0.9\n2.5 1 100 50 0 0 1 1 0 12.66 1 1.1 0.9",
+     "1 2.5 0.01 0.02 0 0 0 0 0 0 1 -360 360", "2.5 is not a positive integer"),
+    ("1 3 0 0 0 0 1 1 0 12.66 1 1.1 0.9\n2 1 -100 50 0 0 1 1 0 12.66 1 1.1 0.9", _LINE12,
+     "a load must draw real power"),
+])
+def test_matpower_files_that_cannot_be_a_feeder_are_refused_in_one_line(tmp_path, bus, branch,
+                                                                         rule):
+    from dcmg.importers import import_case
+
+    f = tmp_path / "t.m"
+    f.write_text(_MP.format(bus=bus, branch=branch))
+    with pytest.raises(InputError, match=rule) as e:
+        import_case(f, [(1, 1e6)])
+    assert "\n" not in str(e.value)
+
+
+def test_a_one_bus_matpower_feeder_imports(tmp_path):
+    """One bus and no branch is a feeder: its DG feeds the bus's own load."""
+    from dcmg.importers import import_case
+
+    f = tmp_path / "t.m"
+    f.write_text(_MP.format(bus="1 3 100 0 0 0 1 1 0 12.66 1 1.1 0.9", branch=""))
+    case = build_case(import_case(f, [(1, 1e6)]), "t")
+    assert case.network.n_bus == 1 and case.network.n_line == 0
+    assert case.network.G_load[0] == pytest.approx(100e6 / 12660.0**2)

@@ -243,14 +243,25 @@ def read_matpower(path: str | Path, branch_units: str | None = None,
     if branch_units not in ("pu", "ohm") or load_units not in ("MW", "kW"):
         raise InputError(f"{src}: branch_units must be pu or ohm and load_units MW or kW")
     bus, br = mats["bus"], mats["branch"]
-    if bus.shape[1] < 10 or br.shape[1] < 11:
+    if bus.size == 0:
+        raise InputError(f"{src}: mpc.bus is empty: a feeder needs at least one bus")
+    if br.size == 0:                 # no branch: a feeder of one bus
+        br = np.zeros((0, 13))
+    if bus.ndim != 2 or br.ndim != 2 or bus.shape[1] < 10 or br.shape[1] < 11:
         raise InputError(f"{src}: mpc.bus needs >= 10 columns and mpc.branch >= 11 "
-                         f"(got {bus.shape[1]} and {br.shape[1]})")
+                         f"(got {bus.shape[-1]} and {br.shape[-1]})")
     base_mva = 100.0 if base_mva is None else base_mva   # MATPOWER's default
     kv = bus[:, 9]
     if np.any(kv <= 0) or np.ptp(kv) > 1e-9 * kv.max():
         raise InputError(f"{src}: mpc.bus BASE_KV must be one positive value for the whole feeder "
                          f"(got {sorted(set(kv.tolist()))}); transformers are not supported")
+    if not 1e-3 <= kv[0] <= 1e4:
+        raise InputError(f"{src}: mpc.bus BASE_KV = {kv[0]:g}: must be in [1e-3, 1e4] kV (the "
+                         "nominal voltage's bounds, 1 V to 10 MV)")
+    neg = np.flatnonzero(bus[:, 2] < 0)
+    if neg.size:
+        raise InputError(f"{src}: mpc.bus PD = {bus[neg[0], 2]:g} at bus {bus[neg[0], 0]:g}: a load "
+                         "must draw real power (PD >= 0; dcmg imports no generation as a load)")
     V_n = float(kv[0]) * 1e3
     zbase = V_n**2 / (base_mva * 1e6)
     bus_i = bus[:, 0]
