@@ -676,6 +676,7 @@ def _build_link_model(comm: CommIn, dgs: list[str], links: list, source: str) ->
     n = len(links)
     names = [f"{dgs[a]}-{dgs[b]}" for a, b in links]
     vals = {f: np.full(n, float(getattr(comm, f))) for f in LINK_FIELDS}
+    given: dict[tuple[int, str], str] = {}        # (link, field) -> the key that set it
     for key, ov in comm.link.items():
         ab = key.split("-")
         k = next((q for q, (a, b) in enumerate(links) if len(ab) == 2
@@ -686,6 +687,11 @@ def _build_link_model(comm: CommIn, dgs: list[str], links: list, source: str) ->
         for f in LINK_FIELDS:
             v = getattr(ov, f)
             if v is not None:
+                if (k, f) in given:        # both orders of one link: which one counts is unsaid
+                    raise InputError(f"{source}: communication.link.{key}.{f}: the link "
+                                     f"{names[k]} is given twice (also as "
+                                     f"communication.link.{given[k, f]}): give it once")
+                given[k, f] = key
                 vals[f][k] = float(v)
     for k in range(n):
         why = link_problems(*(vals[f][k] for f in LINK_FIELDS))

@@ -65,12 +65,17 @@ class LinkModel:
         return (self.period == 0) & (self.delay == 0)
 
 
+#: the largest link period and delay [s] (the case file's bound, also for ``set`` events)
+LINK_SECONDS_MAX = 1e4
+
+
 def problems(period, jitter, delay, loss) -> str:
     """The first rule a link's parameters break ("" when none)."""
-    if not (np.isfinite(period) and period >= 0):
-        return f"period = {period!r}: must be >= 0 s (0: a continuous link)"
-    if not (np.isfinite(delay) and delay >= 0):
-        return f"delay = {delay!r}: must be >= 0 s"
+    if not (np.isfinite(period) and 0 <= period <= LINK_SECONDS_MAX):
+        return (f"period = {period!r}: must be in [0, {LINK_SECONDS_MAX:g}] s (0: a continuous "
+                "link)")
+    if not (np.isfinite(delay) and 0 <= delay <= LINK_SECONDS_MAX):
+        return f"delay = {delay!r}: must be in [0, {LINK_SECONDS_MAX:g}] s"
     if not (np.isfinite(jitter) and jitter >= 0):
         return f"jitter = {jitter!r}: must be >= 0 s"
     if not (np.isfinite(loss) and 0 <= loss < 1):
@@ -151,8 +156,10 @@ class Schedule:
                                                                -np.inf)])
 
 
-def empty_schedule() -> Schedule:
-    return Schedule(np.zeros(0), np.zeros((5, 0), np.int64), 0, 0)
+def empty_schedule(n_rx: int = 0) -> Schedule:
+    """No packet; ``n_rx`` copy stamps (the copies of links that are delayed but not sampled are
+    stamped when they turn non-ideal at a window boundary: :func:`refresh_copies`)."""
+    return Schedule(np.zeros(0), np.zeros((5, 0), np.int64), 0, n_rx)
 
 
 def _uniform(seed: int, link: int, epoch: int, k: np.ndarray, stream: int) -> np.ndarray:
@@ -169,6 +176,29 @@ def _uniform(seed: int, link: int, epoch: int, k: np.ndarray, stream: int) -> np
         z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
         z = z ^ (z >> np.uint64(31))
     return (z >> np.uint64(11)).astype(np.float64) * (1.0 / 2.0**53)
+
+
+#: at most this many packet operations in one run (each takes five integers and a time: about
+#: 48 bytes: about 1 GB at the bound): a run that would need more is refused before it starts
+PACKETS_MAX = 20_000_000
+
+
+def packet_count(windows, net) -> float:
+    """An upper bound of the packet operations :func:`schedule` would make over ``windows``:
+    per directed link and window, the window's length over the period, times the channels, and
+    three operations (capture, delivery, copy) per packet on a delayed link. Cheap arithmetic, for
+    refusing a run before its memory is taken."""
+    if not net.link_model.copies or net.n_link == 0:
+        return 0.0
+    total = 0.0
+    for w in windows:
+        op = w.op
+        per, dl = getattr(op, LINK_ATTR["period"]), getattr(op, LINK_ATTR["delay"])
+        on = (per > 0) & op.link_on
+        if on.any():
+            n = (w.end - w.start) / per[on] + 2.0
+            total += float(np.sum(2.0 * n * len(CHANNELS) * np.where(dl[on] > 0, 3.0, 1.0)))
+    return total
 
 
 def schedule(windows, layout, net, t_end: float) -> Schedule:
@@ -245,7 +275,7 @@ def schedule(windows, layout, net, t_end: float) -> Schedule:
         T_.append(arrive)
         O_.append(np.vstack([np.full(arrive.size, 2, np.int64), sl, cp, -1 - (cp - rx0), -1 - sl]))
     if not T_:
-        return empty_schedule()
+        return empty_schedule(n_rx)
     t = np.concatenate(T_)
     op = np.concatenate(O_, axis=1).astype(np.int64)
     # buffer positions: values [0, ns), capture times [ns, 2 ns), stamps [2 ns, 2 ns + n_rx);

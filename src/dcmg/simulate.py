@@ -28,7 +28,7 @@ from .integrate import (
     plan,
     warmup,
 )
-from .links import init_copies, refresh_copies, schedule, sources
+from .links import PACKETS_MAX, init_copies, packet_count, refresh_copies, schedule, sources
 from .model import Model
 from .results import Trajectory
 from .steady import equilibrium_of, network_steady_state, with_lambda_star
@@ -56,6 +56,11 @@ def _consensus_start(case: Case) -> tuple[np.ndarray, np.ndarray]:
     m = Model(case.network, case.controller, normal_operation(case))
     y = equilibrium_of(m)["y"]
     return y[m.layout.lam].copy(), y[m.layout.zeta].copy()
+
+
+#: the longest run [s] (the case file's ``scenario.t_end`` bound) and the largest step limit
+T_END_MAX = 1e7
+MAX_STEPS_MAX = 10**9
 
 
 @dense_threads
@@ -103,8 +108,9 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
         raise InputError(f"{case.source}: method = {method!r}: must be one of "
                          f"{', '.join(METHOD_NAMES)}")
     require_number(max_steps, "max_steps", "simulate", integer=True)
-    if max_steps < 1:
-        raise InputError(f"{case.source}: max_steps = {max_steps!r}: must be >= 1")
+    if not 1 <= max_steps <= MAX_STEPS_MAX:
+        raise InputError(f"{case.source}: max_steps = {max_steps!r}: must be in [1, "
+                         f"{MAX_STEPS_MAX:.0e}]")
     if isinstance(atol, dict):
         bad = sorted(set(atol) - set(atol_keys()))
         if bad:
@@ -117,8 +123,9 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
             require_number(val, name, "simulate")
     scen = case.scenario
     if t_end is not None:
-        if not (np.isfinite(t_end) and t_end > 0):
-            raise InputError(f"{case.source}: t_end = {t_end!r}: must be a positive number")
+        if not (np.isfinite(t_end) and 0 < t_end <= T_END_MAX):
+            raise InputError(f"{case.source}: t_end = {t_end!r}: must be in (0, {T_END_MAX:g}] s "
+                             "(the scenario's bound)")
         scen = Scenario(t_end=float(t_end), events=tuple(e for e in scen.events if e.t <= t_end),
                         lambda0=scen.lambda0, start=scen.start)
         case = case.replace(scenario=scen)
@@ -161,6 +168,20 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
     start = _consensus_start(case) if scen.lambda0 == "equilibrium" else None
     started = False
     lay0 = m0.layout
+    for w in wins:          # the method of steps takes at least one step per delay
+        cont = (w.op.link_period == 0) & (w.op.link_delay > 0) & w.op.link_on
+        if cont.any() and (w.end - w.start) / float(np.min(w.op.link_delay[cont])) > max_steps:
+            raise InputError(
+                f"{case.source}: communication: a continuous link delay of "
+                f"{float(np.min(w.op.link_delay[cont])):g} s over the window {w.start:g}-{w.end:g} "
+                f"s needs more than max_steps = {max_steps} steps (the method of steps takes at "
+                "least one per delay): use a larger delay, a sampled link or a shorter run")
+    n_packets = packet_count(wins, net)
+    if n_packets > PACKETS_MAX:
+        raise InputError(
+            f"{case.source}: communication: the sampled links would exchange about "
+            f"{n_packets:.3g} packet operations over the run, more than the {PACKETS_MAX:.0e} a run "
+            f"may hold (memory): use a longer period, fewer links or a shorter run")
     sched = schedule(wins, lay0, net, scen.t_end)       # packets of the sampled links
     buf = sched.buffer()
     hist = None

@@ -33,7 +33,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..case import Case, require_case
-from ..errors import InputError
+from ..errors import InputError, SolverError
 from ..links import CHANNELS, sources
 from ..model import Model
 from ..threads import dense_threads
@@ -424,7 +424,11 @@ def rightmost_roots(A0: np.ndarray, As: list[np.ndarray], taus: list[float], N: 
     """The ``k`` rightmost characteristic roots (sorted by decreasing real part) and their
     relative residuals: the candidates of :func:`search`, refined by Newton's method.
     ``info``, when given, receives :func:`search`'s account."""
-    ev, how = search(A0, As, taus, N, k, solver=solver, verify=verify)
+    try:
+        ev, how = search(A0, As, taus, N, k, solver=solver, verify=verify)
+    except np.linalg.LinAlgError as e:     # LAPACK or ARPACK gave up (non-finite or ill-posed)
+        raise SolverError(f"the delayed characteristic equation could not be solved (delays up to "
+                          f"{max(taus, default=0.0):g} s, {N} nodes): {e}") from None
     if info is not None:
         info.update(how)
     ev = ev[: 3 * k]
@@ -516,6 +520,19 @@ def equivalent_delays(case: Case) -> np.ndarray:
     return lm.delay + 0.5 * lm.period
 
 
+#: a common link delay is 0 or in [DELAY_MIN, DELAY_MAX] s: the links' own bound above, the
+#: time-constant floor below (the generator's entries scale as 1 / delay)
+DELAY_MIN, DELAY_MAX = 1e-9, 1e4
+
+
+def _check_delay(case: Case, delay, name: str, zero_ok: bool) -> None:
+    if not (isinstance(delay, int | float | np.floating) and not isinstance(delay, bool)
+            and np.isfinite(delay) and ((zero_ok and delay == 0)
+                                        or DELAY_MIN <= delay <= DELAY_MAX)):
+        raise InputError(f"{case.source}: {name} = {delay!r}: must be "
+                         + ("0 or " if zero_ok else "") + f"in [{DELAY_MIN:g}, {DELAY_MAX:g}] s")
+
+
 @dense_threads
 def delay_eig(case: Case, delay: float | None, N: int = 24, k: int = 12):
     """The rightmost characteristic roots of ``case`` linearized at its equilibrium with every
@@ -530,9 +547,8 @@ def delay_eig(case: Case, delay: float | None, N: int = 24, k: int = 12):
     DelayModes
     """
     require_case(case, "delay_eig")
-    if delay is not None and not (isinstance(delay, int | float | np.floating)
-                                  and np.isfinite(delay) and delay >= 0):
-        raise InputError(f"{case.source}: delay = {delay!r}: must be a number of seconds >= 0")
+    if delay is not None:
+        _check_delay(case, delay, "delay", zero_ok=True)
     if not (isinstance(N, int) and 2 <= N <= 96):
         raise InputError(f"{case.source}: N = {N!r}: the number of nodes must be an integer in "
                          "[2, 96]")
@@ -645,8 +661,7 @@ def delay_margin(case: Case, d_max: float = 10.0, tol: float = 1e-3, N: int = 24
     from ..results import DelayMargin
 
     require_case(case, "delay_margin")
-    if not (isinstance(d_max, int | float) and np.isfinite(d_max) and d_max > 0):
-        raise InputError(f"{case.source}: d_max = {d_max!r}: must be a positive number of seconds")
+    _check_delay(case, d_max, "d_max", zero_ok=False)
     if not (isinstance(points, int) and 2 <= points <= 10_000):
         raise InputError(f"{case.source}: points = {points!r}: must be an integer in [2, 10000]")
     if not (isinstance(N, int) and 2 <= N <= 96):

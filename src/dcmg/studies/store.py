@@ -114,8 +114,12 @@ class Store:
         import shutil
         import tempfile
 
-        root.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{root.name}.dcmg-new-", dir=root.parent))
+        try:
+            root.parent.mkdir(parents=True, exist_ok=True)
+            tmp = Path(tempfile.mkdtemp(prefix=f".{root.name}.dcmg-new-", dir=root.parent))
+        except OSError as e:
+            raise InputError(f"{root}: cannot create the study directory under {root.parent} "
+                             f"({e.strerror or e})") from None
         try:
             (tmp / "results").mkdir()
             (tmp / "study.toml").write_text(text, encoding="utf-8")

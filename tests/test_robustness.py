@@ -1,0 +1,107 @@
+"""Bounds and one-line errors of the newer surface (links, delays, run length, studies): each bad
+value is refused before any work with one line naming it, and valid values that used to fail
+run."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import dcmg
+from dcmg.casefile import build_case
+from dcmg.cases import builtin_raw
+from dcmg.cli import cli
+from dcmg.errors import InputError
+
+
+def _one_line(e) -> str:
+    msg = str(e.value)
+    assert "\n" not in msg
+    return msg
+
+
+@pytest.mark.parametrize("delay", [1e300, 5e-324, -1.0, float("nan"), 1e4 * 1.0001])
+def test_a_common_delay_outside_its_range_is_refused(delay):
+    case = dcmg.load_case("paper4")
+    with pytest.raises(InputError, match="must be 0 or in") as e:
+        dcmg.delay_eig(case, delay)
+    _one_line(e)
+
+
+@pytest.mark.parametrize("d_max", [1e300, 5e-324, 0.0, 2e4])
+def test_a_delay_margin_range_outside_the_links_bound_is_refused(d_max):
+    with pytest.raises(InputError, match="d_max") as e:
+        dcmg.delay_margin(dcmg.load_case("paper4"), d_max=d_max, simulate=False)
+    _one_line(e)
+
+
+@pytest.mark.parametrize("kw,rule", [({"t_end": 1e20}, "t_end"), ({"t_end": 1e30}, "t_end"),
+                                     ({"max_steps": 2**63}, "max_steps")])
+def test_run_length_and_step_limit_have_bounds(kw, rule):
+    with pytest.raises(InputError, match=rule) as e:
+        dcmg.simulate(dcmg.load_case("paper4"), **kw)
+    _one_line(e)
+
+
+def test_a_sampling_period_that_would_exhaust_memory_is_refused_before_the_run():
+    """period = 1e-6 s over 12 s on paper4's 4 links: about 5e8 packet operations (24 GB once);
+    refused at once, in one line naming the bound. The CLI says it with exit code 2."""
+    case = dcmg.load_case("paper4", overrides={"communication.period": 1e-6})
+    with pytest.raises(InputError, match="packet operations") as e:
+        dcmg.simulate(case, t_end=12.0)
+    _one_line(e)
+    r = CliRunner().invoke(cli, ["simulate", "paper4", "--t-end", "12", "--set",
+                                 "communication.period=1e-6", "--no-figures"])
+    assert r.exit_code == 2 and "packet operations" in r.output
+
+
+def _with_event(value, target="link.DG1-DG2.delay"):
+    raw = builtin_raw("paper4")
+    raw["event"].append({"t": 20.0, "action": "set", "target": target, "value": value})
+    return raw
+
+
+def test_a_delay_set_on_an_ideal_link_mid_run_runs():
+    """A set event giving an ideal link a continuous delay (0.3 s, and the links' bound 1e4 s)
+    used to end in an IndexError: the run completes, and after the event the link is delayed."""
+    for value in (0.3, 1e4):
+        case = build_case(_with_event(value), "<t>")
+        tr = dcmg.simulate(case, t_end=40.0)
+        assert tr.t[-1] == pytest.approx(40.0)
+        w = next(w for w in tr.windows if w.start == 20.0)
+        assert w.op.link_delay[0] == value and np.all(np.isfinite(tr.y))
+
+
+@pytest.mark.parametrize("value,rule", [(5e4, r"delay = 50000.0: must be in \[0, 10000\]"),
+                                        (1e-12, "needs more than max_steps")])
+def test_link_values_set_by_events_obey_the_links_bounds(value, rule):
+    """A set event cannot take a link past its bound (5e4 s > 1e4 s), and a continuous delay so
+    short that the method of steps cannot cover the window is refused before the run."""
+    with pytest.raises(InputError, match=rule) as e:
+        dcmg.simulate(build_case(_with_event(value), "<t>"), t_end=40.0)
+    _one_line(e)
+
+
+def test_a_link_given_in_both_orders_is_refused():
+    raw = builtin_raw("paper4")
+    raw["communication"]["link"] = {"DG1-DG2": {"delay": 0.1}, "DG2-DG1": {"delay": 0.2}}
+    with pytest.raises(InputError, match="given twice") as e:
+        build_case(raw, "<t>")
+    _one_line(e)
+    raw["communication"]["link"] = {"DG1-DG2": {"delay": 0.1}, "DG2-DG1": {"period": 0.2}}
+    lm = build_case(raw, "<t>").network.link_model       # different fields: both apply
+    assert lm.delay[0] == 0.1 and lm.period[0] == 0.2
+
+
+def test_a_study_directory_that_cannot_be_made_is_one_line(tmp_path):
+    from pathlib import Path
+
+    study = Path(__file__).resolve().parents[1] / "examples" / "studies" / "tau-coarse.toml"
+    f = tmp_path / "a_file"
+    f.write_text("x")
+    for out in (f / "sub", Path("/proc/dcmg-no-such-dir")):
+        r = CliRunner().invoke(cli, ["study", str(study), "--serial", "--out", str(out)])
+        assert r.exit_code == 2, r.output
+        assert "cannot create the study directory" in r.output
+        assert len(r.output.strip().splitlines()) == 1
