@@ -105,3 +105,24 @@ def test_a_study_directory_that_cannot_be_made_is_one_line(tmp_path):
         assert r.exit_code == 2, r.output
         assert "cannot create the study directory" in r.output
         assert len(r.output.strip().splitlines()) == 1
+
+
+def test_an_equilibrium_is_checked_against_the_maximum_principle():
+    """A steady state of the resistive network with current-drawing loads has no bus above the
+    highest DG output: the check passes every solved equilibrium and refuses a state that breaks
+    it (a bus lifted above the sources), in one line."""
+    from dcmg.analysis.equilibrium import check_physics
+    from dcmg.errors import SolverError
+    from dcmg.model import Model
+
+    for scheme in ("4", "pi"):
+        case = dcmg.load_case("paper4", scheme=scheme)
+        eq = dcmg.equilibrium(case)
+        m = Model(case.network, case.controller, eq.op)
+        check_physics(m, eq.y, case.source)
+        assert eq.block("V_N").max() <= eq.u.max()
+        y = eq.y.copy()
+        y[eq.layout.V_N.start + 2] = 1.01 * eq.u.max()
+        with pytest.raises(SolverError, match="above the highest DG output") as e:
+            check_physics(m, y, case.source)
+        _one_line(e)

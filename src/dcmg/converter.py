@@ -73,13 +73,14 @@ class ConverterParam:
 #: docs/model.md, Converters)
 PARAMS: dict[str, ConverterParam] = {p.name: p for p in (
     ConverterParam("V_dc", "V", 96.0, 0.0, 1e6, "input (DC-link) voltage of the buck converter"),
-    ConverterParam("L_f", "H", 1.0e-3, 0.0, 10.0, "filter inductance"),
-    ConverterParam("R_f", "ohm", 0.05, 0.0, 1e3, "filter inductor resistance"),
-    ConverterParam("C_f", "F", 2.2e-3, 0.0, 10.0, "filter capacitance"),
-    ConverterParam("f_i", "Hz", 1000.0, 0.0, 1e6, "current-loop bandwidth (-3 dB)"),
-    ConverterParam("f_v", "Hz", 100.0, 0.0, 1e5, "voltage-loop bandwidth (-3 dB, ideal current "
-                                                  "loop)"),
-    ConverterParam("zeta_v", "", 0.7, 0.0, 10.0, "voltage-loop damping ratio"),
+    ConverterParam("L_f", "H", 1.0e-3, 1e-12, 10.0, "filter inductance", lo_open=False),
+    ConverterParam("R_f", "ohm", 0.05, 1e-9, 1e3, "filter inductor resistance", lo_open=False),
+    ConverterParam("C_f", "F", 2.2e-3, 1e-12, 10.0, "filter capacitance", lo_open=False),
+    ConverterParam("f_i", "Hz", 1000.0, 1e-3, 1e6, "current-loop bandwidth (-3 dB)",
+                   lo_open=False),
+    ConverterParam("f_v", "Hz", 100.0, 1e-3, 1e5, "voltage-loop bandwidth (-3 dB, ideal current "
+                                                   "loop)", lo_open=False),
+    ConverterParam("zeta_v", "", 0.7, 1e-3, 10.0, "voltage-loop damping ratio", lo_open=False),
     ConverterParam("k_ff", "", 1.0, 0.0, 1.0, "feed-forward of the output current into the current "
                                               "reference", lo_open=False),
     ConverterParam("d_min", "", None, 0.0, 1.0, "lowest duty cycle (none: no limit)",
