@@ -24,7 +24,7 @@ def _one_line(e) -> str:
 @pytest.mark.parametrize("delay", [1e300, 5e-324, -1.0, float("nan"), 1e4 * 1.0001])
 def test_a_common_delay_outside_its_range_is_refused(delay):
     case = dcmg.load_case("paper4")
-    with pytest.raises(InputError, match="must be 0 or in") as e:
+    with pytest.raises(InputError, match=r"delay = .*: must be") as e:
         dcmg.delay_eig(case, delay)
     _one_line(e)
 

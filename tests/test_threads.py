@@ -96,5 +96,5 @@ def test_a_bad_thread_count_is_refused_in_one_line(bad, monkeypatch, tmp_path):
     r = CliRunner().invoke(cli, ["eig", "paper4"])
     assert r.exit_code == 2
     assert r.output.strip().count("\n") == 0 and ENV in r.output and repr(bad) in r.output
-    with pytest.raises(InputError, match="positive integer"):
+    with pytest.raises(InputError, match="n = 0: must be an integer"):
         set_blas_threads(0)

@@ -51,13 +51,14 @@ from .threads import blas_threads, set_blas_threads
 __version__ = "0.1.0"
 
 
-def case_study_1(case: str = "paper4", schemes: list[str] | None = None,
-                 overrides: dict | None = None, **kw):
-    """The paper's Case Study 1 (:func:`dcmg.paper.studies.case_study_1`): every numbered scheme
-    certified, beside what the paper says of it."""
-    from .paper.studies import case_study_1 as study
+def __getattr__(name: str):
+    """``dcmg.case_study_1`` (:func:`dcmg.paper.studies.case_study_1`), imported on first use: the
+    paper layer sits above the package."""
+    if name == "case_study_1":
+        from .paper.studies import case_study_1
 
-    return study(case, schemes, overrides, **kw)
+        return case_study_1
+    raise AttributeError(f"module 'dcmg' has no attribute {name!r}")
 
 
 def cases() -> dict[str, str]:

@@ -52,26 +52,8 @@ class Case:
         return f"{self.name}" + (f" (scheme {self.variant})" if self.variant else "")
 
 
-def require_case(case, where: str) -> Case:
-    """The API's type check: ``case`` must be a :class:`Case` (one-line InputTypeError)."""
-    if not isinstance(case, Case):
-        from .errors import InputTypeError
+def case_rule():
+    """The API's rule for a ``case`` argument (:mod:`dcmg.arguments`)."""
+    from .arguments import Instance
 
-        raise InputTypeError(f"{where}: case = {case!r:.60}: must be a dcmg Case (from "
-                             f"dcmg.load_case), got {type(case).__name__}")
-    return case
-
-
-def require_number(value, name: str, where: str, integer: bool = False, none_ok: bool = False):
-    """A real number (an integer with ``integer``) or, with ``none_ok``, None; else InputTypeError."""
-    import numbers
-
-    if value is None and none_ok:
-        return None
-    kind = numbers.Integral if integer else numbers.Real
-    if isinstance(value, bool) or not isinstance(value, kind):
-        from .errors import InputTypeError
-
-        raise InputTypeError(f"{where}: {name} = {value!r:.60}: must be "
-                             f"{'an integer' if integer else 'a number'}, got {type(value).__name__}")
-    return value
+    return Instance(Case, "a dcmg Case (from dcmg.load_case)")

@@ -18,6 +18,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
 
+from .arguments import AnyOf, FilePath, Integer, Table, Text, Unchecked, checked
 from .case import Case
 from .controllers import CONTROLLERS, Controller, make_controller
 from .controllers.registry import PARAMS, TYPE_DEFAULT, TYPE_FIELD, Band
@@ -958,6 +959,8 @@ def variant_names(case: str | Path) -> list[str]:
     return [str(k) for k in (raw.get("variants") or {})]
 
 
+@checked(case=FilePath(), scheme=AnyOf(Text(max_len=200), Integer(0, 10**9), none=True),
+         overrides=Table(Unchecked(), none=True))
 def load_case(case: str | Path, scheme: str | None = None,
               overrides: dict[str, Any] | None = None) -> Case:
     """Load a built-in case by name or a TOML case file by path.
@@ -977,14 +980,6 @@ def load_case(case: str | Path, scheme: str | None = None,
     """
     from .cases import builtin_names, builtin_raw
 
-    if not isinstance(case, str | Path):
-        raise InputTypeError(f"load_case: case = {case!r}: must be a built-in name or a path to a "
-                             f".toml file, got {type(case).__name__}")
-    if scheme is not None and not isinstance(scheme, str | int):
-        raise InputTypeError(f"load_case: scheme = {scheme!r}: must be a variant name")
-    if overrides is not None and not isinstance(overrides, dict):
-        raise InputTypeError(f"load_case: overrides = {overrides!r}: must be a dict of dotted "
-                             "path -> value")
     p = Path(case)
     if str(case) in builtin_names() and not p.suffix:
         raw, source = builtin_raw(str(case)), str(case)

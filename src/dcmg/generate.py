@@ -69,7 +69,7 @@ import math
 
 import numpy as np
 
-from .case import require_number
+from .arguments import Choice, Integer, Real, checked
 from .errors import InputError
 from .importers import Feeder, dg_filter, feeder_to_raw
 
@@ -249,6 +249,10 @@ def _centroid(parent: np.ndarray, nodes: np.ndarray, head: int, w: np.ndarray) -
         v = heavy
 
 
+@checked(buses=Integer(1, MAX_BUSES), dgs=Integer(1, MAX_BUSES), meshed=Integer(0, MAX_TIES),
+         seed=Integer(0, 2**63 - 1), t_end=Real(2.0, 1e6, lo_open=True, unit="s"),
+         V_n=Real(1.0, 1e6, unit="V"), loading=Real(0.05, 10.0), dg_ratio=Real(0.2, 10.0, none=True),
+         drop_limit=Real(0.001, 0.2), style=Choice(*STYLES))
 def generate(buses: int, dgs: int, meshed: int = 0, seed: int = 0, t_end: float = 10.0,
              V_n: float = 12.66e3, loading: float = 1.0, dg_ratio: float | None = None,
              drop_limit: float = 0.03, style: str = "overhead") -> dict:
@@ -285,32 +289,11 @@ def generate(buses: int, dgs: int, meshed: int = 0, seed: int = 0, t_end: float 
         The raw case (:func:`feeder_statistics` measures it). Its scenario starts the controller
         warm unless the grid is stressed (:func:`warm_start`).
     """
-    for name, val in (("buses", buses), ("dgs", dgs), ("meshed", meshed), ("seed", seed)):
-        require_number(val, name, "generate", integer=True)
-    for name, val in (("t_end", t_end), ("V_n", V_n), ("loading", loading),
-                      ("drop_limit", drop_limit)):
-        require_number(val, name, "generate")
-    require_number(dg_ratio, "dg_ratio", "generate", none_ok=True)
-    if style not in STYLES:
-        raise InputError(f"style = {style!r}: must be one of {', '.join(STYLES)}")
-    if not (1 <= buses <= MAX_BUSES) or not (1 <= dgs <= buses) or meshed < 0:
-        raise InputError(f"buses = {buses}, dgs = {dgs}, meshed = {meshed}: need 1 <= buses <= "
-                         f"{MAX_BUSES}, 1 <= dgs <= buses and meshed >= 0")
+    if dgs > buses:
+        raise InputError(f"buses = {buses}, dgs = {dgs}: need dgs <= buses")
     if meshed > max(0, buses * (buses - 1) // 2 - (buses - 1)):
         raise InputError(f"meshed = {meshed}: a {buses}-bus feeder has room for at most "
                          f"{max(0, buses * (buses - 1) // 2 - (buses - 1))} tie lines")
-    if meshed > MAX_TIES:
-        raise InputError(f"meshed = {meshed}: at most {MAX_TIES} tie lines")
-    if seed < 0:
-        raise InputError(f"seed = {seed}: must be >= 0")
-    if not (2 < t_end <= 1e6) or not (1.0 <= V_n <= 1e6):
-        raise InputError(f"t_end = {t_end!r}, V_n = {V_n!r}: need 2 s < t_end <= 1e6 s (control "
-                         "starts at 1 s) and 1 V <= V_n <= 1 MV")
-    if not (0.05 <= loading <= 10) or not (dg_ratio is None or 0.2 <= dg_ratio <= 10) \
-            or not (0.001 <= drop_limit <= 0.2):
-        raise InputError(f"loading = {loading!r}, dg_ratio = {dg_ratio!r}, drop_limit = "
-                         f"{drop_limit!r}: need 0.05 <= loading <= 10, 0.2 <= dg_ratio <= 10 and "
-                         "0.001 <= drop_limit <= 0.2")
     rng = np.random.default_rng(seed)
     drawn_ratio = float(rng.uniform(*DG_RATIO_RANGE))
     dg_ratio = drawn_ratio if dg_ratio is None else float(dg_ratio)

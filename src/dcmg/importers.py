@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .arguments import FilePath, Unchecked, checked
 from .errors import InputError
 
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
@@ -664,6 +665,7 @@ def write_case(raw: dict, path: str | Path, header: str = "") -> Path:
     return write(raw, path, header)
 
 
+@checked(path=FilePath(), dgs=Unchecked(), comm=FilePath(), out=FilePath(none=True))
 def import_case(path: str | Path, dgs: list[tuple[int, float]], comm: str = "ring",
                 out: str | Path | None = None, **kw) -> dict:
     """Import a MATPOWER ``.m`` file (or a pandapower ``.json`` network) as a dcmg case.
@@ -676,14 +678,16 @@ def import_case(path: str | Path, dgs: list[tuple[int, float]], comm: str = "rin
     from .casefile import build_case
     from .errors import InputTypeError
 
-    if not isinstance(path, str | Path):
-        raise InputTypeError(f"import_case: path = {path!r:.60}: must be a file path")
     ok = isinstance(dgs, list | tuple) and all(
         isinstance(d, list | tuple) and len(d) == 2 and all(
             isinstance(x, int | float) and not isinstance(x, bool) for x in d) for d in dgs)
     if not ok:
         raise InputTypeError(f"import_case: dgs = {dgs!r:.60}: must be a list of (bus, rating_VA) "
                              "pairs")
+    if out is not None:
+        from .io import check_output_file
+
+        check_output_file(out)
     p = Path(path)
     units = {k: kw.pop(k) for k in ("branch_units", "load_units") if k in kw}
     if p.suffix == ".json":

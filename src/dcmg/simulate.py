@@ -14,7 +14,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .case import Case, require_case, require_number
+from .arguments import AnyOf, Callback, Choice, Integer, Real, Reals, Table, checked
+from .case import Case, case_rule
 from .errors import InputError, SolverError
 from .events import Scenario, case_windows, normal_operation
 from .integrate import (
@@ -63,6 +64,13 @@ T_END_MAX = 1e7
 MAX_STEPS_MAX = 10**9
 
 
+@checked(case=case_rule(), t_end=Real(0.0, T_END_MAX, lo_open=True, none=True, unit="s"),
+         t_eval=Reals(0.0, T_END_MAX, max_len=10**7, none=True, unit="s"), rtol=Real(*RTOL_RANGE),
+         atol=AnyOf(Real(*ATOL_RANGE), Table(Real(*ATOL_RANGE)),
+                    Reals(*ATOL_RANGE, max_len=10**8)),
+         h_max=Real(0.0, np.inf, lo_open=True, inf=True, unit="s"), progress=Callback(),
+         method=Choice(*METHOD_NAMES), max_steps=Integer(1, MAX_STEPS_MAX),
+         y0=Reals(max_len=10**8, none=True))
 @dense_threads
 def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None = None,
              rtol: float = 1e-6, atol: float | dict = 1e-6, h_max: float = np.inf,
@@ -99,41 +107,16 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
     -------
     Trajectory
     """
-    require_case(case, "simulate")
-    require_number(t_end, "t_end", "simulate", none_ok=True)
-    require_number(h_max, "h_max", "simulate")
-    if not h_max > 0:
-        raise InputError(f"{case.source}: h_max = {h_max!r}: must be > 0")
-    if method not in METHOD_NAMES:
-        raise InputError(f"{case.source}: method = {method!r}: must be one of "
-                         f"{', '.join(METHOD_NAMES)}")
-    require_number(max_steps, "max_steps", "simulate", integer=True)
-    if not 1 <= max_steps <= MAX_STEPS_MAX:
-        raise InputError(f"{case.source}: max_steps = {max_steps!r}: must be in [1, "
-                         f"{MAX_STEPS_MAX:.0e}]")
     if isinstance(atol, dict):
         bad = sorted(set(atol) - set(atol_keys()))
         if bad:
             raise InputError(f"{case.source}: atol: unknown state group {bad[0]!r} (one of "
                              f"{', '.join(atol_keys())})")
-        for k, v in atol.items():
-            require_number(v, f"atol[{k}]", "simulate")
-    for name, val in (("rtol", rtol), ("atol", atol)):
-        if not (isinstance(val, np.ndarray) or (name == "atol" and isinstance(val, dict))):
-            require_number(val, name, "simulate")
     scen = case.scenario
     if t_end is not None:
-        if not (np.isfinite(t_end) and 0 < t_end <= T_END_MAX):
-            raise InputError(f"{case.source}: t_end = {t_end!r}: must be in (0, {T_END_MAX:g}] s "
-                             "(the scenario's bound)")
         scen = Scenario(t_end=float(t_end), events=tuple(e for e in scen.events if e.t <= t_end),
                         lambda0=scen.lambda0, start=scen.start)
         case = case.replace(scenario=scen)
-    for name, val, (lo, hi) in (("rtol", rtol, RTOL_RANGE), ("atol", atol, ATOL_RANGE)):
-        v = np.asarray(list(val.values()) if isinstance(val, dict) else val, float)
-        if not (np.all(np.isfinite(v)) and np.all(v >= lo) and np.all(v <= hi)):
-            raise InputError(f"{case.source}: {name} = {val!r}: must be in [{lo:g}, {hi:g}] (a looser "
-                             "tolerance gives answers off by whole amperes)")
     case = with_lambda_star(case)
     net, ctrl = case.network, case.controller
     wins = case_windows(case)
@@ -143,12 +126,7 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
     if t_eval is None:
         t_out = default_times(scen)
     else:
-        try:
-            t_out = np.unique(np.asarray(t_eval, float).ravel())
-        except (TypeError, ValueError):
-            raise InputError(f"{case.source}: t_eval = {t_eval!r:.60}: must be numbers") from None
-        if not np.all(np.isfinite(t_out)):
-            raise InputError(f"{case.source}: t_eval: every time must be finite")
+        t_out = np.unique(t_eval)
     if t_out.size and (t_out[0] < 0 or t_out[-1] > scen.t_end):
         raise InputError(f"{case.source}: t_eval must lie within [0, {scen.t_end:g}] s")
     m0 = Model(net, ctrl, wins[0].op.replace(control_on=False))
@@ -157,14 +135,13 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
     else:
         y = network_steady_state(m0)
     if y0 is not None:
-        try:
-            y0 = np.array(y0, dtype=float).ravel()
-        except (TypeError, ValueError):
-            raise InputError(f"{case.source}: y0 = {y0!r:.60}: must be numbers") from None
-        if y0.shape != y.shape or not np.all(np.isfinite(y0)):
-            raise InputError(f"{case.source}: y0: need {y.size} finite numbers (the state "
-                             f"layout), got {y0.size}")
+        if y0.shape != y.shape:
+            raise InputError(f"{case.source}: y0: need {y.size} numbers (the state layout), got "
+                             f"{y0.size}")
         y = y0
+    if isinstance(atol, np.ndarray) and atol.size not in (1, y.size):
+        raise InputError(f"{case.source}: atol: an array needs {y.size} values (the state layout), "
+                         f"got {atol.size}")
     start = _consensus_start(case) if scen.lambda0 == "equilibrium" else None
     started = False
     lay0 = m0.layout

@@ -26,6 +26,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import TypeVar
 
+from .arguments import Integer, checked
 from .errors import InputError
 
 #: the environment variable that sets the thread count
@@ -57,13 +58,15 @@ def _check(n, where: str) -> int:
     return n
 
 
+@checked(n=Integer(1, 4096, none=True))
 def set_blas_threads(n: int | None) -> None:
     """Threads for dcmg's dense linear algebra from now on in this process (``None``: the
     ``DCMG_BLAS_THREADS`` variable, else one)."""
     global _setting
-    _setting = None if n is None else _check(n, "set_blas_threads: n")
+    _setting = n
 
 
+@checked()
 def blas_threads() -> int:
     """The thread count dcmg's analyses use: :func:`set_blas_threads`, else ``DCMG_BLAS_THREADS``,
     else one."""

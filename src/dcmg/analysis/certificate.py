@@ -27,7 +27,8 @@ import numpy as np
 import scipy.optimize as so
 
 from .. import control as ctl
-from ..case import Case, require_case, require_number
+from ..arguments import Callback, Flag, Integer, Real, Reals, checked
+from ..case import Case, case_rule
 from ..errors import InputError
 from ..events import case_windows, normal_operation
 from ..model import Model
@@ -102,6 +103,8 @@ def evaluate(fs: FastSubsystem, lam: np.ndarray, lam_eq: np.ndarray, tol: float 
 
 #: most lambda points per set a certificate evaluates
 MAX_POINTS = 1_000_000
+#: the largest |lambda| of a certificate box (lambda is in per unit of the set-point range)
+LAMBDA_MAX = 1e3
 
 #: population size (per dimension) of the worst-case search
 POPSIZE = 15
@@ -191,6 +194,13 @@ def not_applicable(case: Case) -> str:
     return "; ".join(out)
 
 
+@checked(case=case_rule(), lambda_min=Real(-LAMBDA_MAX, LAMBDA_MAX),
+         lambda_max=Real(-LAMBDA_MAX, LAMBDA_MAX), points=Integer(2, MAX_POINTS),
+         samples=Integer(0, MAX_POINTS), search=Flag(), seed=Integer(0, 2**63 - 1),
+         threshold=Real(0.0, 1e12, lo_open=True), maxiter=Integer(1, 10_000),
+         tol=Real(0.0, 1e-2, lo_open=True), include=Reals(min_len=0, max_len=MAX_POINTS,
+                                                           none=True, flat=False),
+         progress=Callback())
 @dense_threads
 def certify(case: Case, lambda_min: float = -2.0, lambda_max: float = 2.0, points: int = 201,
             samples: int = 2000, search: bool = True, seed: int = 0, threshold: float = 10.0,
@@ -227,26 +237,9 @@ def certify(case: Case, lambda_min: float = -2.0, lambda_max: float = 2.0, point
     """
     from ..results import Certificate
 
-    require_case(case, "certify")
-    for name, val in (("lambda_min", lambda_min), ("lambda_max", lambda_max),
-                      ("threshold", threshold), ("tol", tol)):
-        require_number(val, name, "certify")
-    for name, val in (("points", points), ("samples", samples), ("seed", seed),
-                      ("maxiter", maxiter)):
-        require_number(val, name, "certify", integer=True)
-    if points > MAX_POINTS or samples > MAX_POINTS or maxiter > 10_000:
-        raise InputError(f"{case.source}: points = {points!r} / samples = {samples!r} / maxiter = "
-                         f"{maxiter!r}: at most {MAX_POINTS} points and 10000 iterations")
-    if not (np.isfinite(lambda_min) and np.isfinite(lambda_max) and lambda_min < lambda_max):
+    if not lambda_min < lambda_max:
         raise InputError(f"{case.source}: lambda_min = {lambda_min!r} / lambda_max = {lambda_max!r}:"
-                         " need a finite interval with lambda_min < lambda_max")
-    if points < 2 or samples < 0:
-        raise InputError(f"{case.source}: points = {points!r} / samples = {samples!r}: need points"
-                         " >= 2 and samples >= 0")
-    if not (isinstance(seed, int | np.integer) and seed >= 0):
-        raise InputError(f"{case.source}: seed = {seed!r}: must be an integer >= 0")
-    if not (np.isfinite(threshold) and threshold > 0):
-        raise InputError(f"{case.source}: threshold = {threshold!r}: must be a finite number > 0")
+                         " need lambda_min < lambda_max")
     reason = not_applicable(case)
     if reason:
         from ..results import NotApplicable

@@ -20,9 +20,11 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from .. import metrics
-from ..case import Case, require_case, require_number
+from ..arguments import AnyOf, Callback, Items, Real, Text, checked
+from ..case import Case, case_rule
 from ..controllers import CONTROLLERS
 from ..errors import InputError, InputTypeError, SolverError
+from ..simulate import ATOL_RANGE, RTOL_RANGE, T_END_MAX
 from ..threads import dense_threads
 
 #: what a comparison runs when no controllers are named
@@ -111,6 +113,11 @@ def window_metrics(traj) -> list[dict]:
     return rows
 
 
+@checked(case=case_rule(),
+         controllers=AnyOf(Text(), Items(AnyOf(Text(), Items(Text(), min_len=1)), min_len=1,
+                                         max_len=100)),
+         t_end=Real(0.0, T_END_MAX, lo_open=True, none=True, unit="s"),
+         rtol=Real(*RTOL_RANGE), atol=Real(*ATOL_RANGE), progress=Callback())
 @dense_threads
 def compare(case: Case, controllers: Sequence[str] = DEFAULT, t_end: float | None = None,
             rtol: float = 1e-6, atol: float = 1e-6,
@@ -135,8 +142,6 @@ def compare(case: Case, controllers: Sequence[str] = DEFAULT, t_end: float | Non
     from ..results import Comparison
     from ..simulate import simulate
 
-    require_case(case, "compare")
-    require_number(t_end, "t_end", "compare", none_ok=True)
     if isinstance(controllers, str):
         controllers = [x.strip() for x in controllers.split(",") if x.strip()]
     controllers = list(controllers)

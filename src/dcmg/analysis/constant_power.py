@@ -13,11 +13,16 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..case import Case, require_case
+from ..arguments import Flag, Real, Reals, checked
+from ..case import Case, case_rule
 from ..errors import InputError, NonUniqueEquilibrium, SolverError
 from ..threads import dense_threads
 
+#: the most shares a sweep takes (each costs an equilibrium, a continuation and an eigen-solve)
+SHARES_MAX = 10_000
 
+
+@checked(case=case_rule(), share=Real(0.0, 1.0))
 def with_constant_power(case: Case, share: float) -> Case:
     """``case`` with the fraction ``share`` (in [0, 1]) of every load's nominal demand at ``V_n``
     turned into constant power."""
@@ -100,6 +105,8 @@ def _departs(case: Case, eq, max_real: float) -> bool:
     return bool(np.max(dv, initial=0.0) > 0.01 * net.V_n)
 
 
+@checked(case=case_rule(), tol=Real(1e-9, 0.5),
+         grid=Reals(0.0, 1.0, max_len=SHARES_MAX, none=True))
 @dense_threads
 def stability_limit(case: Case, tol: float = 1e-3, grid=None) -> dict:
     """The smallest constant-power share at which the closed loop loses small-signal stability or
@@ -111,7 +118,6 @@ def stability_limit(case: Case, tol: float = 1e-3, grid=None) -> dict:
     "max_real_below": ..., "regained": [shares on the grid past s with a stable equilibrium],
     "points": n}``; ``share`` None when the loop is stable with an equilibrium at every grid point.
     """
-    require_case(case, "stability_limit")
     grid = np.linspace(0.0, 1.0, 11) if grid is None else np.unique(np.asarray(grid, float))
 
     def state(s):
@@ -142,6 +148,8 @@ def stability_limit(case: Case, tol: float = 1e-3, grid=None) -> dict:
             "regained": regained, "points": n}
 
 
+@checked(case=case_rule(), shares=Reals(0.0, 1.0, max_len=SHARES_MAX, none=True),
+         simulate=Flag(), limit=Flag())
 @dense_threads
 def cpl_sweep(case: Case, shares=None, simulate: bool = True, limit: bool = True):
     """The closed loop of ``case`` with a growing constant-power share of every load.
@@ -163,7 +171,6 @@ def cpl_sweep(case: Case, shares=None, simulate: bool = True, limit: bool = True
     """
     from ..results import ConstantPowerSweep
 
-    require_case(case, "cpl_sweep")
     shares = np.linspace(0.0, 1.0, 11) if shares is None else np.asarray(shares, float).ravel()
     if shares.size == 0 or not np.all(np.isfinite(shares)) or np.any((shares < 0) | (shares > 1)):
         raise InputError(f"{case.source}: shares = {shares!r:.60}: need values in [0, 1]")

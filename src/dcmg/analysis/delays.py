@@ -32,7 +32,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from ..case import Case, require_case
+from ..arguments import AnyOf, Flag, Integer, Real, Reals, checked
+from ..case import Case, case_rule
 from ..errors import InputError, SolverError
 from ..links import CHANNELS, sources
 from ..model import Model
@@ -470,6 +471,8 @@ def _ideal_equilibrium(c: Case) -> np.ndarray:
     return equilibrium_of(Model(c.network, c.controller, normal_operation(c)))["y"]
 
 
+@checked(case=case_rule(), delay=AnyOf(Real(0.0, 1e4, unit="s"), Reals(0.0, 1e4, unit="s")),
+         y_ideal=Reals(max_len=10**8, none=True))
 def delayed_model(case: Case, delay: float | np.ndarray, y_ideal: np.ndarray | None = None
                   ) -> tuple[Case, Model, np.ndarray]:
     """``case`` with every link continuous and delayed by ``delay`` [s] (a number or one per link),
@@ -479,7 +482,6 @@ def delayed_model(case: Case, delay: float | np.ndarray, y_ideal: np.ndarray | N
     from ..events import normal_operation
     from ..links import init_copies
 
-    require_case(case, "delayed_model")
     c = _with_delays(case, delay)
     y = _ideal_equilibrium(c) if y_ideal is None else y_ideal
     m = Model(c.network, c.controller, normal_operation(c), links=True)
@@ -533,6 +535,8 @@ def _check_delay(case: Case, delay, name: str, zero_ok: bool) -> None:
                          + ("0 or " if zero_ok else "") + f"in [{DELAY_MIN:g}, {DELAY_MAX:g}] s")
 
 
+@checked(case=case_rule(), delay=Real(0.0, DELAY_MAX, none=True, unit="s"),
+         N=Integer(2, 96), k=Integer(1, 1000))
 @dense_threads
 def delay_eig(case: Case, delay: float | None, N: int = 24, k: int = 12):
     """The rightmost characteristic roots of ``case`` linearized at its equilibrium with every
@@ -546,7 +550,6 @@ def delay_eig(case: Case, delay: float | None, N: int = 24, k: int = 12):
     -------
     DelayModes
     """
-    require_case(case, "delay_eig")
     if delay is not None:
         _check_delay(case, delay, "delay", zero_ok=True)
     if not (isinstance(N, int) and 2 <= N <= 96):
@@ -645,6 +648,8 @@ def _grows(case: Case, delay: float, max_real: float, y_ideal: np.ndarray | None
             "grows": bool(late > early)}
 
 
+@checked(case=case_rule(), d_max=Real(DELAY_MIN, DELAY_MAX, unit="s"),
+         tol=Real(1e-12, 0.5), N=Integer(2, 96), simulate=Flag(), points=Integer(2, 10_000))
 @dense_threads
 def delay_margin(case: Case, d_max: float = 10.0, tol: float = 1e-3, N: int = 24,
                  simulate: bool = True, points: int = 24):
@@ -660,7 +665,6 @@ def delay_margin(case: Case, d_max: float = 10.0, tol: float = 1e-3, N: int = 24
     """
     from ..results import DelayMargin
 
-    require_case(case, "delay_margin")
     _check_delay(case, d_max, "d_max", zero_ok=False)
     if not (isinstance(points, int) and 2 <= points <= 10_000):
         raise InputError(f"{case.source}: points = {points!r}: must be an integer in [2, 10000]")

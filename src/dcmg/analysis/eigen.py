@@ -23,9 +23,10 @@ import numpy as np
 import scipy.linalg as sla
 
 from .. import events
-from ..case import Case, require_case, require_number
+from ..arguments import Callback, Items, Real, Reals, Text, checked
+from ..case import Case, case_rule
 from ..controllers.registry import PARAMS, sweepable
-from ..errors import InputError, InputTypeError
+from ..errors import InputError
 from ..model import Model
 from ..operating import Operating
 from ..steady import _System, equilibrium_of, solve_equilibrium, with_lambda_star
@@ -81,6 +82,8 @@ def _frozen_label(t: float) -> str:
     return f"state at t = {t:.10g} s (not an equilibrium)"
 
 
+@checked(case=case_rule(), operating_point=Text(), at=Real(0.0, 1e7, none=True, unit="s"),
+         state_at=Real(0.0, 1e7, lo_open=True, none=True, unit="s"))
 @dense_threads
 def eig(case: Case, operating_point: str = "normal", at: float | None = None,
         state_at: float | None = None):
@@ -96,11 +99,6 @@ def eig(case: Case, operating_point: str = "normal", at: float | None = None,
     """
     from ..results import EigenResult
 
-    require_case(case, "eig")
-    require_number(at, "at", "eig", none_ok=True)
-    if not isinstance(operating_point, str):
-        raise InputTypeError(f"eig: operating_point = {operating_point!r:.60}: must be a name")
-    require_number(state_at, "state_at", "eig", none_ok=True)
     case = with_lambda_star(case)
     if state_at is not None:
         if at is not None or operating_point != "normal":
@@ -151,6 +149,10 @@ def _fast_paths(case: Case, paths: list[str], values: np.ndarray):
     return setter
 
 
+@checked(case=case_rule(), path=Text(), values=Reals(max_len=100_000),
+         tie=Items(Text(), max_len=1000), operating_point=Text(), at=Real(0.0, 1e7, none=True, unit="s"),
+         tol=Real(0.0, 1e-2, lo_open=True), progress=Callback(),
+         state_at=Real(0.0, 1e7, lo_open=True, none=True, unit="s"))
 @dense_threads
 def sweep(case: Case, path: str, values, tie: tuple[str, ...] | list[str] = (),
           operating_point: str = "normal", at: float | None = None, tol: float = 1e-9,
@@ -178,7 +180,6 @@ def sweep(case: Case, path: str, values, tie: tuple[str, ...] | list[str] = (),
     """
     from ..results import SweepResult
 
-    require_case(case, "sweep")
     if not isinstance(path, str):
         raise InputError(f"sweep: path = {path!r}: must be a dotted parameter path")
     try:

@@ -5,7 +5,8 @@ The solve itself is part of the numerical core (:mod:`dcmg.steady`).
 
 from __future__ import annotations
 
-from ..case import Case, require_case, require_number
+from ..arguments import Flag, Instance, Real, checked
+from ..case import Case, case_rule
 from ..errors import InputError, ModelError
 from ..events import normal_operation, operating_at
 from ..model import Model
@@ -14,6 +15,9 @@ from ..steady import equilibrium_of, with_lambda_star
 from ..threads import dense_threads
 
 
+@checked(case=case_rule(), at=Real(0.0, 1e7, none=True, unit="s"),
+         op=Instance(Operating, "an Operating state", none=True), tol=Real(0.0, 1e-2, lo_open=True),
+         loadability=Flag())
 @dense_threads
 def equilibrium(case: Case, at: float | None = None, op: Operating | None = None,
                 tol: float = 1e-9, loadability: bool = True):
@@ -35,24 +39,12 @@ def equilibrium(case: Case, at: float | None = None, op: Operating | None = None
     """
     from ..results import Equilibrium
 
-    require_case(case, "equilibrium")
-    require_number(at, "at", "equilibrium", none_ok=True)
-    if op is not None and not isinstance(op, Operating):
-        from ..errors import InputTypeError
-
-        raise InputTypeError(f"equilibrium: op = {op!r:.60}: must be an Operating state")
-    require_number(tol, "tol", "equilibrium")
     case = with_lambda_star(case)
     if op is None:
         try:
             op = normal_operation(case) if at is None else operating_at(case, at)
         except ModelError as e:
             raise InputError(f"{case.source}: at = {at!r}: {e}") from None
-    if not isinstance(loadability, bool):
-        from ..errors import InputTypeError
-
-        raise InputTypeError(f"equilibrium: loadability = {loadability!r:.60}: must be True or "
-                             "False")
     m = Model(case.network, case.controller, op)
     sol = equilibrium_of(m, tol=tol, margin=loadability)
     check_physics(m, sol["y"], case.source)

@@ -15,7 +15,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..case import Case, require_case
+from ..arguments import Flag, Reals, checked
+from ..case import Case, case_rule
 from ..converter import PARAMS as CONVERTER_PARAMS
 from ..converter import problems as converter_problems
 from ..errors import InputError, NonUniqueEquilibrium, SolverError
@@ -27,12 +28,12 @@ from ..threads import dense_threads
 SLOWDOWN = 1.1
 
 
+@checked(case=case_rule())
 def with_converter(case: Case, **params) -> Case:
     """``case`` with every DG on the averaged converter model; ``params`` set converter parameters
     for every DG (``f_v=30.0``; names of :data:`dcmg.converter.PARAMS`), checked against their
     bounds and the loops' rules. The rest of the case (a constant-power share, for example) is
     kept."""
-    require_case(case, "with_converter")
     net = case.network
     kw = {}
     for name, v in params.items():
@@ -129,6 +130,8 @@ def separation_limit(case: Case, grid: np.ndarray, rows: list[dict], eps0: float
     return float(np.sqrt(lo * hi))
 
 
+@checked(case=case_rule(), f_v=Reals(0.0, 1e5, lo_open=True, max_len=10_000, none=True,
+                                           unit="Hz"), simulate=Flag())
 @dense_threads
 def converter_sweep(case: Case, f_v=None, simulate: bool = True):
     """``case`` with every DG's converter averaged, over a range of voltage-loop bandwidths.
@@ -147,7 +150,6 @@ def converter_sweep(case: Case, f_v=None, simulate: bool = True):
     """
     from ..results import ConverterSweep
 
-    require_case(case, "converter_sweep")
     grid = np.geomspace(0.01, 300.0, 16) if f_v is None else np.asarray(f_v, float).ravel()
     if grid.size == 0 or not np.all(np.isfinite(grid)) or np.any(grid <= 0):
         raise InputError(f"{case.source}: f_v = {f_v!r:.60}: need bandwidths > 0 Hz")

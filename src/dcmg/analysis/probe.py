@@ -15,11 +15,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..case import Case, require_case, require_number
+from ..arguments import Flag, Integer, Real, Table, Unchecked, checked
+from ..case import Case, case_rule
 from ..errors import InputError, SolverError
 from ..events import Scenario, normal_operation
 from ..model import Layout, Model
+from ..simulate import RTOL_RANGE, T_END_MAX
 from ..threads import dense_threads
+
+#: a box half-width, in units of the state's scale
+BOX_HALF_WIDTH = Real(0.0, 1e3)
 
 #: the box's half-widths per state group, in units of each state's scale (see :func:`state_scales`)
 DEFAULT_BOX = {"I": 1.0, "V": 0.5, "v": 1.0, "lambda": 2.0, "zeta": 2.0, "x": 0.0}
@@ -67,11 +72,7 @@ def check_box(box: dict | None, where: str) -> dict:
         if k not in DEFAULT_BOX:
             raise InputError(f"{where}: box.{k}: unknown state group (one of "
                              f"{', '.join(DEFAULT_BOX)})")
-        require_number(v, f"box.{k}", where)
-        if not (np.isfinite(v) and 0 <= v <= 1e3):
-            raise InputError(f"{where}: box.{k} = {v!r}: must be in [0, 1000] (units of the "
-                             "state's scale)")
-        out[k] = float(v)
+        out[k] = BOX_HALF_WIDTH.check(v, f"box.{k}", where)
     return out
 
 
@@ -117,6 +118,11 @@ def fit_rate(t: np.ndarray, d: np.ndarray, floor: float) -> float:
     return float(-slope)
 
 
+@checked(case=case_rule(), samples=Integer(1, 100_000),
+         box=Table(BOX_HALF_WIDTH, none=True), seed=Integer(0, 2**63 - 1),
+         t_end=Real(0.0, T_END_MAX, lo_open=True, none=True, unit="s"),
+         reach_tol=Real(0.0, 1.0, lo_open=True, hi_open=True), rtol=Real(*RTOL_RANGE),
+         certificate=Flag(), certify_options=Table(Unchecked(), none=True))
 @dense_threads
 def probe(case: Case, samples: int = 16, box: dict | None = None, seed: int = 0,
           t_end: float | None = None, reach_tol: float = 1e-3, rtol: float = 1e-8,
@@ -157,19 +163,6 @@ def probe(case: Case, samples: int = 16, box: dict | None = None, seed: int = 0,
     from .eigen import eig
     from .equilibrium import equilibrium
 
-    require_case(case, "probe")
-    require_number(samples, "samples", "probe", integer=True)
-    require_number(seed, "seed", "probe", integer=True)
-    require_number(t_end, "t_end", "probe", none_ok=True)
-    require_number(reach_tol, "reach_tol", "probe")
-    if not 0 <= seed < 2 ** 63:
-        raise InputError(f"{case.source}: seed = {seed}: must be in [0, 2**63)")
-    if not 1 <= samples <= 100_000:
-        raise InputError(f"{case.source}: samples = {samples}: must be in [1, 100000]")
-    if not 0 < reach_tol < 1:
-        raise InputError(f"{case.source}: reach_tol = {reach_tol!r}: must be in (0, 1)")
-    if t_end is not None and not (np.isfinite(t_end) and 0 < t_end <= 1e7):
-        raise InputError(f"{case.source}: t_end = {t_end!r}: must be in (0, 1e7] s")
     box = check_box(box, f"{case.source}: probe")
     eq = equilibrium(case)
     lin = eig(case)

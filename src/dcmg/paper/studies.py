@@ -4,11 +4,14 @@ results beside what the paper says of each scheme (its variants' ``paper_says`` 
 from __future__ import annotations
 
 from ..analysis.certificate import certify
+from ..arguments import FilePath, Items, Table, Text, Unchecked, checked
 from ..casefile import load_case, variant_names
-from ..errors import InputError, InputTypeError
+from ..errors import InputError
 from ..threads import dense_threads
 
 
+@checked(case=FilePath(), schemes=Items(Text(), min_len=1, max_len=100, none=True),
+         overrides=Table(Unchecked(), none=True))
 @dense_threads
 def case_study_1(case: str = "paper4", schemes: list[str] | None = None,
                  overrides: dict | None = None, **kw):
@@ -20,9 +23,6 @@ def case_study_1(case: str = "paper4", schemes: list[str] | None = None,
     """
     from ..results import CaseStudy1
 
-    if not isinstance(case, str):
-        raise InputTypeError(f"case_study_1: case = {case!r:.60}: must be a built-in name or a "
-                             "case-file path")
     names = schemes or [v for v in variant_names(case) if v.isdigit()]
     if not names:
         raise InputError(f"{case}: no numbered schemes to compare (variants: "

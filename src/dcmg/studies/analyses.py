@@ -165,17 +165,22 @@ COMPARE_COLUMNS: dict[str, tuple[str, str]] = {
 FIXED_OPTIONS = ("controllers",)
 
 
+def analysis_function(kind: str):
+    """The public function that runs analysis ``kind``."""
+    from .. import certify, compare, eig, equilibrium, probe, simulate
+
+    return {"simulate": simulate, "equilibrium": equilibrium, "certify": certify, "eig": eig,
+            "compare": compare, "probe": probe}[kind]
+
+
 def check_options(kind: str, o: BaseModel, case) -> None:
-    """What the options' schema cannot see, checked against the base case (InputError)."""
+    """The options by the rules of the analysis' own function (:mod:`dcmg.arguments`: a value it
+    would refuse at every point is refused here, before any point runs), then what depends on the
+    base case (InputError)."""
+    from ..arguments import check_arguments
     from ..errors import InputError
 
-    if kind in ("simulate", "compare"):
-        from ..simulate import ATOL_RANGE, RTOL_RANGE
-
-        for name, (lo, hi) in (("rtol", RTOL_RANGE), ("atol", ATOL_RANGE)):
-            v = getattr(o, name)
-            if not lo <= v <= hi:
-                raise InputError(f"{name} = {v!r}: must be in [{lo:g}, {hi:g}]")
+    check_arguments(analysis_function(kind), o.model_dump(), where="analysis")
     if kind == "eig":
         from ..analysis.eigen import operating_state
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..arguments import FilePath, checked
 from ..errors import InputError
 from .store import Store
 
@@ -177,12 +178,9 @@ def _numeric(s) -> bool:
     return bool(pd.api.types.is_numeric_dtype(s) or pd.api.types.is_bool_dtype(s))
 
 
+@checked(root=FilePath())
 def open_study(root: str | Path) -> StudyResult:
     """The results of the study in ``root`` (finished or not)."""
-    if not isinstance(root, str | Path):
-        from ..errors import InputTypeError
-
-        raise InputTypeError(f"open_study: root = {root!r:.60}: must be a directory path")
     store = Store.open(root)
     return StudyResult(root=Path(root), info=store.info, points=store.points(),
                        results=store.read())

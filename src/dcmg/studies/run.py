@@ -16,6 +16,7 @@ import uuid
 from collections.abc import Callable
 from pathlib import Path
 
+from ..arguments import AnyOf, Callback, FilePath, Flag, Instance, Integer, Real, Text, checked
 from ..errors import InputError, SolverError
 from ..threads import dense_threads
 from .analyses import coerce, metric_types
@@ -97,6 +98,10 @@ def _chunk_size(study: Study, n_todo: int, workers: int, chunk: int | None) -> i
     return max(1, min(50, math.ceil(n_todo / (20 * max(workers, 1)))))
 
 
+@checked(spec=AnyOf(FilePath(), Instance(Study, "a Study")), out=FilePath(none=True),
+         scheduler=Text(none=True, max_len=1000), workers=Integer(1, 4096, none=True),
+         serial=Flag(), resume=Flag(), chunk=Integer(1, 10_000, none=True), progress=Callback(),
+         connect_timeout=Real(0.0, 3600.0, lo_open=True, unit="s"))
 def study(spec: str | Path | Study, out: str | Path | None = None, scheduler: str | None = None,
           workers: int | None = None, serial: bool = False, resume: bool = False,
           chunk: int | None = None, progress: Callable[[int, int, int], None] | None = None,
@@ -129,21 +134,9 @@ def study(spec: str | Path | Study, out: str | Path | None = None, scheduler: st
     -------
     StudyResult
     """
-    from ..errors import InputTypeError
     from .result import open_study
 
-    if not isinstance(spec, str | Path | Study):
-        raise InputTypeError(f"study: spec = {spec!r:.60}: must be a study file path or a Study, "
-                             f"got {type(spec).__name__}")
-    if out is not None and not isinstance(out, str | Path):
-        raise InputTypeError(f"study: out = {out!r:.60}: must be a directory path")
-    if scheduler is not None and not isinstance(scheduler, str):
-        raise InputTypeError(f"study: scheduler = {scheduler!r:.60}: must be an address string")
     st = spec if isinstance(spec, Study) else load_study(spec)
-    if workers is not None and not (isinstance(workers, int) and 1 <= workers <= 4096):
-        raise InputError(f"workers = {workers!r}: must be an integer in [1, 4096]")
-    if chunk is not None and not (isinstance(chunk, int) and 1 <= chunk <= 10_000):
-        raise InputError(f"chunk = {chunk!r}: must be an integer in [1, 10000]")
     if serial and scheduler:
         raise InputError("serial and scheduler exclude each other")
     import pandas as pd
