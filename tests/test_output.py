@@ -210,3 +210,79 @@ def test_simulate_cli_save_and_thinning(tmp_path):
         assert r.exit_code == 2 and match in r.output, r.output
         assert len(r.output.strip().splitlines()) == 1
     assert not (tmp_path / "bad").exists()
+
+
+def _dead_pid() -> int:
+    pid = 2 ** 22 + 54321
+    while True:
+        try:
+            os.kill(pid, 0)
+            pid += 1
+        except ProcessLookupError:
+            return pid
+        except PermissionError:
+            pid += 1
+
+
+def test_a_run_killed_between_moving_the_earlier_output_aside_and_placing_its_own_loses_nothing(
+        tmp_path):
+    """Where no atomic exchange exists, replacing an output takes two renames; a run killed
+    between them leaves the earlier output aside and none in place: the next run puts it back,
+    and keeps it when that run fails too."""
+    aside = tmp_path / f".res.dcmg-old-{_dead_pid()}-abc" / "res"
+    aside.mkdir(parents=True)
+    (aside / "equilibrium.json").write_text("earlier")
+    with pytest.raises(RuntimeError), output_dir(tmp_path / "res") as d:
+        (d / "half.txt").write_text("half")
+        raise RuntimeError("killed again")
+    assert (tmp_path / "res" / "equilibrium.json").read_text() == "earlier"
+    assert [p.name for p in tmp_path.iterdir()] == ["res"]
+
+
+def test_replacing_an_output_is_one_exchange_or_keeps_the_earlier_one_on_failure(tmp_path,
+                                                                                  monkeypatch):
+    import dcmg.io as io
+
+    for exchange in (True, False):
+        if not exchange:
+            monkeypatch.setattr(io, "_exchange", lambda a, b: False)
+        out = tmp_path / f"res-{exchange}"
+        for k in range(3):
+            with output_dir(out) as d:
+                (d / "a.txt").write_text(str(k))
+            assert (out / "a.txt").read_text() == str(k)
+        assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(f".res-{exchange}")) \
+            == []
+
+
+@pytest.mark.parametrize("name", ["res**1", "r[1]", "a*b?"])
+def test_output_names_with_glob_characters_are_plain_names(tmp_path, name):
+    for k in range(2):
+        with output_dir(tmp_path / name) as d:
+            (d / "a.txt").write_text(str(k))
+    assert (tmp_path / name / "a.txt").read_text() == "1"
+
+
+def test_a_file_size_limit_while_writing_is_one_line_and_keeps_nothing_partial(tmp_path):
+    """ulimit -f: the write fails with EFBIG (Python ignores SIGXFSZ): one line, exit 2."""
+    import subprocess
+    import sys
+
+    code = ("import resource, sys; resource.setrlimit(resource.RLIMIT_FSIZE, (20000, 20000)); "
+            "from dcmg.cli import main; sys.argv = ['dcmg'] + sys.argv[1:]; main()")
+    r = subprocess.run([sys.executable, "-c", code, "simulate", "paper4", "--t-end", "1",
+                        "--out", str(tmp_path / "res")], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "cannot write" in lines[0] and "File too large" in lines[0], lines
+    assert not (tmp_path / "res").exists()
+    assert [p.name for p in tmp_path.iterdir()] == []
+
+
+def test_out_that_cannot_be_a_path_is_refused_before_the_computation(tmp_path):
+    r = CliRunner().invoke(cli, ["simulate", "paper4", "--t-end", "1", "--out", "a" * 300])
+    assert r.exit_code == 2 and "at most 255" in r.output, r.output
+    r = CliRunner().invoke(cli, ["simulate", "paper4", "--t-end", "1", "--out", ""])
+    assert r.exit_code == 2 and "an empty path" in r.output, r.output
+    assert len(r.output.strip().splitlines()) == 1

@@ -126,3 +126,53 @@ def test_an_equilibrium_is_checked_against_the_maximum_principle():
         with pytest.raises(SolverError, match="above the highest DG output") as e:
             check_physics(m, y, case.source)
         _one_line(e)
+
+
+@pytest.mark.parametrize("args", [["study-plot"], ["study-plot", "somewhere"],
+                                  ["study-plot", "d", "m", "--bogus"],
+                                  ["study-plot", "d", "m", "--x"],
+                                  ["simulate", "paper4", "--bogus"],
+                                  ["eig", "paper4", "--at", "x"], ["nonsense"]])
+def test_usage_errors_are_one_line_in_the_projects_format(args):
+    r = CliRunner().invoke(cli, args)
+    assert r.exit_code == 2
+    lines = r.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("dcmg: error: "), r.output
+    assert "--help" in lines[0]
+
+
+def test_help_and_version_still_exit_0():
+    for args in (["--help"], ["simulate", "--help"], ["--version"]):
+        r = CliRunner().invoke(cli, args)
+        assert r.exit_code == 0 and r.output.strip(), args
+
+
+def test_sigterm_on_a_study_unwinds_releases_the_lock_and_the_study_resumes(tmp_path):
+    """SIGTERM unwinds like Ctrl-C: one line, exit 143, no stale lock; --resume finishes the
+    points that were left, and every point is present once."""
+    import subprocess
+    import sys
+    import time
+
+    spec = tmp_path / "s.toml"
+    spec.write_text('[study]\nname = "s"\ncase = "paper4"\nscheme = "4"\nchunk = 1\n'
+                    '[[parameter]]\npath = "controller.tau_p"\nrange = [5.0, 50.0, 30]\n'
+                    '[analysis]\nkind = "simulate"\nt_end = 12.0\n')
+    out = tmp_path / "store"
+    cmd = [sys.executable, "-c", "import sys; from dcmg.cli import main; main(sys.argv[1:])",
+           "study", str(spec), "--serial", "--out", str(out)]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t0 = time.monotonic()
+    while not list((out / "results").glob("*.parquet")) if (out / "results").is_dir() else True:
+        assert time.monotonic() - t0 < 240 and p.poll() is None
+        time.sleep(0.2)
+    p.terminate()
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 143, err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("dcmg: error: terminated"), err
+    assert not (out / ".lock").exists()
+    r = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    res = dcmg.open_study(out)
+    assert sorted(res.results["point"]) == list(range(30))

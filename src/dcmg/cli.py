@@ -35,12 +35,46 @@ SET_HELP = ("Override a parameter: dotted PATH=VALUE, e.g. controller.tau_p=20, 
 
 
 class _Path(click.Path):
-    """``click.Path`` that refuses a NUL byte in one line (the OS calls would raise ValueError)."""
+    """``click.Path`` that refuses a NUL byte (the OS calls would raise ValueError) and an empty
+    path (which would silently mean the current directory), in one line."""
 
     def convert(self, value, param, ctx):
         if isinstance(value, str) and "\x00" in value:
             self.fail(f"{value!r}: a path cannot contain a NUL byte", param, ctx)
+        if isinstance(value, str) and not value.strip():
+            self.fail(f"{value!r}: an empty path (give a file or directory name)", param, ctx)
         return super().convert(value, param, ctx)
+
+
+#: the signal that ended the run, when one did (SIGTERM is turned into an interrupt by main())
+_TERMINATED: list[int] = []
+
+
+def _on_sigterm(signum, frame):
+    """SIGTERM as an interrupt: the running command unwinds (locks released, finished work
+    kept, clusters closed) and exits 143 with one line."""
+    _TERMINATED.append(signum)
+    raise KeyboardInterrupt
+
+
+class _Group(click.Group):
+    """The command group, with click's usage errors (an unknown option, a missing argument, a value
+    of the wrong type) in the project's one-line format, exit 2."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        try:
+            rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except click.UsageError as e:
+            cmd = e.ctx.command_path if e.ctx is not None else (prog_name or "dcmg")
+            _fail(" ".join(f"{cmd}: {e.format_message()} (see {cmd} --help)".split()), EXIT_INPUT)
+        except click.ClickException as e:
+            _fail(" ".join(e.format_message().split()), e.exit_code)
+        except click.exceptions.Abort:
+            _fail("interrupted", 130)
+        code = rv if isinstance(rv, int) and not isinstance(rv, bool) else 0
+        if standalone_mode:
+            sys.exit(code)
+        return rv
 
 
 def _fail(msg: str, code: int):
@@ -70,12 +104,17 @@ def _guard(fn):
         except DcmgError as e:
             _fail(str(e), EXIT_SOLVER)
         except KeyboardInterrupt:
+            if _TERMINATED:
+                _fail("terminated (SIGTERM): what was finished is kept", 128 + _TERMINATED[0])
             _fail("interrupted", 130)
         except BrokenPipeError:  # the reader went away (dcmg ... | head): stop quietly
             import os
 
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             sys.exit(141)
+        except OSError as e:   # the environment: a full disk, a limit, permissions, a network
+            where = f"{e.filename}: " if getattr(e, "filename", None) else ""
+            _fail(f"{where}{e.strerror or e} ({type(e).__name__}: the system refused)", EXIT_INPUT)
         except (RecursionError, MemoryError) as e:
             _fail(f"the input is too large or too deeply nested to process ({type(e).__name__})",
                   EXIT_INPUT)
@@ -102,7 +141,7 @@ def _load(case, scheme, sets):
     return load_case(case, scheme=scheme, overrides=_overrides(sets))
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="dcmg")
 def cli():
     """dcmg: cyber-physical DC microgrids with nested nonlinear distributed control."""
@@ -226,7 +265,7 @@ def simulate_cmd(case, scheme, sets, t_end, out, fmt, rtol, atol, method, max_st
     if every is not None and dt_out is not None:
         raise InputError("--every and --dt-out: give one of them")
     c = _load(case, scheme, sets)
-    out = Path(out) if out else Path("out") / (c.name + (f"-{c.variant}" if c.variant else ""))
+    out = Path(out) if out is not None else Path("out") / (c.name + (f"-{c.variant}" if c.variant else ""))
     check_output_dir(out)                 # before the computation, not after it
     if select is not None:                # the names, before the computation
         from .results import output_quantities
@@ -325,7 +364,7 @@ def cpl_sweep_cmd(case, scheme, sets, shares, no_simulate, no_limit, out, as_jso
 
     c = _load(case, scheme, sets)
     _, values = sweep_values(f"shares={shares}", "")
-    out = Path(out) if out else Path("out") / ("cpl-" + c.name
+    out = Path(out) if out is not None else Path("out") / ("cpl-" + c.name
                                                 + (f"-{c.variant}" if c.variant else ""))
     check_output_dir(out)
     sw = cpl_sweep(c, values, simulate=not no_simulate, limit=not no_limit)
@@ -374,7 +413,7 @@ def converter_sweep_cmd(case, scheme, sets, f_v, no_simulate, out, as_json):
 
     c = _load(case, scheme, sets)
     _, values = sweep_values(f"f_v={f_v}:log", "")
-    out = Path(out) if out else Path("out") / ("converter-" + c.name
+    out = Path(out) if out is not None else Path("out") / ("converter-" + c.name
                                                 + (f"-{c.variant}" if c.variant else ""))
     check_output_dir(out)
     sw = converter_sweep(c, values, simulate=not no_simulate)
@@ -427,7 +466,7 @@ def delay_margin_cmd(case, scheme, sets, d_max, no_simulate, out, as_json):
     from .io import check_output_dir, to_json
 
     c = _load(case, scheme, sets)
-    out = Path(out) if out else Path("out") / ("delay-" + c.name
+    out = Path(out) if out is not None else Path("out") / ("delay-" + c.name
                                                 + (f"-{c.variant}" if c.variant else ""))
     check_output_dir(out)
     dm = delay_margin(c, d_max=d_max, simulate=not no_simulate)
@@ -506,7 +545,7 @@ def probe_cmd(case, scheme, sets, samples, box, seed, t_end, reach_tol, no_certi
 
     c = _load(case, scheme, sets)
     bx = _group_values(box, tuple(DEFAULT_BOX), "--box") if box else None
-    out = Path(out) if out else Path("out") / ("probe-" + c.name
+    out = Path(out) if out is not None else Path("out") / ("probe-" + c.name
                                                 + (f"-{c.variant}" if c.variant else ""))
     check_output_dir(out)
     pr = probe(c, samples=samples, box=bx, seed=seed, t_end=t_end, reach_tol=reach_tol,
@@ -606,7 +645,7 @@ def study_plot_cmd(directory, metric, x, y, by, out):
     agg = res.aggregate(metric, x, y, by)
     fig = res.plot(metric, x, y, by)
     name = "-".join(k.replace("/", "_") for k in (metric, x, y, by) if k)
-    path = Path(out) if out else Path(directory) / "plots" / f"{name}.png"
+    path = Path(out) if out is not None else Path(directory) / "plots" / f"{name}.png"
     table = path.with_suffix(".csv")
     check_output_file(table)
     save_figure(fig, check_output_file(path))
@@ -690,7 +729,7 @@ def compare_cmd(case, controllers, scheme, sets, t_end, out, rtol, atol, no_figu
 
     c = _load(case, scheme, sets)
     specs = [x.strip() for x in controllers.split(",") if x.strip()]
-    out = Path(out) if out else Path("out") / ("compare-" + c.name
+    out = Path(out) if out is not None else Path("out") / ("compare-" + c.name
                                                 + (f"-{c.variant}" if c.variant else ""))
     check_output_dir(out)
     cmp = compare(c, specs, t_end=t_end, rtol=rtol, atol=atol)
@@ -1209,7 +1248,10 @@ def _progress_bar(total):
 
 
 def main(argv=None):
-    """Entry point of the ``dcmg`` console script."""
+    """Entry point of the ``dcmg`` console script (SIGTERM unwinds like Ctrl-C: :func:`_on_sigterm`)."""
+    import signal
+
+    signal.signal(signal.SIGTERM, _on_sigterm)
     cli.main(args=argv, prog_name="dcmg")
 
 

@@ -28,6 +28,11 @@ class InputTypeError(InputError, TypeError):
     """A Python API call with an argument of the wrong type."""
 
 
+class WriteError(InputError):
+    """A result could not be written: the file system refused (full, a file-size limit,
+    read-only, a vanished directory). Exit code 2, like bad input: the remedy is the user's."""
+
+
 class NonUniqueEquilibrium(DcmgError):
     """The equilibrium is not isolated: a direction of states is left undetermined."""
 

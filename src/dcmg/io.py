@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import WriteError
+
 
 def _clean(obj):
     """JSON-safe copy: numpy scalars to Python, NaN/inf to None."""
@@ -43,17 +45,25 @@ def _umask() -> int:
 
 
 def atomic_write(path: Path, write) -> Path:
-    """Call ``write(tmp_path)`` and move the result onto ``path``."""
+    """Call ``write(tmp_path)`` and move the result onto ``path``; a failure of the file system
+    (a full disk, a file-size limit, a read-only or vanished directory) is a one-line
+    :class:`WriteError` naming the file, and leaves no partial file."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    os.close(fd)
+    tmp = None
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+        os.close(fd)
         write(Path(tmp))
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
+    except OSError as e:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
+        raise WriteError(f"{path}: cannot write it ({e.strerror or e})") from None
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
         raise
     return path
 
@@ -66,11 +76,10 @@ _PARTIAL, _OLD = ".dcmg-partial-", ".dcmg-old-"
 def check_output_dir(path) -> Path:
     """Validate an output directory before a computation: it may be new, empty, or an earlier dcmg
     output (it has a manifest), and its parent must be writable. One-line InputError otherwise."""
-    from .errors import InputError, InputTypeError
+    from .arguments import FilePath
+    from .errors import InputError
 
-    if not isinstance(path, str | os.PathLike) or isinstance(path, bytes):
-        raise InputTypeError(f"out = {path!r:.60}: must be a directory path (str or Path), got "
-                             f"{type(path).__name__}")
+    FilePath().check(path, "--out", "output directory")
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise InputError(f"--out {str(path)!r}: exists and is not a directory")
@@ -78,6 +87,8 @@ def check_output_dir(path) -> Path:
         raise InputError(f"--out {str(path)!r}: exists, is not empty and is not a dcmg output "
                          f"directory (no {MANIFEST}); choose a new or empty directory")
     _probe_writable(p.resolve().parent, path)
+    if p.is_dir() and not os.access(p, os.W_OK):   # it is moved aside when replaced
+        raise InputError(f"--out {str(path)!r}: cannot replace it (the directory is not writable)")
     return p
 
 
@@ -103,8 +114,10 @@ def _probe_writable(parent: Path, path) -> None:
 def check_output_file(path) -> Path:
     """Validate a file to write (``--out case.toml``) before the work: not a directory, and its
     directory writable."""
+    from .arguments import FilePath
     from .errors import InputError
 
+    FilePath().check(path, "--out", "output file")
     p = Path(path)
     if p.is_dir():
         raise InputError(f"--out {str(path)!r}: is a directory (give a file name)")
@@ -123,16 +136,62 @@ def _alive(pid: int) -> bool:
 
 
 def _clean_stale(parent: Path, name: str) -> None:
-    """Remove what runs that were killed left beside ``name`` (their process is gone)."""
+    """What runs that were killed left beside ``name`` (their process is gone): an earlier output
+    moved aside by a run killed before it put its own in place goes back (the fallback of
+    :func:`_swap`), everything else is removed. Names are compared, not globbed: a name may hold
+    ``*`` or ``[``."""
     import shutil
 
-    for q in parent.glob(f".{name}.dcmg-*"):
+    prefix = f".{name}.dcmg-"
+    for q in sorted(parent.iterdir()) if parent.is_dir() else ():
+        if not q.name.startswith(prefix):
+            continue
         try:
             pid = int(q.name.rsplit("-", 2)[-2])
         except (ValueError, IndexError):
             continue
-        if not _alive(pid):
-            shutil.rmtree(q, ignore_errors=True)
+        if _alive(pid):
+            continue
+        kept = q / name
+        if q.name.startswith(f".{name}{_OLD}") and kept.is_dir() and not (parent / name).exists():
+            os.replace(kept, parent / name)
+        shutil.rmtree(q, ignore_errors=True)
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths in one step (Linux ``renameat2(RENAME_EXCHANGE)``, through libc: the Python
+    standard library has no call for it). False where the system or the file system lacks it."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    rc = fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange)
+    return rc == 0
+
+
+def _swap(new: Path, out: Path) -> None:
+    """Put directory ``new`` at ``out``, replacing an earlier one, so that a kill at any moment
+    leaves an output at ``out``: an atomic exchange where the system has one; else the earlier
+    output is moved aside first and a later run puts it back if this one is killed before the
+    second rename (:func:`_clean_stale`)."""
+    import shutil
+
+    if not out.exists():
+        os.replace(new, out)
+        return
+    if _exchange(new, out):
+        shutil.rmtree(new, ignore_errors=True)          # now the earlier output
+        return
+    old = Path(tempfile.mkdtemp(prefix=f".{out.name}{_OLD}{os.getpid()}-", dir=out.parent))
+    os.replace(out, old / out.name)
+    os.replace(new, out)
+    shutil.rmtree(old, ignore_errors=True)
 
 
 @contextmanager
@@ -152,13 +211,11 @@ def output_dir(path, complete: bool = True):
         yield tmp
         _write_manifest(tmp, complete)
         os.chmod(tmp, 0o777 & ~_umask())
-        if out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{out.name}{_OLD}{os.getpid()}-", dir=parent))
-            os.replace(out, old / out.name)
-            os.replace(tmp, out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, out)
+        _swap(tmp, out)
+    except OSError as e:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise WriteError(f"--out {str(path)!r}: cannot write the result ({e.strerror or e}"
+                         f"{': ' + str(e.filename) if e.filename else ''})") from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
