@@ -540,3 +540,35 @@ def test_the_shipped_example_studies_are_valid():
     sizes = {f.name: load_study(f).n_points() for f in files}
     assert sizes["tau-grid.toml"] == 2000 and sizes["events-mc.toml"] == 200
     assert sizes["probe-schemes.toml"] == 24
+
+
+def test_a_damaged_store_is_one_line_and_resume_recomputes_what_was_lost(tmp_path):
+    """A truncated part, an emptied part and a deleted points table: reading the store is a
+    one-line InputError naming the file; --resume sets damaged parts aside (kept as *.damaged),
+    rewrites the points table from the study file and recomputes exactly the lost points."""
+    from click.testing import CliRunner
+
+    from dcmg.cli import cli
+
+    spec = tmp_path / "s.toml"
+    spec.write_text('[study]\nname = "s"\ncase = "paper4"\nscheme = "4"\nchunk = 1\n'
+                    '[[parameter]]\npath = "controller.tau_p"\nvalues = [5.0, 10.0, 20.0, 40.0]\n'
+                    '[analysis]\nkind = "eig"\n')
+    out = tmp_path / "store"
+    first = dcmg.study(spec, out=out, serial=True).to_frame().set_index("point")
+    parts = sorted((out / "results").glob("part-*.parquet"))
+    assert len(parts) == 4
+    parts[1].write_bytes(parts[1].read_bytes()[:100])
+    parts[2].write_bytes(b"")
+    (out / "points.parquet").unlink()
+    for args in (["study-plot", str(out), "max_real", "--x", "controller.tau_p"],
+                 ["study", str(spec), "--serial", "--out", str(out)]):
+        r = CliRunner().invoke(cli, args)
+        assert r.exit_code == 2 and len(r.output.strip().splitlines()) == 1, r.output
+    with pytest.raises(dcmg.InputError, match="damaged|missing"):
+        dcmg.open_study(out)
+    again = dcmg.study(spec, out=out, serial=True, resume=True).to_frame().set_index("point")
+    assert sorted(again.index) == [0, 1, 2, 3]
+    assert np.allclose(again["max_real"], first["max_real"], rtol=1e-9, atol=0)
+    assert len(list((out / "results").glob("*.damaged"))) == 2
+    assert sorted(dcmg.open_study(out).results["point"]) == [0, 1, 2, 3]

@@ -156,6 +156,7 @@ def study(spec: str | Path | Study, out: str | Path | None = None, scheduler: st
         _close(conn)
         raise
     try:
+        store.set_aside()                   # damaged parts: their points are computed again
         done = store.done()
         todo = [i for i in range(len(pts)) if i not in done]
         task = task_of(st, kinds)

@@ -106,6 +106,11 @@ class Store:
                 raise InputError(f"{root}: the study there differs from this one (the study "
                                  "file or its case changed since it started): choose another "
                                  "--out, or remove the directory to start again")
+            try:                                # the points are the study's: rewrite if lost
+                st.points()
+            except InputError:
+                atomic_write(root / "points.parquet",
+                             lambda p: points.to_parquet(p, index=False))
             return st
         if root.exists() and (not root.is_dir() or any(root.iterdir())):
             raise InputError(f"{root}: exists and is not a study directory: choose another --out")
@@ -166,13 +171,45 @@ class Store:
         (self.root / ".lock").unlink(missing_ok=True)
 
     # --- rows --------------------------------------------------------------------------------
-    def done(self) -> set[int]:
-        """Ids of the points with a row."""
+    def _table(self, f: Path, **kw):
+        """One part, or None when it cannot be read (truncated, emptied, not Parquet)."""
+        import pyarrow as pa
         import pyarrow.parquet as pq
 
+        try:
+            return pq.read_table(f, **kw)
+        except (OSError, pa.ArrowException):
+            return None
+
+    def damaged(self) -> list[Path]:
+        """The parts that cannot be read."""
+        return [f for f in sorted(self.parts.glob("part-*.parquet"))
+                if self._table(f, columns=["point"]) is None]
+
+    def set_aside(self) -> list[Path]:
+        """Rename every damaged part to ``<name>.damaged`` (kept for inspection, no longer a part),
+        so that its points count as not done and a resumed run computes them again."""
+        moved = []
+        for f in self.damaged():
+            target = f.with_name(f.name + ".damaged")
+            os.replace(f, target)
+            moved.append(target)
+        return moved
+
+    def _refuse_damaged(self) -> None:
+        bad = self.damaged()
+        if bad:
+            raise InputError(f"{bad[0]}: a results part is damaged (cannot be read as Parquet; "
+                             f"{len(bad)} such): run the study again with --resume on "
+                             f"{self.root} to set the damaged parts aside and recompute their "
+                             "points")
+
+    def done(self) -> set[int]:
+        """Ids of the points with a row (a damaged part is an InputError: :meth:`set_aside`)."""
+        self._refuse_damaged()
         out: set[int] = set()
         for f in sorted(self.parts.glob("part-*.parquet")):
-            out.update(pq.read_table(f, columns=["point"]).column("point").to_pylist())
+            out.update(self._table(f, columns=["point"]).column("point").to_pylist())
         return out
 
     def write(self, rows: list[dict]) -> Path | None:
@@ -200,6 +237,7 @@ class Store:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
+        self._refuse_damaged()
         files = sorted(self.parts.glob("part-*.parquet"))
         sch = schema(self.columns)
         tables = [pq.read_table(f, schema=sch) for f in files]
@@ -219,9 +257,17 @@ class Store:
                 for p in pq.read_table(f, columns=["point"]).column("point").to_pylist()]
 
     def points(self):
+        """Every point's parameter values (one-line InputError if the table is lost or damaged)."""
         import pandas as pd
+        import pyarrow as pa
 
-        return pd.read_parquet(self.root / "points.parquet")
+        f = self.root / "points.parquet"
+        try:
+            return pd.read_parquet(f)
+        except (OSError, pa.ArrowException, ValueError) as e:
+            raise InputError(f"{f}: the study's points table is missing or damaged "
+                             f"({type(e).__name__}); run the study again with --resume on "
+                             f"{self.root} to rewrite it from the study file") from None
 
     def finish(self, df) -> None:
         """Write the tidy table as ``results.csv`` (when the study completes)."""
