@@ -572,3 +572,39 @@ def test_a_damaged_store_is_one_line_and_resume_recomputes_what_was_lost(tmp_pat
     assert np.allclose(again["max_real"], first["max_real"], rtol=1e-9, atol=0)
     assert len(list((out / "results").glob("*.damaged"))) == 2
     assert sorted(dcmg.open_study(out).results["point"]) == [0, 1, 2, 3]
+
+
+@pytest.mark.parametrize("body, rule", [
+    ('[set]\n"controller.tau_d" = 3.0\ncontroller.tau_d = 4.0\n'
+     '[[parameter]]\npath = "controller.tau_p"\nvalues = [5.0]\n', "given twice"),
+    ('[[parameter]]\npath = "controller.tau_p"\nrange = [1.0, 10.0, "3"]\n', "range"),
+    ('[[parameter]]\npath = "controller.tau_p"\nrange = [1.0, 10.0, 3.0]\n', "range"),
+    ('[[parameter]]\npath = "controller.tau_p"\nrange = [1.0, 10.0, true]\n', "range"),
+    ('[[parameter]]\npath = "controller.tau_p"\nrange = [1.0, 10.0, 3]\nlog = "yes"\n', "log"),
+    ('[[parameter]]\npath = "controller.tau_p"\nrange = [1.0, 10.0, 3]\nlog = 1\n', "log"),
+    ('[[parameter]]\npath = "controller.tau_p"\nintegers = [1, "3"]\n', "integers"),
+])
+def test_a_study_value_of_the_wrong_type_is_refused_not_read(tmp_path, body, rule):
+    """TOML says what type a value is: a string, a bool or a float where an integer belongs is
+    refused in one line, not converted (they were read as 3 and true); a [set] path given both as
+    a quoted and as a dotted key is refused (one silently won)."""
+    from dcmg.studies import load_study
+
+    f = tmp_path / "s.toml"
+    f.write_text('[study]\nname = "s"\ncase = "paper4"\n' + body + '[analysis]\nkind = "eig"\n')
+    with pytest.raises(dcmg.InputError, match=rule) as e:
+        load_study(f)
+    assert "\n" not in str(e.value)
+
+
+def test_analysis_options_of_the_wrong_type_are_refused(tmp_path):
+    from dcmg.studies import load_study
+
+    for opt in ('samples = 3.0', 'samples = "3"', 'certificate = "yes"', 'rtol = nan'):
+        f = tmp_path / "s.toml"
+        f.write_text('[study]\nname = "s"\ncase = "paper4"\n[[parameter]]\n'
+                     'path = "controller.tau_p"\nvalues = [5.0]\n'
+                     f'[analysis]\nkind = "probe"\n{opt}\n')
+        with pytest.raises(dcmg.InputError) as e:
+            load_study(f)
+        assert "\n" not in str(e.value), opt

@@ -304,14 +304,19 @@ def parse_cli_value(text: str) -> Any:
 # --- dotted paths ----------------------------------------------------------------------------
 
 
-def _flatten(d: dict, prefix: str = "") -> dict[str, Any]:
-    out = {}
+def flatten_paths(d: dict, where: str, prefix: str = "") -> dict[str, Any]:
+    """Nested tables as dotted paths (``{"a": {"b": 1}}`` -> ``{"a.b": 1}``). A path given twice,
+    as a quoted key (``"a.b" = 1``) and as a dotted one (``a.b = 2``), is an InputError naming
+    ``where``: TOML allows both in one table, and one would silently win."""
+    out: dict[str, Any] = {}
     for k, v in d.items():
         key = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(_flatten(v, key + "."))
-        else:
-            out[key] = v
+        items = flatten_paths(v, where, key + ".").items() if isinstance(v, dict) else [(key, v)]
+        for path, val in items:
+            if path in out:
+                raise InputError(f"{where}.{path}: given twice (as a quoted and as a dotted key): "
+                                 "give it once")
+            out[path] = val
     return out
 
 
@@ -543,8 +548,9 @@ def _build_case(raw: dict, source: str = "<case>", variant: str | None = None,
         if variant not in variants:
             known = ", ".join(variants) or "none"
             raise InputError(f"{source}: unknown scheme '{variant}' (known: {known})")
-        for path, val in _flatten({k: v for k, v in variants[variant].items()
-                                   if k not in VARIANT_META}).items():
+        for path, val in flatten_paths({k: v for k, v in variants[variant].items()
+                                        if k not in VARIANT_META},
+                                       f"{source}: variants.{variant}").items():
             set_path(raw, path, val, source, origin=f"variants.{variant}:")
     for path, val in (overrides or {}).items():
         set_path(raw, path, val, source)

@@ -14,7 +14,8 @@ from pydantic import BaseModel, ConfigDict, Field
 
 
 class _Opts(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    # strict: a string or a bool is not read as a number, nor a float as an integer
+    model_config = ConfigDict(extra="forbid", strict=True)
 
 
 class SimulateOpts(_Opts):
@@ -180,7 +181,7 @@ def check_options(kind: str, o: BaseModel, case) -> None:
     from ..arguments import check_arguments
     from ..errors import InputError
 
-    check_arguments(analysis_function(kind), o.model_dump(), where="analysis")
+    check_arguments(analysis_function(kind), o.model_dump(), where=kind)
     if kind == "eig":
         from ..analysis.eigen import operating_state
 

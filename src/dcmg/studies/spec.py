@@ -35,10 +35,10 @@ import itertools
 import json
 import math
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, model_validator
 
 from ..errors import InputError
 from .analyses import ANALYSES, FIXED_OPTIONS, check_options, metric_names, option_model
@@ -50,6 +50,10 @@ RANDOM = ("uniform", "normal", "lognormal", "choice", "integers")
 #: parameter keys that give a list of values
 LISTS = ("values", "range")
 
+#: numbers as TOML writes them: a string, a bool or (for an integer) a float is refused, not read
+Num = Annotated[float, Strict()]
+Int = Annotated[int, Strict()]
+
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", populate_by_name=True)
@@ -60,22 +64,22 @@ class StudyMeta(_Strict):
     description: str = ""
     case: str = Field(min_length=1)
     scheme: str | None = None
-    seed: int = Field(0, ge=0, lt=2 ** 63)
-    samples: int | None = Field(None, ge=1, le=MAX_POINTS)
+    seed: Int = Field(0, ge=0, lt=2 ** 63)
+    samples: Int | None = Field(None, ge=1, le=MAX_POINTS)
     #: points per task ("auto": about 20 tasks per worker, at most 50 points each)
-    chunk: int | Literal["auto"] = "auto"
+    chunk: Int | Literal["auto"] = "auto"
 
 
 class ParameterIn(_Strict):
     path: str = Field(min_length=1)
     values: list[Any] | None = Field(None, min_length=1)
-    range: tuple[float, float, int] | None = None
-    log: bool = False
-    uniform: tuple[float, float] | None = None
-    normal: tuple[float, float] | None = None
-    lognormal: tuple[float, float] | None = None
+    range: tuple[Num, Num, Int] | None = None
+    log: Annotated[bool, Strict()] = False
+    uniform: tuple[Num, Num] | None = None
+    normal: tuple[Num, Num] | None = None
+    lognormal: tuple[Num, Num] | None = None
     choice: list[Any] | None = Field(None, min_length=1)
-    integers: tuple[int, int] | None = None
+    integers: tuple[Int, Int] | None = None
 
     @model_validator(mode="after")
     def _one_kind(self):
@@ -263,9 +267,10 @@ def parse_study(text: str, source: str, base_dir: Path | None = None) -> Study:
         spec = StudyIn.model_validate(raw)
     except ValidationError as e:
         raise _first_error(e, source) from None
-    from ..casefile import _flatten
+    from ..casefile import flatten_paths
 
-    spec.set = _flatten(spec.set)       # an unquoted dotted key is a nested table in TOML
+    spec.set = flatten_paths(spec.set, f"{source}: set")   # a dotted key is a nested table
+
     meta = spec.study
     if meta.chunk != "auto" and not 1 <= meta.chunk <= 10_000:
         raise InputError(f"{source}: study.chunk = {meta.chunk}: must be 'auto' or in [1, 10000]")
