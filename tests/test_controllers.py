@@ -469,3 +469,25 @@ def test_the_core_imports_nothing_from_analysis_or_input():
                 names = [a.name for a in node.names] if not target else [target]
                 for t in names:
                     assert t not in FORBIDDEN, f"{f.name} imports {t}"
+
+
+def test_containment_of_a_run_that_did_not_complete_is_not_established():
+    """A run stopped early (too many steps) stayed in the band as far as it went: containment
+    over the run is unknown (None), not True; the same run complete is contained."""
+    from dcmg.errors import SolverError
+    from dcmg.results import Comparison
+
+    case = dcmg.load_case("paper4", scheme="4")
+    with pytest.raises(SolverError) as e:
+        dcmg.simulate(case, t_end=12.0, max_steps=40)
+    part = e.value.partial
+    assert part is not None and part.t[-1] < 12.0
+    cmp = Comparison(case=case, specs=["nested"], runs={"nested": part},
+                     errors={"nested": str(e.value)}, wall_s={"nested": 0.0})
+    row = cmp.to_frame().loc["nested"]
+    assert not row["completed"]
+    assert row["u_contained"] is None and row["bus_contained"] is None
+    full = dcmg.simulate(case, t_end=12.0)
+    ok = Comparison(case=case, specs=["nested"], runs={"nested": full}, errors={},
+                    wall_s={"nested": 0.0}).to_frame().loc["nested"]
+    assert ok["completed"] and ok["u_contained"] == True  # noqa: E712 (a numpy bool)

@@ -633,3 +633,25 @@ def test_a_one_bus_matpower_feeder_imports(tmp_path):
     case = build_case(import_case(f, [(1, 1e6)]), "t")
     assert case.network.n_bus == 1 and case.network.n_line == 0
     assert case.network.G_load[0] == pytest.approx(100e6 / 12660.0**2)
+
+
+@pytest.mark.parametrize("table, bad", [("branch", "2.5"), ("gen", "1.5"), ("branch", "7")])
+def test_a_bus_number_that_is_not_in_the_bus_table_is_refused_not_rounded(tmp_path, table, bad):
+    """A branch end or a generator bus of 2.5 was rounded to bus 2 in silence."""
+    from dcmg.importers import read_matpower
+
+    rows = {"branch": ["1 2 0.01 0.01 0 0 0 0 0 0 1", "2 3 0.01 0.01 0 0 0 0 0 0 1"],
+            "gen": ["1 0 0 0 0 1 100 1"]}
+    if table == "branch":
+        rows["branch"][1] = f"{bad} 3 0.01 0.01 0 0 0 0 0 0 1"
+    else:
+        rows["gen"][0] = f"{bad} 0 0 0 0 1 100 1"
+    f = tmp_path / "m.m"
+    f.write_text("function mpc = m\nmpc.version = '2';\nmpc.baseMVA = 10;\nmpc.bus = [\n"
+                 "1 3 0 0 0 0 1 1 0 12.66 1 1.1 0.9;\n2 1 0.1 0.05 0 0 1 1 0 12.66 1 1.1 0.9;\n"
+                 "3 1 0.1 0.05 0 0 1 1 0 12.66 1 1.1 0.9;\n];\n"
+                 "mpc.gen = [\n" + ";\n".join(rows["gen"]) + ";\n];\n"
+                 "mpc.branch = [\n" + ";\n".join(rows["branch"]) + ";\n];\n")
+    with pytest.raises(InputError, match=f"= {bad}: not a bus number") as e:
+        read_matpower(f)
+    assert "\n" not in str(e.value)

@@ -147,9 +147,12 @@ def cli():
     """dcmg: cyber-physical DC microgrids with nested nonlinear distributed control."""
 
 
-def sweep_values(spec: str, source: str = "") -> tuple[str, np.ndarray]:
-    """Parse ``PATH=START:STOP:N[:log]`` into ``(path, values)``."""
-    where = f"{source}: --sweep {spec!r}" if source else f"--sweep {spec!r}"
+def sweep_values(spec: str, source: str = "", option: str = "--sweep",
+                 max_n: int = 100_000) -> tuple[str, np.ndarray]:
+    """Parse ``PATH=START:STOP:N[:log]`` into ``(path, values)``, with at most ``max_n`` values
+    (checked before they are made); errors name ``option`` (``--shares`` gives ``START:STOP:N``)."""
+    shown = spec if option == "--sweep" else spec.split("=", 1)[-1]
+    where = f"{source}: {option} {shown!r}" if source else f"{option} {shown!r}"
     if "=" not in spec:
         raise InputError(f"{where}: expected PATH=START:STOP:N[:log]")
     path, rng = spec.split("=", 1)
@@ -162,6 +165,8 @@ def sweep_values(spec: str, source: str = "") -> tuple[str, np.ndarray]:
         raise InputError(f"{where}: START and STOP must be numbers and N an integer") from None
     if n < 1 or not (np.isfinite(a) and np.isfinite(b)):
         raise InputError(f"{where}: need finite START, STOP and N >= 1")
+    if n > max_n:
+        raise InputError(f"{where}: N = {n}: at most {max_n} values")
     if len(parts) == 4 and parts[3] == "log":
         if a <= 0 or b <= 0:
             raise InputError(f"{where}: a log sweep needs START > 0 and STOP > 0")
@@ -363,7 +368,9 @@ def cpl_sweep_cmd(case, scheme, sets, shares, no_simulate, no_limit, out, as_jso
     from .io import check_output_dir, to_json
 
     c = _load(case, scheme, sets)
-    _, values = sweep_values(f"shares={shares}", "")
+    from .analysis.constant_power import SHARES_MAX
+
+    _, values = sweep_values(f"shares={shares}", option="--shares", max_n=SHARES_MAX)
     out = Path(out) if out is not None else Path("out") / ("cpl-" + c.name
                                                 + (f"-{c.variant}" if c.variant else ""))
     check_output_dir(out)
@@ -412,7 +419,7 @@ def converter_sweep_cmd(case, scheme, sets, f_v, no_simulate, out, as_json):
     from .io import check_output_dir, to_json
 
     c = _load(case, scheme, sets)
-    _, values = sweep_values(f"f_v={f_v}:log", "")
+    _, values = sweep_values(f"f_v={f_v}:log", option="--f-v", max_n=10_000)
     out = Path(out) if out is not None else Path("out") / ("converter-" + c.name
                                                 + (f"-{c.variant}" if c.variant else ""))
     check_output_dir(out)

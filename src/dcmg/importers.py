@@ -271,6 +271,15 @@ def read_matpower(path: str | Path, branch_units: str | None = None,
         what = f"{bad[0]:g} is not a positive integer" if bad.size else "a number repeats"
         raise InputError(f"{src}: mpc.bus BUS_I must be distinct positive integers ({what})")
     ids = [int(b) for b in bus_i]
+    known = set(ids)
+    ends = [("mpc.branch", "F_BUS/T_BUS", br[:, :2])]
+    if mats.get("gen") is not None and mats["gen"].size:
+        ends.append(("mpc.gen", "GEN_BUS", np.atleast_2d(mats["gen"])[:, :1]))
+    for table, col, vals in ends:       # a bus number is an integer of the bus table, never rounded
+        for row, v in zip(*np.nonzero((vals != np.round(vals)) | ~np.isin(vals, list(known))),
+                          strict=True):
+            raise InputError(f"{src}: {table} row {row + 1}: {col} = {vals[row, v]:g}: not a bus "
+                             "number of mpc.bus (BUS_I)")
     lscale = 1e3 if load_units == "kW" else 1e6
     on = br[:, 10] != 0
     R = br[on, 2] * (1.0 if branch_units == "ohm" else zbase)

@@ -1147,7 +1147,9 @@ class Comparison:
 
     def to_frame(self):
         """One row per controller: containment over the whole run, and the worst of each window
-        metric over the windows with the controller active."""
+        metric over the windows with the controller active. Containment of a run that did not
+        complete is False when its partial trajectory left the band and None (not established)
+        when it did not: what a run would have done after it stopped is unknown."""
         import pandas as pd
 
         from .analysis.certificate import not_applicable
@@ -1161,13 +1163,15 @@ class Comparison:
                    "V_min": c.V_min, "V_max": c.V_max}
             if run is not None and not W.empty:
                 w = W[(W.controller == spec) & W.control_on]
+                u_in = bool((w.u_min >= c.V_min).all() and (w.u_max <= c.V_max).all())
+                bus_in = bool((w.bus_min >= c.V_min).all() and (w.bus_max <= c.V_max).all())
+                complete = spec not in self.errors
                 row.update({
                     "u_min": w.u_min.min(), "u_max": w.u_max.max(),
-                    "u_contained": bool((w.u_min >= c.V_min).all() and (w.u_max <= c.V_max).all()),
+                    "u_contained": u_in if complete or not u_in else None,
                     "u_outside_s": w.u_outside_s.sum(),
                     "bus_min": w.bus_min.min(), "bus_max": w.bus_max.max(),
-                    "bus_contained": bool((w.bus_min >= c.V_min).all()
-                                          and (w.bus_max <= c.V_max).all()),
+                    "bus_contained": bus_in if complete or not bus_in else None,
                     "bus_outside_s": w.bus_outside_s.sum(),
                     "sharing_spread_max": w.sharing_spread_end.max(),
                     "settling_max_s": w.settling_s.max(),
