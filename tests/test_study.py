@@ -608,3 +608,131 @@ def test_analysis_options_of_the_wrong_type_are_refused(tmp_path):
         with pytest.raises(dcmg.InputError) as e:
             load_study(f)
         assert "\n" not in str(e.value), opt
+
+
+def test_a_scheduler_that_never_answers_or_has_no_workers_is_one_line_within_the_timeout(
+        tmp_path):
+    """A peer that accepts TCP but never speaks held the client past 120 s; a scheduler without
+    workers made the study wait forever. Both are one line (exit 2) within --connect-timeout."""
+    import threading
+
+    silent = socket.socket()
+    silent.bind(("127.0.0.1", 0))
+    silent.listen(8)
+    held = []
+    threading.Thread(target=lambda: [held.append(silent.accept()) for _ in iter(int, 1)],
+                     daemon=True).start()
+    p = write(tmp_path, EIG)
+    t0 = time.monotonic()
+    r = CliRunner().invoke(cli, ["study", str(p), "--scheduler",
+                                 f"tcp://127.0.0.1:{silent.getsockname()[1]}",
+                                 "--connect-timeout", "3", "--out", str(tmp_path / "a")])
+    assert r.exit_code == 2 and "no answer within 3 s" in r.output, r.output
+    assert len(r.output.strip().splitlines()) == 1 and time.monotonic() - t0 < 30
+    port = _free_port()
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    sched = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host",
+                              "127.0.0.1", "--port", str(port), "--no-dashboard"], env=env,
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(1.5)
+        t0 = time.monotonic()
+        r = CliRunner().invoke(cli, ["study", str(p), "--scheduler", f"tcp://127.0.0.1:{port}",
+                                     "--connect-timeout", "3", "--out", str(tmp_path / "b")])
+        assert r.exit_code == 2 and "has no workers" in r.output, r.output
+        assert len(r.output.strip().splitlines()) == 1 and time.monotonic() - t0 < 30
+        assert not (tmp_path / "b").exists()
+    finally:
+        sched.terminate()
+        sched.wait(timeout=30)
+
+
+LONG = """
+[study]
+name = "long"
+case = "paper4"
+scheme = "4"
+chunk = 1
+[[parameter]]
+path = "controller.tau_p"
+range = [5.0, 50.0, 400]
+[analysis]
+kind = "simulate"
+t_end = 12.0
+"""
+
+
+def _dcmg(*args) -> list[str]:
+    return [sys.executable, "-c", "import sys; from dcmg.cli import main; main(sys.argv[1:])",
+            *args]
+
+
+def _progress_and_one_error(err: str) -> list[str]:
+    """stderr: progress lines and at most one error line, nothing else (no library output)."""
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    others = [ln for ln in lines if not ln.startswith("study: ")]
+    assert len(others) <= 1 and all(ln.startswith("dcmg: error: ") for ln in others), lines[:8]
+    return others
+
+
+def test_a_cluster_whose_workers_all_die_stops_in_one_line_and_resumes(tmp_path):
+    """Every worker killed mid-study: the study stops once the cluster has had no worker for
+    --connect-timeout seconds (it waited forever), exit 3, one line; what finished is kept."""
+    port = _free_port()
+    addr = f"tcp://127.0.0.1:{port}"
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    sched = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host",
+                              "127.0.0.1", "--port", str(port), "--no-dashboard"], env=env,
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    worker = None
+    try:
+        time.sleep(1.5)
+        worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", addr,
+                                   "--nthreads", "1", "--no-dashboard", "--no-nanny"], env=env,
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        p = write(tmp_path, LONG)
+        out = tmp_path / "o"
+        run = subprocess.Popen(_dcmg("study", str(p), "--scheduler", addr, "--connect-timeout",
+                                     "3", "--out", str(out)), stderr=subprocess.PIPE, text=True)
+        t0 = time.monotonic()
+        while not list((out / "results").glob("*.parquet")) if (out / "results").is_dir() \
+                else True:
+            assert time.monotonic() - t0 < 120 and run.poll() is None
+            time.sleep(0.2)
+        worker.kill()
+        t_kill = time.monotonic()
+        err = run.communicate(timeout=120)[1]
+        assert run.returncode == 3, err
+        assert time.monotonic() - t_kill < 60
+        (line,) = _progress_and_one_error(err)
+        assert "no workers for 3 s" in line and "--resume" in line
+        assert not (out / ".lock").exists()
+        assert len(dcmg.open_study(out).results) >= 1
+    finally:
+        for q in (worker, sched):
+            if q is not None and q.poll() is None:
+                q.terminate()
+                q.wait(timeout=30)
+
+
+def test_ctrl_c_on_a_local_cluster_study_prints_one_line_and_logs_the_rest(tmp_path):
+    """Ctrl-C reaches the workers too (the terminal signals the whole process group): their
+    tracebacks go to cluster.log; the terminal gets the progress and one line, exit 130."""
+    p = write(tmp_path, LONG)
+    out = tmp_path / "o"
+    run = subprocess.Popen(_dcmg("study", str(p), "--workers", "2", "--out", str(out)),
+                           stderr=subprocess.PIPE, text=True, start_new_session=True)
+    t0 = time.monotonic()
+    while not list((out / "results").glob("*.parquet")) if (out / "results").is_dir() else True:
+        assert time.monotonic() - t0 < 180 and run.poll() is None
+        time.sleep(0.2)
+    os.killpg(run.pid, signal.SIGINT)
+    err = run.communicate(timeout=120)[1]
+    assert run.returncode == 130, err
+    assert _progress_and_one_error(err) == ["dcmg: error: interrupted"]
+    assert (out / "cluster.log").is_file()
+    assert not (out / ".lock").exists()
+    r = subprocess.run(_dcmg("study", str(p), "--serial", "--resume", "--out", str(out)),
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert sorted(dcmg.open_study(out).results["point"]) == list(range(400))

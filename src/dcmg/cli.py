@@ -590,7 +590,9 @@ def probe_cmd(case, scheme, sets, samples, box, seed, t_end, reach_tol, no_certi
 @click.option("--chunk", type=click.IntRange(1, 10_000), default=None,
               help="Points per task (default: the study's, 'auto' = about 20 tasks per worker).")
 @click.option("--connect-timeout", type=click.FloatRange(0.1, 3600), default=15.0,
-              show_default=True, help="How long to try reaching --scheduler [s].")
+              show_default=True,
+              help="How long to try reaching --scheduler, to wait for its first worker, and to "
+                   "wait when it has none left [s].")
 @_guard
 def study_cmd(study_file, scheduler, workers, serial, out, resume, chunk, connect_timeout):
     """Run the study in STUDY.toml (docs/studies.md): a base case, parameters to vary over a grid

@@ -128,7 +128,8 @@ def study(spec: str | Path | Study, out: str | Path | None = None, scheduler: st
     progress : callable, optional
         Called as ``progress(done, failed, total)`` after each write.
     connect_timeout : float
-        How long to try reaching ``scheduler`` [s].
+        How long to try reaching ``scheduler``, to wait for its first worker, and to wait on it
+        when it has no worker left mid-study [s].
 
     Returns
     -------
@@ -179,7 +180,11 @@ def study(spec: str | Path | Study, out: str | Path | None = None, scheduler: st
                     ids = todo[k:k + size]
                     record(evaluate(task, st.raw_case, [(i, pts[i]) for i in ids]))
             else:
-                _run_dask(st, task, pts, todo, conn, workers, chunk, record)
+                from .cluster_log import captured
+
+                with captured(out):
+                    _run_dask(st, task, pts, todo, conn, workers, chunk, record,
+                              connect_timeout if scheduler else NO_WORKERS_S)
                 conn = None
         result = open_study(out)
         if result.complete:
@@ -191,10 +196,15 @@ def study(spec: str | Path | Study, out: str | Path | None = None, scheduler: st
 
 
 def _close(conn) -> None:
-    if conn is not None:
-        conn[0].close()
-        if conn[1] is not None:
-            conn[1].close()
+    """Close a client and the local cluster it owns; a scheduler that is gone is not waited on."""
+    if conn is None:
+        return
+    for part in conn:
+        if part is not None:
+            try:
+                part.close(timeout=10)
+            except Exception:       # noqa: BLE001 - already closed, or the scheduler is gone
+                pass
 
 
 def _failed(store: Store) -> int:
@@ -213,22 +223,57 @@ def _connect(scheduler: str | None, workers: int | None, timeout: float = 15.0):
     from distributed import Client, LocalCluster
 
     if scheduler:
-        try:
-            return Client(scheduler, timeout=f"{timeout}s"), None
-        except Exception as e:      # noqa: BLE001 - refused, unreachable, unknown protocol
-            raise InputError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there "
-                             f"({_one_line(e)})") from None
+        return _remote(scheduler, timeout), None
     n = workers or os.cpu_count() or 1
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                            dashboard_address=None, silence_logs=logging.ERROR)
     return Client(cluster), cluster
 
 
+def _remote(scheduler: str, timeout: float):
+    """A client of the scheduler at ``scheduler`` with at least one worker, within ``timeout``
+    seconds. The client is made in a daemon thread and waited for: a peer that accepts TCP but
+    never answers holds distributed's handshake past its own timeout (120 s and more)."""
+    import threading
+
+    from distributed import Client
+
+    box: dict = {}
+
+    def make():
+        try:
+            box["client"] = Client(scheduler, timeout=f"{timeout}s")
+        except Exception as e:      # noqa: BLE001 - refused, unreachable, unknown protocol
+            box["error"] = e
+
+    from .cluster_log import quiet_loggers
+
+    with quiet_loggers():           # the failed attempts' log lines: the error below says it
+        th = threading.Thread(target=make, name="dcmg-connect", daemon=True)
+        th.start()
+        th.join(timeout + 1.0)
+    if "client" not in box:
+        why = _one_line(box["error"]) if "error" in box else f"no answer within {timeout:g} s"
+        raise InputError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there ({why})")
+    client = box["client"]
+    try:
+        client.wait_for_workers(1, timeout=timeout)
+    except Exception:               # noqa: BLE001 - a TimeoutError, or the scheduler went away
+        client.close()
+        raise InputError(f"--scheduler {scheduler}: the scheduler has no workers (none joined "
+                         f"within {timeout:g} s); start workers or use the local cluster") from None
+    return client
+
+
+#: how long a study waits on a cluster without any worker before it stops [s]
+NO_WORKERS_S = 60.0
+
+
 def _run_dask(st: Study, task: dict, pts: list, todo: list[int], conn, workers, chunk,
-              record) -> None:
+              record, no_workers_s: float = NO_WORKERS_S) -> None:
     """Run ``todo`` on Dask: on the client ``conn`` (client, None) reached by address, or on a
     local cluster started here; both are closed at the end."""
-    from distributed import as_completed
+    from distributed import wait
 
     client, cluster = conn if conn is not None else _connect(None, workers)
     try:
@@ -249,12 +294,25 @@ def _run_dask(st: Study, task: dict, pts: list, todo: list[int], conn, workers, 
             futures.append(f)
             chunks[f.key] = ids
         lost = []
+        pending, alone = set(futures), None
+        order = {f.key: k for k, f in enumerate(futures)}
         try:
-            for batch in as_completed(futures, with_results=True, raise_errors=False).batches():
-                rows = []
-                for f, res in batch:
+            while pending:
+                try:
+                    done, pending = wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
+                except TimeoutError:
+                    done = set()
+                rows, settled = [], 0
+                for f in sorted(done, key=lambda f: order[f.key]):
                     if f.status == "finished":
-                        rows += res
+                        try:
+                            rows += f.result(timeout=1.0)
+                        except TimeoutError:    # its data went with a worker: computed again
+                            pending.add(f)
+                            continue
+                    elif f.status not in ("error", "cancelled"):   # rescheduled meanwhile
+                        pending.add(f)
+                        continue
                     else:
                         err = _task_error(f)
                         if err is None:     # lost by the cluster: no row, for a resume
@@ -262,17 +320,38 @@ def _run_dask(st: Study, task: dict, pts: list, todo: list[int], conn, workers, 
                         else:
                             rows += [_failed_row(task, i, pts[i], err) for i in chunks[f.key]]
                     f.release()
-                record(rows)
-        except BaseException:
-            client.cancel(futures)
+                    settled += 1
+                if rows:
+                    record(rows)
+                if settled:
+                    alone = None
+                elif client.nthreads():     # nothing settled: is anyone still working?
+                    alone = None
+                elif alone is None:
+                    alone = time.monotonic()
+                elif time.monotonic() - alone > no_workers_s:
+                    raise SolverError(
+                        f"the cluster has had no workers for {no_workers_s:g} s; {len(pending)} "
+                        "tasks not run, the finished points are stored: run again with --resume")
+        except (SolverError, KeyboardInterrupt):
+            _cancel(client, futures)
             raise
+        except Exception as e:      # noqa: BLE001 - the cluster failed under us (connection lost)
+            _cancel(client, futures)
+            raise SolverError(f"the cluster failed ({_one_line(e)[:160]}); the finished points "
+                              "are stored: run again with --resume") from None
         if lost:
             raise SolverError(f"{len(lost)} points were not run (the cluster lost their tasks); "
                               "the others are stored: run again with --resume")
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        _close((client, cluster))
+
+
+def _cancel(client, futures) -> None:
+    try:
+        client.cancel(futures)
+    except Exception:               # noqa: BLE001 - the scheduler is gone: nothing to cancel
+        pass
 
 
 def _same(x):
@@ -287,8 +366,8 @@ def _task_error(f) -> str | None:
     if f.status == "cancelled":
         return None
     try:
-        exc = f.exception()
-    except BaseException:           # noqa: BLE001 - cancelled meanwhile: no exception to show
+        exc = f.exception(timeout=5.0)
+    except BaseException:           # noqa: BLE001 - cancelled or rescheduled meanwhile
         return None
     if "Cancelled" in type(exc).__name__:
         return None
