@@ -4,6 +4,8 @@ run."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from click.testing import CliRunner
@@ -176,3 +178,24 @@ def test_sigterm_on_a_study_unwinds_releases_the_lock_and_the_study_resumes(tmp_
     assert r.returncode == 0, r.stderr
     res = dcmg.open_study(out)
     assert sorted(res.results["point"]) == list(range(30))
+
+
+def test_a_trajectory_beyond_any_grid_of_its_scale_is_refused_not_reported():
+    """The rule of simulate's last check: a normal run passes it, and the same run with one bus
+    voltage lifted to 1e7 V (what --t-end 1e20 reported on a 48 V grid) or a DG current lifted
+    past a thousand ratings is a one-line SolverError naming the state and the time."""
+    from dcmg.errors import SolverError
+    from dcmg.model import Layout
+    from dcmg.simulate import check_trajectory
+
+    case = dcmg.load_case("paper4", scheme="4")
+    tr = dcmg.simulate(case, t_end=2.0)
+    lay = Layout.of(case.network)
+    check_trajectory(case, lay, tr.t, tr.y)
+    for block, value, where in (("V_N", -1.16e7, "V_N[B2]"), ("I_G", 5e5, "I_G[DG3]")):
+        Y = tr.y.copy()
+        j = 1 if block == "V_N" else 2
+        Y[len(tr.t) // 2, lay.slice(block).start + j] = value
+        with pytest.raises(SolverError, match=rf"{re.escape(where)} = .* at t = ") as e:
+            check_trajectory(case, lay, tr.t, Y)
+        _one_line(e)

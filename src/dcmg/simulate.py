@@ -212,8 +212,36 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
         if progress is not None:
             progress(w.end, scen.t_end)
     wall = time.perf_counter() - t0_wall
+    if Ys:
+        check_trajectory(case, m0.layout, t_out, np.concatenate(Ys))
     return _trajectory(case, t_out, Ys, us, win_of, wins, ends, stats, wall, compile_s, rtol, atol,
                        m0, plans)
+
+
+#: multiples of the grid's voltage scale (the nominal voltage, the band's top, the converters'
+#: DC links) and of the largest DG rating beyond which a state is absurd: a sanity bound far
+#: above any transient of a passive network fed by bounded sources, not a limit of the model
+ABSURD_VOLTAGE, ABSURD_CURRENT = 100.0, 1000.0
+
+
+def check_trajectory(case: Case, layout, t: np.ndarray, Y: np.ndarray) -> None:
+    """Refuse a trajectory no grid of this scale can follow (bus voltages beyond
+    :data:`ABSURD_VOLTAGE` times its voltage scale, DG currents beyond :data:`ABSURD_CURRENT`
+    times its largest rating): a SolverError naming the state, the time and the value, never a
+    result."""
+    net = case.network
+    v_scale = max(float(net.V_n), float(np.max(case.controller.V_max)),
+                  float(np.max(net.converter.V_dc, initial=0.0)))
+    i_scale = float(np.max(net.I_rated))
+    for block, units, factor, scale, unit in (("V_N", net.buses, ABSURD_VOLTAGE, v_scale, "V"),
+                                              ("I_G", net.dgs, ABSURD_CURRENT, i_scale, "A")):
+        X = Y[:, layout.slice(block)]
+        if X.size and not float(np.max(np.abs(X))) <= factor * scale:
+            k, j = np.unravel_index(int(np.nanargmax(np.abs(X))), X.shape)
+            raise SolverError(
+                f"{case.source}: the run reaches {block}[{units[j]}] = {X[k, j]:.4g} {unit} at "
+                f"t = {t[k]:.6g} s, beyond {factor:g} times the grid's scale of {scale:.4g} "
+                f"{unit}: not a physical result (tighten rtol, or check the case's values)")
 
 
 _SCIPY = {"radau": "scipy Radau (analytic Jacobian)", "bdf": "scipy BDF (analytic Jacobian)"}
