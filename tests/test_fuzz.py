@@ -32,7 +32,8 @@ from dcmg.errors import DcmgError
 SCALE = float(os.environ.get("DCMG_FUZZ_SCALE", "1"))
 #: inputs per class (x DCMG_FUZZ_SCALE)
 N = {"case_dicts": 7000, "computed": 100, "numeric": 250, "toml_texts": 1500, "cli_vectors": 1300,
-     "study_files": 400}
+     "study_files": 400, "links_converters_loads": 600, "links_computed": 60,
+     "matpower_files": 600, "pandapower_files": 600}
 #: process CPU seconds per input (generous: the slowest input of the suite takes about 4 s)
 LIMIT_S = 30
 
@@ -425,3 +426,229 @@ def test_api_misuse_raises_typed_errors(tmp_path, monkeypatch):
                     failures.append((name, arg, repr(bad)[:40], f"{type(e).__name__}: {str(e)[:80]}"))
     print(f"\nAPI misuse: {n} calls, slowest input so far {CPU_MAX[0]:.2f} s CPU")
     assert not failures, failures[:12]
+
+
+#: the link, converter and constant-power fields the class below sets (junk or extreme values)
+LINK_FIELDS = ("period", "delay", "jitter", "loss")
+CONVERTER_FIELDS = ("V_dc", "L_f", "R_f", "C_f", "f_i", "f_v", "zeta_v", "k_ff", "d_min", "d_max")
+
+
+def test_fuzz_links_converters_loads():
+    """paper4 with its links, converters and constant-power loads set to junk or to extremes
+    (per-link overrides, sometimes in both orders; set events on links; averaged converters;
+    constant power and its threshold): a case or a typed error at build; the first that build
+    are solved and simulated through the activation, within the CPU limit."""
+    rng = random.Random(20261218)
+    base = builtin_raw("paper4")
+    failures = []
+    links = [f"DG{a}-DG{b}" for a, b in ((1, 2), (2, 3), (3, 4), (4, 1))]
+
+    def value():
+        r = rng.random()
+        if r < 0.35:
+            return copy.deepcopy(rng.choice(JUNK))
+        return float(10 ** rng.uniform(-13, 5)) * (1 if r < 0.9 else -1)
+
+    for k in range(int(N["links_converters_loads"] * SCALE)):
+        raw = copy.deepcopy(base)
+        comm = raw.setdefault("communication", {})
+        for _ in range(rng.randint(1, 4)):
+            r = rng.random()
+            if r < 0.25:
+                comm[rng.choice((*LINK_FIELDS, "seed"))] = value()
+            elif r < 0.45:
+                name = rng.choice(links)
+                per = comm.setdefault("link", {})
+                per.setdefault(name, {})[rng.choice(LINK_FIELDS)] = value()
+                if rng.random() < 0.2:          # the same link in the other order
+                    a, b = name.split("-")
+                    per.setdefault(f"{b}-{a}", {})[rng.choice(LINK_FIELDS)] = value()
+            elif r < 0.7:
+                conv = raw.setdefault("converter", {})
+                conv["model"] = rng.choice(["averaged", "averaged", "zero-order", value()])
+                conv[rng.choice(CONVERTER_FIELDS)] = value() if rng.random() < 0.8 else \
+                    [value() for _ in range(rng.choice([3, 4]))]
+            elif r < 0.9:
+                ld = raw["load"][rng.randrange(len(raw["load"]))]
+                ld[rng.choice(["P", "P", "V_P"])] = value()
+            else:
+                raw.setdefault("event", []).append(
+                    {"t": rng.choice([0.5, 2.0, value()]), "action": "set",
+                     "target": f"link.{rng.choice(links)}.{rng.choice(LINK_FIELDS)}",
+                     "value": value()})
+        raw["case"]["default_variant"] = rng.choice(["4", "5", "pi"])
+        compute = TALLY.get("links_converters_loads", {}).get("computed", 0) + sum(
+            v for key, v in TALLY.get("links_converters_loads", {}).items()
+            if key.startswith(("Solver", "NonUnique"))) < N["links_computed"] * SCALE
+        try:
+            with time_limit(LIMIT_S):
+                case = build_case(raw, "<fuzz>")
+                _count("links_converters_loads", "built")
+                if compute:
+                    dcmg.equilibrium(case)
+                    dcmg.simulate(case, t_end=min(case.scenario.t_end, 3.0))
+                    _count("links_converters_loads", "computed")
+        except DcmgError as e:
+            _count("links_converters_loads", type(e).__name__)
+        except _Timeout:
+            failures.append((k, "time limit"))
+        except Exception as e:  # noqa: BLE001 - the point of the test
+            failures.append((k, f"{type(e).__name__}: {str(e)[:160]}"))
+    print("\nfuzz links, converters, loads:", int(N["links_converters_loads"] * SCALE),
+          TALLY.get("links_converters_loads"), f"slowest input so far {CPU_MAX[0]:.2f} s CPU")
+    assert not failures, failures[:10]
+
+
+#: tokens a crafted MATPOWER file puts where a number or a statement was
+MATPOWER_JUNK = ["nan", "NaN", "inf", "-Inf", "1e400", "-1", "0", "2.5", "1e-300", "x", "[", "]",
+                 ";", "'", "...", "%", "{", "}", "eval('1')", "1,2", "1e9", "-0", "\x00", "é"]
+MATPOWER_LINES = ["mpc.bus = [1 2 3];", "mpc.baseMVA = x;", "a = 1;", "eval('rm -rf')",
+                  "mpc.gen = [];", "mpc.branch = {};", "define_constants;", "mpc.extra = [1 2];",
+                  "mpc.bus(2, 3) = 5;", "function mpc = other", "mpc.baseMVA = 1e400;"]
+
+
+def test_fuzz_matpower_files(tmp_path):
+    """Crafted MATPOWER files (numbers replaced by junk tokens, lines deleted, duplicated,
+    truncated, statements inserted): a feeder or a one-line InputError naming the file; every
+    feeder that reads is imported into a case or refused the same way."""
+    import re
+
+    from dcmg.importers import feeder_to_raw, read_matpower
+
+    base = resources.files("dcmg.cases").joinpath("data/case33bw.m").read_text()
+    number = re.compile(r"(?<![\w.])-?\d+(\.\d*)?(e[-+]?\d+)?")
+    rng = random.Random(20261219)
+    failures = []
+    f = tmp_path / "m.m"
+    for k in range(int(N["matpower_files"] * SCALE)):
+        lines = base.splitlines()
+        for _ in range(rng.randint(1, 4)):
+            r = rng.random()
+            i = rng.randrange(len(lines))
+            if r < 0.5:
+                hits = list(number.finditer(lines[i]))
+                if hits:
+                    h = rng.choice(hits)
+                    lines[i] = lines[i][:h.start()] + rng.choice(MATPOWER_JUNK) + lines[i][h.end():]
+            elif r < 0.65:
+                del lines[i]
+            elif r < 0.8:
+                lines.insert(i, lines[i] if rng.random() < 0.5 else rng.choice(MATPOWER_LINES))
+            elif r < 0.9:
+                lines = lines[:i]
+            else:
+                lines[i] = lines[i][: rng.randrange(len(lines[i]) + 1)]
+            if not lines:
+                lines = [""]
+        f.write_text("\n".join(lines), encoding="utf-8")
+        try:
+            with time_limit(LIMIT_S):
+                feeder = read_matpower(f)
+                _count("matpower_files", "read")
+                build_case(feeder_to_raw(feeder, [(feeder.bus_ids[0], 3e6)]), str(f))
+                _count("matpower_files", "imported")
+        except DcmgError as e:
+            if "\n" in str(e):
+                failures.append((k, f"two lines: {e}"))
+            _count("matpower_files", type(e).__name__)
+        except _Timeout:
+            failures.append((k, "time limit"))
+        except Exception as e:  # noqa: BLE001 - the point of the test
+            failures.append((k, f"{type(e).__name__}: {str(e)[:160]}"))
+    print("\nfuzz MATPOWER files:", int(N["matpower_files"] * SCALE), TALLY.get("matpower_files"))
+    assert not failures, failures[:10]
+
+
+def _pandapower_doc() -> dict:
+    """A two-bus pandapower network as pandapower's to_json writes it (DataFrames, orient split)."""
+    import json
+
+    def frame(columns, index, data):
+        return {"_module": "pandas.core.frame", "_class": "DataFrame", "orient": "split",
+                "_object": json.dumps({"columns": columns, "index": index, "data": data}),
+                "dtype": {}, "is_multiindex": False, "is_multicolumn": False}
+
+    return {"_module": "pandapower.auxiliary", "_class": "pandapowerNet", "_object": {
+        "bus": frame(["vn_kv", "in_service"], [0, 1], [[0.4, True], [0.4, True]]),
+        "line": frame(["from_bus", "to_bus", "length_km", "r_ohm_per_km", "x_ohm_per_km",
+                       "parallel", "in_service"], [0], [[0, 1, 0.1, 0.2, 0.1, 1, True]]),
+        "load": frame(["bus", "p_mw", "q_mvar", "scaling", "in_service"], [0],
+                      [[1, 0.01, 0.002, 1.0, True]])}}
+
+
+def _crafted_pandapower(rng: random.Random, evil: dict) -> dict:
+    """The small network mutated: inside its tables, at the top, an object envelope anywhere."""
+    import json
+
+    doc = _pandapower_doc()
+    tables = doc["_object"]
+    for _ in range(rng.randint(1, 3)):
+        r = rng.random()
+        name = rng.choice(list(tables) or ["bus"])
+        if r < 0.4 and isinstance(tables.get(name, {}).get("_object"), str):   # inside a table
+            body = _mutate(json.loads(tables[name]["_object"]), rng)
+            tables[name]["_object"] = json.dumps(body) if rng.random() < 0.9 else body
+        elif r < 0.6:
+            doc = _mutate(doc, rng)
+            tables = doc.get("_object") if isinstance(doc.get("_object"), dict) else {}
+        elif r < 0.8:                                # an object envelope anywhere
+            where = rng.choice(["table", "cell", "top", "key"])
+            if where == "table":
+                tables[name] = copy.deepcopy(evil)
+            elif where == "cell" and isinstance(tables.get(name, {}).get("_object"), str):
+                body = json.loads(tables[name]["_object"])
+                if isinstance(body, dict) and body.get("data") and body["data"][0]:
+                    body["data"][0][0] = rng.choice([evil, json.dumps(evil)])
+                tables[name]["_object"] = json.dumps(body)
+            elif where == "top":
+                doc[rng.choice(["_module", "extra", " _module"])] = "evil_fuzz_mod"
+            else:
+                tables[rng.choice([" load", "lo\u0061d", "load ", "_module"])] = copy.deepcopy(evil)
+        else:
+            tables.pop(name, None)
+    return doc
+
+
+def test_fuzz_pandapower_files(tmp_path, monkeypatch):
+    """Crafted pandapower files: the envelope and the tables (decoded, mutated and re-encoded)
+    mutated like case dictionaries, object envelopes naming a planted module put anywhere, keys
+    escaped or spaced, the text cut: a feeder or a one-line InputError, and the planted module is
+    never imported."""
+    import json
+
+    from dcmg.importers import from_pandapower, read_pandapower_json
+
+    marker = tmp_path / "imported"
+    (tmp_path / "evil_fuzz_mod.py").write_text(f"open({str(marker)!r}, 'w').write('x')\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    evil = {"_module": "evil_fuzz_mod", "_class": "X", "_object": "{}"}
+    rng = random.Random(20261220)
+    failures = []
+    f = tmp_path / "net.json"
+    for k in range(int(N["pandapower_files"] * SCALE)):
+        try:
+            doc = _crafted_pandapower(rng, evil)
+            text = json.dumps(doc)
+        except (TypeError, ValueError, RecursionError, AttributeError, KeyError):
+            _count("pandapower_files", "not JSON")
+            continue
+        if rng.random() < 0.15:
+            text = text.replace('"_module"', '"\\u005fmodule"') if rng.random() < 0.5 \
+                else text[: rng.randrange(len(text) + 1)]
+        f.write_text(text, encoding="utf-8")
+        try:
+            with time_limit(LIMIT_S):
+                from_pandapower(read_pandapower_json(f), name=str(f))
+                _count("pandapower_files", "read")
+        except DcmgError as e:
+            if "\n" in str(e):
+                failures.append((k, f"two lines: {e}"))
+            _count("pandapower_files", type(e).__name__)
+        except _Timeout:
+            failures.append((k, "time limit"))
+        except Exception as e:  # noqa: BLE001 - the point of the test
+            failures.append((k, f"{type(e).__name__}: {str(e)[:160]}"))
+        assert not marker.exists(), f"input #{k} imported the planted module"
+    print("\nfuzz pandapower files:", int(N["pandapower_files"] * SCALE),
+          TALLY.get("pandapower_files"))
+    assert not failures, failures[:10]
