@@ -40,6 +40,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, model_validator
 
+from ..arguments import FilePath, checked
 from ..errors import InputError
 from .analyses import ANALYSES, FIXED_OPTIONS, check_options, metric_names, option_model
 
@@ -364,6 +365,7 @@ def parse_study(text: str, source: str, base_dir: Path | None = None) -> Study:
     return study
 
 
+@checked(path=FilePath())
 def load_study(path: str | Path) -> Study:
     """Read and validate a study file."""
     from ..casefile import read_text
