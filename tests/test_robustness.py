@@ -199,3 +199,42 @@ def test_a_trajectory_beyond_any_grid_of_its_scale_is_refused_not_reported():
         with pytest.raises(SolverError, match=rf"{re.escape(where)} = .* at t = ") as e:
             check_trajectory(case, lay, tr.t, Y)
         _one_line(e)
+
+
+def test_the_largest_link_seed_runs_and_one_past_it_is_refused():
+    raw = builtin_raw("paper4")
+    raw["communication"].update({"period": 0.01, "loss": 0.1, "jitter": 0.001,
+                                 "seed": 2**63 - 1})
+    tr = dcmg.simulate(build_case(raw, "<seed>"), t_end=1.0)
+    assert tr.t[-1] == 1.0
+    raw["communication"]["seed"] = 2**63
+    with pytest.raises(InputError, match="seed") as e:
+        build_case(raw, "<seed>")
+    _one_line(e)
+
+
+@pytest.mark.parametrize("name", ["L_f", "C_f", "R_f", "f_i", "f_v", "zeta_v"])
+def test_converter_values_too_small_to_mean_anything_are_refused(name):
+    """1e-300 H or Hz was accepted: the state matrix had entries near 1e300 (a residual of
+    2.2e285 reported with exit 0; a segfault in the sparse solve)."""
+    case = dcmg.load_case("paper4")
+    with pytest.raises(InputError, match=f"converter.{name} = 1e-300") as e:
+        dcmg.with_converter(case, **{name: 1e-300})
+    _one_line(e)
+
+
+@pytest.mark.parametrize("args, rule", [
+    (["cpl-sweep", "paper4", "--shares", "0:1:100000000", "--no-simulate"],
+     "--shares '0:1:100000000': N = 100000000: at most 10000"),
+    (["converter-sweep", "paper4", "--f-v", "1:10:100000000"], "--f-v"),
+    (["eig", "paper4", "--sweep", "controller.tau_p=1:10:1000000000"], "at most 100000"),
+])
+def test_command_line_sweeps_are_bounded_before_their_values_are_made(args, rule):
+    """--shares 0:1:100000000 grew to 2.5 GB before: N is checked first."""
+    import time
+
+    t0 = time.process_time()
+    r = CliRunner().invoke(cli, args)
+    assert r.exit_code == 2 and rule in r.output, r.output
+    assert len(r.output.strip().splitlines()) == 1
+    assert time.process_time() - t0 < 5.0

@@ -600,7 +600,8 @@ def test_a_study_value_of_the_wrong_type_is_refused_not_read(tmp_path, body, rul
 def test_analysis_options_of_the_wrong_type_are_refused(tmp_path):
     from dcmg.studies import load_study
 
-    for opt in ('samples = 3.0', 'samples = "3"', 'certificate = "yes"', 'rtol = nan'):
+    for opt in ('samples = 3.0', 'samples = "3"', 'certificate = "yes"', 'rtol = nan',
+                'samples = 1e12', 'samples = 1000000000000', 'reach_tol = nan'):
         f = tmp_path / "s.toml"
         f.write_text('[study]\nname = "s"\ncase = "paper4"\n[[parameter]]\n'
                      'path = "controller.tau_p"\nvalues = [5.0]\n'
@@ -675,9 +676,11 @@ def _progress_and_one_error(err: str) -> list[str]:
     return others
 
 
-def test_a_cluster_whose_workers_all_die_stops_in_one_line_and_resumes(tmp_path):
+@pytest.mark.parametrize("killed", ["worker", "scheduler"])
+def test_a_cluster_whose_workers_all_die_stops_in_one_line_and_resumes(tmp_path, killed):
     """Every worker killed mid-study: the study stops once the cluster has had no worker for
-    --connect-timeout seconds (it waited forever), exit 3, one line; what finished is kept."""
+    --connect-timeout seconds (it waited forever); the scheduler killed: it stops at once (it
+    printed 38 lines). Exit 3, one line, what finished is kept."""
     port = _free_port()
     addr = f"tcp://127.0.0.1:{port}"
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
@@ -699,13 +702,14 @@ def test_a_cluster_whose_workers_all_die_stops_in_one_line_and_resumes(tmp_path)
                 else True:
             assert time.monotonic() - t0 < 120 and run.poll() is None
             time.sleep(0.2)
-        worker.kill()
+        (worker if killed == "worker" else sched).kill()
         t_kill = time.monotonic()
         err = run.communicate(timeout=120)[1]
         assert run.returncode == 3, err
         assert time.monotonic() - t_kill < 60
         (line,) = _progress_and_one_error(err)
-        assert "no workers for 3 s" in line and "--resume" in line
+        assert ("no workers for 3 s" if killed == "worker" else "cluster failed") in line
+        assert "--resume" in line
         assert not (out / ".lock").exists()
         assert len(dcmg.open_study(out).results) >= 1
     finally:
