@@ -113,20 +113,20 @@ def test_an_equilibrium_is_checked_against_the_maximum_principle():
     """A steady state of the resistive network with current-drawing loads has no bus above the
     highest DG output: the check passes every solved equilibrium and refuses a state that breaks
     it (a bus lifted above the sources), in one line."""
-    from dcmg.analysis.equilibrium import check_physics
     from dcmg.errors import SolverError
     from dcmg.model import Model
+    from dcmg.steady import check_steady_state
 
     for scheme in ("4", "pi"):
         case = dcmg.load_case("paper4", scheme=scheme)
         eq = dcmg.equilibrium(case)
         m = Model(case.network, case.controller, eq.op)
-        check_physics(m, eq.y, case.source)
+        check_steady_state(m, eq.y)
         assert eq.block("V_N").max() <= eq.u.max()
         y = eq.y.copy()
         y[eq.layout.V_N.start + 2] = 1.01 * eq.u.max()
         with pytest.raises(SolverError, match="above the highest DG output") as e:
-            check_physics(m, y, case.source)
+            check_steady_state(m, y)
         _one_line(e)
 
 

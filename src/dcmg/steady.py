@@ -478,10 +478,36 @@ def equilibrium_of(model: Model, tol: float = 1e-9, margin: bool = False) -> dic
     the high-voltage branch of :func:`solve_equilibrium_cpl` (the same one wherever it is
     asked for: the start of a run, eigenvalues, the public equilibrium)."""
     if model.layout.n_cv:
-        return _equilibrium_with_converters(model, tol, margin)
-    if has_constant_power(model):
-        return solve_equilibrium_cpl(model, tol=tol, margin=margin)
-    return solve_equilibrium(model, tol=tol)
+        sol = _equilibrium_with_converters(model, tol, margin)
+    elif has_constant_power(model):
+        sol = solve_equilibrium_cpl(model, tol=tol, margin=margin)
+    else:
+        sol = solve_equilibrium(model, tol=tol)
+    check_steady_state(model, sol["y"])
+    return sol
+
+
+def check_steady_state(model: Model, y: np.ndarray) -> None:
+    """What every steady state of the grid obeys, checked before a solved one is used: finite
+    states, and no bus above the highest DG output (the network is resistive at a steady state and
+    its loads only draw current: a maximum principle). A violation is a SolverError naming the bus
+    and the two voltages, never a result."""
+    from .errors import SolverError
+
+    if not np.all(np.isfinite(y)):
+        raise SolverError("the equilibrium found is not finite: not a steady state")
+    op, lay = model.op, model.layout
+    if not (op.dg_on.any() and op.bus_on.any()):
+        return
+    u_max = float(np.max(model.u(y)[op.dg_on]))
+    V = y[lay.V_N][op.bus_on]
+    hi = float(np.max(V))
+    if hi > u_max + 1e-6 * max(abs(u_max), 1.0):
+        k = int(np.flatnonzero(op.bus_on)[int(np.argmax(V))])
+        raise SolverError(
+            f"the equilibrium found has bus {model.net.buses[k]} at {hi:.6g} V, above the highest "
+            f"DG output {u_max:.6g} V: a resistive network whose loads draw current has no such "
+            "steady state (the solve did not find a physical one)")
 
 
 def _limit(x: float) -> str:

@@ -29,7 +29,13 @@ from ..controllers.registry import PARAMS, sweepable
 from ..errors import InputError
 from ..model import Model
 from ..operating import Operating
-from ..steady import _System, equilibrium_of, solve_equilibrium, with_lambda_star
+from ..steady import (
+    _System,
+    check_steady_state,
+    equilibrium_of,
+    solve_equilibrium,
+    with_lambda_star,
+)
 from ..threads import dense_threads
 
 
@@ -216,6 +222,7 @@ def sweep(case: Case, path: str, values, tie: tuple[str, ...] | list[str] = (),
         if not solved:
             sol = (equilibrium_of(m, tol=tol) if y_prev is None else
                    solve_equilibrium(m, y0=y_prev, tol=tol, check_unique=False))
+            check_steady_state(m, sol["y"])
             y, r = sol["y"], sol["residual"]
         newton.append(not solved)
         A, names, _ = linear_model(m, y)

@@ -47,7 +47,6 @@ def equilibrium(case: Case, at: float | None = None, op: Operating | None = None
             raise InputError(f"{case.source}: at = {at!r}: {e}") from None
     m = Model(case.network, case.controller, op)
     sol = equilibrium_of(m, tol=tol, margin=loadability)
-    check_physics(m, sol["y"], case.source)
     return Equilibrium(case=case, op=op, y=sol["y"], residual=sol["residual"],
                        residual_scaled=sol["residual_scaled"], method=sol["method"],
                        nfev=sol["nfev"], sigma_min=sol["sigma_min"],
@@ -55,27 +54,3 @@ def equilibrium(case: Case, at: float | None = None, op: Operating | None = None
                        loadability_end=sol.get("loadability_end"), branch=sol.get("branch"),
                        constant_power=sol.get("constant_power"))
 
-
-def check_physics(m: Model, y, source: str) -> None:
-    """What every steady state of the grid obeys, checked before it is reported: finite states,
-    and no bus above the highest DG output (the network is resistive at a steady state and its
-    loads only draw current: a maximum principle). A violation is a solver failure naming the
-    value, never a result."""
-    import numpy as np
-
-    from ..errors import SolverError
-
-    if not np.all(np.isfinite(y)):
-        raise SolverError(f"{source}: the equilibrium found is not finite: not a steady state")
-    op, lay = m.op, m.layout
-    if not (op.dg_on.any() and op.bus_on.any()):
-        return
-    u_max = float(np.max(m.u(y)[op.dg_on]))
-    V = y[lay.V_N][op.bus_on]
-    hi = float(np.max(V))
-    if hi > u_max + 1e-6 * max(abs(u_max), 1.0):
-        k = int(np.flatnonzero(op.bus_on)[int(np.argmax(V))])
-        raise SolverError(
-            f"{source}: the equilibrium found has bus {m.net.buses[k]} at {hi:.6g} V, above the "
-            f"highest DG output {u_max:.6g} V: a resistive network whose loads draw current has no "
-            "such steady state (the solve did not find a physical one)")
