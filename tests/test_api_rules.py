@@ -201,3 +201,35 @@ def test_every_wrong_value_of_every_parameter_is_a_typed_error(tmp_path, monkeyp
     print(f"\nAPI rules: {refused} refused, {ran} accepted and run, "
           f"{time.process_time() - t0:.0f} s CPU")
     assert not failures, "\n".join(map(str, failures))
+
+
+def test_the_forms_a_user_passes_are_accepted(tmp_path):
+    """A rule must not refuse a documented form: numpy scalars and arrays, tuples, ranges,
+    pathlib paths, dict tolerances, a comma-separated or array list of controllers, an empty
+    t_eval."""
+    from pathlib import Path
+
+    case = dcmg.load_case(Path(resources.files("dcmg.cases").joinpath("paper4.toml")),
+                          scheme=np.str_("4"))
+    tr = dcmg.simulate(case, t_end=np.float64(0.5), t_eval=np.linspace(0.0, 0.5, 6),
+                       atol={"V": 1e-6, "A": 1e-6}, max_steps=np.int64(100_000))
+    assert len(tr.t) == 6
+    assert len(dcmg.simulate(case, t_end=0.5, t_eval=[]).t) == 0
+    for values in (np.array([10.0, 20.0]), (10.0, 20.0), range(10, 12)):
+        assert len(dcmg.sweep(case, "controller.tau_p", values).values) == 2
+    for ctrls in ("nested,droop", ("nested", "droop"), np.array(["nested", "droop"]),
+                  {"nested": 1, "droop": 2}.keys()):
+        cmp = dcmg.compare(case, ctrls, t_end=np.float32(0.5), atol={"V": 1e-6})
+        assert list(cmp.to_frame().index) == ["nested", "droop"]
+    assert dcmg.certify(case, points=np.int64(3), samples=0, search=False).applicable
+    assert len(dcmg.cpl_sweep(case, np.array([0.25]), simulate=False, limit=False).rows) == 1
+    feeder = resources.files("dcmg.cases").joinpath("data/case33bw.m")
+    assert dcmg.import_case(Path(feeder), [(np.int64(1), np.float64(3e6))])["case"]
+
+
+def test_a_trajectory_too_large_to_hold_is_refused_before_the_run():
+    case = dcmg.load_case("paper4")
+    t0 = time.process_time()
+    with pytest.raises(InputError, match="output values") as e:
+        dcmg.simulate(case, t_end=10.0, t_eval=np.linspace(0.0, 10.0, 9_000_000))
+    assert "\n" not in str(e.value) and time.process_time() - t0 < 20

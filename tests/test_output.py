@@ -4,6 +4,8 @@ never half-written, and cleaned of what killed runs left behind."""
 import hashlib
 import json
 import os
+import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -239,8 +241,8 @@ def test_a_run_killed_between_moving_the_earlier_output_aside_and_placing_its_ow
     assert [p.name for p in tmp_path.iterdir()] == ["res"]
 
 
-def test_replacing_an_output_is_one_exchange_or_keeps_the_earlier_one_on_failure(tmp_path,
-                                                                                  monkeypatch):
+def test_replacing_an_output_leaves_no_sibling_with_or_without_the_exchange(tmp_path,
+                                                                           monkeypatch):
     import dcmg.io as io
 
     for exchange in (True, False):
@@ -286,3 +288,26 @@ def test_out_that_cannot_be_a_path_is_refused_before_the_computation(tmp_path):
     r = CliRunner().invoke(cli, ["simulate", "paper4", "--t-end", "1", "--out", ""])
     assert r.exit_code == 2 and "an empty path" in r.output, r.output
     assert len(r.output.strip().splitlines()) == 1
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="renameat2 is Linux's")
+def test_on_linux_an_output_is_replaced_by_one_exchange_never_by_two_renames(tmp_path,
+                                                                             monkeypatch):
+    """With the exchange there is no moment without an output: replacing works even when a
+    plain rename of the directories would fail (the fallback's two renames)."""
+    import dcmg.io as io
+
+    out = tmp_path / "res"
+    with output_dir(out) as d:
+        (d / "a.txt").write_text("old")
+
+    def no_rename(a, b):
+        if Path(a).is_dir():
+            raise AssertionError("a directory was renamed: the exchange was not used")
+        return os.rename(a, b)
+
+    monkeypatch.setattr(io.os, "replace", no_rename)
+    with output_dir(out) as d:
+        (d / "a.txt").write_text("new")
+    assert (out / "a.txt").read_text() == "new"
+    assert [p.name for p in tmp_path.iterdir()] == ["res"]

@@ -725,7 +725,9 @@ def test_ctrl_c_on_a_local_cluster_study_prints_one_line_and_logs_the_rest(tmp_p
     p = write(tmp_path, LONG)
     out = tmp_path / "o"
     run = subprocess.Popen(_dcmg("study", str(p), "--workers", "2", "--out", str(out)),
-                           stderr=subprocess.PIPE, text=True, start_new_session=True)
+                           stderr=subprocess.PIPE, text=True, start_new_session=True,
+                           # a background job ignores SIGINT; a terminal's foreground one does not
+                           preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     t0 = time.monotonic()
     while not list((out / "results").glob("*.parquet")) if (out / "results").is_dir() else True:
         assert time.monotonic() - t0 < 180 and run.poll() is None
@@ -740,3 +742,27 @@ def test_ctrl_c_on_a_local_cluster_study_prints_one_line_and_logs_the_rest(tmp_p
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     assert sorted(dcmg.open_study(out).results["point"]) == list(range(400))
+
+
+def test_an_integer_option_varied_by_a_range_runs(tmp_path):
+    """range makes floats (21.0, 41.0); an integer option takes a whole float as its integer (the
+    strict schema refused it at every point) and still refuses a fraction, as that point's row."""
+    p = write(tmp_path, '[study]\nname = "s"\ncase = "paper4"\nscheme = "4"\n[[parameter]]\n'
+              'path = "analysis.points"\nrange = [21, 41, 2]\n[analysis]\nkind = "certify"\n'
+              'samples = 0\nsearch = false\n')
+    df = study(p, out=tmp_path / "o", serial=True).to_frame()
+    assert (df["status"] == "ok").all() and len(df) == 2
+
+
+def test_a_store_or_progress_failure_on_dask_is_itself_not_a_cluster_failure(tmp_path):
+    """What fails in this process (the progress callback, the store) keeps its own error: it
+    was reported as 'the cluster failed'."""
+    p = write(tmp_path, EIG)
+
+    def progress(done, failed, total):
+        if done:
+            raise ValueError("progress display broke")
+
+    with pytest.raises(ValueError, match="progress display broke"):
+        study(p, out=tmp_path / "o", workers=1, progress=progress)
+    assert not (tmp_path / "o" / ".lock").exists()

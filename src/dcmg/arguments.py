@@ -275,8 +275,9 @@ class Reals(Rule):
 
 
 class Items(Rule):
-    """A list or tuple (not a string) of ``min_len`` to ``max_len`` items, each checked by
-    ``item``."""
+    """A list, a tuple or another iterable (an array, dict keys; not a string, bytes or a dict) of
+    ``min_len`` to ``max_len`` items, each checked by ``item``; the length is checked before an
+    iterator is read past it. Returns a tuple for a tuple, else a list."""
 
     def __init__(self, item: Rule, *, min_len: int = 0, max_len: int = 10_000,
                  none: bool = False):
@@ -286,15 +287,23 @@ class Items(Rule):
         return "a list" + (" or None" if self.none else "")
 
     def fits(self, value) -> bool:
-        return isinstance(value, list | tuple)
+        return isinstance(value, Iterable | np.ndarray) and not isinstance(value, str | bytes | dict)
 
     def test(self, value, name, where):
-        if not isinstance(value, list | tuple):
+        if not self.fits(value):
             raise self.type_error(value, name, where)
-        if not self.min_len <= len(value) <= self.max_len:
-            raise InputError(f"{where}: {name}: {len(value)} items: must be {self.min_len} to "
+        kind = tuple if isinstance(value, tuple) else list
+        if hasattr(value, "__len__"):
+            n = len(value)
+        else:
+            import itertools
+
+            value = list(itertools.islice(value, self.max_len + 1))
+            n = len(value)
+        if not self.min_len <= n <= self.max_len:
+            raise InputError(f"{where}: {name}: {n} items: must be {self.min_len} to "
                              f"{self.max_len}")
-        return type(value)(self.item.check(v, f"{name}[{k}]", where) for k, v in enumerate(value))
+        return kind(self.item.check(v, f"{name}[{k}]", where) for k, v in enumerate(value))
 
 
 class Table(Rule):

@@ -57,6 +57,10 @@ def _on_sigterm(signum, frame):
     raise KeyboardInterrupt
 
 
+#: click's "no arguments: show the help" (click >= 8.2; none before)
+_NO_ARGS_HELP = getattr(click.exceptions, "NoArgsIsHelpError", ())
+
+
 class _Group(click.Group):
     """The command group, with click's usage errors (an unknown option, a missing argument, a value
     of the wrong type) in the project's one-line format, exit 2."""
@@ -64,6 +68,9 @@ class _Group(click.Group):
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
         try:
             rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except _NO_ARGS_HELP as e:      # bare `dcmg`: the help, as click shows it
+            e.show()
+            sys.exit(e.exit_code)
         except click.UsageError as e:
             cmd = e.ctx.command_path if e.ctx is not None else (prog_name or "dcmg")
             _fail(" ".join(f"{cmd}: {e.format_message()} (see {cmd} --help)".split()), EXIT_INPUT)
@@ -75,6 +82,16 @@ class _Group(click.Group):
         if standalone_mode:
             sys.exit(code)
         return rv
+
+
+def _environmental(e: OSError) -> bool:
+    """An OSError the machine caused, not dcmg: a full disk or quota, a file-size or open-file
+    limit, a read-only file system, permissions, an I/O error, the network."""
+    import errno
+
+    return isinstance(e, ConnectionError | TimeoutError) or e.errno in {
+        errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EACCES, errno.EPERM,
+        errno.EIO, errno.EMFILE, errno.ENFILE, errno.ENAMETOOLONG, errno.ENOMEM}
 
 
 def _fail(msg: str, code: int):
@@ -112,7 +129,10 @@ def _guard(fn):
 
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             sys.exit(141)
-        except OSError as e:   # the environment: a full disk, a limit, permissions, a network
+        except OSError as e:
+            if not _environmental(e):
+                _fail(f"internal error ({type(e).__name__}: {e}); please report it with the "
+                      "command line", EXIT_INTERNAL)
             where = f"{e.filename}: " if getattr(e, "filename", None) else ""
             _fail(f"{where}{e.strerror or e} ({type(e).__name__}: the system refused)", EXIT_INPUT)
         except (RecursionError, MemoryError) as e:

@@ -684,12 +684,15 @@ def import_case(path: str | Path, dgs: list[tuple[int, float]], comm: str = "rin
     ``branch_units`` / ``load_units`` for MATPOWER files. Writes ``out`` (TOML) when given and
     returns the raw case (validated by building it once).
     """
+    import numbers
+
     from .casefile import build_case
     from .errors import InputTypeError
 
     ok = isinstance(dgs, list | tuple) and all(
         isinstance(d, list | tuple) and len(d) == 2 and all(
-            isinstance(x, int | float) and not isinstance(x, bool) for x in d) for d in dgs)
+            isinstance(x, numbers.Real) and not isinstance(x, bool | np.bool_) for x in d)
+        for d in dgs)
     if not ok:
         raise InputTypeError(f"import_case: dgs = {dgs!r:.60}: must be a list of (bus, rating_VA) "
                              "pairs")

@@ -59,13 +59,15 @@ def _consensus_start(case: Case) -> tuple[np.ndarray, np.ndarray]:
     return y[m.layout.lam].copy(), y[m.layout.zeta].copy()
 
 
+#: the most values a trajectory may hold (output times x states: 800 MB of float64)
+OUTPUT_VALUES_MAX = 10**8
 #: the longest run [s] (the case file's ``scenario.t_end`` bound) and the largest step limit
 T_END_MAX = 1e7
 MAX_STEPS_MAX = 10**9
 
 
 @checked(case=case_rule(), t_end=Real(0.0, T_END_MAX, lo_open=True, none=True, unit="s"),
-         t_eval=Reals(0.0, T_END_MAX, max_len=10**7, none=True, unit="s"), rtol=Real(*RTOL_RANGE),
+         t_eval=Reals(0.0, T_END_MAX, min_len=0, max_len=10**7, none=True, unit="s"), rtol=Real(*RTOL_RANGE),
          atol=AnyOf(Real(*ATOL_RANGE), Table(Real(*ATOL_RANGE)),
                     Reals(*ATOL_RANGE, max_len=10**8)),
          h_max=Real(0.0, np.inf, lo_open=True, inf=True, unit="s"), progress=Callback(),
@@ -145,6 +147,10 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
     start = _consensus_start(case) if scen.lambda0 == "equilibrium" else None
     started = False
     lay0 = m0.layout
+    if t_out.size * lay0.n > OUTPUT_VALUES_MAX:
+        raise InputError(f"{case.source}: t_eval: {t_out.size} times x {lay0.n} states = "
+                         f"{t_out.size * lay0.n:.3g} output values ({8e-9 * t_out.size * lay0.n:.3g}"
+                         f" GB): at most {OUTPUT_VALUES_MAX:.0e}; give fewer output times")
     for w in wins:          # the method of steps takes at least one step per delay
         cont = (w.op.link_period == 0) & (w.op.link_delay > 0) & w.op.link_on
         if cont.any() and (w.end - w.start) / float(np.min(w.op.link_delay[cont])) > max_steps:

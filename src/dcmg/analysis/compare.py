@@ -20,7 +20,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from .. import metrics
-from ..arguments import AnyOf, Callback, Items, Real, Text, checked
+from ..arguments import AnyOf, Callback, Items, Real, Reals, Table, Text, checked
 from ..case import Case, case_rule
 from ..controllers import CONTROLLERS
 from ..errors import InputError, InputTypeError, SolverError
@@ -114,10 +114,11 @@ def window_metrics(traj) -> list[dict]:
 
 
 @checked(case=case_rule(),
-         controllers=AnyOf(Text(), Items(AnyOf(Text(), Items(Text(), min_len=1)), min_len=1,
-                                         max_len=100)),
+         controllers=AnyOf(Text(), Items(Text(), min_len=1, max_len=100)),
          t_end=Real(0.0, T_END_MAX, lo_open=True, none=True, unit="s"),
-         rtol=Real(*RTOL_RANGE), atol=Real(*ATOL_RANGE), progress=Callback())
+         rtol=Real(*RTOL_RANGE),
+         atol=AnyOf(Real(*ATOL_RANGE), Table(Real(*ATOL_RANGE)), Reals(*ATOL_RANGE, max_len=10**8)),
+         progress=Callback())
 @dense_threads
 def compare(case: Case, controllers: Sequence[str] = DEFAULT, t_end: float | None = None,
             rtol: float = 1e-6, atol: float = 1e-6,

@@ -236,11 +236,28 @@ def _f(x) -> float:
     return float("nan") if x is None else float(x)
 
 
+def as_declared(kind: str, options: dict) -> dict:
+    """``options`` with a whole float given to an integer option made an int: a study's
+    ``range`` makes floats (``range = [21, 41, 2]`` gives 21.0 and 41.0), and the options' schema
+    is strict. A float with a fraction stays a float, and the schema refuses it."""
+    import typing
+
+    fields = option_model(kind).model_fields
+    out = dict(options)
+    for name, v in options.items():
+        f = fields.get(name)
+        if f is None or not isinstance(v, float) or not v.is_integer():
+            continue
+        if f.annotation is int or int in typing.get_args(f.annotation):
+            out[name] = int(v)
+    return out
+
+
 def run_analysis(kind: str, case, options: dict) -> dict[str, Any]:
     """Run analysis ``kind`` on ``case`` with ``options`` and return all its metrics."""
     from .. import certify, compare, eig, equilibrium, probe, simulate
 
-    o = option_model(kind).model_validate(options)
+    o = option_model(kind).model_validate(as_declared(kind, options))
     if kind == "simulate":
         tr = simulate(case, t_end=o.t_end, rtol=o.rtol, atol=o.atol, method=o.method,
                       max_steps=o.max_steps)

@@ -298,34 +298,17 @@ def _run_dask(st: Study, task: dict, pts: list, todo: list[int], conn, workers, 
         order = {f.key: k for k, f in enumerate(futures)}
         try:
             while pending:
-                try:
-                    done, pending = wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
-                except TimeoutError:
-                    done = set()
-                rows, settled = [], 0
-                for f in sorted(done, key=lambda f: order[f.key]):
-                    if f.status == "finished":
-                        try:
-                            rows += f.result(timeout=1.0)
-                        except TimeoutError:    # its data went with a worker: computed again
-                            pending.add(f)
-                            continue
-                    elif f.status not in ("error", "cancelled"):   # rescheduled meanwhile
-                        pending.add(f)
-                        continue
-                    else:
-                        err = _task_error(f)
-                        if err is None:     # lost by the cluster: no row, for a resume
-                            lost += chunks[f.key]
-                        else:
-                            rows += [_failed_row(task, i, pts[i], err) for i in chunks[f.key]]
-                    f.release()
-                    settled += 1
+                try:                            # the cluster's part: its failures are its own
+                    rows, pending = _settle(client, wait, pending, order, chunks, task, pts, lost)
+                    busy = rows is not None or bool(client.nthreads())
+                except (SolverError, KeyboardInterrupt):
+                    raise
+                except Exception as e:  # noqa: BLE001 - the cluster failed under us
+                    raise SolverError(f"the cluster failed ({_one_line(e)[:160]}); the finished "
+                                      "points are stored: run again with --resume") from None
                 if rows:
-                    record(rows)
-                if settled:
-                    alone = None
-                elif client.nthreads():     # nothing settled: is anyone still working?
+                    record(rows)                # a store or progress failure is itself
+                if busy:
                     alone = None
                 elif alone is None:
                     alone = time.monotonic()
@@ -333,18 +316,45 @@ def _run_dask(st: Study, task: dict, pts: list, todo: list[int], conn, workers, 
                     raise SolverError(
                         f"the cluster has had no workers for {no_workers_s:g} s; {len(pending)} "
                         "tasks not run, the finished points are stored: run again with --resume")
-        except (SolverError, KeyboardInterrupt):
+        except BaseException:
             _cancel(client, futures)
             raise
-        except Exception as e:      # noqa: BLE001 - the cluster failed under us (connection lost)
-            _cancel(client, futures)
-            raise SolverError(f"the cluster failed ({_one_line(e)[:160]}); the finished points "
-                              "are stored: run again with --resume") from None
         if lost:
             raise SolverError(f"{len(lost)} points were not run (the cluster lost their tasks); "
                               "the others are stored: run again with --resume")
     finally:
         _close((client, cluster))
+
+
+def _settle(client, wait, pending: set, order: dict, chunks: dict, task: dict, pts: list,
+            lost: list) -> tuple[list | None, set]:
+    """Wait up to a second for tasks to finish; returns the rows of those that settled (None when
+    none did) and the tasks still pending. A finished task whose result went with a dead worker,
+    or one rescheduled meanwhile, stays pending; a lost one adds its points to ``lost``."""
+    try:
+        done, pending = wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
+    except TimeoutError:
+        return None, pending
+    rows, settled = [], 0
+    for f in sorted(done, key=lambda f: order[f.key]):
+        if f.status == "finished":
+            try:
+                rows += f.result(timeout=1.0)
+            except TimeoutError:    # its data went with a worker: computed again
+                pending.add(f)
+                continue
+        elif f.status not in ("error", "cancelled"):   # rescheduled meanwhile
+            pending.add(f)
+            continue
+        else:
+            err = _task_error(f)
+            if err is None:         # lost by the cluster: no row, for a resume
+                lost += chunks[f.key]
+            else:
+                rows += [_failed_row(task, i, pts[i], err) for i in chunks[f.key]]
+        f.release()
+        settled += 1
+    return (rows if settled else None), pending
 
 
 def _cancel(client, futures) -> None:
@@ -367,7 +377,7 @@ def _task_error(f) -> str | None:
         return None
     try:
         exc = f.exception(timeout=5.0)
-    except BaseException:           # noqa: BLE001 - cancelled or rescheduled meanwhile
+    except Exception:               # noqa: BLE001 - cancelled or rescheduled meanwhile
         return None
     if "Cancelled" in type(exc).__name__:
         return None

@@ -178,6 +178,8 @@ class Store:
 
         try:
             return pq.read_table(f, **kw)
+        except PermissionError as e:     # readable parts are not damage: say so, move nothing
+            raise InputError(f"{f}: cannot read it ({e.strerror})") from None
         except (OSError, pa.ArrowException):
             return None
 
