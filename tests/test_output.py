@@ -311,3 +311,25 @@ def test_on_linux_an_output_is_replaced_by_one_exchange_never_by_two_renames(tmp
         (d / "a.txt").write_text("new")
     assert (out / "a.txt").read_text() == "new"
     assert [p.name for p in tmp_path.iterdir()] == ["res"]
+
+
+def test_a_complete_result_that_cannot_be_put_in_place_is_kept_and_named(tmp_path, monkeypatch):
+    """The earlier output cannot be moved (a directory without write permission: moving it
+    needs it): the new result is not deleted but kept beside it, and the one-line error names
+    where."""
+    import dcmg.io as io
+    from dcmg.errors import WriteError
+
+    out = tmp_path / "res"
+    with output_dir(out) as d:
+        (d / "a.txt").write_text("old")
+
+    def refused(new, target):
+        raise PermissionError(13, "Permission denied", str(target))
+
+    monkeypatch.setattr(io, "_swap", refused)
+    with pytest.raises(WriteError, match="kept in") as e, output_dir(out) as d:
+        (d / "a.txt").write_text("new")
+    kept = Path(str(e.value).rsplit("kept in ", 1)[1])
+    assert (kept / "a.txt").read_text() == "new" and (kept / MANIFEST).is_file()
+    assert (out / "a.txt").read_text() == "old"

@@ -199,7 +199,9 @@ def output_dir(path, complete: bool = True):
     """Write a result as a unit: files go to a temporary sibling directory, a manifest (every file
     with its size and SHA-256) is written last, and the directory is renamed into place, replacing
     an earlier dcmg output there. A killed run leaves the earlier output untouched; a failure
-    removes the partial directory; what killed runs left behind is removed by the next run."""
+    removes the partial directory; a complete result that cannot be put in place (the earlier
+    output cannot be moved) is kept beside it as ``<name>.unplaced-<pid>``, named in the error;
+    what killed runs left behind is removed by the next run."""
     import shutil
 
     out = check_output_dir(path).resolve()
@@ -211,7 +213,6 @@ def output_dir(path, complete: bool = True):
         yield tmp
         _write_manifest(tmp, complete)
         os.chmod(tmp, 0o777 & ~_umask())
-        _swap(tmp, out)
     except OSError as e:
         shutil.rmtree(tmp, ignore_errors=True)
         raise WriteError(f"--out {str(path)!r}: cannot write the result ({e.strerror or e}"
@@ -219,6 +220,16 @@ def output_dir(path, complete: bool = True):
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    try:
+        _swap(tmp, out)
+    except OSError as e:            # the result is complete: keep it where the user can see it
+        kept = parent / f"{out.name}.unplaced-{os.getpid()}"
+        try:
+            os.replace(tmp, kept)
+        except OSError:
+            kept = tmp
+        raise WriteError(f"--out {str(path)!r}: the result could not be put in place "
+                         f"({e.strerror or e}); it is kept in {kept}") from None
 
 
 def _write_manifest(d: Path, complete: bool = True) -> None:
