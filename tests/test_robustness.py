@@ -238,3 +238,36 @@ def test_command_line_sweeps_are_bounded_before_their_values_are_made(args, rule
     assert r.exit_code == 2 and rule in r.output, r.output
     assert len(r.output.strip().splitlines()) == 1
     assert time.process_time() - t0 < 5.0
+
+
+def test_an_interrupt_inside_compiled_code_ends_the_study_not_the_point(monkeypatch):
+    """Ctrl-C (or SIGTERM) landing in numba code comes back as a SystemError whose cause is the
+    KeyboardInterrupt: it was recorded as a failed point and the study went on."""
+    import dcmg.studies.run as run
+    from dcmg.errors import interrupted
+    from dcmg.studies import load_study
+
+    def compiled_code_interrupted(*a, **k):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as ki:
+            raise SystemError("CPUDispatcher returned a result with an exception set") from ki
+
+    try:
+        compiled_code_interrupted()
+    except SystemError as e:
+        assert interrupted(e) and not interrupted(ValueError("x"))
+    st = load_study(_example("tau-coarse.toml"))
+    pts = st.points()
+    kinds = {p: run.value_kind([v[p] for v in pts]) for p in st.params}
+    import dcmg.studies.analyses as analyses
+
+    monkeypatch.setattr(analyses, "run_analysis", compiled_code_interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run.evaluate(run.task_of(st, kinds), st.raw_case, [(0, pts[0])])
+
+
+def _example(name: str):
+    from pathlib import Path
+
+    return Path(__file__).resolve().parents[1] / "examples" / "studies" / name

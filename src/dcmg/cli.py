@@ -26,6 +26,7 @@ from .errors import (
     ModelError,
     NonUniqueEquilibrium,
     SolverError,
+    interrupted,
 )
 
 SET_HELP = ("Override a parameter: dotted PATH=VALUE, e.g. controller.tau_p=20, "
@@ -139,6 +140,10 @@ def _guard(fn):
             _fail(f"the input is too large or too deeply nested to process ({type(e).__name__})",
                   EXIT_INPUT)
         except Exception as e:  # a bug in dcmg: one line, never a traceback
+            if interrupted(e):  # an interrupt that landed inside compiled code
+                if _TERMINATED:
+                    _fail("terminated (SIGTERM): what was finished is kept", 128 + _TERMINATED[0])
+                _fail("interrupted", 130)
             _fail(f"internal error ({type(e).__name__}: {e}); please report it with the command "
                   "line", EXIT_INTERNAL)
 

@@ -12,6 +12,19 @@ answers that are not results. Anything else reaching the CLI is a bug in dcmg: o
 EXIT_OK, EXIT_NON_UNIQUE, EXIT_INPUT, EXIT_SOLVER, EXIT_INTERNAL = 0, 1, 2, 3, 4
 
 
+def interrupted(exc: BaseException) -> bool:
+    """Whether ``exc`` is, or was caused by, an interrupt (Ctrl-C, or SIGTERM turned into one): an
+    interrupt that lands inside compiled code comes back as a ``SystemError`` ("returned a result
+    with an exception set") whose cause is the ``KeyboardInterrupt``."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 class DcmgError(Exception):
     """Base class of all dcmg errors."""
 

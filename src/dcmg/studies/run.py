@@ -17,7 +17,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from ..arguments import AnyOf, Callback, FilePath, Flag, Instance, Integer, Real, Text, checked
-from ..errors import InputError, SolverError
+from ..errors import InputError, SolverError, interrupted
 from ..threads import dense_threads
 from .analyses import coerce, metric_types
 from .spec import Study, load_study, split_point
@@ -61,6 +61,8 @@ def evaluate(task: dict, raw_case: dict, items: list[tuple[int, dict]]) -> list[
             row.update({k: coerce(m[k], task["metric_kinds"][k]) for k in task["metrics"]})
             row["status"], row["error"] = "ok", ""
         except Exception as e:      # a point's failure is a result, not the study's end
+            if interrupted(e):      # Ctrl-C or SIGTERM inside compiled code: the study's end
+                raise KeyboardInterrupt from None
             row.update({k: coerce(None, task["metric_kinds"][k]) for k in task["metrics"]})
             row["status"], row["error"] = "failed", _one_line(e)
         row["wall_s"] = time.perf_counter() - t0
