@@ -20,6 +20,7 @@ import inspect
 import math
 import numbers
 import os
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable
 from typing import Any
 
@@ -35,7 +36,7 @@ def _show(value: Any) -> str:
     return f"{value!r:.60}"
 
 
-class Rule:
+class Rule(ABC):
     """One parameter's rule: ``check(value, name, where)`` returns the value to use or raises."""
 
     none: bool = False
@@ -47,8 +48,9 @@ class Rule:
             raise InputTypeError(f"{where}: {name} = None: must be {self.what()}")
         return self.test(value, name, where)
 
+    @abstractmethod
     def test(self, value: Any, name: str, where: str) -> Any:
-        raise NotImplementedError
+        """The value to use for a value that is not None (or an InputError/InputTypeError)."""
 
     def fits(self, value: Any) -> bool:
         """Whether ``value`` has this rule's type (the choice of :class:`AnyOf`)."""
@@ -60,8 +62,9 @@ class Rule:
             return True
         return True
 
+    @abstractmethod
     def what(self) -> str:
-        raise NotImplementedError
+        """What the rule takes, for messages ("a number", "a list", ...)."""
 
     def type_error(self, value: Any, name: str, where: str) -> InputTypeError:
         return InputTypeError(f"{where}: {name} = {_show(value)}: must be {self.what()}, got "

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numba.extending import register_jitable
 
-from . import _jit  # noqa: F401  (sets numba's cache directory before anything is compiled)
+from . import numba_cache  # noqa: F401  (sets numba's cache directory before anything is compiled)
 
 # The static functions below take plain numbers/arrays so that the same source runs on numpy arrays
 # (post-processing) and, through ``register_jitable``, inside the compiled kernels of

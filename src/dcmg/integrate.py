@@ -761,7 +761,7 @@ _SYMBOLIC: dict = {}
 def _symbolic(model, keep: np.ndarray | None, ops: bool = True) -> SLU.Symbolic:
     """The sparse LU's symbolic analysis for ``model``'s Jacobian pattern (cached by pattern);
     ``ops=False``: without the operation lists, for a cost estimate."""
-    ind, ptr = model._jac_indices, model._jac_indptr
+    ind, ptr = model.jac_indices, model.jac_indptr
     key = (model.layout.n, hash(ind.tobytes()), hash(ptr.tobytes()),
            None if keep is None else hash(keep.tobytes()))
     if key not in _SYMBOLIC or (ops and not _SYMBOLIC[key].has_ops):
@@ -783,7 +783,7 @@ def inter_dg_couplings(model) -> np.ndarray:
     if lay.n_cv:
         for b in CONVERTER_BLOCKS:
             owner[lay.slice(b)] = model.net.converter.idx
-    ind, ptr = model._jac_indices, model._jac_indptr
+    ind, ptr = model.jac_indices, model.jac_indptr
     col = np.repeat(np.arange(lay.n), np.diff(ptr))
     ro, co = owner[ind], owner[col]
     return (ro >= 0) & (co >= 0) & (ro != co)
@@ -814,9 +814,9 @@ def plan(model, opts: Options) -> Plan:
         split = _symbolic(model, ~cross)
         if opts.solver == "refined" or _cost(full) > 4.0 * _cost(split):
             e = np.flatnonzero(cross)
-            col = np.repeat(np.arange(model.layout.n), np.diff(model._jac_indptr))
+            col = np.repeat(np.arange(model.layout.n), np.diff(model.jac_indptr))
             fb = _symbolic(model, None) if SLU.flops(full) <= FULL_OPS_MAX else None
-            return Plan(tab, 2, split, fb, (model._jac_indices[e].astype(np.int64),
+            return Plan(tab, 2, split, fb, (model.jac_indices[e].astype(np.int64),
                                             col[e].astype(np.int64), e.astype(np.int64)))
     return Plan(tab, 1, _symbolic(model, None))
 

@@ -125,7 +125,7 @@ def check_output_file(path) -> Path:
     return p
 
 
-def _alive(pid: int) -> bool:
+def process_alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -150,7 +150,7 @@ def _clean_stale(parent: Path, name: str) -> None:
             pid = int(q.name.rsplit("-", 2)[-2])
         except (ValueError, IndexError):
             continue
-        if _alive(pid):
+        if process_alive(pid):
             continue
         kept = q / name
         if q.name.startswith(f".{name}{_OLD}") and kept.is_dir() and not (parent / name).exists():

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 from numba.extending import register_jitable
 
-from . import _jit  # noqa: F401  (numba's cache directory is set before anything is compiled)
+from . import numba_cache  # noqa: F401  (numba's cache directory is set before anything is compiled)
 
 #: default threshold of the constant-power part, as a fraction of the nominal voltage
 V_P_DEFAULT = 0.7

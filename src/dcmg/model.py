@@ -513,6 +513,21 @@ class Model:
         self.jac_args = (self._jac_data0, self._nl_pos, P, S, off, self._Qi, self._Qf, *cvx)
 
     @property
+    def jac_indices(self) -> np.ndarray:
+        """Row indices of the Jacobian's compressed-column pattern (int64)."""
+        return self._jac_indices
+
+    @property
+    def jac_indptr(self) -> np.ndarray:
+        """Column pointers of the Jacobian's compressed-column pattern."""
+        return self._jac_indptr
+
+    @property
+    def inv_L_dg(self) -> np.ndarray:
+        """1 / L_G of each DG's filter, zero for a DG that is out [1/H]."""
+        return self._iLG
+
+    @property
     def jac_sparsity(self) -> sp.csc_matrix:
         """Structural sparsity pattern of the Jacobian (ones)."""
         n = self.layout.n

@@ -18,7 +18,7 @@ from pathlib import Path
 import numba
 
 SOURCES = ("control.py", "loads.py", "converter.py", "kernels.py", "sparselu.py", "integrate.py",
-           "_jit.py")
+           "numba_cache.py")
 
 
 def cache_dir() -> Path:

@@ -60,7 +60,7 @@ def unit_key(fig, axes, names, noun: str):
     return cb
 
 
-def _panel(ax, traj, key, legend: bool = True):
+def draw_panel(ax, traj, key, legend: bool = True):
     """One panel of the paper's simulation figure; disconnected units are drawn as gaps. Up to
     :data:`LEGEND_MAX` units are named in a legend; more are coloured by number, with a colour
     bar beside the panel when ``legend`` (else the caller draws one key for several panels,
@@ -130,7 +130,7 @@ def plot_trajectory(traj, which: str = "all"):
         raise ValueError(f"unknown panel {which!r} (known: all, {', '.join(PANELS)})")
     fig, axes = plt.subplots(1, len(keys), figsize=(5.2 * len(keys), 3.6), squeeze=False)
     for ax, key in zip(axes[0], keys, strict=True):
-        _panel(ax, traj, key)
+        draw_panel(ax, traj, key)
     fig.suptitle(traj.case.label, fontsize=10)
     fig.tight_layout()
     return fig
@@ -341,7 +341,7 @@ def plot_comparison(cmp, quantity: str):
                                  sharey=True, squeeze=False, layout="constrained")
         used = list(axes.flat)[:len(specs)]
         for ax, spec in zip(used, specs, strict=True):
-            _panel(ax, cmp.runs[spec], quantity, legend=False)
+            draw_panel(ax, cmp.runs[spec], quantity, legend=False)
             ax.set_title(spec + (" (failed)" if spec in cmp.errors else ""), fontsize=10)
         for i, ax in enumerate(used):
             if i + ncol < len(specs):       # a panel below shares this x axis: label it once

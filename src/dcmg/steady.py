@@ -124,7 +124,7 @@ def power_homotopy(model: Model, s: float) -> Model:
 def _solve_network(model: Model, y0: np.ndarray, tol: float = 1e-10) -> np.ndarray | None:
     """Newton on the free states of a model from ``y0`` (no uniqueness test); None when it
     fails."""
-    sysm = _System(model)
+    sysm = ScaledSystem(model)
     z = sysm.z_of_state(y0)
     try:
         with np.errstate(all="ignore"):
@@ -213,12 +213,12 @@ def continue_power(model: Model, y0: np.ndarray, s_end: float, solve, s0: float 
 # --- the p <-> v map -----------------------------------------------------------------------------
 
 
-def _phi(v, c, K_v, alpha, B_v):
+def p_map(v, c, K_v, alpha, B_v):
     g = ctl.gamma(v, alpha, c.b, c.v_pos, c.v_neg) + B_v * v
     return ctl.omega1_unit(v, c.D1) + g / K_v
 
 
-def _dphi(v, c, K_v, alpha, B_v):
+def p_map_derivative(v, c, K_v, alpha, B_v):
     w1 = ctl.d_omega1(v, c.D1) / c.D1
     dg = ctl.d_gamma(v, alpha, c.b, c.v_pos, c.v_neg) + B_v
     return w1 + dg / K_v, w1, dg / K_v
@@ -226,34 +226,34 @@ def _dphi(v, c, K_v, alpha, B_v):
 
 def p_of_v(v: np.ndarray, c) -> np.ndarray:
     """``p = tanh(v / D1) + (rho(v) + B_v) v / K_v`` per DG."""
-    return _phi(v, c, c.K_v, c.alpha, c.B_v)
+    return p_map(v, c, c.K_v, c.alpha, c.B_v)
 
 
 def v_of_p(p: np.ndarray, c, idx=None) -> np.ndarray:
     """Invert :func:`p_of_v` (vectorized safeguarded Newton on a bracket; ``idx`` selects DGs)."""
     sel = slice(None) if idx is None else idx
     K_v, alpha, B_v, D1 = c.K_v[sel], c.alpha[sel], c.B_v[sel], c.D1[sel]
-    cc = _Sub(c, D1)
+    cc = SubsetController(c, D1)
     p = np.asarray(p, float)
     lo = -np.ones_like(p)
     hi = np.ones_like(p)
     for _ in range(2000):
-        bad = _phi(lo, cc, K_v, alpha, B_v) > p
+        bad = p_map(lo, cc, K_v, alpha, B_v) > p
         if not bad.any():
             break
         lo[bad] *= 4.0
     for _ in range(2000):
-        bad = _phi(hi, cc, K_v, alpha, B_v) < p
+        bad = p_map(hi, cc, K_v, alpha, B_v) < p
         if not bad.any():
             break
         hi[bad] *= 4.0
     v = np.clip(D1 * np.arctanh(np.clip(p, -0.999999, 0.999999)), lo, hi)
     f_prev = np.full_like(p, np.inf)
     for _ in range(200):
-        f = _phi(v, cc, K_v, alpha, B_v) - p
+        f = p_map(v, cc, K_v, alpha, B_v) - p
         lo = np.where(f < 0, v, lo)
         hi = np.where(f > 0, v, hi)
-        d, _, _ = _dphi(v, cc, K_v, alpha, B_v)
+        d, _, _ = p_map_derivative(v, cc, K_v, alpha, B_v)
         with np.errstate(divide="ignore", invalid="ignore"):
             step = f / d
         vn = v - step
@@ -273,7 +273,7 @@ def v_of_p(p: np.ndarray, c, idx=None) -> np.ndarray:
     return v
 
 
-class _Sub:
+class SubsetController:
     """Controller view with a DG subset's D1 (scalar fields shared)."""
 
     def __init__(self, c, D1):
@@ -283,7 +283,7 @@ class _Sub:
 # --- the solve -----------------------------------------------------------------------------------
 
 
-class _System:
+class ScaledSystem:
     """Scaled residual and Jacobian over the free states, with v replaced by p on the DGs of the
     nested family, and the redundant rows of conserved sums replaced by the sums themselves."""
 
@@ -344,7 +344,7 @@ class _System:
         if self.v_dg.size:
             vv = y[self.m.layout.v][self.v_dg]
             c = self.m.ctrl
-            x[self.vmask_f] = _phi(vv, _Sub(c, c.D1[self.v_dg]), c.K_v[self.v_dg],
+            x[self.vmask_f] = p_map(vv, SubsetController(c, c.D1[self.v_dg]), c.K_v[self.v_dg],
                                    c.alpha[self.v_dg], c.B_v[self.v_dg])
         return x / self.col
 
@@ -366,8 +366,8 @@ class _System:
         if self.v_dg.size:
             c = m.ctrl
             vv = y[m.layout.v][self.v_dg]
-            d, _, _ = _dphi(vv, _Sub(c, c.D1[self.v_dg]), c.K_v[self.v_dg], c.alpha[self.v_dg],
-                            c.B_v[self.v_dg])
+            d, _, _ = p_map_derivative(vv, SubsetController(c, c.D1[self.v_dg]), c.K_v[self.v_dg],
+                                       c.alpha[self.v_dg], c.B_v[self.v_dg])
             dydx[self.vmask_f] = 1.0 / d
         J = sp.diags(self.row) @ J @ sp.diags(dydx * self.col)
         if self.inv:
@@ -415,7 +415,7 @@ def solve_equilibrium(model: Model, y0: np.ndarray | None = None, tol: float = 1
     ``nfev``, ``method``, ``sigma_min`` (smallest singular value of the scaled Jacobian relative to
     the largest) and ``direction`` (names of the states in the weakest direction).
     """
-    sysm = _System(model)
+    sysm = ScaledSystem(model)
     if check_unique:
         _structural_uniqueness(model)
         why = _certainly_infeasible(model)
@@ -727,10 +727,10 @@ def _voltage_elasticity(model: Model, s: float, y: np.ndarray) -> float:
     """``s max_k |dV_k / ds| / V_n`` at the point ``(s, y)`` of the constant-power branch: the
     continuation's tangent from the Jacobian (the residual is affine in ``s``); infinite at a
     fold."""
-    sysm = _System(scaled_power(model, s))
+    sysm = ScaledSystem(scaled_power(model, s))
     z = sysm.z_of_state(y)
     F, J = sysm.fun_jac(z)
-    dF = _System(scaled_power(model, 2.0 * s)).fun(z) - F        # s dF/ds
+    dF = ScaledSystem(scaled_power(model, 2.0 * s)).fun(z) - F        # s dF/ds
     try:
         with np.errstate(all="ignore"):
             dz = spla.splu(J.tocsc()).solve(-dF)                  # s dz/ds
@@ -897,7 +897,7 @@ class _ShiftedSources:
         self.held, self.A, self.layout = m.held, m.A, m.layout
         self.op, self.net = m.op, m.net
         self.c = m.c.copy()
-        self.c[m.layout.I_G] = m._iLG * edge
+        self.c[m.layout.I_G] = m.inv_L_dg * edge
 
 
 def _structural_uniqueness(model: Model) -> None:
@@ -916,7 +916,7 @@ def _structural_uniqueness(model: Model) -> None:
             "free, docs/model.md): set B_v > 0")
 
 
-def _root_dense(sysm: _System, z0: np.ndarray, tol: float):
+def _root_dense(sysm: ScaledSystem, z0: np.ndarray, tol: float):
     """scipy.optimize.root: Powell hybrid (MINPACK hybrj), then Levenberg-Marquardt."""
     best, nfev = None, 0
     for method in ("hybr", "lm"):
@@ -937,7 +937,7 @@ def _root_dense(sysm: _System, z0: np.ndarray, tol: float):
     return best[0], best[1], nfev, best[2]
 
 
-def _newton_sparse(sysm: _System, z: np.ndarray, tol: float, max_iter: int = 100):
+def _newton_sparse(sysm: ScaledSystem, z: np.ndarray, tol: float, max_iter: int = 100):
     """Newton with a sparse LU (SuperLU) and a backtracking line search on ||F||_2.
 
     scipy.optimize has no sparse direct Newton (its large-scale solvers are matrix-free Krylov

@@ -122,7 +122,7 @@ def worst_case(objective, bounds: list[tuple[float, float]], seed: int = 0, maxi
 
 # --- Assumption 2 and Theorem 2 ---------------------------------------------------------------
 
-def _fast_mask(model: Model) -> np.ndarray:
+def fast_mask(model: Model) -> np.ndarray:
     """The fast subsystem's states: the electrical states, v, and the converters' states."""
     lay = model.layout
     fast = np.zeros(lay.n, bool)
@@ -134,7 +134,7 @@ def _fast_mask(model: Model) -> np.ndarray:
 def slowest_fast_time_constant(fs: FastSubsystem, sol: FastSolution) -> np.ndarray:
     """Slowest time constant [s] of the fast subsystem linearized about each h(lambda_k)."""
     m = fs.model
-    fast = _fast_mask(m)
+    fast = fast_mask(m)
     out = np.full(sol.lam.shape[0], np.nan)
     for k in np.flatnonzero(sol.converged):
         J = m.jac(0.0, fs.full_state(sol, k)).toarray()[np.ix_(fast, fast)]

@@ -30,7 +30,7 @@ from ..errors import InputError
 from ..model import Model
 from ..operating import Operating
 from ..steady import (
-    _System,
+    ScaledSystem,
     check_steady_state,
     equilibrium_of,
     solve_equilibrium,
@@ -214,7 +214,7 @@ def sweep(case: Case, path: str, values, tie: tuple[str, ...] | list[str] = (),
             r = float(np.max(np.abs(m.rhs(0.0, y)[~m.held])))
             solved = True
         elif y_prev is not None:
-            sysm = _System(m)
+            sysm = ScaledSystem(m)
             F = sysm.fun(sysm.z_of_state(y_prev))
             if F.size == 0 or np.max(np.abs(F)) <= tol:
                 y, r = y_prev, float(np.max(np.abs(m.rhs(0.0, y_prev)[~m.held])))

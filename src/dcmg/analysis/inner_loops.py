@@ -56,9 +56,9 @@ def fast_time_constant(model: Model, y: np.ndarray) -> float:
     """Slowest time constant [s] of the fast subsystem (every state but lambda and zeta, held
     states removed; with the converters' states) linearized at ``y``; inf when it is not
     exponentially stable there."""
-    from .certificate import _fast_mask
+    from .certificate import fast_mask
 
-    fast = _fast_mask(model)
+    fast = fast_mask(model)
     J = model.jac(0.0, y).toarray()[np.ix_(fast, fast)]
     re = np.linalg.eigvals(J).real
     return float(np.inf if np.max(re) >= 0 else 1.0 / np.min(-re))

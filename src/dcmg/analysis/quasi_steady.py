@@ -37,7 +37,7 @@ import scipy.sparse.linalg as spla
 from .. import control as ctl
 from ..loads import W_P, cpl_current, d_cpl_current
 from ..model import Model
-from ..steady import _dphi, _phi, _Sub, network_steady_state, v_of_p
+from ..steady import SubsetController, network_steady_state, p_map, p_map_derivative, v_of_p
 
 
 @dataclass
@@ -91,7 +91,7 @@ class FastSubsystem:
         self.K_v, self.alpha, self.B_v = sub(c.K_v), sub(c.alpha), sub(c.B_v)
         self.D1, self.D2, self.k_p = sub(c.D1), sub(c.D2), sub(c.k_p)
         self.K_I, self.D_I = sub(c.K_I), sub(c.D_I)
-        self._sub = _Sub(c, self.D1)
+        self._sub = SubsetController(c, self.D1)
         # constant-power loads: the network part is not affine in u; the bus voltages join the
         # unknowns (KCL at every energized bus, scaled by the mean rating)
         q = np.flatnonzero((op.P_on != 0) & op.load_on)
@@ -114,7 +114,7 @@ class FastSubsystem:
     # --- maps ------------------------------------------------------------------------------------
     def _w_e(self, p):
         v = v_of_p(p, self.c, self.dgs)
-        d, w1, de = _dphi(v, self._sub, self.K_v, self.alpha, self.B_v)
+        d, w1, de = p_map_derivative(v, self._sub, self.K_v, self.alpha, self.B_v)
         w = ctl.omega1_unit(v, self.D1)
         e = p - w
         return v, w, e, w1 / d, de / d   # v, w(p), e(p), dw/dp, de/dp
@@ -176,7 +176,7 @@ class FastSubsystem:
         lay = mdl.layout
         if from_start and self._start is not None:     # a closed-loop state (the equilibrium)
             y = self._start
-            p0 = _phi(y[lay.v][self.dgs], self._sub, self.K_v, self.alpha, self.B_v)
+            p0 = p_map(y[lay.v][self.dgs], self._sub, self.K_v, self.alpha, self.B_v)
         else:
             y = network_steady_state(Model(mdl.net, mdl.ctrl, mdl.op.replace(control_on=False)))
             p0 = np.zeros(self.m)

@@ -124,7 +124,7 @@ def _change_text(what: str, old: float, new: float, wanted: str) -> str:
     return f"{what} is {moved}, not {wanted} ({old:.3g} -> {new:.3g})"
 
 
-def _a2_reason(case, eps: float, eps_p: float) -> str:
+def a2_reason(case, eps: float, eps_p: float) -> str:
     """Why the measured epsilon exceeds the inertia/damping estimate (computed)."""
     cm = common_mode_time_constant(case)
     out = f"the slowest fast mode ({eps:.2g} s) is slower than the largest inertia/damping ratio " \
@@ -263,7 +263,7 @@ def claims(data: dict, ctx: Context) -> list[Claim]:
             f"tau_p = {slow:g} s; epsilon = {eps:.3g} s at the equilibrium (ratio {slow / eps:.3g}); "
             f"paper's estimate {eps_p:.3g} s (ratio {slow / eps_p:.3g})",
             verdict_of_checks(checks),
-            "" if ok else _a2_reason(certs["1"].case, eps, eps_p),
+            "" if ok else a2_reason(certs["1"].case, eps, eps_p),
             checks=checks, key=True, study="CS1",
             finding="" if ok else (
                 f"Assumption 2 (time-scale separation) does not hold for the base case as measured: "

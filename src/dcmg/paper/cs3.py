@@ -110,7 +110,7 @@ def claims(data: dict, ctx: Context) -> list[Claim]:
     k0 = int(np.argmin(st.values))
     kb = int(np.argmin(np.abs(st.values - TAU_BASE)))
     margin = -st.max_real
-    damp = np.array([_min_damping(ev) for ev in st.eigenvalues])
+    damp = np.array([min_damping(ev) for ev in st.eigenvalues])
     checks = [Check("slowest decay rate -max Re",
                     f"{margin[k0]:.3e} 1/s at tau = {st.values[k0]:g} s, {margin[kb]:.3e} 1/s at "
                     f"{st.values[kb]:g} s", is_reduced(margin[k0], margin[kb], NEGLIGIBLE)),
@@ -163,7 +163,7 @@ def claims(data: dict, ctx: Context) -> list[Claim]:
     return out
 
 
-def _min_damping(ev: np.ndarray) -> float:
+def min_damping(ev: np.ndarray) -> float:
     osc = np.abs(ev.imag) > 1e-9 * np.abs(ev)
     if not osc.any():
         return 1.0

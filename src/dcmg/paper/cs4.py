@@ -16,7 +16,7 @@ from .claims import (
     verdict_of_checks,
 )
 from .context import CERT_BOX, SEED, Context
-from .cs1 import _a2_reason
+from .cs1 import a2_reason
 from .measure import window_stats
 
 #: the paper's event times of case study 4 (its windows start at these)
@@ -54,7 +54,7 @@ def claims(data: dict, ctx: Context) -> list[Claim]:
         "paper's inertia/damping estimate is reported beside it",
         f"epsilon = {eps:.3g} s (ratio {slow / eps:.3g}); paper's estimate {eps_p:.3g} s (ratio "
         f"{slow / eps_p:.3g})", verdict_of_checks(checks), checks=checks, key=True, study="CS4",
-        reason="" if ok else _a2_reason(cert.case, eps, eps_p),
+        reason="" if ok else a2_reason(cert.case, eps, eps_p),
         finding="" if ok else (
             f"On the IEEE 33-bus feeder, too, Assumption 2 is not met as measured: tau_p / epsilon "
             f"= {slow / eps:.2g} at the equilibrium (the paper's estimate gives {slow / eps_p:.2g}).")

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from ..plotting import (
     PANELS,
-    _panel,
+    draw_panel,
     mark_negligible,
     plot_monotonicity_grid,
     plot_sweep,
@@ -40,7 +40,7 @@ def fig4_simulations(trajs: dict):
     for row, (s, tr) in zip(axes, trajs.items(), strict=True):
         for ax, key, letter in zip(row, ("dg_voltages", "dg_currents", "integration_errors"),
                                    LETTERS[s], strict=True):
-            _panel(ax, tr, key, legend=False)
+            draw_panel(ax, tr, key, legend=False)
             name = "Scheme 4 with PI" if s == "pi" else f"Scheme {s}"
             ax.set_title(f"({letter}) {name}: {PANELS[key][0]}")
             if ax not in axes[-1]:
@@ -71,9 +71,9 @@ def sweep_damping(st):
     """The smallest damping ratio of the oscillatory modes at each point of a sweep [-]."""
     import numpy as np
 
-    from .cs3 import _min_damping
+    from .cs3 import min_damping
 
-    return np.array([_min_damping(ev) for ev in st.eigenvalues])
+    return np.array([min_damping(ev) for ev in st.eigenvalues])
 
 
 #: a margin that changes by less than this fraction over the sweep is stated as negligible
@@ -105,7 +105,7 @@ def fig6_ieee33(traj):
     fig, axes = plt.subplots(3, 1, figsize=(12.5, 9.5), sharex=True, layout="constrained")
     for ax, key, letter in zip(axes, ("dg_voltages", "integration_errors", "bus_voltages"), "abc",
                                strict=True):
-        _panel(ax, traj, key, legend=False)
+        draw_panel(ax, traj, key, legend=False)
         ax.set_title(f"({letter}) {PANELS[key][0]}")
         if key != "bus_voltages":
             ax.legend(loc="center left", bbox_to_anchor=(1.005, 0.5), frameon=False)

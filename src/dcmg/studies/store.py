@@ -146,7 +146,7 @@ class Store:
     def lock(self) -> None:
         """Refuse a second live run of this directory (``.lock`` holds the running pid; a lock
         left by a process that is gone is taken over)."""
-        from ..io import _alive
+        from ..io import process_alive
 
         f = self.root / ".lock"
         for _ in range(2):
@@ -157,7 +157,7 @@ class Store:
                     pid = int(f.read_text().strip())
                 except (OSError, ValueError):
                     pid = None
-                if pid is not None and pid != os.getpid() and _alive(pid):
+                if pid is not None and pid != os.getpid() and process_alive(pid):
                     raise InputError(f"{self.root}: process {pid} is running this study now") \
                         from None
                 f.unlink(missing_ok=True)       # stale: its process is gone
