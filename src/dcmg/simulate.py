@@ -66,10 +66,13 @@ T_END_MAX = 1e7
 MAX_STEPS_MAX = 10**9
 
 
+#: the rule of an absolute tolerance: one number, a table of state groups, or one per state
+ATOL_RULE = AnyOf(Real(*ATOL_RANGE), Table(Real(*ATOL_RANGE)), Reals(*ATOL_RANGE, max_len=10**8))
+
+
 @checked(case=case_rule(), t_end=Real(0.0, T_END_MAX, lo_open=True, none=True, unit="s"),
          t_eval=Reals(0.0, T_END_MAX, min_len=0, max_len=10**7, none=True, unit="s"), rtol=Real(*RTOL_RANGE),
-         atol=AnyOf(Real(*ATOL_RANGE), Table(Real(*ATOL_RANGE)),
-                    Reals(*ATOL_RANGE, max_len=10**8)),
+         atol=ATOL_RULE,
          h_max=Real(0.0, np.inf, lo_open=True, inf=True, unit="s"), progress=Callback(),
          method=Choice(*METHOD_NAMES), max_steps=Integer(1, MAX_STEPS_MAX),
          y0=Reals(max_len=10**8, none=True))
@@ -218,10 +221,10 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
         if progress is not None:
             progress(w.end, scen.t_end)
     wall = time.perf_counter() - t0_wall
-    if Ys:
-        check_trajectory(case, m0.layout, t_out, np.concatenate(Ys))
-    return _trajectory(case, t_out, Ys, us, win_of, wins, ends, stats, wall, compile_s, rtol, atol,
+    traj = _trajectory(case, t_out, Ys, us, win_of, wins, ends, stats, wall, compile_s, rtol, atol,
                        m0, plans)
+    check_trajectory(case, m0.layout, traj.t, traj.y)
+    return traj
 
 
 #: multiples of the grid's voltage scale (the nominal voltage, the band's top, the converters'

@@ -20,11 +20,11 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from .. import metrics
-from ..arguments import AnyOf, Callback, Items, Real, Reals, Table, Text, checked
+from ..arguments import AnyOf, Callback, Items, Real, Text, checked
 from ..case import Case, case_rule
 from ..controllers import CONTROLLERS
 from ..errors import InputError, InputTypeError, SolverError
-from ..simulate import ATOL_RANGE, RTOL_RANGE, T_END_MAX
+from ..simulate import ATOL_RULE, RTOL_RANGE, T_END_MAX
 from ..threads import dense_threads
 
 #: what a comparison runs when no controllers are named
@@ -117,7 +117,7 @@ def window_metrics(traj) -> list[dict]:
          controllers=AnyOf(Text(), Items(Text(), min_len=1, max_len=100)),
          t_end=Real(0.0, T_END_MAX, lo_open=True, none=True, unit="s"),
          rtol=Real(*RTOL_RANGE),
-         atol=AnyOf(Real(*ATOL_RANGE), Table(Real(*ATOL_RANGE)), Reals(*ATOL_RANGE, max_len=10**8)),
+         atol=ATOL_RULE,
          progress=Callback())
 @dense_threads
 def compare(case: Case, controllers: Sequence[str] = DEFAULT, t_end: float | None = None,

@@ -198,20 +198,23 @@ class Store:
             moved.append(target)
         return moved
 
-    def _refuse_damaged(self) -> None:
-        bad = self.damaged()
+    def _tables(self, **kw) -> list:
+        """Every part, each read once (a damaged one is an InputError: :meth:`set_aside`)."""
+        files = sorted(self.parts.glob("part-*.parquet"))
+        tables = [self._table(f, **kw) for f in files]
+        bad = [f for f, t in zip(files, tables, strict=True) if t is None]
         if bad:
             raise InputError(f"{bad[0]}: a results part is damaged (cannot be read as Parquet; "
                              f"{len(bad)} such): run the study again with --resume on "
                              f"{self.root} to set the damaged parts aside and recompute their "
                              "points")
+        return tables
 
     def done(self) -> set[int]:
-        """Ids of the points with a row (a damaged part is an InputError: :meth:`set_aside`)."""
-        self._refuse_damaged()
+        """Ids of the points with a row."""
         out: set[int] = set()
-        for f in sorted(self.parts.glob("part-*.parquet")):
-            out.update(self._table(f, columns=["point"]).column("point").to_pylist())
+        for t in self._tables(columns=["point"]):
+            out.update(t.column("point").to_pylist())
         return out
 
     def write(self, rows: list[dict]) -> Path | None:
@@ -237,12 +240,9 @@ class Store:
     def read(self):
         """The tidy table: one row per finished point, in point order."""
         import pyarrow as pa
-        import pyarrow.parquet as pq
 
-        self._refuse_damaged()
-        files = sorted(self.parts.glob("part-*.parquet"))
         sch = schema(self.columns)
-        tables = [pq.read_table(f, schema=sch) for f in files]
+        tables = self._tables(schema=sch)
         table = pa.concat_tables(tables) if tables else sch.empty_table()
         df = table.to_pandas()
         df = df.drop_duplicates("point").sort_values("point").reset_index(drop=True)
