@@ -7,6 +7,8 @@ cluster's processes are started and run, so that what workers, nannies and the m
 resource tracker print (tracebacks of a killed worker, a ``KeyboardInterrupt`` in each worker on
 Ctrl-C, leaked-semaphore warnings) lands there too. This process's own messages (progress, the
 one-line error) keep going to the terminal through a duplicate of the original descriptor.
+After the study those loggers keep writing to the same log (what a client's loop still reports
+as it closes lands there, not on the terminal).
 """
 
 from __future__ import annotations
@@ -62,6 +64,13 @@ def captured(directory: Path) -> Iterator[Path]:
         with quiet_loggers(handler):
             yield path
     finally:
+        # what the cluster's threads still log after the study (a client's loop reporting the
+        # cancelled tasks as it closes) goes to the same log, not the terminal
+        late = logging.FileHandler(path, encoding="utf-8", delay=True)
+        late.setFormatter(handler.formatter)
+        for name in LOGGERS:
+            lg = logging.getLogger(name)
+            lg.handlers, lg.propagate = [late], False
         try:
             sys.stderr.flush()
         finally:
