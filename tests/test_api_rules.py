@@ -11,6 +11,7 @@ import signal
 import time
 from contextlib import contextmanager
 from importlib import resources
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,6 +22,9 @@ from dcmg.errors import DcmgError, InputError, InputTypeError
 
 #: process CPU seconds a call with an accepted value may take
 LIMIT_S = 30
+#: legitimate work above LIMIT_S: case study 1 of all five schemes (schemes = None) takes about
+#: 25-30 s of CPU on this machine
+LIMITS = {"case_study_1": 120}
 
 
 class _Timeout(Exception):
@@ -155,7 +159,21 @@ def _base_calls(tmp_path):
         "set_blas_threads": {"n": 1},
         "blas_threads": {},
         "case_study_1": {"case": "paper4", "schemes": ["4"], "overrides": None},
+        "load_plugin": {"path": str(EXAMPLE_PLUGIN)},
+        "register_controller": {"controller": _Probe(), "replace": True},
     }
+
+
+EXAMPLE_PLUGIN = Path(__file__).resolve().parents[1] / "examples" / "controllers" / "droop_restore.py"
+
+
+class _Probe(dcmg.ControllerType):
+    """A controller registered by the rules test (removed again at its end)."""
+
+    name = "api_rules_probe"
+
+    def assemble(self, asm):
+        return dcmg.Part()
 
 
 #: wrong (or extreme) values tried for every parameter
@@ -187,7 +205,7 @@ def test_every_wrong_value_of_every_parameter_is_a_typed_error(tmp_path, monkeyp
                     continue
                 ran += 1
                 try:
-                    with cpu_limit(LIMIT_S):
+                    with cpu_limit(LIMITS.get(name, LIMIT_S)):
                         fn(**kw)
                 except DcmgError as e:
                     if "\n" in str(e):
@@ -198,6 +216,12 @@ def test_every_wrong_value_of_every_parameter_is_a_typed_error(tmp_path, monkeyp
                     failures.append((name, arg, repr(bad)[:30],
                                      f"{type(e).__name__}: {str(e)[:100]}"))
     dcmg.set_blas_threads(None)
+    from dcmg.controllers import registry
+
+    for name in ("api_rules_probe", "droop_restore"):
+        registry.CONTROLLERS.pop(name, None)
+        dcmg.plugins.ORIGINS.pop(name, None)
+    registry.VERSION[0] += 1
     print(f"\nAPI rules: {refused} refused, {ran} accepted and run, "
           f"{time.process_time() - t0:.0f} s CPU")
     assert not failures, "\n".join(map(str, failures))

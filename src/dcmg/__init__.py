@@ -26,9 +26,11 @@ from .analysis.probe import probe
 from .case import Case
 from .casefile import load_case
 from .cases import builtin_names
+from .controllers import Assembly, ControllerType, Param, Part, State, register_controller
 from .errors import DcmgError, InputError, ModelError, NonUniqueEquilibrium, SolverError
 from .generate import generate
 from .importers import import_case
+from .plugins import load_plugin
 from .results import (
     CaseStudy1,
     Certificate,
@@ -69,13 +71,15 @@ def cases() -> dict[str, str]:
 
 
 __all__ = [
-    "Case", "CaseStudy1", "Certificate", "Comparison", "ConstantPowerSweep", "ConverterSweep",
+    "Assembly", "Case", "CaseStudy1", "ControllerType", "Param", "Part", "State", "Certificate",
+    "Comparison", "ConstantPowerSweep", "ConverterSweep",
     "DcmgError", "DelayMargin", "DelayModes",
     "EigenResult", "Equilibrium",
     "InputError", "ModelError", "NonUniqueEquilibrium", "NotApplicable", "Probe", "SolverError",
     "StudyResult", "SweepResult", "Trajectory", "__version__", "blas_threads", "case_study_1", "cases",
     "certify", "compare",
     "converter_sweep", "cpl_sweep", "delay_eig", "delay_margin", "eig", "equilibrium", "generate",
-    "import_case", "load_case", "open_study", "probe", "set_blas_threads", "simulate", "study",
+    "import_case", "load_case", "load_plugin", "open_study", "probe", "register_controller",
+    "set_blas_threads", "simulate", "study",
     "stability_limit", "sweep", "with_constant_power", "with_converter",
 ]

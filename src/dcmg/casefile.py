@@ -9,7 +9,6 @@ from __future__ import annotations
 import copy
 import functools
 import math
-import re
 import tomllib
 from dataclasses import replace
 from pathlib import Path
@@ -21,7 +20,8 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationErr
 from .arguments import AnyOf, FilePath, Integer, Table, Text, Unchecked, checked
 from .case import Case
 from .controllers import CONTROLLERS, Controller, make_controller
-from .controllers.registry import PARAMS, TYPE_DEFAULT, TYPE_FIELD, Band
+from .controllers.params import Band, resolve_symbolic
+from .controllers.registry import PARAMS, TYPE_DEFAULT, TYPE_FIELD, VERSION
 from .converter import MODELS as CONVERTER_MODELS
 from .converter import PARAMS as CONVERTER_PARAMS
 from .converter import Converter
@@ -254,6 +254,20 @@ _LISTS = {"bus": BusIn, "line": LineIn, "dg": DGIn, "load": LoadIn, "event": Eve
 _TABLES = {"case": CaseMeta, "per_unit": PerUnit, "communication": CommIn,
            "controller": ControllerIn, "converter": ConverterIn, "scale": ScaleIn,
            "scenario": ScenarioIn}
+_SCHEMA = {"version": VERSION[0], "case": CaseIn}
+
+
+def _case_model() -> type[BaseModel]:
+    """The case-file schema for the controllers registered now (rebuilt after a registration:
+    a plug-in's parameters are fields of ``[controller]`` like the shipped ones)."""
+    if _SCHEMA["version"] != VERSION[0]:
+        from pydantic import create_model
+
+        ctrl = _controller_model()
+        _TABLES["controller"] = ctrl
+        _SCHEMA["case"] = create_model("CaseIn", __base__=CaseIn, controller=(ctrl, ctrl()))
+        _SCHEMA["version"] = VERSION[0]
+    return _SCHEMA["case"]
 
 # --- reading -------------------------------------------------------------------------------------
 
@@ -342,6 +356,7 @@ def set_path(raw: dict, path: str, value: Any, source: str, origin: str = "--set
     parts = path.split(".")
     bad = f"{source}: {origin} {path}"
     head = parts[0]
+    _case_model()
     if head in _TABLES and len(parts) == 2:
         fields = _model_fields(_TABLES[head])
         if parts[1] not in fields:
@@ -424,28 +439,21 @@ def _first_error(e: ValidationError, raw: dict, source: str) -> InputError:
     return InputError(f"{source}: {path} = {val!r}: {msg[0].lower() + msg[1:]}")
 
 
-_SYM = re.compile(
-    r"^\s*(?:(?P<f>[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*\*?\s*)?"
-    r"(?P<s>V\*|V_star|V_max|V_min|V_n|D)\s*$"
-)
-
-
-def _resolve(value, symbols: dict[str, float], source: str, path: str) -> float:
+def _resolve(value, band: Band, source: str, path: str) -> float:
     if isinstance(value, bool):
         raise InputError(f"{source}: {path} = {value!r}: must be a number")
     if isinstance(value, int | float):
         return float(value)
-    m = _SYM.match(str(value))
-    if not m:
+    v = resolve_symbolic(str(value), band) if band is not None else None
+    if v is None:
         raise InputError(
             f"{source}: {path} = {value!r}: must be a number or '<factor> <symbol>' with symbol "
             "one of V*, V_max, V_min, V_n, D"
         )
-    sym = "V*" if m["s"] == "V_star" else m["s"]
-    return (float(m["f"]) if m["f"] else 1.0) * symbols[sym]
+    return v
 
 
-def _per_dg(value, n: int, symbols, source: str, path: str) -> np.ndarray:
+def _per_dg(value, n: int, symbols: Band | None, source: str, path: str) -> np.ndarray:
     if isinstance(value, list):
         if len(value) != n:
             raise InputError(
@@ -525,7 +533,7 @@ def _build_case(raw: dict, source: str = "<case>", variant: str | None = None,
         raise InputTypeError(f"{source}: overrides = {overrides!r}: must be a dict of dotted path "
                              "-> value")
     try:
-        base = CaseIn.model_validate(raw)
+        base = _case_model().model_validate(raw)
     except ValidationError as e:
         raise _first_error(e, raw, source) from None
     if check_variants:
@@ -555,7 +563,7 @@ def _build_case(raw: dict, source: str = "<case>", variant: str | None = None,
     for path, val in (overrides or {}).items():
         set_path(raw, path, val, source)
     try:
-        cin = CaseIn.model_validate(raw)
+        cin = _case_model().model_validate(raw)
     except ValidationError as e:
         raise _first_error(e, raw, source) from None
 
@@ -719,7 +727,7 @@ def _build_converter(c: CaseIn, dgs: list[str], source: str) -> Converter:
         if raw is None:
             vals[name] = np.full(n, -np.inf if name == "d_min" else np.inf)
             continue
-        arr = _per_dg(raw, n, {}, source, path)
+        arr = _per_dg(raw, n, None, source, path)
         ok = np.array([p.check(x) for x in arr])
         bad = raw if not isinstance(raw, list) else raw[int(np.argmin(ok))]
         _require(ok, source, path, bad, f"must be in {p.bounds_text} {p.unit}".rstrip())
@@ -781,50 +789,43 @@ def _build_links(comm: CommIn, dgs: list[str], source: str):
 
 
 def _build_controller(c: CaseIn, net: Network, source: str) -> Controller:
-    """Resolve every registry parameter (symbols, per-DG lists), check its bounds and rules."""
+    """Resolve every registry parameter (symbols, per-DG lists, derived defaults), check its bounds
+    and each controller's rules between its parameters (:meth:`ControllerType.check`)."""
     ci = c.controller
     n = net.n_dg
     mu = ci.mu
     _require(0 < mu < 1, source, "controller.mu", mu, "must be in (0, 1)")
     band = Band(net.V_n, mu)
-    sym, D = band.symbols(), band.D
     types = _controller_types(getattr(ci, TYPE_FIELD), net, source)
     vals: dict[str, Any] = {"mu": mu}
     for name, p in PARAMS.items():
-        if name in ("mu", "v_tol"):
+        if name == "mu":
             continue
         raw = getattr(ci, name)
         path = f"controller.{name}"
+        if raw is None:
+            raw = p.default_for(band)
         if p.per_dg:
-            arr = _per_dg(raw, n, sym, source, path)
-            ok = np.array([p.check(x) for x in arr])
+            arr = _per_dg(raw, n, band, source, path)
+            ok = np.array([p.check(x, band) for x in arr])
             bad = raw if not isinstance(raw, list) else raw[int(np.argmin(ok))]
-            _require(ok, source, path, bad, f"must be in {p.bounds_text}")
+            _require(ok, source, path, bad, f"must be in {p.bounds_for(band)}")
             vals[name] = arr
         else:
-            v = _resolve(raw, sym, source, path)
-            _require(math.isfinite(v) and p.check(v), source, path, raw,
-                     f"must be in {p.bounds_text}")
+            v = _resolve(raw, band, source, path)
+            _require(math.isfinite(v) and p.check(v, band), source, path, raw,
+                     f"must be in {p.bounds_for(band)}")
             vals[name] = v
-    nested = np.array([t == "nested" for t in types])
-    s = vals["D1"] + vals["D2"]
-    bad = nested & ~np.isclose(s, D, rtol=1e-9, atol=1e-12)
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise InputError(
-            f"{source}: controller.D1 + controller.D2 = {float(s[i]):.6g} V (DG {net.dgs[i]}): must "
-            f"equal D = (V_max - V_min)/2 = {D:.6g} V")
-    sec = np.array([t == "secondary" for t in types])
-    if sec.any() and np.ptp(vals["V_ref"][sec]) > 1e-9 * net.V_n:
-        raise InputError(f"{source}: controller.V_ref = {ci.V_ref!r}: the DGs on the "
-                         "secondary control share one average-voltage set-point (with different "
-                         "V_ref their voltage integrators drift apart for ever)")
-    v_tol = 0.1 * net.V_n / 48.0 if ci.v_tol is None else _resolve(ci.v_tol, sym, source,
-                                                                    "controller.v_tol")
-    _require(0 < v_tol < D and math.isfinite(v_tol), source, "controller.v_tol", ci.v_tol,
-             f"must be in (0, D = {D:g} V)")
-    vals["v_tol"] = v_tol
+    for t, idx in _groups(types).items():
+        why = CONTROLLERS[t].check(vals, idx, band, net.dgs)
+        if why is not None:
+            raise InputError(f"{source}: {why}")
     return make_controller(net.V_n, types, vals)
+
+
+def _groups(types: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """Controller name -> indices of its DGs."""
+    return {t: np.flatnonzero([x == t for x in types]) for t in dict.fromkeys(types)}
 
 
 def _controller_types(raw, net: Network, source: str) -> tuple[str, ...]:

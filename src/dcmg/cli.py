@@ -251,6 +251,31 @@ def cases_cmd():
         click.echo(f"{name:10s} {desc}")
 
 
+@cli.command("controllers")
+@click.option("--plugin", multiple=True, metavar="FILE.py", is_eager=True, expose_value=False,
+              callback=lambda c, p, v: _load_plugins(c, p, v),
+              help="A Python file defining controllers of your own; repeatable.")
+@click.option("--markdown", is_flag=True, help="The docs' tables (Markdown) instead of text.")
+@_guard
+def controllers_cmd(markdown):
+    """List the controllers (shipped and from --plugin files): states, parameters and source.
+
+    The parameter table is the one docs/case-file.md shows, generated from the registry, so a
+    plug-in's parameters are documented the same way: `dcmg controllers --plugin FILE.py
+    --markdown`."""
+    from .controllers.registry import CONTROLLERS, controllers_table, markdown_table
+
+    if markdown:
+        click.echo(controllers_table() + "\n\n" + markdown_table())
+        return
+    for c in CONTROLLERS.values():
+        states = ", ".join(f"{st.name} [{st.unit}]" for st in c.states) or "none"
+        params = ", ".join(p.name for p in c.params) or "none"
+        click.echo(f"{c.name}: {c.title}\n  states: {states}\n  parameters: {params}\n"
+                   f"  communicates: {'yes' if c.communicates else 'no'}; certificate: "
+                   f"{'applies' if not c.certificate else 'not applicable'}\n  after: {c.source}")
+
+
 @cli.command("simulate")
 @click.argument("case")
 @click.option("--scheme", "-s", default=None, help="Variant of the case (paper4: 1..5, pi).")
@@ -1279,6 +1304,31 @@ class _RichBar:
 
 def _progress_bar(total):
     return _RichBar(total) if sys.stderr.isatty() else _NoBar()
+
+
+class _PluginError(click.ClickException):
+    exit_code = EXIT_INPUT
+
+
+def _load_plugins(ctx, param, values):
+    """``--plugin FILE.py``: register the file's controllers before anything else is read."""
+    from .plugins import load_plugin
+
+    for v in values or ():
+        try:
+            load_plugin(v)
+        except InputError as e:
+            raise _PluginError(str(e)) from None
+
+
+PLUGIN_HELP = ("A Python file defining controllers of your own (docs/controllers.md, Writing a "
+               "controller): they become controller types like the shipped ones. Repeatable.")
+
+for _cmd in cli.commands.values():      # every command that reads a case, and study
+    if _cmd.name == "study" or any(p.name == "sets" for p in _cmd.params):
+        _cmd.params.insert(1, click.Option(["--plugin"], multiple=True, metavar="FILE.py",
+                                           is_eager=True, expose_value=False,
+                                           callback=_load_plugins, help=PLUGIN_HELP))
 
 
 def main(argv=None):

@@ -11,22 +11,9 @@ import re
 import sys
 from pathlib import Path
 
-from .controllers import CONTROLLERS
-from .controllers.registry import markdown_table
+from .controllers.registry import controllers_table, markdown_table
 
 DOCS = Path(__file__).resolve().parents[2] / "docs"
-
-
-def controllers_table() -> str:
-    """One row per shipped controller: name, states, communication, certificate, source."""
-    rows = ["| `type` | what | states (slots 1-3) | communicates | certificate | equations after |",
-            "|---|---|---|---|---|---|"]
-    for c in CONTROLLERS.values():
-        states = ", ".join(f"`{s}`" for s in c.slots) or "none"
-        cert = "applies" if not c.certificate else "not applicable"
-        rows.append(f"| `{c.name}` | {c.title} | {states} | {'yes' if c.communicates else 'no'} | "
-                    f"{cert} | {c.source} |")
-    return "\n".join(rows)
 
 
 def converter_table() -> str:
@@ -84,7 +71,8 @@ def study_metrics_table() -> str:
     return "\n".join(rows)
 
 
-BLOCKS = {"controller-parameters": markdown_table, "controllers": controllers_table,
+BLOCKS = {"controller-parameters": lambda: markdown_table(shipped=True),
+          "controllers": lambda: controllers_table(shipped=True),
           "converter-parameters": converter_table, "study-analyses": study_analyses_table,
           "study-metrics": study_metrics_table}
 _RE = re.compile(r"(<!-- BEGIN generated:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- END generated:"

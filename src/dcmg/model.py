@@ -39,6 +39,7 @@ from . import control as ctl
 from . import kernels as K
 from .controllers import CONTROLLERS, Assembly, Controller
 from .converter import STATES
+from .errors import ModelError
 from .loads import W_P
 from .network import Network
 from .operating import Operating
@@ -139,8 +140,50 @@ class Layout:
 
 def slot_name(ctrl: Controller, i: int, q: int) -> str:
     """Name of controller slot ``q`` (0, 1, 2) of DG ``i``: its controller's, or ``x<q+1>``."""
-    slots = CONTROLLERS[ctrl.types[i]].slots
-    return slots[q] if q < len(slots) else f"x{q + 1}"
+    names = CONTROLLERS[ctrl.types[i]].state_names
+    return names[q] if q < len(names) else f"x{q + 1}"
+
+
+def state_offsets(ct, offsets: dict[str, int]) -> dict[str, int]:
+    """``offsets`` with the offsets of controller ``ct``'s named states (its slots, in order) and
+    the channel that carries each to the neighbours (:data:`dcmg.links.CHANNELS`)."""
+    out = dict(offsets)
+    for q, st in enumerate(ct.states):
+        out[st.name] = offsets[BLOCKS[3 + q]]
+    return out
+
+
+def assembled(ct, asm: Assembly, n: int):
+    """``ct.assemble(asm)``; for a registered (plug-in) controller, its terms are checked: index
+    arrays within the state vector and the DGs, values finite, one line naming the controller
+    (:class:`~dcmg.errors.ModelError`) when not. The shipped controllers are trusted (their
+    tests check them) and pay nothing."""
+    from .controllers.registry import SHIPPED
+
+    if any(ct is c for c in SHIPPED):
+        return ct.assemble(asm)
+    where = f"controller {ct.name!r}"
+    try:
+        part = ct.assemble(asm)
+    except Exception as e:
+        raise ModelError(f"{where}: assemble raised {type(e).__name__}: {e}") from None
+    n_dg = asm.active.size
+    for what, terms, lims in (("A", part.A, (n, n)), ("U", part.U, (n_dg, n)),
+                              ("c", part.c, (n,)), ("u0", part.u0, (n_dg,))):
+        for k, t in enumerate(terms):
+            try:
+                idx = [np.asarray(a) for a in t[:-1]]
+                val = np.broadcast_to(np.asarray(t[-1], float), idx[0].shape)
+                ok = (len(idx) == len(lims) and all(
+                    a.shape == idx[0].shape and a.dtype.kind in "iu"
+                    and ((a >= 0) & (a < m)).all() for a, m in zip(idx, lims, strict=True))
+                    and np.isfinite(val).all())
+            except (TypeError, ValueError, IndexError) as e:
+                raise ModelError(f"{where}: Part.{what}[{k}]: {e}") from None
+            if not ok:
+                raise ModelError(f"{where}: Part.{what}[{k}]: index arrays of one shape within "
+                                 f"{lims} and finite values are required")
+    return part
 
 
 class Model:
@@ -200,7 +243,8 @@ class Model:
             u0[:] = 0.0
             for name, idx in ctrl.groups.items():
                 ct = CONTROLLERS[name]
-                asm = Assembly(net, ctrl, op, o, idx, active, self.Lam)
+                asm = Assembly(net, ctrl, op, state_offsets(ct, o), idx, active, self.Lam,
+                               channels={st.name: BLOCKS[3 + q] for q, st in enumerate(ct.states)})
                 if ct.communicates:       # the links between two of its own DGs
                     mine = np.zeros(net.n_dg, bool)
                     mine[idx] = True
@@ -210,7 +254,7 @@ class Model:
                     asm.lap_i, asm.lap_j, asm.lap_w = net.laplacian_triplets(own)
                     if self.links:
                         asm.rx_base = self._rx_base(asm.lap_i, asm.lap_j)
-                part = ct.assemble(asm)
+                part = assembled(ct, asm, lay.n)
                 T += part.A
                 U += part.U
                 for r, v in part.c:
@@ -431,7 +475,7 @@ class Model:
         h[lay.I_G] = ~op.dg_on
         h[lay.I_E] = ~op.line_on
         h[lay.V_N] = ~op.bus_on
-        used = np.array([len(CONTROLLERS[t].slots) for t in self.ctrl.types])
+        used = np.array([len(CONTROLLERS[t].states) for t in self.ctrl.types])
         for q, s in enumerate((lay.v, lay.lam, lay.zeta)):
             h[s] = ~self.active | (used <= q)
         if lay.n_cv:                    # a disconnected DG's converter is off

@@ -313,7 +313,7 @@ class ScaledSystem:
         slots = (lay.v.start, lay.lam.start, lay.zeta.start)
         for name, idx in c.groups.items():
             r, k = CONTROLLERS[name].row_scale(c, idx, net)
-            for q in range(3):
+            for q in range(len(CONTROLLERS[name].states)):
                 row[slots[q] + idx] = r[q]
                 col[slots[q] + idx] = k[q]
         self.row, self.col = row[free], col[free]
@@ -398,7 +398,7 @@ def _initial_guess(model: Model) -> np.ndarray:
     slots = (lay.v, lay.lam, lay.zeta)
     for name, idx in c.groups.items():
         x = CONTROLLERS[name].initial_states(c, idx, s)
-        for q in range(3):
+        for q in range(len(CONTROLLERS[name].states)):
             y[slots[q].start + idx] = np.where(on[idx], x[q], 0.0)
     return model.converter_steady(y)
 

@@ -1,23 +1,19 @@
 """Controllers as plug-ins (docs/controllers.md).
 
-:data:`CONTROLLERS` maps each name of ``controller.type`` to its :class:`ControllerType`; the model
-(:mod:`dcmg.model`) composes the network with one controller per DG. The parameters are declared
-once in :mod:`dcmg.controllers.registry`.
+Each controller is one module declaring its parameters, states and equations
+(:mod:`dcmg.controllers.base`); :data:`CONTROLLERS` maps each name of ``controller.type`` to its
+:class:`ControllerType`, and :func:`register_controller` adds a user's own. The model
+(:mod:`dcmg.model`) composes the network with one controller per DG.
 """
 
 from __future__ import annotations
 
-from .base import Assembly, ControllerType, Part
-from .droop import Droop
-from .nested import Nested, Predecessor, current_set_point, integration_error
-from .registry import CONTROLLER_NAMES, PARAMS, Band, Param
-from .secondary import Secondary
+from .base import Assembly, ControllerType, Part, State
+from .nested import current_set_point, integration_error
+from .params import Band, Param
+from .registry import CONTROLLERS, PARAMS, register_controller
 from .settings import Controller, make_controller
 
-CONTROLLERS: dict[str, ControllerType] = {c.name: c for c in (Nested(), Predecessor(), Droop(),
-                                                               Secondary())}
-assert tuple(CONTROLLERS) == CONTROLLER_NAMES
-
-__all__ = ["CONTROLLERS", "CONTROLLER_NAMES", "PARAMS", "Assembly", "Band", "Controller",
-           "ControllerType", "Param", "Part", "current_set_point", "integration_error",
-           "make_controller"]
+__all__ = ["CONTROLLERS", "PARAMS", "Assembly", "Band", "Controller", "ControllerType", "Param",
+           "Part", "State", "current_set_point", "integration_error", "make_controller",
+           "register_controller"]

@@ -1,9 +1,18 @@
-"""The controller interface and the assembly context the model hands to each controller.
+"""The controller protocol: what one controller module declares, and the assembly context the
+model hands to it.
 
-A controller acts on the DGs assigned to it. Each DG has three controller-state slots in the state
-vector (``x1, x2, x3``, the blocks named ``v``, ``lambda``, ``zeta`` after the paper's controller); a
-controller names the slots it uses and leaves the others held at zero. It contributes to the closed
-loop in two parts:
+A controller is one module with one :class:`ControllerType` subclass that declares, together:
+
+- its parameters (:attr:`ControllerType.params`, :class:`~dcmg.controllers.params.Param` entries
+  with symbol, unit, default, bounds, per DG or global, and doc) and the rules between them
+  (:meth:`ControllerType.check`);
+- its named states (:attr:`ControllerType.states`, :class:`State` entries with unit and tolerance
+  group), which the model lays out for its DGs; the controller addresses them by name
+  (``asm.offsets["xi"]``) and reads its neighbours' copies by name (:meth:`Assembly.recv`);
+- its equations: the constant terms (below), the conserved sums of its states
+  (:meth:`ControllerType.invariants`), the scales and the starting guess of the steady-state solve.
+
+The controller contributes to the closed loop in two parts:
 
 - a constant (linear) part, returned by :meth:`ControllerType.assemble` as sparse triplets: the rows
   of its own states (``A`` entries and constants) and the linear part of the converter set-point
@@ -13,7 +22,8 @@ loop in two parts:
   analytic derivatives, selected per DG.
 
 A new linear controller is a subclass implementing :meth:`assemble` (and :meth:`initial_states` /
-:meth:`invariants` when it has integrators with conserved sums); a nonlinear one also needs a kernel.
+:meth:`invariants` when it has integrators with conserved sums), registered with
+:func:`dcmg.register_controller` (docs/controllers.md, Writing a controller).
 """
 
 from __future__ import annotations
@@ -22,6 +32,34 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from .params import Band, Param
+
+#: the tolerance groups a state may join (``atol={"A": ..., "V": ..., "ctrl": ...}``)
+STATE_GROUPS = ("A", "V", "ctrl")
+
+
+@dataclass(frozen=True)
+class State:
+    """One named state of a controller, one entry per DG on that controller.
+
+    Attributes
+    ----------
+    name : str
+        Its name: the block of the state vector (``lambda``), the state names (``lambda[DG1]``),
+        the key of per-group tolerances and of results.
+    unit : str
+        SI unit of the state (``"V"``, ``"V s"``; ``"p.u."`` for per-unit currents).
+    doc : str
+        What it is.
+    group : str
+        Its absolute-tolerance group (:data:`STATE_GROUPS`).
+    """
+
+    name: str
+    unit: str
+    doc: str
+    group: str = "ctrl"
 
 
 @dataclass
@@ -43,23 +81,21 @@ class Assembly:
     #: receiver copies (dcmg.links): the rx block's offset and, per Laplacian entry, the column
     #: offset of its directed link's copies (-1: read the sender's own state)
     rx_base: np.ndarray | None = None
+    #: the channel (:data:`dcmg.links.CHANNELS`) that carries each of the controller's states
+    channels: dict = field(default_factory=dict)
 
     def recv(self, channel: str, cols: np.ndarray) -> np.ndarray:
-        """The columns the receivers ``lap_i`` read for the senders' ``channel`` (one of
-        :data:`dcmg.links.CHANNELS`), given the senders' own state columns ``cols`` (aligned with
-        the Laplacian entries): the sender's state over an ideal link and on the diagonal, the
-        receiver's copy over a sampled or delayed link."""
+        """The columns the receivers ``lap_i`` read for the senders' ``channel`` (one of the
+        controller's states, ``I_G`` or ``V_bus``), given the senders' own state columns ``cols``
+        (aligned with the Laplacian entries): the sender's state over an ideal link and on the
+        diagonal, the receiver's copy over a sampled or delayed link."""
         from ..links import CHANNELS
 
         cols = np.asarray(cols)
         if self.rx_base is None:
             return cols
-        return np.where(self.rx_base >= 0, self.rx_base + CHANNELS.index(channel), cols)
-
-    @property
-    def slots(self) -> tuple[int, int, int]:
-        o = self.offsets
-        return o["v"], o["lambda"], o["zeta"]
+        ch = CHANNELS.index(self.channels.get(channel, channel))
+        return np.where(self.rx_base >= 0, self.rx_base + ch, cols)
 
 
 @dataclass
@@ -80,12 +116,18 @@ class ControllerType(ABC):
     ----------------
     name, title, source : str
         Registry name, one-line title and the publication its equations follow.
-    slots : tuple of str
-        Names of the state slots it uses (x1, x2, x3 in order); unused slots are held at zero.
+    params : tuple of Param
+        The parameters it reads, in the order of the docs. A parameter another controller declares
+        too is the same :class:`Param` object (droop's ``V_ref`` in the secondary control).
+    states : tuple of State
+        Its named states, per DG.
     communicates : bool
         Whether it uses the communication graph (its own DGs' subgraph must be connected).
     nested_kernel : bool
-        Whether its nonlinear terms run in the nested-family kernel.
+        Whether its nonlinear terms run in the nested-family kernel (the paper's controller and
+        its predecessor only).
+    saturates : bool
+        Nested family: lambda enters through sigma (the paper's controller) or directly.
     fixed : dict
         Parameters this controller fixes (value or band symbol), whatever the case file says.
     certificate : str
@@ -95,26 +137,39 @@ class ControllerType(ABC):
     name = ""
     title = ""
     source = ""
-    slots: tuple[str, ...] = ()
+    params: tuple[Param, ...] = ()
+    states: tuple[State, ...] = ()
     communicates = False
     nested_kernel = False
+    saturates = False
     fixed: dict = {}
     certificate = "the paper's certificate is for its nested controller only"
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return tuple(s.name for s in self.states)
 
     @abstractmethod
     def assemble(self, asm: Assembly) -> Part:
         """The constant part of this controller's equations for the DGs ``asm.idx``."""
 
+    def check(self, values: dict, idx: np.ndarray, band: Band, dgs: list[str]) -> str | None:
+        """Rules between parameters beyond their bounds, for the DGs ``idx`` on this controller
+        (``values``: every parameter resolved, SI; ``dgs``: the DG names): None when they hold,
+        else the message ``field = value: rule`` (the case file's name is put in front)."""
+        return None
+
     def row_scale(self, ctrl, idx: np.ndarray, net) -> tuple[np.ndarray, np.ndarray]:
-        """Per-slot ``(row, column)`` scales of the steady-state solve, shape (3, len(idx)):
-        rows turn a state derivative into a p.u. residual, columns are the states' p.u. bases."""
-        ones = np.ones((3, idx.size))
+        """Per-state ``(row, column)`` scales of the steady-state solve, shape
+        (len(states), len(idx)): rows turn a state derivative into a p.u. residual, columns are
+        the states' p.u. bases."""
+        ones = np.ones((len(self.states), idx.size))
         return ones, ones * net.V_n
 
     def initial_states(self, ctrl, idx: np.ndarray, share: float) -> np.ndarray:
-        """Starting guess (3, len(idx)) of the slots for the steady-state solve, given the load's
-        share of the ratings ``share`` [p.u.] under ``u = V*``."""
-        return np.zeros((3, idx.size))
+        """Starting guess (len(states), len(idx)) of the states for the steady-state solve, given
+        the load's share of the ratings ``share`` [p.u.] under ``u = V*``."""
+        return np.zeros((len(self.states), idx.size))
 
     def invariants(self, asm: Assembly) -> list[tuple[int, np.ndarray, np.ndarray]]:
         """Conserved linear sums of this controller's states over its connected DGs: a list of

@@ -23,7 +23,39 @@ from __future__ import annotations
 import numpy as np
 
 from .. import control as ctl
-from .base import Assembly, ControllerType, Part
+from .base import Assembly, ControllerType, Part, State
+from .params import Band, Param
+
+#: the parameters of the nested family (the paper's controller and its predecessor)
+V_TOL = Param("v_tol", r"v_\mathrm{tol}", "V", None, 0.0, 1e7, False,
+              "saturation tolerance of the leakage knees v_pos, v_neg", lo_open=True,
+              symbolic=True, rule="in (0, D); default 0.1 V x V_n / 48 V",
+              derive=lambda band: 0.1 * band.V_n / 48.0, hi_symbol="D")
+PHI = Param("phi", r"\varphi", "", 1.0, 1e-6, 1e3, True,
+            "current set-point range, sigma in [1 - phi, 1 + phi] p.u. (K_I = 1, D_I = phi)")
+TAU = Param("tau", r"\tau", "s", 1.0, 1e-9, 1e7, True, "inner integrator time constant")
+TAU_P = Param("tau_p", r"\tau_p", "s", 10.0, 1e-9, 1e7, True,
+              "primal (lambda) communication time constant")
+TAU_D = Param("tau_d", r"\tau_d", "s", 10.0, 1e-9, 1e7, True,
+              "dual (zeta) communication time constant")
+K_V = Param("K_v", r"K_v", "V", "V*", 1e-9, 1e9, True, "integrator gain", symbolic=True)
+K = Param("k", "k", "", 10.0, 1e-9, 1e9, False, "consensus gain on lambda")
+B = Param("b", "b", "", 5.0, 1e-6, 1e6, False, "steepness of the leakage rho(v)")
+ALPHA = Param("alpha", r"\alpha", "", "V_max", 0.0, 1e9, True, "leakage coefficient of rho(v)",
+              symbolic=True)
+K_P = Param("k_p", r"k_p", "", 0.0, 0.0, 1e9, True, "proportional gain of omega2")
+D1 = Param("D1", r"\Delta_1", "V", "D", 0.0, 1e9, True, "weight of omega1", lo_open=True,
+           symbolic=True, rule="D1 + D2 = D")
+D2 = Param("D2", r"\Delta_2", "V", 0.0, 0.0, 1e9, True, "weight of omega2", symbolic=True,
+           rule="D1 + D2 = D")
+B_V = Param("B_v", r"B_v", "", 0.0, 0.0, 1e9, True, "constant leakage on v")
+B_ZETA = Param("B_zeta", r"B_\zeta", "", 0.0, 0.0, 1e9, True, "constant leakage on zeta")
+B_LAMBDA = Param("B_lambda", r"B_\lambda", "", 0.0, 0.0, 1e9, True,
+                 "virtual leakage on lambda (towards lambda*)")
+
+STATES = (State("v", "V", "the integrator of the inner voltage loop (omega1's argument)"),
+          State("lambda", "p.u.", "the primal consensus state (the current set-point's argument)"),
+          State("zeta", "p.u.", "the dual consensus state"))
 
 
 def current_set_point(ctrl, lam: np.ndarray) -> np.ndarray:
@@ -45,10 +77,21 @@ class Nested(ControllerType):
     title = "the paper's nested nonlinear controller (PI variant with k_p, D2 > 0)"
     source = ("the paper, eq. (Control-Layer): decentralized integral loop with tanh containment "
               "and anti-windup leakage, distributed consensus on lambda and zeta")
-    slots = ("v", "lambda", "zeta")
+    params = (V_TOL, PHI, TAU, TAU_P, TAU_D, K_V, K, B, ALPHA, K_P, D1, D2, B_V, B_ZETA, B_LAMBDA)
+    states = STATES
     communicates = True
     nested_kernel = True
+    saturates = True
     certificate = ""
+
+    def check(self, values, idx, band: Band, dgs):
+        s = values["D1"][idx] + values["D2"][idx]
+        bad = ~np.isclose(s, band.D, rtol=1e-9, atol=1e-12)
+        if bad.any():
+            i = int(idx[np.flatnonzero(bad)[0]])
+            return (f"controller.D1 + controller.D2 = {float(s[np.flatnonzero(bad)[0]]):.6g} V "
+                    f"(DG {dgs[i]}): must equal D = (V_max - V_min)/2 = {band.D:.6g} V")
+        return None
 
     def assemble(self, asm: Assembly) -> Part:
         c, idx, o = asm.ctrl, asm.idx, asm.offsets
@@ -100,7 +143,12 @@ class Predecessor(Nested):
     source = ("the controller the paper modifies (its Section I lists the modifications: sigma "
               "saturation of lambda in the inner loop and the primal dynamics, omega2, the "
               "constant leakages)")
+    params = (V_TOL, TAU, TAU_P, TAU_D, K_V, K, B, ALPHA)
+    saturates = False
     fixed = {"D1": "D", "D2": 0.0, "k_p": 0.0, "B_v": 0.0, "B_zeta": 0.0, "B_lambda": 0.0}
+
+    def check(self, values, idx, band, dgs):
+        return None
     certificate = ("the certificate's proof (Theorem 2, Assumption 4 on M = sigma - Lambda h) "
                    "rests on the paper's modifications, which the predecessor lacks")
 

@@ -18,7 +18,7 @@ start at rest, so at steady state every ``v_hat_i`` equals the average of the ``
 weighted) average DG voltage equals ``V_ref`` and the currents are shared in proportion to the
 ratings; the individual voltages are not bounded (the paper's argument against this scheme).
 
-States: ``eta`` (slot 1) [V], ``xi_v`` (slot 2) [V s], ``xi_i`` (slot 3) [p.u. s]. All terms are
+States: ``eta`` [V], ``xi_v`` [V s], ``xi_i`` [p.u. s]. All terms are
 linear, so the whole controller is constant entries of the model's Jacobian.
 """
 
@@ -26,7 +26,23 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Assembly, ControllerType, Part
+from .base import Assembly, ControllerType, Part, State
+from .droop import M_D, V_REF
+from .params import Param
+
+TAU_O = Param("tau_o", r"\tau_o", "s", 0.02, 1e-9, 1e7, True,
+              "time constant of the average-voltage observer")
+KP_V = Param("kp_v", r"k_{PV}", "", 0.0, 0.0, 1e9, True,
+             "proportional gain of the voltage regulator (V per V of average-voltage error)")
+KI_V = Param("ki_v", r"k_{IV}", "1/s", 2.0, 0.0, 1e9, True,
+             "integral gain of the voltage regulator (V/s per V of average-voltage error)",
+             lo_open=True)
+KP_I = Param("kp_i", r"k_{PI}", "V", 0.0, 0.0, 1e9, True,
+             "proportional gain of the current regulator (V per p.u. of sharing error)",
+             symbolic=True)
+KI_I = Param("ki_i", r"k_{II}", "V/s", "2 D", 0.0, 1e9, True,
+             "integral gain of the current regulator (V/s per p.u. of sharing error)",
+             symbolic=True, lo_open=True)
 
 
 class Secondary(ControllerType):
@@ -34,14 +50,17 @@ class Secondary(ControllerType):
     title = "droop with distributed secondary control (average voltage, proportional sharing)"
     source = ("Nasirian, Moayedi, Davoudi, Lewis, 'Distributed cooperative control of DC "
               "microgrids', IEEE Trans. Power Electron. 30(4):2288-2303, 2015")
-    slots = ("eta", "xi_v", "xi_i")
+    params = (V_REF, M_D, TAU_O, KP_V, KI_V, KP_I, KI_I)
+    states = (State("eta", "V", "the average-voltage observer's correction"),
+              State("xi_v", "V s", "the voltage regulator's integral"),
+              State("xi_i", "p.u. s", "the current regulator's integral"))
     communicates = True
     certificate = ("the paper's certificate is for its nested controller: the secondary control "
                    "has no sigma saturation and no time-scale separation of its nested loops")
 
     def assemble(self, asm: Assembly) -> Part:
         c, idx, o, net = asm.ctrl, asm.idx, asm.offsets, asm.net
-        oI, oV, o1, o2, o3 = o["I_G"], o["V_N"], o["v"], o["lambda"], o["zeta"]
+        oI, oV, o1, o2, o3 = o["I_G"], o["V_N"], o["eta"], o["xi_v"], o["xi_i"]
         on = asm.active[idx].astype(float)
         n = asm.active.size
         act = asm.active.astype(float)
@@ -54,7 +73,7 @@ class Secondary(ControllerType):
         part = Part()
         part.A = [
             (o1 + li, asm.recv("V_bus", oV + gb[lj]), -ito[li] * lw),  # tau_o deta = -Lap v_hat
-            (o1 + li, asm.recv("v", o1 + lj), -ito[li] * lw),          #   (V and eta parts)
+            (o1 + li, asm.recv("eta", o1 + lj), -ito[li] * lw),        #   (V and eta parts)
             (o2 + idx, oV + gb[idx], -on),              # dxi_v = V_ref - V - eta
             (o2 + idx, o1 + idx, -on),
             (o3 + li, asm.recv("I_G", oI + lj), -act[li] * lw * asm.Lam[lj]),  # dxi_i = z
@@ -71,6 +90,13 @@ class Secondary(ControllerType):
         ]
         part.u0 = [(idx, m * c.V_ref[idx] * (1.0 + kp_v[idx]) + (1 - m) * c.V_star)]
         return part
+
+    def check(self, values, idx, band, dgs):
+        if np.ptp(values["V_ref"][idx]) > 1e-9 * band.V_n:
+            return (f"controller.V_ref = {values['V_ref'][idx].tolist()!r}: the DGs on the "
+                    "secondary control share one average-voltage set-point (with different "
+                    "V_ref their voltage integrators drift apart for ever)")
+        return None
 
     def row_scale(self, ctrl, idx, net):
         Vn = net.V_n
@@ -91,7 +117,7 @@ class Secondary(ControllerType):
         on = asm.idx[asm.active[asm.idx]]
         if on.size == 0:
             return []
-        o1, o2, o3 = asm.slots
+        o1, o2, o3 = (asm.offsets[s] for s in ("eta", "xi_v", "xi_i"))
         li, lj, lw = asm.lap_i, asm.lap_j, asm.lap_w
         out = []
         for k in on:

@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from .registry import NESTED_FAMILY, PARAMS, Band
+from .params import Band
+from .registry import CONTROLLERS, PARAMS
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,7 +80,7 @@ class Controller:
     @cached_property
     def K_I(self) -> np.ndarray:
         """Centre of sigma: 1 p.u. for the nested controller, 0 for the predecessor (sigma = id)."""
-        return np.where(self.mask("predecessor"), 0.0, 1.0)
+        return np.where(self.nested_family & ~self.saturates, 0.0, 1.0)
 
     @cached_property
     def D_I(self) -> np.ndarray:
@@ -88,7 +89,7 @@ class Controller:
     @cached_property
     def saturates(self) -> np.ndarray:
         """Per DG: lambda enters through ``sigma`` (nested) rather than directly (predecessor)."""
-        return self.mask("nested")
+        return np.array([CONTROLLERS[t].saturates for t in self.types], bool)
 
     @cached_property
     def v_pos(self) -> float:
@@ -103,14 +104,17 @@ class Controller:
 
     # --- the fleet ----------------------------------------------------------------------------
     def mask(self, *names: str) -> np.ndarray:
-        """DGs whose controller is one of ``names`` (``"nested_family"``: nested or predecessor)."""
-        want = set(NESTED_FAMILY if names == ("nested_family",) else names)
+        """DGs whose controller is one of ``names`` (``"nested_family"``: the controllers that
+        run in the nested family's kernel)."""
+        if names == ("nested_family",):
+            return self.nested_family
+        want = set(names)
         return np.array([t in want for t in self.types], bool)
 
     @cached_property
     def nested_family(self) -> np.ndarray:
         """DGs on the nested controller or its predecessor (v, lambda, zeta states)."""
-        return self.mask(*NESTED_FAMILY)
+        return np.array([CONTROLLERS[t].nested_kernel for t in self.types], bool)
 
     @cached_property
     def groups(self) -> dict[str, np.ndarray]:
@@ -128,8 +132,6 @@ class Controller:
     def comm_groups(self) -> list[np.ndarray]:
         """Boolean DG masks of the controllers that communicate, one per controller: each uses the
         links of the communication graph between its own DGs, which must stay connected."""
-        from . import CONTROLLERS
-
         return [self.mask(t) for t in self.groups if CONTROLLERS[t].communicates]
 
     def replace(self, **kw) -> Controller:
@@ -154,8 +156,6 @@ def make_controller(V_n: float, types: tuple[str, ...], values: dict[str, Any],
     """Settings with each controller's fixed parameters applied to its DGs (pure).
 
     ``values`` must hold every registry parameter (per-DG ones broadcastable to the DG count)."""
-    from . import CONTROLLERS
-
     n = len(types)
     missing = [k for k in PARAMS if k not in values]
     if missing:

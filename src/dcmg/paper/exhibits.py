@@ -37,13 +37,13 @@ def _f(a) -> str:
 
 def controller_caption(case) -> str:
     """The parameters of the case's controller(s), every registry parameter they read."""
-    from ..controllers.registry import PARAMS
+    from ..controllers.registry import PARAMS, used_by
 
     c = case.controller
     used = {t for t in c.types}
     parts = []
     for p in PARAMS.values():
-        if p.name == "mu" or not used & set(p.used_by):
+        if p.name == "mu" or not used & set(used_by(p.name)):
             continue
         val = getattr(c, p.name)
         parts.append(f"{p.name} = {_f(val) if p.per_dg else f'{val:g}'}"

@@ -43,8 +43,11 @@ def evaluate(task: dict, raw_case: dict, items: list[tuple[int, dict]]) -> list[
     import numpy as np
 
     from ..casefile import build_case
+    from ..plugins import load_plugin_source
     from .analyses import run_analysis
 
+    for origin, text in task.get("plugins", ()):    # a worker process of its own: register them
+        load_plugin_source(text, origin)
     worker = f"{socket.gethostname()}:{os.getpid()}"
     rows = []
     for pid, values in items:
@@ -77,7 +80,8 @@ def task_of(study: Study, param_kinds: dict) -> dict:
     return {"kind": study.kind, "options": study.options, "set": dict(study.spec.set),
             "scheme": study.spec.study.scheme, "case_source": study.case_source,
             "params": study.params, "param_kinds": param_kinds, "metrics": study.metrics,
-            "metric_kinds": {k: types[k] for k in study.metrics}}
+            "metric_kinds": {k: types[k] for k in study.metrics},
+            "plugins": [list(p) for p in study.plugins]}
 
 
 def _info(study: Study, param_kinds: dict) -> dict:
