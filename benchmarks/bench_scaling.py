@@ -57,7 +57,7 @@ N, who, want_ref = int(sys.argv[1]), sys.argv[2], sys.argv[3] == "1"
 stress = {"loading": 1.6, "dg_ratio": 1.0} if sys.argv[5] == "stressed" else {}
 case = build_case(generate(N, max(1, N // 10), seed=0, **stress), f"synthetic{N}")
 t_eval = np.linspace(0, 10, 101)
-lay = Layout.of(case.network)
+lay = Layout.of(case.network, case.controller)
 if who == "cvode":
     from _common import run_cvode
     run_cvode(case, t_eval[:1], t_end=1.5, linsolver="sparse")

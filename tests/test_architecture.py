@@ -48,3 +48,92 @@ def test_no_private_attribute_of_a_model_is_read_outside_its_module():
             for k, line in enumerate(f.read_text(encoding="utf-8").splitlines(), 1)
             if pattern.search(line)]
     assert not hits, hits
+
+
+# --- layers (docs/architecture.md) -------------------------------------------------------------
+
+#: each module's layer, lowest first; a module may import only from its own layer or below
+LAYERS = {
+    "foundation": ("errors", "arguments", "numba_cache", "metrics", "threads"),
+    "numerics": ("sparselu", "integrate"),
+    "components": ("control", "loads", "converter", "links", "controllers"),
+    "model": ("network", "operating", "events", "case", "kernels", "model"),
+    "steady": ("steady", "analysis.quasi_steady"),
+    "analyses": ("simulate", "results", "analysis"),
+    "edges": ("casefile", "casewriter", "cases", "importers", "generate", "io", "plotting",
+              "plugins", "docgen", "studies", "paper", "reproduce", "cli", ""),
+}
+#: imports that break the layering today, each to be removed by issue 25's later steps (the list
+#: may only shrink: a new violation fails, and so does an entry that no longer occurs)
+KNOWN = {
+    ("integrate", "model"), ("integrate", "kernels"), ("integrate", "controllers"),
+    ("integrate", "links"), ("results", "io"), ("results", "plotting"),
+}
+#: the import circles today (strongly connected modules, module-level and lazy imports alike):
+#: results.py holds the result classes of these analyses, which build them (issue 25 moves each
+#: result to its analysis); to be removed the same way as KNOWN
+KNOWN_CIRCLES = {
+    frozenset({"results", "simulate", "analysis.certificate", "analysis.compare",
+               "analysis.equilibrium"}),
+}
+
+
+def _layer(mod: str) -> int:
+    best, rank = -1, None
+    for k, (_, prefixes) in enumerate(LAYERS.items()):
+        for p in prefixes:
+            if (mod == p or mod.startswith(p + ".") or p == "") and len(p) > best:
+                best, rank = len(p), k
+    return rank
+
+
+def _imports() -> dict[str, set[str]]:
+    """Module (relative to dcmg, "" for the package) -> the dcmg modules it imports."""
+    out = {}
+    for f in sorted(SRC.rglob("*.py")):
+        rel = f.relative_to(SRC).with_suffix("")
+        parts = list(rel.parts)
+        is_pkg = parts[-1] == "__init__"
+        if is_pkg:
+            parts = parts[:-1]
+        mod = ".".join(parts)
+        pkg = parts if is_pkg else parts[:-1]
+        deps = set()
+        for node in ast.walk(ast.parse(f.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and node.level:
+                base = pkg[:len(pkg) - node.level + 1]
+                tgt = ".".join(base + ([node.module] if node.module else []))
+                for a in node.names:
+                    sub = f"{tgt}.{a.name}" if tgt else a.name
+                    is_mod = (SRC / (sub.replace(".", "/") + ".py")).exists() or (
+                        SRC / sub.replace(".", "/")).is_dir()
+                    deps.add(sub if is_mod else tgt)
+            elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("dcmg"):
+                deps.add(node.module.removeprefix("dcmg").lstrip("."))
+        out[mod] = {d for d in deps if d != mod}
+    return out
+
+
+def test_no_module_imports_from_a_higher_layer():
+    found = set()
+    bad = []
+    for mod, deps in _imports().items():
+        for d in deps:
+            if _layer(d) > _layer(mod):
+                key = (mod, d)
+                found.add(key)
+                if key not in KNOWN:
+                    bad.append(f"{mod or 'dcmg'} (layer {_layer(mod)}) imports {d} "
+                               f"(layer {_layer(d)})")
+    assert not bad, bad
+    assert not (KNOWN - found), f"no longer occurring, remove from KNOWN: {KNOWN - found}"
+
+
+def test_no_import_circle_beyond_the_known_ones():
+    import networkx as nx
+
+    g = nx.DiGraph()
+    for mod, deps in _imports().items():
+        g.add_edges_from((mod, d) for d in deps if d)      # the package itself aside
+    circles = {frozenset(c) for c in nx.strongly_connected_components(g) if len(c) > 1}
+    assert circles == KNOWN_CIRCLES, [sorted(c) for c in circles ^ KNOWN_CIRCLES]

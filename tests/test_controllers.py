@@ -36,7 +36,12 @@ def reference_rhs(case, op, y):
     net, c = case.network, case.controller
     ni, nj, nk = net.n_dg, net.n_line, net.n_bus
     IG, IE, V = y[:ni], y[ni:ni + nj], y[ni + nj:ni + nj + nk]
-    x = [y[ni + nj + nk + q * ni: ni + nj + nk + (q + 1) * ni] for q in range(3)]
+    # docs/model.md, State layout: one block per named controller state of the controllers
+    # present (in the order of docs/controllers.md), one entry per DG
+    own = {"nested": ("v", "lambda", "zeta"), "predecessor": ("v", "lambda", "zeta"), "droop": (),
+           "secondary": ("eta", "xi_v", "xi_i")}
+    blocks = list(dict.fromkeys(b for t in own if t in c.types for b in own[t]))
+    x = {b: y[ni + nj + nk + q * ni: ni + nj + nk + (q + 1) * ni] for q, b in enumerate(blocks)}
     dg_on, line_on, bus_on = op.dg_on, op.line_on, op.bus_on
     bE = np.zeros((nj, nk))
     for j in range(nj):
@@ -68,7 +73,7 @@ def reference_rhs(case, op, y):
     vpos = D * np.arctanh((Vmax - c.v_tol - Vs) / D)
     vneg = D * np.arctanh((Vmin + c.v_tol - Vs) / D)
     u = np.full(ni, Vs)
-    dx = [np.zeros(ni) for _ in range(3)]
+    dx = {b: np.zeros(ni) for b in blocks}
     act = dg_on & op.control_on
     L = {k: lap(k) for k in ("nested", "predecessor", "secondary")}
     for i in range(ni):
@@ -76,7 +81,7 @@ def reference_rhs(case, op, y):
             break
         t = types[i]
         if t in ("nested", "predecessor"):
-            v, lam, zeta = x[0][i], x[1][i], x[2][i]
+            v, lam, zeta = x["v"][i], x["lambda"][i], x["zeta"][i]
             Lp = L[t]
             if t == "nested":
                 D1, D2, kp, Bv, Bl, Bz = c.D1[i], c.D2[i], c.k_p[i], c.B_v[i], c.B_lambda[i], c.B_zeta[i]
@@ -86,26 +91,26 @@ def reference_rhs(case, op, y):
                 sig = lam
             u[i] = Vs + D1 * np.tanh(v / D1) - D2 * np.tanh(kp * (Lam[i] * IG[i] - lam))
             rho = c.alpha[i] * (1 + 0.5 * (np.tanh(c.b * (v - vpos)) - np.tanh(c.b * (v - vneg))))
-            dx[0][i] = (-rho * v + c.K_v[i] * (sig - Lam[i] * IG[i]) - Bv * v) / c.tau[i]
-            dx[1][i] = (Lam[i] * IG[i] - sig - Lp[i] @ x[2] - c.k * Lp[i] @ x[1]
-                        - Bl * (lam - c.lambda_star[i])) / c.tau_p[i]
-            dx[2][i] = (Lp[i] @ x[1] - Bz * zeta) / c.tau_d[i]
+            dx["v"][i] = (-rho * v + c.K_v[i] * (sig - Lam[i] * IG[i]) - Bv * v) / c.tau[i]
+            dx["lambda"][i] = (Lam[i] * IG[i] - sig - Lp[i] @ x["zeta"] - c.k * Lp[i] @ x["lambda"]
+                               - Bl * (lam - c.lambda_star[i])) / c.tau_p[i]
+            dx["zeta"][i] = (Lp[i] @ x["lambda"] - Bz * zeta) / c.tau_d[i]
         elif t == "droop":
             u[i] = c.V_ref[i] - c.m_d[i] * Lam[i] * IG[i]
         else:               # Nasirian et al. 2015
             Ls = L["secondary"]
             Vi = np.array([V[net.dg_bus[j]] for j in range(ni)])
-            vhat = Vi + x[0]
+            vhat = Vi + x["eta"]
             z = -(Ls[i] @ (Lam * IG))
-            u[i] = (c.V_ref[i] + c.kp_v[i] * (c.V_ref[i] - vhat[i]) + c.ki_v[i] * x[1][i]
-                    + c.kp_i[i] * z + c.ki_i[i] * x[2][i] - c.m_d[i] * Lam[i] * IG[i])
-            dx[0][i] = -(Ls[i] @ vhat) / c.tau_o[i]
-            dx[1][i] = c.V_ref[i] - vhat[i]
-            dx[2][i] = z
+            u[i] = (c.V_ref[i] + c.kp_v[i] * (c.V_ref[i] - vhat[i]) + c.ki_v[i] * x["xi_v"][i]
+                    + c.kp_i[i] * z + c.ki_i[i] * x["xi_i"][i] - c.m_d[i] * Lam[i] * IG[i])
+            dx["eta"][i] = -(Ls[i] @ vhat) / c.tau_o[i]
+            dx["xi_v"][i] = c.V_ref[i] - vhat[i]
+            dx["xi_i"][i] = z
     dIG = (u - bG @ V - net.R_dg * IG) / net.L_dg * dg_on
     dIE = (-bE @ V - net.R_line * IE) / net.L_line * line_on
     dV = (bE.T @ IE + bG.T @ IG - G * V - Icte) / net.C * bus_on
-    return np.concatenate([dIG, dIE, dV, *(d * act for d in dx)])
+    return np.concatenate([dIG, dIE, dV, *(dx[b] * act for b in blocks)])
 
 
 DISTINCT = {"controller.tau": [0.8, 1.1, 1.3, 0.9], "controller.tau_p": [5, 7, 11, 13],
@@ -181,7 +186,7 @@ def test_droop_two_dg_line_closed_form():
     tr = dcmg.simulate(case, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(tr.y[-1][tr.layout.I_G], [I1, I_total - I1], rtol=1e-6)
     # droop needs no communication and has no states
-    assert net.n_link == 0 and np.all(tr.y[:, tr.layout.v.start:] == 0)
+    assert net.n_link == 0 and tr.layout.states == () and tr.y.shape[1] == 2 * 2 + 1
 
 
 def test_droop_shares_in_proportion_to_the_slopes_without_line_drop():
@@ -225,7 +230,7 @@ def test_secondary_steady_state_properties_on_random_grids(seed):
     Ipu = eq.block("I_G") / net.I_rated
     assert np.ptp(Ipu) < 1e-9 * np.abs(Ipu).max()
     # the observer at rest: every estimate V + eta equals V_ref
-    np.testing.assert_allclose(V + eq.block("v"), c.V_ref, rtol=1e-10)
+    np.testing.assert_allclose(V + eq.block("eta"), c.V_ref, rtol=1e-10)
     # KCL: the DGs supply the loads (no line-charging in steady state)
     G = np.bincount(net.load_bus, net.G_load, net.n_bus)
     Ic = np.bincount(net.load_bus, net.I_load, net.n_bus)
@@ -241,7 +246,7 @@ def test_secondary_conserves_its_sums_along_a_run():
     tr = dcmg.simulate(case, t_end=140, rtol=1e-8, atol=1e-8)
     lay, net, c = tr.layout, case.network, case.controller
     Lap = net.laplacian().toarray()
-    eta, xi_v, xi_i = tr.y[:, lay.v], tr.y[:, lay.lam], tr.y[:, lay.zeta]
+    eta, xi_v, xi_i = (tr.block(b) for b in ("eta", "xi_v", "xi_i"))
     Q = c.tau_o * eta - xi_v @ Lap.T
     assert np.abs(Q).max() < 1e-6 * max(1.0, np.abs(xi_v).max())
     assert np.abs(xi_i.sum(axis=1)).max() < 1e-6 * max(1.0, np.abs(xi_i).max())

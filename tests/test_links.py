@@ -12,7 +12,7 @@ import pytest
 import dcmg
 from dcmg.errors import InputError
 from dcmg.events import case_windows
-from dcmg.links import CHANNELS, directed, schedule, sources
+from dcmg.links import directed, schedule, sources
 from dcmg.model import Layout
 
 from .conftest import case_of
@@ -27,8 +27,8 @@ def copies(tr, ch="lambda"):
     """(T, n_directed) the receivers' copies of channel ``ch`` and (T, n_directed) the senders'
     states."""
     lay, net = tr.layout, tr.case.network
-    q = CHANNELS.index(ch)
-    rx = tr.y[:, lay.slice("rx")].reshape(tr.t.size, -1, len(CHANNELS))[:, :, q]
+    q = lay.channels.index(ch)
+    rx = tr.y[:, lay.slice("rx")].reshape(tr.t.size, -1, len(lay.channels))[:, :, q]
     src = tr.y[:, sources(lay, net)[:, q]]
     return rx, src
 
@@ -37,8 +37,9 @@ def test_ideal_links_add_no_state():
     """A case whose links are all continuous and instantaneous has no receiver copies: its state
     vector and results are those of the paper's model."""
     c = linked(period=0.0)
-    assert c.network.n_rx == 0
-    assert Layout.of(c.network).n == Layout.of(dcmg.load_case("paper4").network).n
+    p4 = dcmg.load_case("paper4")
+    assert Layout.of(c.network, c.controller).n_rx == 0
+    assert Layout.of(c.network, c.controller).n == Layout.of(p4.network, p4.controller).n
 
 
 def test_zero_order_hold_semantics():
@@ -94,7 +95,7 @@ def test_schedule_statistics():
     T, jit, p, d = 0.1, 0.03, 0.3, 0.05
     c = linked(period=T, jitter=jit, loss=p, delay=d, seed=1)
     wins = case_windows(c)
-    lay = Layout.of(c.network)
+    lay = Layout.of(c.network, c.controller)
     sch = schedule(wins, lay, c.network, c.scenario.t_end)
     cap = sch.kind == 1
     t_cap = sch.t[cap]
@@ -102,15 +103,15 @@ def test_schedule_statistics():
     assert np.all(frac < jit + 1e-9)
     n_dir = 2 * c.network.n_link
     t_on = 150.0                     # every link is up until DG1's disconnection at 150 s
-    sent = n_dir * len(CHANNELS) * (t_on / T)
+    sent = n_dir * len(lay.channels) * (t_on / T)
     kept = np.sum(t_cap < t_on) / sent
     dg1 = [d for d, (a, b) in enumerate(zip(*directed(c.network.links), strict=True)) if 0 in (a, b)]
     rx0 = lay.offsets["rx"]
     # a disconnected link sends nothing: no delivery into DG1's links' copies while it is out
     dl_t = sch.t[sch.kind == 2]
-    dl_copy = (sch.b[sch.kind == 2] - rx0) // len(CHANNELS)
+    dl_copy = (sch.b[sch.kind == 2] - rx0) // len(lay.channels)
     assert not np.any(np.isin(dl_copy, dg1) & (dl_t > 150.0 + d + 1e-9) & (dl_t < 220.0))
-    sd = np.sqrt(p * (1 - p) / (sent / len(CHANNELS)))
+    sd = np.sqrt(p * (1 - p) / (sent / len(lay.channels)))
     assert abs(kept - (1 - p)) < 4 * sd
     deliver = sch.t[sch.kind == 2]
     slots = sch.b[cap]
@@ -127,11 +128,12 @@ def test_a_link_degrading_mid_run(paper4_raw):
     raw["event"].append({"t": 120.0, "action": "set", "target": "link.DG1-DG2.period",
                          "value": 1.0, "until": 140.0})
     c = case_of(raw)
-    sch = schedule(case_windows(c), Layout.of(c.network), c.network, c.scenario.t_end)
+    lay = Layout.of(c.network, c.controller)
+    sch = schedule(case_windows(c), lay, c.network, c.scenario.t_end)
     snd, rcv = directed(c.network.links)
     k = 0                                      # link DG1-DG2 is the first link
-    rx0 = Layout.of(c.network).offsets["rx"]
-    mine = (sch.b >= rx0) & ((sch.b - rx0) // len(CHANNELS) // 2 == k) & (sch.kind == 0)
+    rx0 = Layout.of(c.network, c.controller).offsets["rx"]
+    mine = (sch.b >= rx0) & ((sch.b - rx0) // len(lay.channels) // 2 == k) & (sch.kind == 0)
     t = np.unique(sch.t[mine])
     gaps_before = np.diff(t[(t > 100) & (t < 120)])
     gaps_during = np.diff(t[(t >= 120) & (t < 140)])
@@ -439,10 +441,10 @@ def test_packet_draws_do_not_depend_on_the_run_length():
     c = linked(period=0.1, loss=0.3, jitter=0.02, seed=5)
     s60 = schedule(case_windows(c.replace(scenario=c.scenario.__class__(
         t_end=60.0, events=tuple(e for e in c.scenario.events if e.t <= 60.0)))),
-        Layout.of(c.network), c.network, 60.0)
+        Layout.of(c.network, c.controller), c.network, 60.0)
     s61 = schedule(case_windows(c.replace(scenario=c.scenario.__class__(
         t_end=61.0, events=tuple(e for e in c.scenario.events if e.t <= 61.0)))),
-        Layout.of(c.network), c.network, 61.0)
+        Layout.of(c.network, c.controller), c.network, 61.0)
     a, b = s60.t[s60.t < 55.0], s61.t[s61.t < 55.0]
     assert a.size > 1000 and np.array_equal(a, b)
 

@@ -32,7 +32,7 @@ def _run(scheme, onset=1.0, lam_out=0.0, err_out=(0.0, 0.0), spike=0.3, carry=Fa
     dense = np.concatenate([e + np.linspace(0.0, 3.0, 3001) for e in EVENTS])
     t = np.unique(np.concatenate([np.linspace(0, 400, 4001), dense]))
     idx = np.searchsorted([w.start for w in wins], t, side="right") - 1
-    lay = Layout(net.n_dg, net.n_line, net.n_bus)
+    lay = Layout.of(net, c)
     out1 = (t >= 150) & (t < 220)
     out4 = (t >= 300) & (t < 370)
     u = np.full((t.size, 4), c.V_star)

@@ -86,7 +86,7 @@ def _synthetic_traj(case, u_fn, I_fn=None, extra=()):
     t = np.linspace(0.0, case.scenario.t_end, 4001)
     t = np.unique(np.concatenate([t, [w.start for w in wins], extra]))
     idx = np.searchsorted([w.start for w in wins], t, side="right") - 1
-    lay = dcmg.results.Layout(case.network.n_dg, case.network.n_line, case.network.n_bus)
+    lay = dcmg.model.Layout.of(case.network, case.controller)
     y = np.zeros((t.size, lay.n))
     if I_fn is not None:
         y[:, lay.I_G] = I_fn(t)

@@ -84,9 +84,7 @@ def test_the_example_restores_every_dg_bus_to_v_ref_by_nodal_analysis(seed):
     np.testing.assert_allclose(eq.block("I_G"), I, rtol=1e-8, atol=1e-9)
     net = case.network
     xi = net.R_dg * I + case.controller.m_d * I / net.I_rated
-    names = dcmg.model.Layout.of(net).names(net, case.controller)
-    got = [eq.y[names.index(f"xi[{d}]")] for d in net.dgs]
-    np.testing.assert_allclose(got, xi, rtol=1e-8, atol=1e-9)
+    np.testing.assert_allclose(eq.block("xi"), xi, rtol=1e-8, atol=1e-9)
     # KCL: what the DGs inject is what the loads draw
     loads = sum(ld["G"] * V[[b["name"] for b in raw["bus"]].index(ld["bus"])] + ld["I_cte"]
                 for ld in raw["load"])
@@ -176,8 +174,10 @@ class Mine(dcmg.ControllerType):
     ("y = 1\n", r"p\.py: defines no controller"),
     (GOOD.format(name="Bad Name", states="", params=""), r"name = 'Bad Name': a controller's name"),
     (GOOD.format(name="droop", states="", params=""), r"name = 'droop': the name of a shipped"),
-    (GOOD.format(name="mine", states=", ".join(f"dcmg.State('s{k}', 'V', '')" for k in range(4))
-                 + ",", params=""), r"states: 4 states; a controller has at most 3"),
+    (GOOD.format(name="mine", states=", ".join(f"dcmg.State('s{k}', 'V', '')" for k in range(65))
+                 + ",", params=""), r"states: 65 states; a controller has at most 64"),
+    (GOOD.format(name="mine", states="dcmg.State('s', 'V', '', box='w'),", params=""),
+     r"states: 's': box 'w' is not one of"),
     (GOOD.format(name="mine", states="dcmg.State('V_N', 'V', ''),", params=""),
      r"states: 'V_N' cannot be a state's name"),
     (GOOD.format(name="mine", states="", params="dcmg.Param('tau', 't', 's', 2.0, 0, 1, True, "
@@ -263,3 +263,44 @@ def test_a_study_carries_its_plugins_to_the_workers(tmp_path):
     spec.write_text(bad)
     with pytest.raises(dcmg.InputError, match=r"study.plugins\[0\]: .*no such plug-in file"):
         dcmg.study(spec, out=tmp_path / "x", serial=True)
+
+
+FILTERED = '''
+class Filtered(dcmg.ControllerType):
+    """Droop on the DG current seen through four first-order filters in a chain."""
+    name = "filtered_droop"
+    params = (dcmg.controllers.droop.V_REF, dcmg.controllers.droop.M_D)
+    states = tuple(dcmg.State(f"f{k}", "A", "filter stage", group="A") for k in range(1, 5))
+
+    def assemble(self, asm):
+        o, idx, c = asm.offsets, asm.idx, asm.ctrl
+        on = asm.active[idx].astype(float)
+        a = on / 0.01                                    # tau_f = 10 ms per stage
+        prev = [o["I_G"] + idx] + [o[f"f{k}"] + idx for k in range(1, 4)]
+        part = dcmg.Part()
+        for k in range(1, 5):
+            me = o[f"f{k}"] + idx
+            part.A += [(me, prev[k - 1], a), (me, me, -a)]
+        part.U = [(idx, o["f4"] + idx, -on * c.m_d[idx] * asm.Lam[idx])]
+        part.u0 = [(idx, on * c.V_ref[idx] + (1 - on) * c.V_star)]
+        return part
+'''
+
+
+def test_a_plugin_with_four_states_steadies_where_droop_does(tmp_path):
+    """Any number of states: four filter stages on the measured current change the dynamics but
+    not the steady state, which is the shipped droop's (an implementation this plug-in shares no
+    code with); the layout carries exactly the four named blocks."""
+    p = tmp_path / "filtered.py"
+    p.write_text("import dcmg\nimport dcmg.controllers.droop\n" + FILTERED)
+    assert dcmg.load_plugin(p) == ["filtered_droop"]
+    case = dcmg.load_case("paper4", overrides={"controller.type": "filtered_droop"})
+    ref = dcmg.equilibrium(dcmg.load_case("paper4", overrides={"controller.type": "droop"}))
+    eq = dcmg.equilibrium(case)
+    assert eq.layout.states == ("f1", "f2", "f3", "f4")
+    np.testing.assert_allclose(eq.block("V_N"), ref.block("V_N"), rtol=1e-10)
+    np.testing.assert_allclose(eq.block("I_G"), ref.block("I_G"), rtol=1e-9)
+    for k in range(1, 5):           # every stage passes the DG current at rest
+        np.testing.assert_allclose(eq.block(f"f{k}"), ref.block("I_G"), rtol=1e-9)
+    e = dcmg.eig(case)
+    assert e.max_real < 0 and e.eigenvalues.size == eq.y.size

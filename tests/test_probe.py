@@ -25,7 +25,7 @@ def scheme5():
 def test_initial_states_fill_the_box_and_keep_held_states(scheme5):
     eq = dcmg.equilibrium(scheme5)
     Y = initial_states(scheme5, eq.y, 400, DEFAULT_BOX, seed=1)
-    lay = Layout.of(scheme5.network)
+    lay = Layout.of(scheme5.network, scheme5.controller)
     s = state_scales(scheme5)
     dev = (Y - eq.y) / s
     for block, group in (("I_G", "I"), ("I_E", "I"), ("V_N", "V"), ("v", "v"),
@@ -121,7 +121,7 @@ def test_probe_rejects_bad_input(scheme5):
 
 
 def test_simulate_from_a_given_state(scheme5):
-    lay = Layout.of(scheme5.network)
+    lay = Layout.of(scheme5.network, scheme5.controller)
     eq = dcmg.equilibrium(scheme5)
     run = scheme5.replace(scenario=dcmg.events.Scenario(t_end=1.0, events=()))
     tr = dcmg.simulate(run, t_eval=[0.0, 1.0], y0=eq.y)

@@ -190,7 +190,7 @@ def test_a_trajectory_beyond_any_grid_of_its_scale_is_refused_not_reported():
 
     case = dcmg.load_case("paper4", scheme="4")
     tr = dcmg.simulate(case, t_end=2.0)
-    lay = Layout.of(case.network)
+    lay = Layout.of(case.network, case.controller)
     check_trajectory(case, lay, tr.t, tr.y)
     for block, value, where in (("V_N", -1.16e7, "V_N[B2]"), ("I_G", 5e5, "I_G[DG3]")):
         Y = tr.y.copy()

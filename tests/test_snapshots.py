@@ -30,6 +30,11 @@ def test_the_comparison_finds_one_ulp_a_shape_a_missing_entry_and_an_error_kind(
     assert tool.compare(old, dict(old, b=np.zeros((2, 3))), exact=False)
     assert tool.compare(old, {k: v for k, v in old.items() if k != "c"}, exact=False)
     assert tool.compare(old, dict(old, **{"d/error": np.asarray("InputError")}), exact=False)
+    # a layout that drops trailing states the old one held at zero (droop's unused slots) keeps
+    # the rest; dropping a state that was not zero is a difference
+    y = np.array([[1.0, 2.0, 0.0, 0.0], [3.0, 4.0, 0.0, 0.0]])
+    assert tool.compare({"y": y}, {"y": y[:, :2]}, exact=True) == []
+    assert tool.compare({"y": y}, {"y": y[:, :1]}, exact=True)
 
 
 def test_the_stored_snapshot_covers_every_component_family():

@@ -82,14 +82,32 @@ def same(a: np.ndarray, b: np.ndarray) -> bool:
     return a.shape == b.shape and bool(np.array_equal(a, b, equal_nan=numeric))
 
 
+def without_held_zeros(a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+    """``a`` cut to ``b``'s shape when what is cut is all zero: the states a layout no longer
+    carries (issue 25 lays out only the controller states the case's controllers have, where the
+    old layout held three zero slots per DG for droop). None when that is not so."""
+    if a.ndim != b.ndim or any(m < n for m, n in zip(a.shape, b.shape, strict=True)):
+        return None
+    keep = tuple(slice(0, n) for n in b.shape)
+    rest = a.copy()
+    rest[keep] = 0
+    return a[keep] if not np.any(rest) else None
+
+
 def compare(old: dict, new: dict, exact: bool) -> list[str]:
-    """The entries that differ (missing, another shape, other bits or beyond 1e-12 relative)."""
+    """The entries that differ (missing, another shape, other bits or beyond 1e-12 relative); an
+    entry whose new shape drops only trailing all-zero (held) states is compared on the rest."""
     bad = []
     for key in sorted(set(old) | set(new)):
         if key not in old or key not in new:
             bad.append(f"{key}: only in the {'snapshot' if key in old else 'new run'}")
             continue
         a, b = np.asarray(old[key]), np.asarray(new[key])
+        if a.shape != b.shape and a.dtype.kind in "fc":
+            cut = without_held_zeros(a, b)
+            if cut is not None:
+                print(f"  {key}: {a.shape} -> {b.shape}, the states dropped all zero")
+                a = cut
         if a.shape != b.shape:
             bad.append(f"{key}: shape {a.shape} -> {b.shape}")
         elif not same(a, b):
@@ -119,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     with np.load(a.file) as f:
         old = {k: f[k] for k in f.files}
     bad = compare(old, new, a.exact)
-    n_same = sum(same(old[k], new[k]) for k in old if k in new)
+    n_same = len([k for k in old if k in new]) - len([b for b in bad if "only in" not in b])
     print(f"{len(old)} entries: {n_same} bit-identical, {len(bad)} differing")
     for line in bad:
         print("  " + line)

@@ -325,7 +325,7 @@ def simulate_cmd(case, scheme, sets, t_end, out, fmt, rtol, atol, method, max_st
     if select is not None:                # the names, before the computation
         from .results import output_quantities
 
-        output_quantities(c.network, select)
+        output_quantities(c, select)
     progress = _progress_bar(c.scenario.t_end if t_end is None else t_end)
     try:
         with progress as cb:

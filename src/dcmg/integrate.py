@@ -676,17 +676,24 @@ def rosenbrock(y0, t0, t1, t_out, rtol, atol, wmov, h_max, max_steps,
 # --- tolerances --------------------------------------------------------------------------------
 
 #: state groups for per-group absolute tolerances, by unit (``atol={"A": 1e-6, "V": 1e-5}``); a
-#: block name (``"lambda"``, ``"V_N"``) overrides its group; receiver copies follow their channel
-ATOL_GROUPS = {"A": ("I_G", "I_E", "i_L", "x_v"), "V": ("V_N", "v_C", "x_c"),
-               "ctrl": ("v", "lambda", "zeta")}
-_CHANNEL_BLOCK = {"v": "v", "lambda": "lambda", "zeta": "zeta", "I_G": "I_G", "V_bus": "V_N"}
+#: block name (``"lambda"``, ``"V_N"``) overrides its group; a controller's states join the group
+#: they declare (:class:`dcmg.controllers.State`, ``"ctrl"`` for the shipped ones); receiver
+#: copies follow their channel
+ATOL_GROUPS = {"A": ("I_G", "I_E", "i_L", "x_v"), "V": ("V_N", "v_C", "x_c"), "ctrl": ()}
+
+
+def _state_groups() -> dict[str, str]:
+    """The tolerance group of every registered controller state, by name."""
+    from .controllers import CONTROLLERS
+
+    return {st.name: st.group for ct in CONTROLLERS.values() for st in ct.states}
 
 
 def atol_keys() -> tuple[str, ...]:
     """The keys a per-group ``atol`` mapping accepts."""
-    from .model import BLOCKS, CONVERTER_BLOCKS
+    from .model import CONVERTER_BLOCKS, NETWORK_BLOCKS
 
-    return tuple(ATOL_GROUPS) + BLOCKS + CONVERTER_BLOCKS
+    return tuple(ATOL_GROUPS) + NETWORK_BLOCKS + tuple(_state_groups()) + CONVERTER_BLOCKS
 
 
 def atol_vector(layout, atol, default: float = 1e-6) -> np.ndarray:
@@ -699,12 +706,13 @@ def atol_vector(layout, atol, default: float = 1e-6) -> np.ndarray:
     if bad:
         raise ValueError(f"atol: unknown state group {bad[0]!r} (known: {', '.join(atol_keys())})")
     out = np.full(n, float(default))
+    groups = _state_groups()
 
     def value(block):
         if block in atol:
             return float(atol[block])
         for g, blocks in ATOL_GROUPS.items():
-            if block in blocks and g in atol:
+            if (block in blocks or groups.get(block) == g) and g in atol:
                 return float(atol[g])
         return float(default)
 
@@ -712,10 +720,9 @@ def atol_vector(layout, atol, default: float = 1e-6) -> np.ndarray:
         if b != "rx":
             out[layout.slice(b)] = value(b)
     if layout.n_rx:
-        from .links import CHANNELS
-
-        ch = np.tile(np.array([value(_CHANNEL_BLOCK[c]) for c in CHANNELS]),
-                     layout.n_rx // len(CHANNELS))
+        chans = layout.channels
+        ch = np.tile(np.array([value("V_N" if c == "V_bus" else c) for c in chans]),
+                     layout.n_rx // len(chans))
         out[layout.slice("rx")] = ch
     return out
 
@@ -778,7 +785,7 @@ def inter_dg_couplings(model) -> np.ndarray:
 
     lay = model.layout
     owner = np.full(lay.n, -1, np.int64)
-    for b in ("v", "lambda", "zeta"):
+    for b in lay.states:
         owner[lay.slice(b)] = np.arange(lay.n_dg)
     if lay.n_cv:
         for b in CONVERTER_BLOCKS:
@@ -967,13 +974,13 @@ class History:
 def delayed_copies(model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The receivers' copies that a continuous delayed link feeds in this window: copy index,
     source state and delay (:mod:`dcmg.links`)."""
-    from .links import CHANNELS, sources
+    from .links import sources
 
     lay, net, op = model.layout, model.net, model.op
     if not (model.links and lay.n_rx):
         z = np.zeros(0, np.int64)
         return z, z, np.zeros(0)
-    link = np.repeat(np.arange(2 * net.n_link) // 2, len(CHANNELS))
+    link = np.repeat(np.arange(2 * net.n_link) // 2, len(lay.channels))
     sel = (op.link_period[link] == 0) & (op.link_delay[link] > 0)
     rx = np.arange(lay.slice("rx").start, lay.slice("rx").stop)[sel]
     return rx, sources(lay, net).ravel()[sel], op.link_delay[link][sel]

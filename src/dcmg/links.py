@@ -15,12 +15,12 @@ continuous and instantaneous. A real link is described by four numbers (per link
 The random draws come from ``seed`` (``[communication] seed``): the same seed gives the same
 packets, bit for bit, whatever the output times.
 
-What a link carries is fixed per directed link: the sender's three controller slots (``v``,
-``lambda``, ``zeta`` for the paper's controller), its current ``I_G`` and its bus voltage, the
-:data:`CHANNELS`; each controller reads the ones it needs through
-:meth:`dcmg.controllers.base.Assembly.recv`. With a non-ideal link the receiver's copy of each
-channel is a state of the model (held between packets; block ``rx``), updated by the integrator at
-the packet arrivals.
+What a link carries is fixed per directed link: the sender's controller states (the blocks of
+the controllers present, ``v``, ``lambda``, ``zeta`` for the paper's controller), its current
+``I_G`` and its bus voltage, the layout's :attr:`~dcmg.model.Layout.channels`; each controller
+reads the ones it needs through :meth:`dcmg.controllers.base.Assembly.recv`. With a non-ideal
+link the receiver's copy of each channel is a state of the model (held between packets; block
+``rx``), updated by the integrator at the packet arrivals.
 """
 
 from __future__ import annotations
@@ -28,9 +28,6 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-
-#: what a directed link carries: the sender's controller slots, its current and its bus voltage
-CHANNELS = ("v", "lambda", "zeta", "I_G", "V_bus")
 
 #: link fields an event can set (``set link.<a>-<b>.<field>``)
 LINK_FIELDS = ("period", "jitter", "delay", "loss")
@@ -183,7 +180,7 @@ def _uniform(seed: int, link: int, epoch: int, k: np.ndarray, stream: int) -> np
 PACKETS_MAX = 20_000_000
 
 
-def packet_count(windows, net) -> float:
+def packet_count(windows, net, n_channels: int) -> float:
     """An upper bound of the packet operations :func:`schedule` would make over ``windows``:
     per directed link and window, the window's length over the period, times the channels, and
     three operations (capture, delivery, copy) per packet on a delayed link. Cheap arithmetic, for
@@ -197,7 +194,7 @@ def packet_count(windows, net) -> float:
         on = (per > 0) & op.link_on
         if on.any():
             n = (w.end - w.start) / per[on] + 2.0
-            total += float(np.sum(2.0 * n * len(CHANNELS) * np.where(dl[on] > 0, 3.0, 1.0)))
+            total += float(np.sum(2.0 * n * n_channels * np.where(dl[on] > 0, 3.0, 1.0)))
     return total
 
 
@@ -216,7 +213,7 @@ def schedule(windows, layout, net, t_end: float) -> Schedule:
     if not lm.copies or net.n_link == 0:
         return empty_schedule()
     nd = 2 * net.n_link
-    nch = len(CHANNELS)
+    nch = len(layout.channels)
     src = sources(layout, net)          # the state of each (directed link, channel), its copy
     rx0 = layout.offsets["rx"]
     dst = rx0 + np.arange(nd * nch).reshape(nd, nch)
@@ -297,11 +294,12 @@ def sources(layout, net) -> np.ndarray:
     """(n_directed, n_channels) the state each receiver copy mirrors."""
     snd, _ = directed(net.links)
     o = layout.offsets
-    src = np.empty((snd.size, len(CHANNELS)), np.int64)
-    for q, b in enumerate(("v", "lambda", "zeta")):
+    nq = len(layout.states)
+    src = np.empty((snd.size, len(layout.channels)), np.int64)
+    for q, b in enumerate(layout.states):
         src[:, q] = o[b] + snd
-    src[:, 3] = o["I_G"] + snd
-    src[:, 4] = o["V_N"] + net.dg_bus[snd]
+    src[:, nq] = o["I_G"] + snd
+    src[:, nq + 1] = o["V_N"] + net.dg_bus[snd]
     return src
 
 
@@ -324,7 +322,7 @@ def refresh_copies(y: np.ndarray, layout, net, before, after, buf: np.ndarray, t
     if not turn.any():
         return y
     y = np.array(y, float, copy=True)
-    nch = len(CHANNELS)
+    nch = len(layout.channels)
     d = np.flatnonzero(np.repeat(turn, 2))
     idx = (d[:, None] * nch + np.arange(nch)[None, :]).ravel()
     y[layout.offsets["rx"] + idx] = y[sources(layout, net).ravel()[idx]]

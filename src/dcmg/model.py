@@ -44,36 +44,53 @@ from .loads import W_P
 from .network import Network
 from .operating import Operating
 
-BLOCKS = ("I_G", "I_E", "V_N", "v", "lambda", "zeta")
+#: the blocks of the network's states, ahead of the controllers' (:meth:`Layout.of`)
+NETWORK_BLOCKS = ("I_G", "I_E", "V_N")
 #: the blocks of the averaged converters' states (:mod:`dcmg.converter`)
 CONVERTER_BLOCKS = STATES
+#: what a directed link carries besides the sender's controller states: its current and its
+#: bus voltage (:attr:`Layout.channels`)
+NETWORK_CHANNELS = ("I_G", "V_bus")
 
 
 @dataclass(frozen=True)
 class Layout:
-    """Named slices of the state vector; ``n_cv`` DGs with the averaged converter model add the
-    blocks ``i_L, v_C, x_v, x_c`` (:data:`CONVERTER_BLOCKS`) at the end, one entry per such DG."""
+    """Named slices of the state vector: the network's blocks ``I_G, I_E, V_N``, then one block per
+    named controller state of the controllers present (:attr:`states`, one entry per DG; a DG
+    whose controller lacks that state holds it at zero), then, with ``n_cv`` DGs on the averaged
+    converter model, the blocks ``i_L, v_C, x_v, x_c`` (:data:`CONVERTER_BLOCKS`, one entry per
+    such DG), then the receivers' copies ``rx`` of sampled or delayed links."""
 
     n_dg: int
     n_line: int
     n_bus: int
     n_cv: int = 0
     n_rx: int = 0
+    #: the controller states' blocks, in the registry's order of the controllers present
+    states: tuple[str, ...] = ()
 
     @classmethod
-    def of(cls, net: Network) -> Layout:
-        """The layout of ``net``'s state vector."""
-        return cls(net.n_dg, net.n_line, net.n_bus, net.n_cv, net.n_rx)
+    def of(cls, net: Network, ctrl: Controller) -> Layout:
+        """The layout of the state vector of ``net`` under the controllers ``ctrl``."""
+        states = controller_states(ctrl)
+        n_ch = len(states) + len(NETWORK_CHANNELS)
+        n_rx = 2 * net.n_link * n_ch if net.link_model.copies else 0
+        return cls(net.n_dg, net.n_line, net.n_bus, net.n_cv, n_rx, states)
+
+    @property
+    def channels(self) -> tuple[str, ...]:
+        """What a directed link carries: the sender's controller states, ``I_G`` and ``V_bus``."""
+        return self.states + NETWORK_CHANNELS
 
     @property
     def blocks(self) -> tuple[str, ...]:
-        return (BLOCKS + (CONVERTER_BLOCKS if self.n_cv else ())
+        return (NETWORK_BLOCKS + self.states + (CONVERTER_BLOCKS if self.n_cv else ())
                 + (("rx",) if self.n_rx else ()))
 
     @property
     def sizes(self) -> tuple[int, ...]:
         i, j, k = self.n_dg, self.n_line, self.n_bus
-        return ((i, j, k, i, i, i) + ((self.n_cv,) * 4 if self.n_cv else ())
+        return ((i, j, k) + (i,) * len(self.states) + ((self.n_cv,) * 4 if self.n_cv else ())
                 + ((self.n_rx,) if self.n_rx else ()))
 
     @property
@@ -89,6 +106,17 @@ class Layout:
         o = self.offsets[block]
         return slice(o, o + self.sizes[self.blocks.index(block)])
 
+    def has(self, block: str) -> bool:
+        return block in self.offsets
+
+    def state(self, y: np.ndarray, name: str) -> np.ndarray:
+        """Controller state ``name`` of every DG (last axis of ``y``), zeros when no controller
+        present has it (its DGs hold it at zero, as every DG does before the activation)."""
+        y = np.asarray(y)
+        if name in self.offsets:
+            return y[..., self.slice(name)]
+        return np.zeros(y.shape[:-1] + (self.n_dg,))
+
     @property
     def I_G(self) -> slice:
         return self.slice("I_G")
@@ -101,6 +129,7 @@ class Layout:
     def V_N(self) -> slice:
         return self.slice("V_N")
 
+    # the nested family's blocks (dcmg.controllers.nested), for the analyses of that family
     @property
     def v(self) -> slice:
         return self.slice("v")
@@ -113,44 +142,38 @@ class Layout:
     def zeta(self) -> slice:
         return self.slice("zeta")
 
-    def split(self, y: np.ndarray):
-        """Views ``(I_G, I_E, V_N, v, lambda, zeta)`` of ``y`` (last axis)."""
-        return tuple(y[..., self.slice(b)] for b in BLOCKS)
-
     def names(self, net: Network, ctrl: Controller | None = None) -> list[str]:
-        """State names ``block[unit]``; with ``ctrl`` the controller slots carry the names their
-        DG's controller gives them (``eta[DG1]`` for the secondary control, ``x1[DG2]`` for an
-        unused slot)."""
+        """State names ``block[unit]`` (``eta[DG1]``, ``rx.lambda[DG1>DG2]``)."""
         out = [f"{b}[{u}]" for b, units in (("I_G", net.dgs), ("I_E", net.lines),
                                              ("V_N", net.buses)) for u in units]
-        for q, b in enumerate(BLOCKS[3:]):
-            for i, d in enumerate(net.dgs):
-                out.append(f"{slot_name(ctrl, i, q) if ctrl is not None else b}[{d}]")
+        for b in self.states:
+            out += [f"{b}[{d}]" for d in net.dgs]
         if self.n_cv:
             cv = net.converter.idx
             out += [f"{b}[{net.dgs[i]}]" for b in CONVERTER_BLOCKS for i in cv]
         if self.n_rx:                   # receiver copies: rx.<channel>[sender>receiver]
-            from .links import CHANNELS, directed
+            from .links import directed
 
             snd, rcv = directed(net.links)
             out += [f"rx.{ch}[{net.dgs[a]}>{net.dgs[b]}]" for a, b in zip(snd, rcv, strict=True)
-                    for ch in CHANNELS]
+                    for ch in self.channels]
         return out
 
 
-def slot_name(ctrl: Controller, i: int, q: int) -> str:
-    """Name of controller slot ``q`` (0, 1, 2) of DG ``i``: its controller's, or ``x<q+1>``."""
-    names = CONTROLLERS[ctrl.types[i]].state_names
-    return names[q] if q < len(names) else f"x{q + 1}"
+def controller_states(ctrl: Controller) -> tuple[str, ...]:
+    """The named states of the controllers ``ctrl`` runs, in the registry's order (a name two
+    controllers declare, the nested family's ``v``, ``lambda``, ``zeta``, is one block)."""
+    present = set(ctrl.types)
+    out: list[str] = []
+    for name, ct in CONTROLLERS.items():
+        if name in present:
+            out += [s for s in ct.state_names if s not in out]
+    return tuple(out)
 
 
-def state_offsets(ct, offsets: dict[str, int]) -> dict[str, int]:
-    """``offsets`` with the offsets of controller ``ct``'s named states (its slots, in order) and
-    the channel that carries each to the neighbours (:data:`dcmg.links.CHANNELS`)."""
-    out = dict(offsets)
-    for q, st in enumerate(ct.states):
-        out[st.name] = offsets[BLOCKS[3 + q]]
-    return out
+def uses_state(ctrl: Controller, name: str) -> np.ndarray:
+    """Per DG: whether its controller has state ``name``."""
+    return np.array([name in CONTROLLERS[t].state_names for t in ctrl.types], bool)
 
 
 def assembled(ct, asm: Assembly, n: int):
@@ -203,8 +226,8 @@ class Model:
         #: read sampled or delayed links through the receivers' copies (a simulation); without,
         #: every link is ideal (equilibria, eigenvalues, certificates: at a steady state every
         #: copy equals its source)
-        self.links = bool(links and net.n_rx)
-        self.layout = lay = Layout.of(net)
+        self.layout = lay = Layout.of(net, ctrl)
+        self.links = bool(links and lay.n_rx)
         self.Lam = 1.0 / net.I_rated
         dg_on, line_on, bus_on = op.dg_on, op.line_on, op.bus_on
         self.active = active = dg_on & op.control_on
@@ -243,8 +266,7 @@ class Model:
             u0[:] = 0.0
             for name, idx in ctrl.groups.items():
                 ct = CONTROLLERS[name]
-                asm = Assembly(net, ctrl, op, state_offsets(ct, o), idx, active, self.Lam,
-                               channels={st.name: BLOCKS[3 + q] for q, st in enumerate(ct.states)})
+                asm = Assembly(net, ctrl, op, o, idx, active, self.Lam, channels=lay.channels)
                 if ct.communicates:       # the links between two of its own DGs
                     mine = np.zeros(net.n_dg, bool)
                     mine[idx] = True
@@ -284,7 +306,7 @@ class Model:
         # nonlinear DG-diagonal Jacobian blocks of the nested family:
         # (I_G,v) (I_G,I_G) (I_G,lam) (v,v) (v,lam) (lam,lam)
         fam = np.flatnonzero(ctrl.nested_family)
-        ov, ol = o["v"], o["lambda"]
+        ov, ol = o.get("v", 0), o.get("lambda", 0)
         nl_r = np.concatenate([oI + fam, oI + fam, oI + fam, ov + fam, ov + fam, ol + fam])
         nl_c = np.concatenate([ov + fam, oI + fam, ol + fam, ov + fam, ol + fam, ol + fam])
         # constant-power loads: -I_P(V_N) / C on their bus rows (diagonal Jacobian entries)
@@ -314,13 +336,13 @@ class Model:
     def _rx_base(self, li: np.ndarray, lj: np.ndarray) -> np.ndarray:
         """Per Laplacian entry (receiver ``li``, sender ``lj``): the column of its directed link's
         first copy when the link is sampled or delayed now, else -1 (dcmg.links)."""
-        from .links import CHANNELS, directed_index
+        from .links import directed_index
 
         net, op = self.net, self.op
         d = directed_index(net.links, net.n_dg, lj, li)
         ideal = (op.link_period == 0) & (op.link_delay == 0)
         use = (d >= 0) & ~ideal[np.maximum(d, 0) // 2]
-        return np.where(use, self.layout.offsets["rx"] + d * len(CHANNELS), -1)
+        return np.where(use, self.layout.offsets["rx"] + d * len(self.layout.channels), -1)
 
     # --- averaged converters ------------------------------------------------------------------
     def _converter_terms(self, T: list, c: np.ndarray, U: list, u0: np.ndarray) -> np.ndarray:
@@ -391,7 +413,7 @@ class Model:
         cols_c = [np.asarray(t[1]) for t in mc]
         coef_c = [np.broadcast_to(t[2], np.shape(t[0])) for t in mc]
         comp_c = [np.full(np.size(t[0]), -1) for t in mc]
-        ov, ol = o["v"], o["lambda"]
+        ov, ol = o.get("v", 0), o.get("lambda", 0)
         for comp, base in ((0, ov), (1, ol), (2, oI)):
             kk = q[nested]
             rows_c.append(kk)
@@ -475,9 +497,8 @@ class Model:
         h[lay.I_G] = ~op.dg_on
         h[lay.I_E] = ~op.line_on
         h[lay.V_N] = ~op.bus_on
-        used = np.array([len(CONTROLLERS[t].states) for t in self.ctrl.types])
-        for q, s in enumerate((lay.v, lay.lam, lay.zeta)):
-            h[s] = ~self.active | (used <= q)
+        for b in lay.states:
+            h[lay.slice(b)] = ~self.active | ~uses_state(self.ctrl, b)
         if lay.n_cv:                    # a disconnected DG's converter is off
             off = ~op.dg_on[self.net.converter.idx]
             for b in CONVERTER_BLOCKS:
@@ -500,9 +521,11 @@ class Model:
     def u(self, y: np.ndarray) -> np.ndarray:
         """DG output voltage set-points ``u`` (any leading axes): each DG's controller's."""
         y = np.asarray(y, float)
-        IG, _, _, v, lam, _ = self.layout.split(y)
+        lay = self.layout
+        IG = y[..., lay.I_G]
         out = (self._U_matrix @ y.reshape(-1, y.shape[-1]).T).T.reshape(IG.shape) + self._u0
-        if self.op.control_on:
+        if self.op.control_on and self.ctrl.nested_family.any():
+            v, lam = y[..., lay.v], y[..., lay.lam]
             c, fam = self.ctrl, self.ctrl.nested_family
             nl = ctl.omega1(v, c.V_star, c.D1) - ctl.omega2(lam, IG, self.Lam, c.D2, c.k_p)
             out = np.where(fam, nl, out)
@@ -512,8 +535,9 @@ class Model:
         """``Lambda I_G - sigma(lambda)`` per DG (NaN outside the nested family)."""
         from .controllers import integration_error
 
-        IG, _, _, _, lam, _ = self.layout.split(y)
-        return integration_error(self.ctrl, IG, self.net.I_rated, lam)
+        lay = self.layout
+        return integration_error(self.ctrl, np.asarray(y)[..., lay.I_G], self.net.I_rated,
+                                 lay.state(y, "lambda"))
 
     # --- right-hand side -----------------------------------------------------------------------
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
@@ -541,7 +565,8 @@ class Model:
                                             for r in K.P_ROWS]), dtype=float)
         has2 = float(np.any((c.D2 * c.k_p != 0) & fam))
         S = np.array([c.V_star, c.b, c.v_pos, c.v_neg, float(self.op.control_on), has2])
-        off = np.array([lay.I_G.start, lay.v.start, lay.lam.start, lay.n_dg], dtype=np.int64)
+        o = lay.offsets
+        off = np.array([o["I_G"], o.get("v", 0), o.get("lambda", 0), lay.n_dg], dtype=np.int64)
         A = self.A
         cvx = (self._Ci, self._Cf, self._Dptr, self._Di, self._Dc)
         self._jac_indices = self._jac_indices.astype(np.int64)

@@ -115,14 +115,6 @@ class Network:
         return int(np.count_nonzero(self.converter.averaged))
 
     @property
-    def n_rx(self) -> int:
-        """Number of receiver copies (states): every directed link's channels when some link is
-        not ideal (:mod:`dcmg.links`), else none."""
-        from .links import CHANNELS
-
-        return 2 * self.n_link * len(CHANNELS) if self.link_model.copies else 0
-
-    @property
     def n_load(self) -> int:
         return len(self.loads)
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from . import metrics
 from .case import Case
-from .controllers import integration_error
+from .controllers import CONTROLLERS, integration_error
 from .events import Window
 from .model import Layout
 from .operating import Operating
@@ -27,36 +27,33 @@ def _lambda_star(c) -> float | None:
     return float(c.lambda_star[nested][0]) if np.any(c.B_lambda[nested] > 0) else None
 
 
-def _slots(c, i: int) -> tuple[str, str, str]:
-    from .model import slot_name
-
-    return tuple(slot_name(c, i, q) for q in range(3))
-
-
 #: groups of time-series columns that :meth:`Trajectory.to_frame` (``select=``) and
 #: ``dcmg simulate --save`` may name, besides the single quantities: ``u`` and
-#: ``integration_error`` (per DG) and the state blocks (``I_G``, ``I_E``, ``V_N``, ``v``,
-#: ``lambda``, ``zeta``; ``i_L``, ``v_C``, ``x_v``, ``x_c`` of averaged converters; ``rx`` of the
-#: receivers' copies of sampled links); ``all`` is every column
+#: ``integration_error`` (per DG) and the state blocks (``I_G``, ``I_E``, ``V_N``, the named
+#: states of the controllers present, e.g. ``v``, ``lambda``, ``zeta``; ``i_L``, ``v_C``, ``x_v``,
+#: ``x_c`` of averaged converters; ``rx`` of the receivers' copies of sampled links); ``all`` is
+#: every column. ``controllers`` is every controller state of the case.
 OUTPUT_GROUPS = {
     "dg": ("u", "integration_error", "I_G"),
     "lines": ("I_E",),
     "buses": ("V_N",),
-    "controllers": ("v", "lambda", "zeta"),
+    "controllers": (),
     "converters": ("i_L", "v_C", "x_v", "x_c"),
     "links": ("rx",),
 }
 
 
-def output_quantities(network, select=None) -> list[str]:
-    """The time-series quantities of ``network``'s runs that ``select`` names, in the table's
+def output_quantities(case, select=None) -> list[str]:
+    """The time-series quantities of ``case``'s runs that ``select`` names, in the table's
     order: ``None`` or ``"all"`` for every one, else names of quantities or of
     :data:`OUTPUT_GROUPS` (a comma-separated string or a list). A group the grid lacks
     (``converters`` without averaged converters) is empty; an unknown name, or a quantity the
     grid lacks, is a one-line InputError."""
     from .errors import InputError
 
-    have = ["u", "integration_error", *Layout.of(network).blocks]
+    lay = Layout.of(case.network, case.controller)
+    have = ["u", "integration_error", *lay.blocks]
+    groups = {**OUTPUT_GROUPS, "controllers": lay.states}
     if select is None:
         return have
     names = ([p.strip() for p in select.split(",")] if isinstance(select, str)
@@ -68,8 +65,8 @@ def output_quantities(network, select=None) -> list[str]:
     for n in names:
         if n == "all":
             want.update(have)
-        elif n in OUTPUT_GROUPS:
-            want.update(q for q in OUTPUT_GROUPS[n] if q in have)
+        elif n in groups:
+            want.update(q for q in groups[n] if q in have)
         elif n in have:
             want.add(n)
         else:
@@ -117,15 +114,15 @@ class Trajectory:
 
     @cached_property
     def layout(self) -> Layout:
-        n = self.case.network
-        return Layout.of(n)
+        return Layout.of(self.case.network, self.case.controller)
 
     @property
     def names(self) -> list[str]:
         return self.layout.names(self.case.network, self.case.controller)
 
     def block(self, name: str) -> np.ndarray:
-        """States of one block (``I_G``, ``I_E``, ``V_N``, ``v``, ``lambda``, ``zeta``), (T, size)."""
+        """States of one block (``I_G``, ``I_E``, ``V_N``, a controller state such as ``lambda``
+        or ``eta``), (T, size)."""
         return self.y[:, self.layout.slice(name)]
 
     @property
@@ -138,7 +135,8 @@ class Trajectory:
 
     @property
     def lam(self) -> np.ndarray:
-        return self.block("lambda")
+        """The nested family's lambda, (T, n_dg) (zeros without such a DG)."""
+        return self.layout.state(self.y, "lambda")
 
     @cached_property
     def dg_on(self) -> np.ndarray:
@@ -152,7 +150,8 @@ class Trajectory:
         or its predecessor, with the anti-windup leakage active (``v`` beyond a knee ``v_pos``
         or ``v_neg``; :func:`dcmg.metrics.saturated`, the one definition dcmg uses)."""
         c = self.case.controller
-        return self.dg_on & c.nested_family & metrics.saturated(self.block("v"), c.v_pos, c.v_neg)
+        return self.dg_on & c.nested_family & metrics.saturated(self.layout.state(self.y, "v"),
+                                                                c.v_pos, c.v_neg)
 
     @property
     def integration_error(self) -> np.ndarray:
@@ -202,7 +201,8 @@ class Trajectory:
         for k, (w, ye) in enumerate(zip(self.windows, self.window_end_states, strict=True)):
             on = w.op.dg_on
             IG = ye[lay.I_G]
-            err = integration_error(c, IG, net.I_rated, ye[lay.lam])
+            lam = lay.state(ye, "lambda")
+            err = integration_error(c, IG, net.I_rated, lam)
             fam = on & c.nested_family
             wins.append({
                 "start": w.start, "end": w.end,
@@ -210,11 +210,11 @@ class Trajectory:
                 "control_on": bool(w.op.control_on),
                 "connected_dgs": [net.dgs[i] for i in np.flatnonzero(on)],
                 "sharing_spread_end": metrics.sharing_spread(IG, net.I_rated, on),
-                "lambda_spread_end": metrics.consensus_spread(ye[lay.lam], fam),
+                "lambda_spread_end": metrics.consensus_spread(lam, fam),
                 "max_abs_integration_error_end": (float(np.max(np.abs(err[fam]))) if fam.any()
                                                   else None),
                 "saturated_end": [net.dgs[i] for i in np.flatnonzero(
-                    fam & metrics.saturated(ye[lay.v], c.v_pos, c.v_neg))],
+                    fam & metrics.saturated(lay.state(ye, "v"), c.v_pos, c.v_neg))],
                 "saturated_during": [net.dgs[i] for i in np.flatnonzero(
                     sat[self.window_index == k].any(axis=0))],
             })
@@ -241,7 +241,7 @@ class Trajectory:
 
     def output_quantities(self, select=None) -> list[str]:
         """The quantities that ``select`` names (:func:`output_quantities`)."""
-        return output_quantities(self.case.network, select)
+        return output_quantities(self.case, select)
 
     def output_shape(self, select=None, every: int | None = None,
                      dt: float | None = None) -> tuple[int, int]:
@@ -365,8 +365,7 @@ class Equilibrium:
 
     @cached_property
     def layout(self) -> Layout:
-        n = self.case.network
-        return Layout.of(n)
+        return Layout.of(self.case.network, self.case.controller)
 
     def block(self, name: str) -> np.ndarray:
         return self.y[self.layout.slice(name)]
@@ -382,7 +381,7 @@ class Equilibrium:
         """Connected DGs of the nested family whose leakage is active."""
         c = self.case.controller
         return (self.op.dg_on & c.nested_family
-                & metrics.saturated(self.block("v"), c.v_pos, c.v_neg))
+                & metrics.saturated(self.layout.state(self.y, "v"), c.v_pos, c.v_neg))
 
     @property
     def sharing_spread(self) -> float:
@@ -391,7 +390,7 @@ class Equilibrium:
     @property
     def lambda_spread(self) -> float:
         """Spread of lambda over the connected DGs of the nested family (NaN without any)."""
-        return metrics.consensus_spread(self.block("lambda"),
+        return metrics.consensus_spread(self.layout.state(self.y, "lambda"),
                                         self.op.dg_on & self.case.controller.nested_family)
 
     @property
@@ -418,7 +417,7 @@ class Equilibrium:
             "case": self.case.name, "scheme": self.case.variant,
             "connected_dgs": [net.dgs[i] for i in np.flatnonzero(self.op.dg_on)],
             "dgs": list(net.dgs), "lines": list(net.lines), "buses": list(net.buses),
-            "lambda": y[lay.lam].tolist(), "zeta": y[lay.zeta].tolist(), "v": y[lay.v].tolist(),
+            **{b: lay.state(y, b).tolist() for b in ("lambda", "zeta", "v")},
             "u": self.u.tolist(), "I_G": y[lay.I_G].tolist(), "I_E": y[lay.I_E].tolist(),
             "V_N": y[lay.V_N].tolist(),
             "I_G_pu": (y[lay.I_G] / net.I_rated).tolist(),
@@ -429,8 +428,8 @@ class Equilibrium:
             "unique": True, "sigma_min_rel": self.sigma_min, "conditioning": self.conditioning,
             "solver": {"method": self.method, "nfev": self.nfev},
             "controllers": list(self.case.controller.types),
-            "states": {d: dict(zip(_slots(self.case.controller, i), y[[lay.v.start + i,
-                                   lay.lam.start + i, lay.zeta.start + i]].tolist(), strict=True))
+            "states": {d: {b: float(y[lay.offsets[b] + i])
+                               for b in CONTROLLERS[self.case.controller.types[i]].state_names}
                        for i, d in enumerate(net.dgs)},
             "lambda_star": _lambda_star(self.case.controller),
             "constant_power_W": float(np.sum(self.op.P_on)),
@@ -494,11 +493,10 @@ class Equilibrium:
         import pandas as pd
 
         net, lay, y, c = self.case.network, self.layout, self.y, self.case.controller
-        slots = ("v", "lambda", "zeta") if c.nested_family.all() else ("x1", "x2", "x3")
         df = pd.DataFrame({
             "controller": list(c.types),
             "connected": self.op.dg_on, "I_G": y[lay.I_G], "I_G_pu": y[lay.I_G] / net.I_rated,
-            "u": self.u, slots[0]: y[lay.v], slots[1]: y[lay.lam], slots[2]: y[lay.zeta],
+            "u": self.u, **{b: y[lay.slice(b)] for b in lay.states},
             "saturated": self.saturated,
         }, index=pd.Index(net.dgs, name="dg"))
         cv = self._converters()
@@ -999,10 +997,10 @@ class EigenResult:
     @property
     def equilibrium_table(self) -> dict:
         """lambda and zeta at the equilibrium (the paper's Table "Equilibrium")."""
-        lay = Layout.of(self.case.network)
+        lay = Layout.of(self.case.network, self.case.controller)
         dgs = self.case.network.dgs
-        return {"lambda": dict(zip(dgs, self.y[lay.lam].tolist(), strict=True)),
-                "zeta": dict(zip(dgs, self.y[lay.zeta].tolist(), strict=True))}
+        return {b: dict(zip(dgs, lay.state(self.y, b).tolist(), strict=True))
+                for b in ("lambda", "zeta")}
 
     def to_dict(self) -> dict:
         ld = self.least_damped

@@ -56,7 +56,7 @@ def _consensus_start(case: Case) -> tuple[np.ndarray, np.ndarray]:
     applied to the DGs of the nested family, whose consensus states they are)."""
     m = Model(case.network, case.controller, normal_operation(case))
     y = equilibrium_of(m)["y"]
-    return y[m.layout.lam].copy(), y[m.layout.zeta].copy()
+    return m.layout.state(y, "lambda").copy(), m.layout.state(y, "zeta").copy()
 
 
 #: the most values a trajectory may hold (output times x states: 800 MB of float64)
@@ -104,7 +104,8 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
     max_steps : int
         Step limit per event window.
     y0 : array, optional
-        Initial state over the model's layout (``Layout.of(case.network)``, SI units), instead of
+        Initial state over the model's layout (``Layout.of(case.network, case.controller)``, SI
+        units), instead of
         the scenario's start; the receivers' copies of sampled links start from their senders'
         values whatever ``y0`` holds for them. Used by :func:`dcmg.probe`.
 
@@ -162,7 +163,7 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
                 f"{float(np.min(w.op.link_delay[cont])):g} s over the window {w.start:g}-{w.end:g} "
                 f"s needs more than max_steps = {max_steps} steps (the method of steps takes at "
                 "least one per delay): use a larger delay, a sampled link or a shorter run")
-    n_packets = packet_count(wins, net)
+    n_packets = packet_count(wins, net, len(lay0.channels))
     if n_packets > PACKETS_MAX:
         raise InputError(
             f"{case.source}: communication: the sampled links would exchange about "
@@ -182,7 +183,7 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
         m = Model(net, ctrl, w.op, links=True)
         lay = m.layout
         y = y.copy()
-        if start is not None and w.op.control_on and not started:
+        if start is not None and w.op.control_on and not started and ctrl.nested_family.any():
             fam = ctrl.nested_family            # scenario.lambda0 = "equilibrium"
             y[lay.lam] = np.where(fam, start[0], y[lay.lam])
             y[lay.zeta] = np.where(fam, start[1], y[lay.zeta])

@@ -310,17 +310,21 @@ class ScaledSystem:
                             ("x_v", 1.0 / (g["K_iv"] * net.V_n), Ir),
                             ("x_c", 1.0 / (g["K_ic"] * Ir), net.V_n)):
                 row[lay.slice(b)], col[lay.slice(b)] = r, k
-        slots = (lay.v.start, lay.lam.start, lay.zeta.start)
         for name, idx in c.groups.items():
             r, k = CONTROLLERS[name].row_scale(c, idx, net)
-            for q in range(len(CONTROLLERS[name].states)):
-                row[slots[q] + idx] = r[q]
-                col[slots[q] + idx] = k[q]
+            for q, st in enumerate(CONTROLLERS[name].state_names):
+                o = lay.offsets[st]
+                row[o + idx] = r[q]
+                col[o + idx] = k[q]
         self.row, self.col = row[free], col[free]
         self.vmask = np.zeros(n, bool)
-        self.vmask[lay.v.start + np.flatnonzero(c.nested_family)] = True
+        fam = c.nested_family
+        if fam.any():                    # the nested family's v is solved for in p
+            self.vmask[lay.v.start + np.flatnonzero(fam)] = True
+            self.v_dg = np.flatnonzero(free[lay.v] & fam)
+        else:
+            self.v_dg = np.zeros(0, int)
         self.vmask_f = self.vmask[free]
-        self.v_dg = np.flatnonzero(free[lay.v] & c.nested_family)  # DGs whose v is solved via p
         self.names = np.array(lay.names(net, c))[free]
         # conserved sums: (position of the replaced row among the free states, columns, weights)
         pos = np.full(n, -1)
@@ -395,11 +399,10 @@ def _initial_guess(model: Model) -> np.ndarray:
     y[:y0.size] = y0                 # the converters' states are filled in below
     on = op.dg_on
     s = y[lay.I_G][on].sum() / net.I_rated[on].sum()
-    slots = (lay.v, lay.lam, lay.zeta)
     for name, idx in c.groups.items():
         x = CONTROLLERS[name].initial_states(c, idx, s)
-        for q in range(len(CONTROLLERS[name].states)):
-            y[slots[q].start + idx] = np.where(on[idx], x[q], 0.0)
+        for q, st in enumerate(CONTROLLERS[name].state_names):
+            y[lay.offsets[st] + idx] = np.where(on[idx], x[q], 0.0)
     return model.converter_steady(y)
 
 
@@ -763,7 +766,7 @@ def _branch_end(model: Model, s: float, y: np.ndarray, info: dict, tol: float,
                 "power")
     c, lay = model.ctrl, model.layout
     on = model.op.dg_on & c.nested_family & model.op.control_on
-    sig = ctl.sigma(y[lay.lam], c.K_I, c.D_I)
+    sig = ctl.sigma(lay.state(y, "lambda"), c.K_I, c.D_I)
     if on.any() and np.any(sig[on] >= (c.K_I + 0.98 * c.D_I)[on]):
         return ("set-point range: the DGs' current set-points approach the top of their range "
                 "(1 + phi p.u.); the factor rises to this limit as lambda grows without bound "

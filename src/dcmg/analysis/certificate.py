@@ -123,11 +123,13 @@ def worst_case(objective, bounds: list[tuple[float, float]], seed: int = 0, maxi
 # --- Assumption 2 and Theorem 2 ---------------------------------------------------------------
 
 def fast_mask(model: Model) -> np.ndarray:
-    """The fast subsystem's states: the electrical states, v, and the converters' states."""
+    """The fast subsystem's states: every state but the nested family's consensus states lambda
+    and zeta (the electrical states, v, and the converters' states)."""
     lay = model.layout
-    fast = np.zeros(lay.n, bool)
-    fast[: lay.lam.start] = True
-    fast[lay.zeta.stop:] = True
+    fast = np.ones(lay.n, bool)
+    for b in ("lambda", "zeta"):
+        if lay.has(b):
+            fast[lay.slice(b)] = False
     return fast & ~model.held
 
 

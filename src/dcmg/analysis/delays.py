@@ -35,7 +35,7 @@ import scipy.sparse.linalg as spla
 from ..arguments import AnyOf, Flag, Integer, Real, Reals, checked
 from ..case import Case, case_rule
 from ..errors import InputError, SolverError
-from ..links import CHANNELS, sources
+from ..links import sources
 from ..model import Model
 from ..threads import dense_threads
 
@@ -501,7 +501,7 @@ def delay_system(model: Model, y: np.ndarray) -> tuple[np.ndarray, list, list, n
     if lay.n_rx:
         src = sources(lay, net).ravel()
         rx = np.arange(lay.slice("rx").start, lay.slice("rx").stop)
-        link = (np.arange(rx.size) // len(CHANNELS)) // 2
+        link = (np.arange(rx.size) // len(lay.channels)) // 2
         for k in np.flatnonzero(np.any(J[:, rx] != 0, axis=0)):
             d = float(op.link_delay[link[k]])
             col = J[keep, rx[k]]

@@ -232,8 +232,8 @@ def sweep(case: Case, path: str, values, tie: tuple[str, ...] | list[str] = (),
         # the conserved sums' exact zero modes do not decide stability (EigenResult.stable)
         rest = np.delete(ev, np.argsort(np.abs(ev))[:len(m.invariants)])
         maxr.append(float(rest.real.max()))
-        lams.append(y[m.layout.lam].copy())
-        zetas.append(y[m.layout.zeta].copy())
+        lams.append(m.layout.state(y, "lambda").copy())
+        zetas.append(m.layout.state(y, "zeta").copy())
         res.append(r)
         y_prev = y
         if progress is not None:

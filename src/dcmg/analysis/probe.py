@@ -17,6 +17,7 @@ import numpy as np
 
 from ..arguments import Flag, Integer, Real, Table, Unchecked, checked
 from ..case import Case, case_rule
+from ..controllers import CONTROLLERS
 from ..errors import InputError, SolverError
 from ..events import Scenario, normal_operation
 from ..model import Layout, Model
@@ -28,22 +29,29 @@ BOX_HALF_WIDTH = Real(0.0, 1e3)
 
 #: the box's half-widths per state group, in units of each state's scale (see :func:`state_scales`)
 DEFAULT_BOX = {"I": 1.0, "V": 0.5, "v": 1.0, "lambda": 2.0, "zeta": 2.0, "x": 0.0}
-#: which blocks of the state vector each box group covers
-GROUPS = {"I": ("I_G", "I_E", "i_L"), "V": ("V_N", "v_C"), "v": ("v",), "lambda": ("lambda",),
-          "zeta": ("zeta",), "x": ("x_v", "x_c")}
+#: which blocks of the state vector each box group covers (and every controller state joins the
+#: group its declaration names, :attr:`dcmg.controllers.State.box`)
+GROUPS = {"I": ("I_G", "I_E", "i_L"), "V": ("V_N", "v_C"), "x": ("x_v", "x_c")}
+
+
+def _controller_states(case: Case) -> dict:
+    """The declarations of the controller states in ``case``'s layout, by name."""
+    return {st.name: st for t in set(case.controller.types) for st in CONTROLLERS[t].states}
 
 
 def state_scales(case: Case) -> np.ndarray:
     """The natural scale of every state [SI units]: DG and inductor currents their DG's rating, line
     currents the mean rating, voltages V_n, the inner integrator ``v`` the band half-width D,
-    lambda and zeta 1 (per unit of the rating), the converters' loop integrators 1."""
+    lambda and zeta 1 (per unit of the rating; every controller state its declared scale), the
+    converters' loop integrators 1."""
     net, ctrl = case.network, case.controller
-    lay = Layout.of(net)
+    lay = Layout.of(net, ctrl)
     s = np.ones(lay.n)
     s[lay.I_G] = net.I_rated
     s[lay.I_E] = float(np.mean(net.I_rated))
     s[lay.V_N] = ctrl.V_n
-    s[lay.v] = ctrl.D
+    for name, st in _controller_states(case).items():
+        s[lay.slice(name)] = st.scale_for(ctrl.band)
     if lay.n_cv:
         s[lay.slice("i_L")] = net.I_rated[net.converter.idx]
         s[lay.slice("v_C")] = ctrl.V_n
@@ -51,12 +59,14 @@ def state_scales(case: Case) -> np.ndarray:
 
 
 def _box_vector(case: Case, box: dict) -> np.ndarray:
-    lay = Layout.of(case.network)
+    lay = Layout.of(case.network, case.controller)
     r = np.zeros(lay.n)
     for g, blocks in GROUPS.items():
         for b in blocks:
             if b in lay.blocks:
                 r[lay.slice(b)] = box[g]
+    for name, st in _controller_states(case).items():
+        r[lay.slice(name)] = box[st.box]
     return r
 
 

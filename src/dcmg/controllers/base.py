@@ -37,6 +37,8 @@ from .params import Band, Param
 
 #: the tolerance groups a state may join (``atol={"A": ..., "V": ..., "ctrl": ...}``)
 STATE_GROUPS = ("A", "V", "ctrl")
+#: the global-stability probe's box groups a state may join
+STATE_BOXES = ("v", "lambda", "zeta")
 
 
 @dataclass(frozen=True)
@@ -54,12 +56,24 @@ class State:
         What it is.
     group : str
         Its absolute-tolerance group (:data:`STATE_GROUPS`).
+    scale : float or str
+        Its natural size, a number [its unit] or a band symbol (``"D"``, ``"V_n"``): the
+        global-stability probe draws and measures it on this scale.
+    box : str
+        The probe's box group that sets how far from the equilibrium it is drawn
+        (:data:`dcmg.analysis.probe.DEFAULT_BOX`: ``v``, ``lambda`` or ``zeta``).
     """
 
     name: str
     unit: str
     doc: str
     group: str = "ctrl"
+    scale: float | str = 1.0
+    box: str = "lambda"
+
+    def scale_for(self, band: Band) -> float:
+        """:attr:`scale` in the state's unit for ``band``."""
+        return band.symbols()[self.scale] if isinstance(self.scale, str) else float(self.scale)
 
 
 @dataclass
@@ -81,21 +95,19 @@ class Assembly:
     #: receiver copies (dcmg.links): the rx block's offset and, per Laplacian entry, the column
     #: offset of its directed link's copies (-1: read the sender's own state)
     rx_base: np.ndarray | None = None
-    #: the channel (:data:`dcmg.links.CHANNELS`) that carries each of the controller's states
-    channels: dict = field(default_factory=dict)
+    #: what a directed link carries (:attr:`dcmg.model.Layout.channels`): the controller
+    #: states present, ``I_G`` and ``V_bus``
+    channels: tuple = ()
 
     def recv(self, channel: str, cols: np.ndarray) -> np.ndarray:
         """The columns the receivers ``lap_i`` read for the senders' ``channel`` (one of the
         controller's states, ``I_G`` or ``V_bus``), given the senders' own state columns ``cols``
         (aligned with the Laplacian entries): the sender's state over an ideal link and on the
         diagonal, the receiver's copy over a sampled or delayed link."""
-        from ..links import CHANNELS
-
         cols = np.asarray(cols)
         if self.rx_base is None:
             return cols
-        ch = CHANNELS.index(self.channels.get(channel, channel))
-        return np.where(self.rx_base >= 0, self.rx_base + ch, cols)
+        return np.where(self.rx_base >= 0, self.rx_base + self.channels.index(channel), cols)
 
 
 @dataclass

@@ -53,9 +53,11 @@ B_ZETA = Param("B_zeta", r"B_\zeta", "", 0.0, 0.0, 1e9, True, "constant leakage 
 B_LAMBDA = Param("B_lambda", r"B_\lambda", "", 0.0, 0.0, 1e9, True,
                  "virtual leakage on lambda (towards lambda*)")
 
-STATES = (State("v", "V", "the integrator of the inner voltage loop (omega1's argument)"),
-          State("lambda", "p.u.", "the primal consensus state (the current set-point's argument)"),
-          State("zeta", "p.u.", "the dual consensus state"))
+STATES = (State("v", "V", "the integrator of the inner voltage loop (omega1's argument)",
+                scale="D", box="v"),
+          State("lambda", "p.u.", "the primal consensus state (the current set-point's argument)",
+                box="lambda"),
+          State("zeta", "p.u.", "the dual consensus state", box="zeta"))
 
 
 def current_set_point(ctrl, lam: np.ndarray) -> np.ndarray:

@@ -18,7 +18,7 @@ import re
 
 from ..arguments import Flag, Instance, checked
 from ..errors import InputError
-from .base import STATE_GROUPS, ControllerType
+from .base import STATE_BOXES, STATE_GROUPS, ControllerType
 from .droop import Droop
 from .nested import Nested, Predecessor
 from .params import SYMBOLS, Band, Param
@@ -44,8 +44,8 @@ TYPE_FIELD = "type"
 TYPE_DEFAULT = "nested"
 #: the blocks of the state vector outside the controllers (a controller state may not take them)
 RESERVED_STATES = ("I_G", "I_E", "V_N", "V_bus", "i_L", "v_C", "x_v", "x_c", "rx", "u")
-#: how many states one controller may have (the model's controller slots per DG)
-MAX_STATES = 3
+#: how many states one controller may have (a bound on the work, not of the layout)
+MAX_STATES = 64
 _NAME = re.compile(r"^[a-z][a-z0-9_]{0,39}$")
 
 
@@ -77,12 +77,17 @@ def _problem(ct: ControllerType, replace: bool) -> str | None:
             return f"params: {p.name!r}: hi_symbol {p.hi_symbol!r} is not one of {SYMBOLS}"
     names = [s.name for s in ct.states]
     if len(names) > MAX_STATES:
-        return f"states: {len(names)} states; a controller has at most {MAX_STATES} for now"
+        return f"states: {len(names)} states; a controller has at most {MAX_STATES}"
     for s in ct.states:
         if not isinstance(s.name, str) or not s.name.isidentifier() or s.name in RESERVED_STATES:
             return f"states: {s.name!r} cannot be a state's name"
         if s.group not in STATE_GROUPS:
             return f"states: {s.name!r}: group {s.group!r} is not one of {STATE_GROUPS}"
+        if s.box not in STATE_BOXES:
+            return f"states: {s.name!r}: box {s.box!r} is not one of {STATE_BOXES}"
+        if isinstance(s.scale, str) and s.scale not in SYMBOLS or not isinstance(
+                s.scale, str | int | float) or (not isinstance(s.scale, str) and not s.scale > 0):
+            return f"states: {s.name!r}: scale {s.scale!r} is neither > 0 nor one of {SYMBOLS}"
     if len(set(names)) != len(names):
         return f"states: {names}: a name twice"
     for k in ct.fixed:

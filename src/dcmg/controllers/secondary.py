@@ -51,9 +51,9 @@ class Secondary(ControllerType):
     source = ("Nasirian, Moayedi, Davoudi, Lewis, 'Distributed cooperative control of DC "
               "microgrids', IEEE Trans. Power Electron. 30(4):2288-2303, 2015")
     params = (V_REF, M_D, TAU_O, KP_V, KI_V, KP_I, KI_I)
-    states = (State("eta", "V", "the average-voltage observer's correction"),
-              State("xi_v", "V s", "the voltage regulator's integral"),
-              State("xi_i", "p.u. s", "the current regulator's integral"))
+    states = (State("eta", "V", "the average-voltage observer's correction", scale="D", box="v"),
+              State("xi_v", "V s", "the voltage regulator's integral", box="lambda"),
+              State("xi_i", "p.u. s", "the current regulator's integral", box="zeta"))
     communicates = True
     certificate = ("the paper's certificate is for its nested controller: the secondary control "
                    "has no sigma saturation and no time-scale separation of its nested loops")

@@ -70,7 +70,7 @@ def saturated_time(traj) -> float | None:
 def _n_sat(er) -> tuple[int, int]:
     """Saturated and connected DGs at the linearization state of an EigenResult."""
     c, n = er.case.controller, er.case.network
-    v = er.y[Layout.of(n).v]
+    v = er.y[Layout.of(n, c).v]
     on = er.op.dg_on
     return int((on & saturated(v, c.v_pos, c.v_neg)).sum()), int(on.sum())
 
