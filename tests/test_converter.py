@@ -441,3 +441,20 @@ def test_converter_sweep_result_and_cli(tmp_path):
     assert "separation limit" in r.output
     with pytest.raises(InputError):
         dcmg.converter_sweep(base, f_v=[-1.0])
+
+
+def test_a_sweep_of_a_network_path_keeps_the_converter_and_the_constant_power():
+    """with_converter and with_constant_power change the built case; a sweep of a path that
+    rebuilds the case from its file (scale.G) must keep both changes: each point equals the
+    changes applied to the case built with that value directly."""
+    base = dcmg.load_case("paper4", scheme="4")
+    changed = dcmg.with_constant_power(dcmg.with_converter(base, f_v=50.0), 0.3)
+    values = [4.0, 6.0]
+    sw = dcmg.sweep(changed, "scale.G", values)
+    for v, got in zip(values, sw.max_real, strict=True):
+        direct = dcmg.with_constant_power(dcmg.with_converter(
+            dcmg.load_case("paper4", scheme="4", overrides={"scale.G": v}), f_v=50.0), 0.3)
+        # the same to the equilibrium's tolerance (the sweep starts each solve from the last)
+        assert abs(got - dcmg.eig(direct).max_real) <= 1e-4 * abs(got)
+    rebuilt = changed.with_overrides({"scale.G": 6.0})
+    assert rebuilt.network.converter.averaged.all() and rebuilt.network.P_load.sum() > 0

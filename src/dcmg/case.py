@@ -33,9 +33,17 @@ class Case:
     #: the function that builds this case again with more dotted-path overrides (set by the input
     #: layer that made it, so that analyses can vary a case without knowing where it came from)
     builder: Callable[[dict], Case] | None = field(default=None, compare=False, repr=False)
+    #: the changes made to the built case (:func:`dcmg.with_converter`,
+    #: :func:`dcmg.with_constant_power`), applied again, in order, to a rebuild with overrides
+    transforms: tuple = field(default=(), compare=False, repr=False)
 
     def replace(self, **kw) -> Case:
         return replace(self, **kw)
+
+    def transformed(self, change: Callable[[Case], Case]) -> Case:
+        """``change(self)``, remembered: :meth:`with_overrides` applies it again to the rebuilt
+        case, so that a sweep of any path composes with the change."""
+        return change(self).replace(transforms=self.transforms + (change,))
 
     def with_overrides(self, overrides: dict) -> Case:
         """This case built again with extra dotted-path overrides (``{"controller.tau_p": 20}``),
@@ -45,7 +53,10 @@ class Case:
 
             raise InputError(f"{self.source or self.name}: this case cannot be rebuilt with "
                              "overrides (it was not made from a case file)")
-        return self.builder(dict(overrides))
+        out = self.builder(dict(overrides))
+        for change in self.transforms:
+            out = change(out)
+        return out.replace(transforms=self.transforms)
 
     @property
     def label(self) -> str:

@@ -9,6 +9,7 @@ The share ``s`` turns a fraction of every load into constant power at the same n
 
 from __future__ import annotations
 
+import functools
 from dataclasses import replace
 
 import numpy as np
@@ -29,6 +30,12 @@ def with_constant_power(case: Case, share: float) -> Case:
     if not (isinstance(share, int | float | np.floating) and 0.0 <= float(share) <= 1.0):
         raise InputError(f"{case.source}: share = {share!r}: the constant-power share must be "
                          "in [0, 1]")
+    return case.transformed(functools.partial(constant_power_share, share=float(share)))
+
+
+def constant_power_share(case: Case, share: float) -> Case:
+    """``case`` with the fraction ``share`` of every load's demand at ``V_n`` as constant power:
+    the change :func:`with_constant_power` makes (and a rebuild repeats)."""
     net, s = case.network, float(share)
     extra = s * (net.G_load * net.V_n**2 + net.I_load * net.V_n)
     return case.replace(network=replace(net, G_load=(1 - s) * net.G_load,

@@ -11,6 +11,7 @@ integrator, set the time scale that ``tau_p`` and ``tau_d`` must exceed.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import replace
 
 import numpy as np
@@ -34,7 +35,6 @@ def with_converter(case: Case, **params) -> Case:
     for every DG (``f_v=30.0``; names of :data:`dcmg.converter.PARAMS`), checked against their
     bounds and the loops' rules. The rest of the case (a constant-power share, for example) is
     kept."""
-    net = case.network
     kw = {}
     for name, v in params.items():
         p = CONVERTER_PARAMS.get(name)
@@ -44,7 +44,15 @@ def with_converter(case: Case, **params) -> Case:
         if not (isinstance(v, int | float | np.floating) and p.check(float(v))):
             raise InputError(f"{case.source}: converter.{name} = {v!r}: must be in "
                              f"{p.bounds_text} {p.unit}".rstrip())
-        kw[name] = np.full(net.n_dg, float(v))
+        kw[name] = float(v)
+    return case.transformed(functools.partial(averaged_converters, params=kw))
+
+
+def averaged_converters(case: Case, params: dict) -> Case:
+    """``case`` with every DG on the averaged converter model and ``params`` (validated names and
+    values) for every DG: the change :func:`with_converter` makes (and a rebuild repeats)."""
+    net = case.network
+    kw = {k: np.full(net.n_dg, v) for k, v in params.items()}
     conv = net.converter.replace(averaged=np.ones(net.n_dg, bool), **kw)
     why = converter_problems(conv, net.dgs, net.V_n)
     if why:
