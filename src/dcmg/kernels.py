@@ -8,11 +8,13 @@ for the numpy post-processing and for the kernels). The model packs its data int
 - the constant part ``A y + c`` as the rows, columns and values of ``A``'s entries in CSR order
   ``(Arow, Aind, Adat)`` and ``c`` (one flat loop over the entries: no inner loops of varying
   length, whose mispredicted branches cost more than the arithmetic; the sums are the same);
-- ``P`` (13 x n_dg): rows ``iLG, itau, itaup, Lam, D1, D2, k_p, K_I, D_I, K_v, alpha, fam, sat``
-  where the ``i*`` rows are inverse inertias already masked by connection and control activation,
-  ``fam`` marks the DGs of the nested family (the only ones with nonlinear terms) and ``sat``
-  those whose lambda enters through sigma (the paper's controller; the predecessor uses lambda);
-- ``S``: ``V*, b, v_pos, v_neg, control_on, has_omega2``;
+- ``P`` (13 x n_dg, packed by :func:`dcmg.controllers.nested.kernel_parameters`; its rows are
+  named by the constants ``P_*`` there): ``iLG, itau, itaup, Lam, D1, D2, k_p, K_I, D_I, K_v,
+  alpha, fam, sat``, where the ``i*`` rows are inverse inertias already masked by connection
+  and control activation, ``fam`` marks the DGs of the nested family (the only ones with
+  nonlinear terms) and ``sat`` those whose lambda enters through sigma (the paper's controller;
+  the predecessor uses lambda);
+- ``S`` (``S_*``): ``V*, b, v_pos, v_neg, control_on, has_omega2``;
 - ``off``: offsets of the ``I_G``, ``v``, ``lambda`` blocks and ``n_dg``;
 - the constant-power loads (:mod:`dcmg.loads`), one column per connected load with ``P != 0``:
   ``Qi`` (2 x n_q, int) its bus-voltage state and the position of that state's diagonal in the
@@ -31,6 +33,27 @@ import numpy as np
 from . import control as C
 from . import converter as CV
 from . import loads as LD
+from .controllers.nested import (  # the rows of P and entries of S: compile-time constants
+    P_ALPHA,
+    P_D1,
+    P_D2,
+    P_DI,
+    P_FAM,
+    P_ILG,
+    P_ITAU,
+    P_ITAUP,
+    P_KI,
+    P_KP,
+    P_KV,
+    P_LAM,
+    P_SAT,
+    S_B,
+    S_HAS2,
+    S_ON,
+    S_VNEG,
+    S_VPOS,
+    S_VSTAR,
+)
 
 _jit = nb.njit(cache=True, nogil=True)
 
@@ -38,9 +61,6 @@ omega1, d_omega1, omega2, d_omega2_dI = C.omega1, C.d_omega1, C.omega2, C.d_omeg
 sigma, d_sigma, gamma, d_gamma = C.sigma, C.d_sigma, C.gamma, C.d_gamma
 cpl_current, d_cpl_current = LD.cpl_current, LD.d_cpl_current
 duty_clip, d_duty_clip = CV.clip, CV.d_clip
-
-P_ROWS = ("iLG", "itau", "itaup", "Lam", "D1", "D2", "k_p", "K_I", "D_I", "K_v", "alpha", "fam",
-          "sat")
 
 
 @_jit
@@ -54,22 +74,22 @@ def rhs(y, Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc):
         f[r] -= cpl_current(y[r], Qf[0, q], Qf[1, q], Qf[2, q])
     ncv = Ci.shape[1]
     unl = np.zeros(off[3] if ncv else 0)      # the nested set-points, for the converters' loops
-    if S[4] != 0.0:
+    if S[S_ON] != 0.0:
         oI, ov, ol, ni = off[0], off[1], off[2], off[3]
-        Vs, b, vp, vn = S[0], S[1], S[2], S[3]
-        has2 = S[5] != 0.0
+        Vs, b, vp, vn = S[S_VSTAR], S[S_B], S[S_VPOS], S[S_VNEG]
+        has2 = S[S_HAS2] != 0.0
         for i in range(ni):
-            if P[11, i] == 0.0:
+            if P[P_FAM, i] == 0.0:
                 continue
             v = y[ov + i]
             lam = y[ol + i]
-            u = omega1(v, Vs, P[4, i])
+            u = omega1(v, Vs, P[P_D1, i])
             if has2:
-                u -= omega2(lam, y[oI + i], P[3, i], P[5, i], P[6, i])
-            sg = sigma(lam, P[7, i], P[8, i]) if P[12, i] != 0.0 else lam
-            f[oI + i] += P[0, i] * u
-            f[ov + i] += P[1, i] * (P[9, i] * sg - gamma(v, P[10, i], b, vp, vn))
-            f[ol + i] -= P[2, i] * sg
+                u -= omega2(lam, y[oI + i], P[P_LAM, i], P[P_D2, i], P[P_KP, i])
+            sg = sigma(lam, P[P_KI, i], P[P_DI, i]) if P[P_SAT, i] != 0.0 else lam
+            f[oI + i] += P[P_ILG, i] * u
+            f[ov + i] += P[P_ITAU, i] * (P[P_KV, i] * sg - gamma(v, P[P_ALPHA, i], b, vp, vn))
+            f[ol + i] -= P[P_ITAUP, i] * sg
             if ncv:
                 unl[i] = u
     for q in range(ncv):
@@ -99,32 +119,32 @@ def jac_data(y, J0, nlpos, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc):
     nd = off[3] if ncv else 0
     unl = np.zeros(nd)
     dNu = np.zeros((3, nd))                   # d(set-point) / d(v, lambda, I_G)
-    if S[4] != 0.0:
+    if S[S_ON] != 0.0:
         oI, ov, ol, ni = off[0], off[1], off[2], off[3]
-        Vs, b, vp, vn = S[0], S[1], S[2], S[3]
-        has2 = S[5] != 0.0
+        Vs, b, vp, vn = S[S_VSTAR], S[S_B], S[S_VPOS], S[S_VNEG]
+        has2 = S[S_HAS2] != 0.0
         for i in range(ni):
-            if P[11, i] == 0.0:
+            if P[P_FAM, i] == 0.0:
                 continue
             v = y[ov + i]
             lam = y[ol + i]
-            d1 = d_omega1(v, P[4, i])
-            data[nlpos[0, i]] += P[0, i] * d1
+            d1 = d_omega1(v, P[P_D1, i])
+            data[nlpos[0, i]] += P[P_ILG, i] * d1
             if ncv:
                 dNu[0, i] = d1
-                unl[i] = omega1(v, Vs, P[4, i])
+                unl[i] = omega1(v, Vs, P[P_D1, i])
             if has2:
-                g = d_omega2_dI(lam, y[oI + i], P[3, i], P[5, i], P[6, i])
-                data[nlpos[1, i]] -= P[0, i] * g
-                data[nlpos[2, i]] += P[0, i] * g / P[3, i]
+                g = d_omega2_dI(lam, y[oI + i], P[P_LAM, i], P[P_D2, i], P[P_KP, i])
+                data[nlpos[1, i]] -= P[P_ILG, i] * g
+                data[nlpos[2, i]] += P[P_ILG, i] * g / P[P_LAM, i]
                 if ncv:
-                    dNu[1, i] = g / P[3, i]
+                    dNu[1, i] = g / P[P_LAM, i]
                     dNu[2, i] = -g
-                    unl[i] -= omega2(lam, y[oI + i], P[3, i], P[5, i], P[6, i])
-            data[nlpos[3, i]] -= P[1, i] * d_gamma(v, P[10, i], b, vp, vn)
-            ds = d_sigma(lam, P[8, i]) if P[12, i] != 0.0 else 1.0
-            data[nlpos[4, i]] += P[1, i] * P[9, i] * ds
-            data[nlpos[5, i]] -= P[2, i] * ds
+                    unl[i] -= omega2(lam, y[oI + i], P[P_LAM, i], P[P_D2, i], P[P_KP, i])
+            data[nlpos[3, i]] -= P[P_ITAU, i] * d_gamma(v, P[P_ALPHA, i], b, vp, vn)
+            ds = d_sigma(lam, P[P_DI, i]) if P[P_SAT, i] != 0.0 else 1.0
+            data[nlpos[4, i]] += P[P_ITAU, i] * P[P_KV, i] * ds
+            data[nlpos[5, i]] -= P[P_ITAUP, i] * ds
     for q in range(ncv):
         if Ci[4, q] == 0:
             continue

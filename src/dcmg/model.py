@@ -38,6 +38,7 @@ import scipy.sparse as sp
 from . import control as ctl
 from . import kernels as K
 from .controllers import CONTROLLERS, Assembly, Controller
+from .controllers.nested import kernel_parameters
 from .converter import STATES
 from .errors import ModelError
 from .loads import W_P
@@ -555,16 +556,9 @@ class Model:
         """Flat arrays for :mod:`dcmg.kernels`: ``(Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf,
         Dptr, Di, Dc, J0, Jind, Jptr, nlpos)``; :attr:`rhs_args` and :attr:`jac_args` are the
         kernels' argument lists."""
-        c, lay = self.ctrl, self.layout
-        fam = c.nested_family
-        on = self.active & fam
-        rows = {"iLG": self._uI, "itau": on / c.tau, "itaup": on / c.tau_p, "Lam": self.Lam,
-                "D1": c.D1, "D2": c.D2, "k_p": c.k_p, "K_I": c.K_I, "D_I": c.D_I, "K_v": c.K_v,
-                "alpha": c.alpha, "fam": fam.astype(float), "sat": c.saturates.astype(float)}
-        P = np.ascontiguousarray(np.vstack([np.broadcast_to(rows[r], (lay.n_dg,))
-                                            for r in K.P_ROWS]), dtype=float)
-        has2 = float(np.any((c.D2 * c.k_p != 0) & fam))
-        S = np.array([c.V_star, c.b, c.v_pos, c.v_neg, float(self.op.control_on), has2])
+        lay = self.layout
+        P, S = kernel_parameters(self.ctrl, self.active, self.Lam, self._uI,
+                                 bool(self.op.control_on))
         o = lay.offsets
         off = np.array([o["I_G"], o.get("v", 0), o.get("lambda", 0), lay.n_dg], dtype=np.int64)
         A = self.A

@@ -60,6 +60,35 @@ STATES = (State("v", "V", "the integrator of the inner voltage loop (omega1's ar
           State("zeta", "p.u.", "the dual consensus state", box="zeta"))
 
 
+#: the nested family's per-DG kernel parameters (rows of ``P``, :mod:`dcmg.kernels`), by name
+P_ROWS = ("iLG", "itau", "itaup", "Lam", "D1", "D2", "k_p", "K_I", "D_I", "K_v", "alpha", "fam",
+          "sat")
+(P_ILG, P_ITAU, P_ITAUP, P_LAM, P_D1, P_D2, P_KP, P_KI, P_DI, P_KV, P_ALPHA, P_FAM,
+ P_SAT) = range(len(P_ROWS))
+#: its global kernel parameters (entries of ``S``)
+S_ENTRIES = ("V*", "b", "v_pos", "v_neg", "control_on", "has_omega2")
+S_VSTAR, S_B, S_VPOS, S_VNEG, S_ON, S_HAS2 = range(len(S_ENTRIES))
+
+
+def kernel_parameters(ctrl, active: np.ndarray, Lam: np.ndarray, inv_L: np.ndarray,
+                      control_on: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The arrays the compiled kernels read for the nested family's nonlinear terms: ``P``
+    (:data:`P_ROWS` x n_dg; the inverse time constants masked by ``active``, ``iLG`` the filter's
+    ``inv_L`` that the set-point drives) and ``S`` (:data:`S_ENTRIES`)."""
+    c, fam = ctrl, ctrl.nested_family
+    on = active & fam
+    n = fam.size
+    rows = {"iLG": inv_L, "itau": on / c.tau, "itaup": on / c.tau_p, "Lam": Lam,
+            "D1": c.D1, "D2": c.D2, "k_p": c.k_p, "K_I": c.K_I, "D_I": c.D_I, "K_v": c.K_v,
+            "alpha": c.alpha, "fam": fam.astype(float), "sat": c.saturates.astype(float)}
+    P = np.ascontiguousarray(np.vstack([np.broadcast_to(rows[r], (n,)) for r in P_ROWS]),
+                             dtype=float)
+    has2 = float(np.any((c.D2 * c.k_p != 0) & fam))
+    vals = {"V*": c.V_star, "b": c.b, "v_pos": c.v_pos, "v_neg": c.v_neg,
+            "control_on": float(control_on), "has_omega2": has2}
+    return P, np.array([vals[k] for k in S_ENTRIES])
+
+
 def current_set_point(ctrl, lam: np.ndarray) -> np.ndarray:
     """The current set-point the inner loop tracks [p.u.]: ``sigma(lambda)`` on nested DGs,
     ``lambda`` itself on predecessor DGs (any leading axes; the one home of this rule)."""
