@@ -17,6 +17,7 @@ times over the rounds are kept; the load average is printed at the start and the
 machine is shared.
 
 Run:  python benchmarks/bench_refactor.py [--base COMMIT] [--rounds 5] [--feeder 1000]
+      [--runs paper4,ieee33,eig,feeder]
 """
 
 from __future__ import annotations
@@ -79,6 +80,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--base", default="bbf0ad1", help="the commit to compare with")
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--feeder", type=int, default=1000, help="buses of the generated feeder")
+    ap.add_argument("--runs", default="paper4,ieee33,eig,feeder",
+                    help="which runs (comma-separated: paper4, ieee33, eig, feeder)")
     a = ap.parse_args(argv)
     print(f"load average at start: {_load()}")
     with tempfile.TemporaryDirectory() as tmp:
@@ -91,8 +94,8 @@ def main(argv: list[str] | None = None) -> int:
                             str(a.feeder), "--dgs", str(max(1, a.feeder // 10)), "--seed", "0",
                             "--t-end", "10", "--out", str(feeder)], check=True,
                            capture_output=True, env=dict(os.environ, PYTHONPATH=str(ROOT / "src")))
-            runs = [("paper4", ""), ("ieee33", ""), ("eig", ""), (f"feeder-{a.feeder}",
-                                                                    str(feeder))]
+            runs = [(k if k != "feeder" else f"feeder-{a.feeder}", str(feeder) if k == "feeder"
+                     else "") for k in a.runs.split(",")]
             best = {}
             for r in range(a.rounds):
                 for kind, arg in runs:

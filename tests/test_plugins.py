@@ -4,7 +4,6 @@ files and registrations give one line; studies carry plug-ins to their workers."
 
 from __future__ import annotations
 
-import copy
 import json
 import subprocess
 import sys
@@ -240,28 +239,23 @@ def test_register_controller_from_python_and_its_rules():
 
 
 def test_a_study_carries_its_plugins_to_the_workers(tmp_path):
-    """A study file lists the plug-in; two worker processes (not this one) register it from the
-    task's text, and agree with the serial run."""
-    import shutil
-
-    shutil.copy(EXAMPLE, tmp_path / "droop_restore.py")
+    """A study started with a plug-in: a worker process (not this one) registers it from the
+    task's text and agrees with the serial run; a study file cannot name a plug-in itself."""
     spec = tmp_path / "s.toml"
-    spec.write_text('[study]\nname = "restore"\ncase = "paper4"\nscheme = "4"\n'
-                    'plugins = ["droop_restore.py"]\n'
-                    '[set]\n"controller.type" = "droop_restore"\n'
-                    '[[parameter]]\npath = "controller.k_r"\nvalues = [1.0, 10.0]\n'
-                    '[analysis]\nkind = "eig"\n')
-    a = dcmg.study(spec, out=tmp_path / "serial", serial=True).to_frame()
-    for d in (registry.CONTROLLERS, plugins.ORIGINS, plugins.SOURCES):
-        d.pop("droop_restore", None)
-    plugins.SOURCES.clear()
+    body = ('[study]\nname = "restore"\ncase = "paper4"\nscheme = "4"\n'
+            '[set]\n"controller.type" = "droop_restore"\n'
+            '[[parameter]]\npath = "controller.k_r"\nvalues = [1.0, 10.0]\n'
+            '[analysis]\nkind = "eig"\n')
+    spec.write_text(body)
+    r = run("study", spec, "--plugin", EXAMPLE, "--serial", "--out", tmp_path / "serial")
+    assert r.exit_code == 0, r.output
+    a = dcmg.open_study(tmp_path / "serial").to_frame()
     b = dcmg.study(spec, out=tmp_path / "dask", workers=1, chunk=1).to_frame()
     assert a["status"].tolist() == b["status"].tolist() == ["ok", "ok"]
     assert a["max_real"].tolist() == b["max_real"].tolist()
     assert all(w.split(":")[1] != str(__import__("os").getpid()) for w in b["worker"])
-    bad = copy.deepcopy(spec.read_text()).replace("droop_restore.py", "missing.py")
-    spec.write_text(bad)
-    with pytest.raises(dcmg.InputError, match=r"study.plugins\[0\]: .*no such plug-in file"):
+    spec.write_text(body.replace('scheme = "4"\n', 'scheme = "4"\nplugins = ["x.py"]\n'))
+    with pytest.raises(dcmg.InputError, match=r"study.plugins: unknown field"):
         dcmg.study(spec, out=tmp_path / "x", serial=True)
 
 
@@ -304,3 +298,13 @@ def test_a_plugin_with_four_states_steadies_where_droop_does(tmp_path):
         np.testing.assert_allclose(eq.block(f"f{k}"), ref.block("I_G"), rtol=1e-9)
     e = dcmg.eig(case)
     assert e.max_real < 0 and e.eigenvalues.size == eq.y.size
+
+
+def test_a_case_loaded_before_the_plugin_runs_it_with_the_plugins_defaults():
+    """Python users may load a case first: a controller registered afterwards still runs on it,
+    its parameters at their defaults."""
+    case = dcmg.load_case("paper4", scheme="4")
+    dcmg.load_plugin(EXAMPLE)
+    cmp = dcmg.compare(case, ["droop_restore"], t_end=30.0)
+    want = registry.PARAMS["k_r"].default
+    assert cmp.runs["droop_restore"].case.controller.k_r.tolist() == [want] * 4

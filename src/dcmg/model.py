@@ -39,6 +39,7 @@ from . import control as ctl
 from . import kernels as K
 from .controllers import CONTROLLERS, Assembly, Controller
 from .controllers.nested import kernel_parameters
+from .controllers.registry import SHIPPED
 from .converter import STATES
 from .errors import ModelError
 from .loads import W_P
@@ -182,8 +183,6 @@ def assembled(ct, asm: Assembly, n: int):
     arrays within the state vector and the DGs, values finite, one line naming the controller
     (:class:`~dcmg.errors.ModelError`) when not. The shipped controllers are trusted (their
     tests check them) and pay nothing."""
-    from .controllers.registry import SHIPPED
-
     if any(ct is c for c in SHIPPED):
         return ct.assemble(asm)
     where = f"controller {ct.name!r}"

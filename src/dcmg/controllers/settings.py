@@ -155,11 +155,13 @@ def make_controller(V_n: float, types: tuple[str, ...], values: dict[str, Any],
                     lambda_star: np.ndarray | None = None) -> Controller:
     """Settings with each controller's fixed parameters applied to its DGs (pure).
 
-    ``values`` must hold every registry parameter (per-DG ones broadcastable to the DG count)."""
+    ``values`` holds the registry's parameters (per-DG ones broadcastable to the DG count); one
+    registered after ``values`` were made (a plug-in's) takes its default."""
     n = len(types)
-    missing = [k for k in PARAMS if k not in values]
-    if missing:
-        raise KeyError(f"controller values missing: {', '.join(missing)}")
+    if "mu" not in values:
+        raise KeyError("controller values missing: mu")
+    values = {**{k: p.default_for(Band(V_n, float(values["mu"]))) for k, p in PARAMS.items()
+                 if k not in values}, **values}
     unknown = sorted(set(types) - set(CONTROLLERS))
     if unknown:
         raise KeyError(f"unknown controller(s) {', '.join(unknown)} (known: {', '.join(CONTROLLERS)})")

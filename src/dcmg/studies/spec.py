@@ -69,8 +69,6 @@ class StudyMeta(_Strict):
     samples: Int | None = Field(None, ge=1, le=MAX_POINTS)
     #: points per task ("auto": about 20 tasks per worker, at most 50 points each)
     chunk: Int | Literal["auto"] = "auto"
-    #: plug-in files of controllers (relative to the study file; docs/studies.md)
-    plugins: list[Annotated[str, Field(min_length=1, max_length=4096)]] = Field([], max_length=100)
 
 
 class ParameterIn(_Strict):
@@ -176,8 +174,9 @@ class Study:
         self.options = {k: v for k, v in (spec.analysis.model_extra or {}).items()}
         self.kind = spec.analysis.kind
         self.metrics = list(spec.analysis.metrics or metric_names(self.kind, self.options))
-        #: (origin, text) of every controller plug-in read when the study was parsed (its own
-        #: ``plugins`` and ``--plugin`` files): the workers register them before a point
+        #: (origin, text) of every controller plug-in read in this process when the study was
+        #: parsed (``--plugin``, :func:`dcmg.load_plugin`): the workers register them before a
+        #: point
         from ..plugins import SOURCES
 
         self.plugins = sorted(SOURCES.items())
@@ -196,7 +195,6 @@ class Study:
         description and chunk size, and the case."""
         spec = self.spec.model_dump(mode="json")
         spec["study"] = {k: v for k, v in spec["study"].items() if k not in ("description", "chunk")}
-        spec["study"].pop("plugins", None)          # their text counts, not where they are
         what = {"study": spec, "case": self.raw_case}
         if self.plugins:
             what["plugins"] = [text for _, text in self.plugins]
@@ -284,16 +282,6 @@ def parse_study(text: str, source: str, base_dir: Path | None = None) -> Study:
     spec.set = flatten_paths(spec.set, f"{source}: set")   # a dotted key is a nested table
 
     meta = spec.study
-    from ..plugins import load_plugin
-
-    for k, name in enumerate(meta.plugins):
-        p = Path(name)
-        if not p.is_absolute() and base_dir is not None:
-            p = base_dir / p
-        try:
-            load_plugin(p)
-        except InputError as e:
-            raise InputError(f"{source}: study.plugins[{k}]: {e}") from None
     if meta.chunk != "auto" and not 1 <= meta.chunk <= 10_000:
         raise InputError(f"{source}: study.chunk = {meta.chunk}: must be 'auto' or in [1, 10000]")
     if meta.case in builtin_names():
