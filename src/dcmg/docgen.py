@@ -32,16 +32,12 @@ def converter_table() -> str:
 
 def study_analyses_table() -> str:
     """One row per study analysis: the function it calls and its options with their defaults."""
-    from .studies.analyses import ANALYSES, option_model
+    from .analysis.registry import study_analyses
 
-    calls = {"simulate": "dcmg.simulate", "equilibrium": "dcmg.equilibrium",
-             "certify": "dcmg.certify", "eig": "dcmg.eig", "compare": "dcmg.compare",
-             "probe": "dcmg.probe"}
     rows = ["| `kind` | calls | options (default) |", "|---|---|---|"]
-    for k in ANALYSES:
-        opts = ", ".join(f"`{n}` ({_toml(f.default)})"
-                         for n, f in option_model(k).model_fields.items())
-        rows.append(f"| `{k}` | `{calls[k]}` | {opts} |")
+    for k, a in study_analyses().items():
+        opts = ", ".join(f"`{n}` ({_toml(f.default)})" for n, f in a.options.model_fields.items())
+        rows.append(f"| `{k}` | `{a.call}` | {opts} |")
     return "\n".join(rows)
 
 
@@ -60,14 +56,17 @@ def _toml(v) -> str:
 
 def study_metrics_table() -> str:
     """One row per study metric: analysis, name, type, meaning."""
-    from .studies.analyses import COMPARE_COLUMNS, METRICS
+    from .analysis.registry import study_analyses
 
     rows = ["| analysis | metric | type | what |", "|---|---|---|---|"]
-    for kind, ms in METRICS.items():
-        for name, (t, what) in ms.items():
-            rows.append(f"| `{kind}` | `{name}` | {t} | {what} |")
-    for name, (t, what) in COMPARE_COLUMNS.items():
-        rows.append(f"| `compare` | `<controller>.{name}` | {t} | {what}, per compared controller |")
+    kinds = study_analyses().values()
+    for a in [a for a in kinds if not a.per_controller] + [a for a in kinds if a.per_controller]:
+        for name, (t, what) in a.metrics.items():
+            if a.per_controller:
+                rows.append(f"| `{a.kind}` | `<controller>.{name}` | {t} | {what}, per compared "
+                            "controller |")
+            else:
+                rows.append(f"| `{a.kind}` | `{name}` | {t} | {what} |")
     return "\n".join(rows)
 
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.optimize as so
+from pydantic import Field
 
 from .. import control as ctl
 from ..arguments import Callback, Flag, Integer, Real, Reals, checked
@@ -35,6 +36,7 @@ from ..model import Model
 from ..steady import with_lambda_star
 from ..threads import dense_threads
 from .equilibrium import equilibrium
+from .protocol import Options, StudyAnalysis, number
 from .quasi_steady import FastSolution, FastSubsystem
 
 # --- Assumption 1 ---------------------------------------------------------------------------------
@@ -439,3 +441,53 @@ def _set_summary(r: dict) -> dict:
             "min_eig": float(r["min_eig"][k]), "at": r["lam"][k].tolist(),
             "max_eig_min": float(np.nanmax(r["min_eig"])),
             "diag_dominance_margin": float(np.nanmin(r["dd_margin"]))}
+
+
+# --- as a study runs it (dcmg.analysis.protocol) ------------------------------------------------
+
+class CertifyOptions(Options):
+    lambda_min: float = -2.0
+    lambda_max: float = 2.0
+    points: int = Field(201, ge=2)
+    samples: int = Field(2000, ge=0)
+    search: bool = True
+    seed: int = Field(0, ge=0)
+
+
+#: the scalar metrics of a certificate in a study: name -> (type, meaning)
+METRICS: dict[str, tuple[str, str]] = {
+    "passed": ("bool", "Assumptions 1, 2 and 4 hold"),
+    "assumption1": ("bool", "Assumption 1 (connected communication) holds"),
+    "assumption2": ("bool", "Assumption 2 (time-scale separation) holds"),
+    "assumption4": ("str", "Assumption 4 verdict"),
+    "min_eig": ("float", "smallest eigenvalue of the symmetric part of dM/dlambda"),
+    "dd_margin": ("float", "smallest diagonal-dominance margin"),
+    "epsilon_s": ("float", "time-scale separation epsilon [s]"),
+    "rate": ("float", "Theorem 2 rate over the box [1/s]"),
+    "rate_at_equilibrium": ("float", "Theorem 2's fast-subsystem (boundary-layer) rate at the "
+                            "equilibrium [1/s]; not a rate of the whole loop"),
+}
+
+
+def study_point(case: Case, o: CertifyOptions) -> dict:
+    """One study point: the certificate's verdicts and margins as :data:`METRICS`."""
+    c = certify(case, lambda_min=o.lambda_min, lambda_max=o.lambda_max, points=o.points,
+                samples=o.samples, search=o.search, seed=o.seed)
+    if not c.applicable:
+        raise ValueError(f"certificate not applicable: {c.reason}")
+    a4, b = c.assumption4, c.bounds
+    return {"passed": c.passed, "assumption1": bool(c.assumption1["passed"]),
+            "assumption2": bool(c.assumption2["passed"]), "assumption4": str(a4["verdict"]),
+            "min_eig": number(a4["min_eig"]), "dd_margin": number(a4["diag_dominance_margin"]),
+            "epsilon_s": number(c.assumption2["epsilon_s"]), "rate": number(b.get("rate")),
+            "rate_at_equilibrium": number((b.get("at_equilibrium") or {}).get("rate"))}
+
+
+def study_check(o: CertifyOptions, case: Case) -> None:
+    if not o.lambda_min < o.lambda_max:
+        raise InputError(f"lambda_min = {o.lambda_min!r}: must be below lambda_max = "
+                         f"{o.lambda_max!r}")
+
+
+STUDY = StudyAnalysis("certify", 2, certify, "dcmg.certify", CertifyOptions, METRICS,
+                      study_point, study_check)

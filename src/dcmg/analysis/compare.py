@@ -18,6 +18,7 @@ import time
 from collections.abc import Callable, Sequence
 
 import numpy as np
+from pydantic import Field
 
 from .. import metrics
 from ..arguments import AnyOf, Callback, Items, Real, Text, checked
@@ -26,6 +27,7 @@ from ..controllers import CONTROLLERS
 from ..errors import InputError, InputTypeError, SolverError
 from ..simulate import ATOL_RULE, RTOL_RANGE, T_END_MAX
 from ..threads import dense_threads
+from .protocol import Options, StudyAnalysis
 
 #: what a comparison runs when no controllers are named
 DEFAULT = ("nested", "predecessor", "droop", "secondary")
@@ -165,3 +167,46 @@ def compare(case: Case, controllers: Sequence[str] = DEFAULT, t_end: float | Non
         if progress is not None:
             progress(k + 1, len(cases))
     return Comparison(case=case, specs=controllers, runs=runs, errors=errors, wall_s=walls)
+
+
+# --- as a study runs it (dcmg.analysis.protocol) ------------------------------------------------
+
+class CompareOptions(Options):
+    controllers: list[str] = Field(["nested", "droop", "secondary"], min_length=1)
+    t_end: float | None = Field(None, gt=0)
+    rtol: float = 1e-6
+    atol: float = 1e-6
+
+
+#: per controller of a comparison in a study (metric ``<controller>.<column>``)
+COLUMNS: dict[str, tuple[str, str]] = {
+    "completed": ("bool", "the run completed"),
+    "u_min": ("float", "lowest DG output voltage [V]"),
+    "u_max": ("float", "highest DG output voltage [V]"),
+    "u_contained": ("bool", "DG voltages within the band"),
+    "bus_min": ("float", "lowest bus voltage [V]"),
+    "bus_max": ("float", "highest bus voltage [V]"),
+    "bus_contained": ("bool", "bus voltages within the band"),
+    "sharing_spread_max": ("float", "largest settled sharing spread [p.u.]"),
+    "settling_max_s": ("float", "longest settling time [s]"),
+    "current_peak_pu": ("float", "largest DG current [p.u.]"),
+    "avg_voltage_error_max": ("float", "largest average-voltage error [V]"),
+    "steps": ("int", "integrator steps"),
+}
+
+
+def study_point(case: Case, o: CompareOptions) -> dict:
+    """One study point: :data:`COLUMNS` of each compared controller."""
+    df = compare(case, o.controllers, t_end=o.t_end, rtol=o.rtol, atol=o.atol).to_frame()
+    return {f"{c}.{k}": df.loc[c][k] for c in o.controllers for k in COLUMNS}
+
+
+def study_check(o: CompareOptions, case: Case) -> None:
+    if len(set(o.controllers)) != len(o.controllers):
+        raise InputError(f"controllers = {o.controllers}: each controller once")
+    for spec in o.controllers:
+        fleet(case, spec)
+
+
+STUDY = StudyAnalysis("compare", 4, compare, "dcmg.compare", CompareOptions, COLUMNS,
+                      study_point, study_check, fixed=("controllers",), per_controller=True)

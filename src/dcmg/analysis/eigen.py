@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.linalg as sla
+from pydantic import Field
 
 from .. import events
 from ..arguments import Callback, Items, Real, Reals, Text, checked
@@ -37,6 +38,7 @@ from ..steady import (
     with_lambda_star,
 )
 from ..threads import dense_threads
+from .protocol import Options, StudyAnalysis
 
 
 def operating_state(case: Case, operating_point: str = "normal", at: float | None = None) -> Operating:
@@ -243,3 +245,40 @@ def sweep(case: Case, path: str, values, tie: tuple[str, ...] | list[str] = (),
                        residual=np.array(res), newton=np.array(newton),
                        operating_point=(_frozen_label(state_at) if state_at is not None else
                                         operating_point if at is None else f"t = {at:g} s"))
+
+
+# --- as a study runs it (dcmg.analysis.protocol) ------------------------------------------------
+
+class EigOptions(Options):
+    operating_point: str = "normal"
+    at: float | None = Field(None, ge=0)
+
+
+#: the scalar metrics of an eigen-analysis in a study: name -> (type, meaning)
+METRICS: dict[str, tuple[str, str]] = {
+    "max_real": ("float", "largest real part of the modes [1/s] (conserved sums left out)"),
+    "stable": ("bool", "every mode decays"),
+    "slowest_time_constant_s": ("float", "-1 / max_real [s]"),
+    "min_damping": ("float", "smallest damping ratio of the oscillatory modes (1 if none) [-]"),
+    "least_damped_freq_hz": ("float", "frequency of the least damped mode [Hz]"),
+    "n_states": ("int", "states of the linearization"),
+}
+
+
+def study_point(case: Case, o: EigOptions) -> dict:
+    """One study point: the rightmost and least damped modes as :data:`METRICS`."""
+    e = eig(case, operating_point=o.operating_point, at=o.at)
+    ld = e.least_damped
+    mr = e.max_real
+    return {"max_real": mr, "stable": e.stable,
+            "slowest_time_constant_s": -1.0 / mr if mr < 0 else float("inf"),
+            "min_damping": float(e.damping[ld]) if ld is not None else 1.0,
+            "least_damped_freq_hz": float(e.freq_hz[ld]) if ld is not None else 0.0,
+            "n_states": len(e.names)}
+
+
+def study_check(o: EigOptions, case: Case) -> None:
+    operating_state(case, o.operating_point, o.at)
+
+
+STUDY = StudyAnalysis("eig", 3, eig, "dcmg.eig", EigOptions, METRICS, study_point, study_check)

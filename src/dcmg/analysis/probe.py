@@ -14,6 +14,7 @@ The global-stability probe).
 from __future__ import annotations
 
 import numpy as np
+from pydantic import Field
 
 from ..arguments import Flag, Integer, Real, Table, Unchecked, checked
 from ..case import Case, case_rule
@@ -23,6 +24,7 @@ from ..events import Scenario, normal_operation
 from ..model import Layout, Model
 from ..simulate import RTOL_RANGE, T_END_MAX
 from ..threads import dense_threads
+from .protocol import Options, StudyAnalysis
 
 #: a box half-width, in units of the state's scale
 BOX_HALF_WIDTH = Real(0.0, 1e3)
@@ -231,3 +233,52 @@ def _distance(Y: np.ndarray, y_eq: np.ndarray, scale: np.ndarray, moving: np.nda
     """Scaled RMS distance of each row of ``Y`` from ``y_eq`` over the moving states."""
     E = (Y[:, moving] - y_eq[moving]) / scale[moving]
     return np.sqrt(np.mean(E * E, axis=1))
+
+
+# --- as a study runs it (dcmg.analysis.protocol) ------------------------------------------------
+
+class ProbeOptions(Options):
+    samples: int = Field(8, ge=1, le=100_000)
+    box: dict[str, float] | None = None
+    seed: int = Field(0, ge=0)
+    t_end: float | None = Field(None, gt=0)
+    reach_tol: float = Field(1e-3, gt=0, lt=1)
+    rtol: float = 1e-8
+    certificate: bool = True
+
+
+#: the scalar metrics of a probe in a study: name -> (type, meaning)
+METRICS: dict[str, tuple[str, str]] = {
+    "samples": ("int", "initial states"),
+    "reached": ("int", "samples that reached the equilibrium"),
+    "fraction_reached": ("float", "reached / samples [-]"),
+    "failed": ("int", "samples whose run failed"),
+    "rate_min": ("float", "smallest fitted rate [1/s]"),
+    "rate_median": ("float", "median fitted rate [1/s]"),
+    "rate_max": ("float", "largest fitted rate [1/s]"),
+    "eig_rate": ("float", "linearization's slowest rate [1/s]"),
+    "rate_over_eig": ("float", "median fitted rate / slowest rate [-]"),
+    "overshoot_max": ("float", "largest peak / initial distance [-]"),
+    "distance_end_max": ("float", "largest final scaled distance [-]"),
+    "t_end": ("float", "length of each run [s]"),
+    "certificate_passed": ("bool", "the certificate passed"),
+    "assumption4": ("str", "Assumption 4 verdict"),
+    "certificate_rate": ("float", "Theorem 2 rate over the box [1/s]"),
+    "certificate_rate_at_equilibrium": ("float", "Theorem 2's fast-subsystem (boundary-layer) "
+                                        "rate at the equilibrium [1/s]; not a rate of the "
+                                        "whole loop"),
+}
+
+
+def study_point(case: Case, o: ProbeOptions) -> dict:
+    """One study point: the probe's :meth:`~dcmg.results.Probe.metrics`."""
+    return probe(case, samples=o.samples, box=o.box, seed=o.seed, t_end=o.t_end,
+                 reach_tol=o.reach_tol, rtol=o.rtol, certificate=o.certificate).metrics()
+
+
+def study_check(o: ProbeOptions, case: Case) -> None:
+    check_box(o.box, "probe")
+
+
+STUDY = StudyAnalysis("probe", 5, probe, "dcmg.probe", ProbeOptions, METRICS, study_point,
+                      study_check)
