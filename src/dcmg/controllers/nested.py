@@ -89,6 +89,25 @@ def kernel_parameters(ctrl, active: np.ndarray, Lam: np.ndarray, inv_L: np.ndarr
     return P, np.array([vals[k] for k in S_ENTRIES])
 
 
+def sigma_centre(ctrl) -> np.ndarray:
+    """Centre ``K_I`` of sigma per DG: 1 p.u. for the paper's controller, 0 for the predecessor
+    (whose sigma is the identity); 1 for DGs outside the family (unused)."""
+    return np.where(ctrl.nested_family & ~ctrl.saturates, 0.0, 1.0)
+
+
+def sigma_width(ctrl) -> np.ndarray:
+    """Half-width ``D_I = phi`` of sigma per DG [p.u.]."""
+    return np.asarray(ctrl.values["phi"], float)
+
+
+def leakage_knees(ctrl) -> tuple[float, float]:
+    """The knees ``v_pos, v_neg`` of the leakage rho(v): ``D atanh((V_max - v_tol - V*) / D)`` and
+    ``D atanh((V_min + v_tol - V*) / D)`` (with the band's D, not D1)."""
+    D = ctrl.D
+    return (float(D * np.arctanh((ctrl.V_max - ctrl.v_tol - ctrl.V_star) / D)),
+            float(D * np.arctanh((ctrl.V_min + ctrl.v_tol - ctrl.V_star) / D)))
+
+
 def current_set_point(ctrl, lam: np.ndarray) -> np.ndarray:
     """The current set-point the inner loop tracks [p.u.]: ``sigma(lambda)`` on nested DGs,
     ``lambda`` itself on predecessor DGs (any leading axes; the one home of this rule)."""

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from . import nested
 from .params import Band
 from .registry import CONTROLLERS, PARAMS
 
@@ -76,15 +77,16 @@ class Controller:
     def D(self) -> float:
         return self.band.D
 
-    # --- derived constants of the nested controller -------------------------------------------
+    # --- derived constants of the nested family (their rules: dcmg.controllers.nested) ---------
     @cached_property
     def K_I(self) -> np.ndarray:
-        """Centre of sigma: 1 p.u. for the nested controller, 0 for the predecessor (sigma = id)."""
-        return np.where(self.nested_family & ~self.saturates, 0.0, 1.0)
+        """Centre of sigma per DG (:func:`dcmg.controllers.nested.sigma_centre`)."""
+        return nested.sigma_centre(self)
 
     @cached_property
     def D_I(self) -> np.ndarray:
-        return np.asarray(self.values["phi"], float)
+        """Half-width of sigma per DG (:func:`dcmg.controllers.nested.sigma_width`)."""
+        return nested.sigma_width(self)
 
     @cached_property
     def saturates(self) -> np.ndarray:
@@ -93,14 +95,13 @@ class Controller:
 
     @cached_property
     def v_pos(self) -> float:
-        """Upper knee of the leakage, ``D atanh((V_max - v_tol - V*) / D)`` (uses D, not D1)."""
-        D = self.D
-        return float(D * np.arctanh((self.V_max - self.v_tol - self.V_star) / D))
+        """Upper knee of the leakage (:func:`dcmg.controllers.nested.leakage_knees`)."""
+        return nested.leakage_knees(self)[0]
 
     @cached_property
     def v_neg(self) -> float:
-        D = self.D
-        return float(D * np.arctanh((self.V_min + self.v_tol - self.V_star) / D))
+        """Lower knee of the leakage (:func:`dcmg.controllers.nested.leakage_knees`)."""
+        return nested.leakage_knees(self)[1]
 
     # --- the fleet ----------------------------------------------------------------------------
     def mask(self, *names: str) -> np.ndarray:
