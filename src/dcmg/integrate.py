@@ -310,8 +310,7 @@ def _hermite(y0, f0, y1, f1, h, th):
 
 
 @nb.njit(cache=True, nogil=True)
-def _initial_step(y, f0, t_span, rtol, atol, h_max, Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci,
-                  Cf, Dptr, Di, Dc):
+def _initial_step(y, f0, t_span, rtol, atol, h_max, rhs_args):
     """Hairer-Wanner starting step for a method of order 3."""
     n = y.size
     d0 = 0.0
@@ -324,7 +323,7 @@ def _initial_step(y, f0, t_span, rtol, atol, h_max, Arow, Aind, Adat, c, P, S, o
     d1 = np.sqrt(d1 / n)
     h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
     h0 = min(h0, t_span)
-    f1 = K.rhs(y + h0 * f0, Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
+    f1 = K.rhs(y + h0 * f0, *rhs_args)
     d2 = 0.0
     for i in range(n):
         sc = atol[i] + rtol * abs(y[i])
@@ -432,9 +431,12 @@ def rosenbrock(y0, t0, t1, t_out, rtol, atol, wmov, h_max, max_steps,
                fperm, fjmap, fdiag, fptr, fdpos, flpos, flrow, flcol, fupos, furow, fucol,
                foptr, fopt, fopu, flast, fnol, has_full, kappa, drow, dcol, dent,
                rx, pos, tau, brk, hcols, Ht, Hy, Hf, hn,
-               Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc, J0, Jind, Jptr,
-               nlpos):
+               rhs_args, jac_args, Jind, Jptr):
     """Integrate one window with a Rosenbrock method: the one step loop of dcmg.
+
+    The system: ``rhs_args`` and ``jac_args``, the arguments after the state of
+    :func:`dcmg.kernels.rhs` and :func:`dcmg.kernels.jac_data` (passed on, never read here), and
+    the Jacobian's compressed-column pattern ``Jind, Jptr``.
 
     Tableau (transformed form, :meth:`Tableau.args`): ``ta, tC, tm, te, tc, tg, gam, expo``. Linear
     solver ``kind``: 0 dense LU with partial pivoting (:func:`lu_factor`), 1 the compiled sparse
@@ -476,12 +478,11 @@ def rosenbrock(y0, t0, t1, t_out, rtol, atol, wmov, h_max, max_steps,
         k += 1
     if t1 <= t0:
         return y, Y, stats, 0, t, Ht, Hy, Hf, hn
-    f0 = K.rhs(y, Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
+    f0 = K.rhs(y, *rhs_args)
     if nd:
         Ht, Hy, Hf, hn = _push(Ht, Hy, Hf, hn, t, y, f0, hcols)
         h_max = min(h_max, np.min(tau))
-    h = _initial_step(y, f0, t1 - t0, rtol, atol, h_max, Arow, Aind, Adat, c, P, S, off, Qi, Qf,
-                      Ci, Cf, Dptr, Di, Dc)
+    h = _initial_step(y, f0, t1 - t0, rtol, atol, h_max, rhs_args)
     stats[2] += 3
     need_jac = True
     jd = np.empty(0)
@@ -520,14 +521,14 @@ def rosenbrock(y0, t0, t1, t_out, rtol, atol, wmov, h_max, max_steps,
         if h <= 1e-14 * max(1.0, abs(t)):
             if t_stop < t1:               # a packet due (almost) now: take it and go on
                 ke = apply_packets(y, buf, ev_t, ev_op, ke, t_stop)
-                f0 = K.rhs(y, Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
+                f0 = K.rhs(y, *rhs_args)
                 stats[2] += 1
                 h = h_free
                 continue
             status = -2
             break
         if need_jac:
-            jd = K.jac_data(y, J0, nlpos, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
+            jd = K.jac_data(y, *jac_args)
             if kind == 0:
                 Jd = K.csc_to_dense(jd, Jind, Jptr, n)
             if nd:                        # dF/dt through the copies: J[:, rx] d(copies)/dt
@@ -579,7 +580,7 @@ def rosenbrock(y0, t0, t1, t_out, rtol, atol, wmov, h_max, max_steps,
             else:
                 if nd:
                     _set_copies(yi, t + tc[i] * h, rx, pos, tau, Ht, Hy, Hf, hn)
-                r = K.rhs(yi, Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
+                r = K.rhs(yi, *rhs_args)
                 stats[2] += 1
             for j in range(i):
                 if tC[i, j] != 0.0:
@@ -629,7 +630,7 @@ def rosenbrock(y0, t0, t1, t_out, rtol, atol, wmov, h_max, max_steps,
         err = _wrms(ee, y, ynew, rtol, atol, wmov)
         fac = _step_factor(err, expo)
         if err <= 1.0:
-            f1 = K.rhs(ynew, Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
+            f1 = K.rhs(ynew, *rhs_args)
             stats[2] += 1
             if not np.all(np.isfinite(f1)):
                 status = -3
@@ -651,7 +652,7 @@ def rosenbrock(y0, t0, t1, t_out, rtol, atol, wmov, h_max, max_steps,
             last_rejected = False
             if clamped and t_stop < t1:   # packets arrive: the held copies jump
                 ke = apply_packets(y, buf, ev_t, ev_op, ke, t)
-                f0 = K.rhs(y, Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc)
+                f0 = K.rhs(y, *rhs_args)
                 stats[2] += 1
                 h = max(h, h_free)        # the step was cut short by the event, not the error
         else:
@@ -841,7 +842,7 @@ def warmup(model, opts: Options) -> float:
     if opts.method not in ("radau", "bdf"):
         rosenbrock(y, 0.0, 0.0, np.zeros(0), 1.0, np.ones(n), np.ones(n), 1.0, 1,
                    *RODAS3.args(), *NO_PACKETS(), *Plan(RODAS3, 0, None).args(), *_no_history(),
-                   *model.kernel_args)
+                   model.rhs_args, model.jac_args, model.jac_indices, model.jac_indptr)
     else:
         K.rhs(y, *model.rhs_args)
         K.jac_data(y, *model.jac_args)
@@ -907,7 +908,8 @@ def integrate_window(model, y0: np.ndarray, t0: float, t1: float, t_out: np.ndar
         dde = _no_history()
     y, Y, st, status, t, Ht, Hy, Hf, hn = rosenbrock(
         y0, float(t0), float(t1), t_out, float(opts.rtol), atol, wmov, float(opts.h_max),
-        int(opts.max_steps), *pl.tableau.args(), *ev, *pl.args(), *dde, *model.kernel_args)
+        int(opts.max_steps), *pl.tableau.args(), *ev, *pl.args(), *dde, model.rhs_args,
+        model.jac_args, model.jac_indices, model.jac_indptr)
     if history is not None:
         history.t, history.y, history.f, history.n = Ht, Hy, Hf, int(hn)
     return WindowResult(y, Y, st, int(status), float(t))

@@ -552,9 +552,9 @@ class Model:
         return sp.csc_matrix((data, self._jac_indices, self._jac_indptr), shape=(n, n))
 
     def _pack(self) -> None:
-        """Flat arrays for :mod:`dcmg.kernels`: ``(Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf,
-        Dptr, Di, Dc, J0, Jind, Jptr, nlpos)``; :attr:`rhs_args` and :attr:`jac_args` are the
-        kernels' argument lists."""
+        """Flat arrays for :mod:`dcmg.kernels`: :attr:`rhs_args` ``(Arow, Aind, Adat, c, P, S, off,
+        Qi, Qf, Ci, Cf, Dptr, Di, Dc)`` and :attr:`jac_args` ``(J0, nlpos, P, S, off, Qi, Qf, Ci,
+        Cf, Dptr, Di, Dc)``, the kernels' argument lists after the state."""
         lay = self.layout
         P, S = kernel_parameters(self.ctrl, self.active, self.Lam, self._uI,
                                  bool(self.op.control_on))
@@ -564,14 +564,11 @@ class Model:
         cvx = (self._Ci, self._Cf, self._Dptr, self._Di, self._Dc)
         self._jac_indices = self._jac_indices.astype(np.int64)
         self._jac_indptr = self._jac_indptr.astype(np.int64)
-        self.kernel_args = (
-            np.repeat(np.arange(lay.n, dtype=np.int64), np.diff(A.indptr)),
-            A.indices.astype(np.int64), A.data.astype(float),
-            self.c.astype(float), P, S, off, self._Qi, self._Qf, *cvx,
-            self._jac_data0, self._jac_indices, self._jac_indptr, self._nl_pos,
-        )
-        a = self.kernel_args
-        self.rhs_args = a[:14]
+        #: the arguments of :func:`dcmg.kernels.rhs` and :func:`dcmg.kernels.jac_data` after ``y``
+        #: (what the integrator passes on without reading them)
+        self.rhs_args = (np.repeat(np.arange(lay.n, dtype=np.int64), np.diff(A.indptr)),
+                         A.indices.astype(np.int64), A.data.astype(float), self.c.astype(float),
+                         P, S, off, self._Qi, self._Qf, *cvx)
         self.jac_args = (self._jac_data0, self._nl_pos, P, S, off, self._Qi, self._Qf, *cvx)
 
     @property
