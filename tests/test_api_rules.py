@@ -122,6 +122,12 @@ def _base_calls(tmp_path):
                      'path = "controller.tau_p"\nvalues = [10.0, 20.0]\n'
                      '[analysis]\nkind = "equilibrium"\n')
     dcmg.study(study, out=tmp_path / "store", serial=True)
+    # compile the step loop and the kernels before any call runs under the CPU limit: on a fresh
+    # machine numba's first compilation takes about 30-40 s of CPU, and a limit that interrupts
+    # it leaves that process's compiler state broken ("no compiled object yet")
+    dcmg.simulate(case, t_end=0.5)
+    dcmg.simulate(dcmg.load_case("paper4", scheme="4", overrides={"communication.delay": 0.01}),
+                  t_end=0.05)
     return {
         "simulate": {"case": case, "t_end": 0.5, "rtol": 1e-6, "atol": 1e-6, "h_max": 1.0,
                      "method": "auto", "max_steps": 10_000, "t_eval": [0.0, 0.5],
