@@ -1,5 +1,5 @@
-"""The registry of the analyses a study can run: every module of :mod:`dcmg.analysis` (and
-:mod:`dcmg.simulate`) that exports ``STUDY`` (:class:`~dcmg.analysis.protocol.StudyAnalysis`)."""
+"""The registry of the analyses a study can run: every module of :mod:`dcmg.analysis` that
+exports ``STUDY`` (:class:`~dcmg.analysis.protocol.StudyAnalysis`)."""
 
 from __future__ import annotations
 
@@ -15,8 +15,7 @@ def study_analyses() -> dict[str, StudyAnalysis]:
     """Kind -> its declaration, in the declared order."""
     from .. import analysis
 
-    names = ["dcmg.simulate"] + [f"dcmg.analysis.{m.name}"
-                                 for m in pkgutil.iter_modules(analysis.__path__)]
+    names = [f"dcmg.analysis.{m.name}" for m in pkgutil.iter_modules(analysis.__path__)]
     found = [getattr(importlib.import_module(n), "STUDY", None) for n in names]
     kinds = sorted((s for s in found if isinstance(s, StudyAnalysis)), key=lambda s: s.order)
     return {s.kind: s for s in kinds}
