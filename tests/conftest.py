@@ -50,6 +50,26 @@ def grid_raw(n_bus: int, lines: list[tuple[int, int]], dg_buses: list[int],
     return raw
 
 
+def nodal_admittance(raw: dict) -> tuple[np.ndarray, np.ndarray, dict]:
+    """The bus admittance matrix of a raw case's lines and load conductances, the loads' constant
+    currents per bus and the bus index by name: dense, from the raw tables (an independent
+    reference for the model's network)."""
+    k = {b["name"]: q for q, b in enumerate(raw["bus"])}
+    n = len(k)
+    Y = np.zeros((n, n))
+    for ln in raw["line"]:
+        a, b, g = k[ln["from"]], k[ln["to"]], 1.0 / ln["R"]
+        Y[a, a] += g
+        Y[b, b] += g
+        Y[a, b] -= g
+        Y[b, a] -= g
+    I_cte = np.zeros(n)
+    for ld in raw["load"]:
+        Y[k[ld["bus"]], k[ld["bus"]]] += ld["G"]
+        I_cte[k[ld["bus"]]] += ld["I_cte"]
+    return Y, I_cte, k
+
+
 def case_of(raw: dict, **kw):
     return build_case(copy.deepcopy(raw), "<test>", **kw)
 

@@ -13,7 +13,7 @@ from dcmg.integrate import Options, integrate_window
 from dcmg.model import Model
 from dcmg.steady import p_of_v, v_of_p
 
-from .conftest import case_of, random_grid
+from .conftest import case_of, nodal_admittance, random_grid
 
 
 def test_scheme4_optimal_sharing(paper4_cases):
@@ -148,20 +148,8 @@ def _sum_bounds_from_tables(raw: dict, case) -> tuple[float, float]:
     """Extremes of sum_i I_G,i / I_rated,i over DG outputs in V* +- (D1 + D2), by nodal analysis
     of the raw tables (independent of dcmg's model): each DG a source u_i behind R_i, loads G and
     I_cte, lines R; I_G,i = (u_i - V_k) / R_i with V = Y^-1 (sum_i u_i / R_i e_k - I_cte)."""
-    buses = [b["name"] for b in raw["bus"]]
-    k = {b: q for q, b in enumerate(buses)}
-    n = len(buses)
-    Y = np.zeros((n, n))
-    for ln in raw["line"]:
-        a, b, g = k[ln["from"]], k[ln["to"]], 1.0 / ln["R"]
-        Y[a, a] += g
-        Y[b, b] += g
-        Y[a, b] -= g
-        Y[b, a] -= g
-    Ic = np.zeros(n)
-    for ld in raw["load"]:
-        Y[k[ld["bus"]], k[ld["bus"]]] += ld["G"]
-        Ic[k[ld["bus"]]] += ld["I_cte"]
+    Y, Ic, k = nodal_admittance(raw)
+    n = len(k)
     dgs = raw["dg"]
     B = np.zeros((n, len(dgs)))
     for i, d in enumerate(dgs):

@@ -18,7 +18,7 @@ from dcmg import plugins
 from dcmg.cli import cli
 from dcmg.controllers import registry
 
-from .conftest import case_of, random_grid
+from .conftest import case_of, nodal_admittance, random_grid
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "controllers" / "droop_restore.py"
@@ -44,20 +44,8 @@ def run(*args):
 def nodal_reference(raw: dict, V_ref: float):
     """Bus voltages and DG currents when every DG bus is held at ``V_ref`` (what the restoration
     integral enforces at rest), by dense nodal analysis of the raw case tables."""
-    buses = [b["name"] for b in raw["bus"]]
-    k = {b: i for i, b in enumerate(buses)}
-    n = len(buses)
-    Y = np.zeros((n, n))
-    for ln in raw["line"]:
-        a, b, g = k[ln["from"]], k[ln["to"]], 1.0 / ln["R"]
-        Y[a, a] += g
-        Y[b, b] += g
-        Y[a, b] -= g
-        Y[b, a] -= g
-    I_load = np.zeros(n)
-    for ld in raw["load"]:
-        Y[k[ld["bus"]], k[ld["bus"]]] += ld["G"]
-        I_load[k[ld["bus"]]] += ld["I_cte"]
+    Y, I_load, k = nodal_admittance(raw)
+    n = len(k)
     dg = [k[d["bus"]] for d in raw["dg"]]
     free = [i for i in range(n) if i not in dg]
     V = np.full(n, V_ref)
