@@ -54,28 +54,25 @@ def test_no_private_attribute_of_a_model_is_read_outside_its_module():
 
 #: each module's layer, lowest first; a module may import only from its own layer or below
 LAYERS = {
-    "foundation": ("errors", "arguments", "numba_cache", "metrics", "threads"),
+    "foundation": ("version", "errors", "arguments", "numba_cache", "metrics", "threads", "io"),
     "numerics": ("sparselu", "integrate"),
     "components": ("control", "loads", "converter", "links", "controllers"),
     "model": ("network", "operating", "events", "case", "kernels", "model"),
     "steady": ("steady", "analysis.quasi_steady"),
-    "analyses": ("simulate", "results", "analysis"),
-    "edges": ("casefile", "casewriter", "cases", "importers", "generate", "io", "plotting",
+    "drawing": ("plotting",),
+    "analyses": ("simulate", "trajectory", "analysis"),
+    "edges": ("casefile", "casewriter", "cases", "importers", "generate",
               "plugins", "docgen", "studies", "paper", "reproduce", "cli", ""),
 }
 #: imports that break the layering today, each to be removed by issue 25's later steps (the list
 #: may only shrink: a new violation fails, and so does an entry that no longer occurs)
 KNOWN = {
     ("integrate", "model"), ("integrate", "kernels"), ("integrate", "controllers"),
-    ("integrate", "links"), ("results", "io"), ("results", "plotting"),
+    ("integrate", "links"),
 }
 #: the import circles today (strongly connected modules, module-level and lazy imports alike):
-#: results.py holds the result classes of these analyses, which build them (issue 25 moves each
-#: result to its analysis); to be removed the same way as KNOWN
-KNOWN_CIRCLES = {
-    frozenset({"results", "simulate", "analysis.certificate", "analysis.compare",
-               "analysis.equilibrium"}),
-}
+#: none since each result class lives with its analysis (issue 25)
+KNOWN_CIRCLES: set[frozenset[str]] = set()
 
 
 def _layer(mod: str) -> int:

@@ -479,8 +479,8 @@ def test_the_core_imports_nothing_from_analysis_or_input():
 def test_containment_of_a_run_that_did_not_complete_is_not_established():
     """A run stopped early (too many steps) stayed in the band as far as it went: containment
     over the run is unknown (None), not True; the same run complete is contained."""
+    from dcmg import Comparison
     from dcmg.errors import SolverError
-    from dcmg.results import Comparison
 
     case = dcmg.load_case("paper4", scheme="4")
     with pytest.raises(SolverError) as e:

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import dcmg
+from dcmg import Trajectory
 from dcmg.control import omega2, sigma
 from dcmg.events import windows
 from dcmg.model import Layout
@@ -15,7 +16,6 @@ from dcmg.paper import cs1, cs2
 from dcmg.paper.claims import NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED
 from dcmg.paper.context import Context
 from dcmg.paper.measure import window_stats
-from dcmg.results import Trajectory
 
 EVENTS = (10.0, 50.0, 75.0, 100.0, 150.0, 220.0, 300.0, 370.0)
 

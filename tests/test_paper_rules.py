@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import dcmg
+from dcmg import Trajectory
 from dcmg.errors import SolverError
 from dcmg.events import windows
 from dcmg.paper import claims as C
@@ -24,7 +25,6 @@ from dcmg.paper.measure import (
 )
 from dcmg.paper.sensitivity import NO_RESULT
 from dcmg.paper.sensitivity import run as run_sensitivity
-from dcmg.results import Trajectory
 
 from .conftest import case_of
 

@@ -15,14 +15,15 @@ Public API::
     dcmg.set_blas_threads(2)             # BLAS threads of the dense solves (default 1; docs/model.md)
 """
 
-from .analysis.certificate import certify
-from .analysis.compare import compare
-from .analysis.constant_power import cpl_sweep, stability_limit, with_constant_power
-from .analysis.delays import delay_eig, delay_margin
-from .analysis.eigen import eig, sweep
-from .analysis.equilibrium import equilibrium
-from .analysis.inner_loops import converter_sweep, with_converter
-from .analysis.probe import probe
+from .analysis.certificate import Certificate, certify
+from .analysis.compare import Comparison, compare
+from .analysis.constant_power import ConstantPowerSweep, cpl_sweep, stability_limit, with_constant_power
+from .analysis.delays import DelayMargin, DelayModes, delay_eig, delay_margin
+from .analysis.eigen import EigenResult, SweepResult, eig, sweep
+from .analysis.equilibrium import Equilibrium, equilibrium
+from .analysis.inner_loops import ConverterSweep, converter_sweep, with_converter
+from .analysis.probe import Probe, probe
+from .analysis.protocol import NotApplicable
 from .case import Case
 from .casefile import load_case
 from .cases import builtin_names
@@ -31,35 +32,20 @@ from .errors import DcmgError, InputError, ModelError, NonUniqueEquilibrium, Sol
 from .generate import generate
 from .importers import import_case
 from .plugins import load_plugin
-from .results import (
-    CaseStudy1,
-    Certificate,
-    Comparison,
-    ConstantPowerSweep,
-    ConverterSweep,
-    DelayMargin,
-    DelayModes,
-    EigenResult,
-    Equilibrium,
-    NotApplicable,
-    Probe,
-    SweepResult,
-    Trajectory,
-)
 from .simulate import simulate
 from .studies import StudyResult, open_study, study
 from .threads import blas_threads, set_blas_threads
-
-__version__ = "0.1.0"
+from .trajectory import Trajectory
+from .version import __version__
 
 
 def __getattr__(name: str):
-    """``dcmg.case_study_1`` (:func:`dcmg.paper.studies.case_study_1`), imported on first use: the
-    paper layer sits above the package."""
-    if name == "case_study_1":
-        from .paper.studies import case_study_1
+    """``dcmg.case_study_1`` (:func:`dcmg.paper.studies.case_study_1`) and its result
+    ``dcmg.CaseStudy1``, imported on first use: the paper layer sits above the package."""
+    if name in ("case_study_1", "CaseStudy1"):
+        from .paper import studies
 
-        return case_study_1
+        return getattr(studies, name)
     raise AttributeError(f"module 'dcmg' has no attribute {name!r}")
 
 

@@ -323,7 +323,7 @@ def simulate_cmd(case, scheme, sets, t_end, out, fmt, rtol, atol, method, max_st
     out = Path(out) if out is not None else Path("out") / (c.name + (f"-{c.variant}" if c.variant else ""))
     check_output_dir(out)                 # before the computation, not after it
     if select is not None:                # the names, before the computation
-        from .results import output_quantities
+        from .trajectory import output_quantities
 
         output_quantities(c, select)
     progress = _progress_bar(c.scenario.t_end if t_end is None else t_end)
@@ -334,10 +334,10 @@ def simulate_cmd(case, scheme, sets, t_end, out, fmt, rtol, atol, method, max_st
     except SolverError as e:  # keep what was computed, marked incomplete, and say where
         part = getattr(e, "partial", None)
         if part is not None and part.t.size:
-            from .io import save, write_trajectory
+            from .io import save
 
-            save(out, lambda d: write_trajectory(part, d, fmt=fmt, figures=False, select=select,
-                                                 every=every, dt=dt_out), complete=False)
+            save(out, lambda d: part.write(d, fmt=fmt, figures=False, select=select, every=every,
+                                           dt=dt_out), complete=False)
             raise SolverError(f"{e} (the trajectory up to t = {part.t[-1]:.6g} s is in {out}/, "
                               "marked incomplete in its manifest)") from None
         raise
@@ -981,7 +981,7 @@ def eig_cmd(case, scheme, sets, sweep_spec, tie, opname, at, state_at, delay, as
     """Small-signal analysis of CASE: modes at the equilibrium, eigenvalue loci of a sweep, or
     with --delay the rightmost roots with every communication link delayed."""
     from .analysis.eigen import eig, sweep
-    from .io import check_output_dir, save, to_json, write_eigen, write_sweep
+    from .io import check_output_dir, save, to_json
 
     c = _load(case, scheme, sets)
     if out:
@@ -1038,7 +1038,7 @@ def eig_cmd(case, scheme, sets, sweep_spec, tie, opname, at, state_at, delay, as
             sw = sweep(c, path, values, tie=list(tie), operating_point=opname, at=at,
                        state_at=state_at, progress=(lambda k, n: cb(k, n)) if cb else None)
     if out:  # one output unit for the modes and the sweep
-        save(out, lambda d: write_eigen(er, d), *([lambda d: write_sweep(sw, d)] if sw else []))
+        save(out, er.write, *([sw.write] if sw else []))
     d = er.to_dict()
     if sw is not None:
         d.update({k: v for k, v in sw.to_dict().items() if k in ("sweep", "paths", "all_stable")})

@@ -1,6 +1,6 @@
 """Writing results: tables (CSV or Parquet), JSON summaries and figures, each written atomically
 (to a temporary file in the same directory, then renamed), so an interrupted run never leaves a
-half-written file behind."""
+half-written file behind. It knows no result: each result's ``write`` names its files."""
 
 from __future__ import annotations
 
@@ -236,7 +236,7 @@ def _write_manifest(d: Path, complete: bool = True) -> None:
     import hashlib
     from datetime import UTC, datetime
 
-    from . import __version__
+    from .version import __version__
 
     files = []
     for f in sorted(q for q in d.rglob("*") if q.is_file()):
@@ -285,82 +285,13 @@ def save_figures(fig, *paths: Path) -> list[Path]:
         plt.close(fig)
 
 
-def _savez(path: Path, data: dict) -> None:
-    with open(path, "wb") as f:
-        np.savez(f, **{k: (v.astype(str) if v.dtype == object else v) for k, v in data.items()})
+def write_npz(path: Path, data: dict) -> Path:
+    """``data`` (name -> array; object arrays stored as strings) as one ``.npz`` file."""
+    def write(p):
+        with open(p, "wb") as f:
+            np.savez(f, **{k: (v.astype(str) if v.dtype == object else v) for k, v in data.items()})
 
-
-def write_trajectory(traj, out: Path, fmt: str = "csv", figures: bool = True, select=None,
-                     every: int | None = None, dt: float | None = None) -> list[Path]:
-    """``timeseries.<fmt>`` (the columns and times that ``select``, ``every`` and ``dt`` keep:
-    :meth:`~dcmg.results.Trajectory.to_frame`), ``summary.json`` and the PNG panels of the
-    paper's figure, both of these from the whole trajectory."""
-    frame = traj.to_frame(select=select, every=every, dt=dt)
-    if fmt == "csv":  # times at full precision (the data columns keep 10 digits)
-        frame.index = [repr(float(t)) for t in frame.index]
-        frame.index.name = "t"
-    paths = [write_frame(frame, out / f"timeseries.{fmt}", fmt),
-             write_text(out / "summary.json", to_json(traj.summary()))]
-    if figures:
-        from .plotting import PANELS
-
-        for key in PANELS:
-            paths += save_figures(traj.plot(which=key), out / f"{key}.png")
-    return paths
-
-
-def write_equilibrium(eq, out: Path) -> list[Path]:
-    return [write_text(out / "equilibrium.json", to_json(eq.to_dict())),
-            write_frame(eq.to_frame(), out / "equilibrium.csv")]
-
-
-def write_certificate(cert, out: Path) -> list[Path]:
-    return [write_text(out / "certificate.json", to_json(cert.to_dict())),
-            write_frame(cert.to_frame().set_index("set"), out / "points.csv"),
-            *save_figures(cert.plot(), out / "monotonicity.png")]
-
-
-def write_case_study_1(cs, out: Path) -> list[Path]:
-    paths = [write_text(out / "case_study_1.json", to_json(cs.to_dict())),
-             write_frame(cs.to_frame(), out / "case_study_1.csv"),
-             *save_figures(cs.plot(), out / "case_study_1.png", out / "case_study_1.pdf")]
-    for s, c in cs.certificates.items():
-        paths += write_certificate(c, out / f"scheme-{s}")
-    return paths
-
-
-def write_eigen(er, out: Path) -> list[Path]:
-    import scipy.io
-
-    data = {"A": er.A, "B": er.B, "states": np.array(er.names, dtype=object),
-            "inputs": np.array(er.input_names, dtype=object), "eigenvalues": er.eigenvalues}
-    paths = [write_text(out / "eigen.json", to_json(er.to_dict())),
-             write_frame(er.to_frame(), out / "modes.csv"),
-             write_frame(er.participation_frame(), out / "participation.csv"),
-             atomic_write(out / "linear_model.npz", lambda p: _savez(p, data)),
-             atomic_write(out / "linear_model.mat", lambda p: scipy.io.savemat(p, data)),
-             *save_figures(er.plot(), out / "eigenvalues.png")]
-    return paths
-
-
-def write_cpl_sweep(sw, out: Path) -> list[Path]:
-    return [write_frame(sw.to_frame(), out / "cpl_sweep.csv"),
-            write_text(out / "cpl_sweep.json", to_json(sw.to_dict())),
-            *save_figures(sw.plot(), out / "cpl_sweep.png", out / "cpl_sweep.pdf")]
-
-
-def write_converter_sweep(sw, out: Path) -> list[Path]:
-    paths = [write_frame(sw.to_frame(), out / "converter_sweep.csv"),
-             write_text(out / "converter_sweep.json", to_json(sw.to_dict()))]
-    if sw.scenario:
-        paths.append(write_frame(sw.scenario_frame(), out / "converter_scenario.csv"))
-    return paths + save_figures(sw.plot(), out / "converter_sweep.png", out / "converter_sweep.pdf")
-
-
-def write_sweep(sw, out: Path) -> list[Path]:
-    return [write_text(out / "sweep.json", to_json(sw.to_dict())),
-            write_frame(sw.to_frame().set_index("value"), out / "sweep.csv"),
-            *save_figures(sw.plot(), out / "sweep_loci.png", out / "sweep_loci.pdf")]
+    return atomic_write(path, write)
 
 
 def save(out, *writers, complete: bool = True) -> list[Path]:
@@ -371,17 +302,3 @@ def save(out, *writers, complete: bool = True) -> list[Path]:
     with output_dir(out, complete=complete) as d:
         written = [p for w in writers for p in w(d)]
     return [final / Path(p).relative_to(d) for p in written] + [final / MANIFEST]
-
-
-def write_comparison(cmp, out: Path, figures: bool = True) -> list[Path]:
-    """The tables of a :class:`~dcmg.results.Comparison` and one figure per quantity."""
-    paths = [write_frame(cmp.to_frame(), out / "comparison.csv"),
-             write_frame(cmp.windows_frame().set_index(["controller", "window"]),
-                         out / "comparison_windows.csv"),
-             write_text(out / "comparison.json", to_json(cmp.to_dict()))]
-    if figures:
-        from .plotting import COMPARE_QUANTITIES
-
-        for q in COMPARE_QUANTITIES:
-            paths += save_figures(cmp.plot(q), out / f"compare_{q}.png")
-    return paths

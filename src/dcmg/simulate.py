@@ -31,9 +31,9 @@ from .integrate import (
 )
 from .links import PACKETS_MAX, init_copies, packet_count, refresh_copies, schedule, sources
 from .model import Model
-from .results import Trajectory
 from .steady import equilibrium_of, network_steady_state, with_lambda_star
 from .threads import dense_threads
+from .trajectory import Trajectory
 
 #: accepted integrator tolerances (relative; absolute in SI units of each state)
 RTOL_RANGE = (1e-12, 1e-2)

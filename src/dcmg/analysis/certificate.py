@@ -23,6 +23,9 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from pathlib import Path
+
 import numpy as np
 import scipy.optimize as so
 from pydantic import Field
@@ -32,11 +35,12 @@ from ..arguments import Callback, Flag, Integer, Real, Reals, checked
 from ..case import Case, case_rule
 from ..errors import InputError
 from ..events import case_windows, normal_operation
+from ..io import save, save_figures, to_json, write_frame, write_text
 from ..model import Model
 from ..steady import with_lambda_star
 from ..threads import dense_threads
 from .equilibrium import equilibrium
-from .protocol import Options, StudyAnalysis, number
+from .protocol import NotApplicable, Options, StudyAnalysis, number
 from .quasi_steady import FastSolution, FastSubsystem
 
 # --- Assumption 1 ---------------------------------------------------------------------------------
@@ -236,17 +240,15 @@ def certify(case: Case, lambda_min: float = -2.0, lambda_max: float = 2.0, point
     Returns
     -------
     Certificate or NotApplicable
-        :class:`~dcmg.results.NotApplicable` (with the reason) when a DG runs another controller
+        :class:`~dcmg.analysis.protocol.NotApplicable` (with the reason) when a DG runs another controller
         than the paper's nested one.
     """
-    from ..results import Certificate
 
     if not lambda_min < lambda_max:
         raise InputError(f"{case.source}: lambda_min = {lambda_min!r} / lambda_max = {lambda_max!r}:"
                          " need lambda_min < lambda_max")
     reason = not_applicable(case)
     if reason:
-        from ..results import NotApplicable
 
         return NotApplicable(case, reason)
     case = with_lambda_star(case)
@@ -491,3 +493,76 @@ def study_check(o: CertifyOptions, case: Case) -> None:
 
 STUDY = StudyAnalysis("certify", 2, certify, "dcmg.certify", CertifyOptions, METRICS,
                       study_point, study_check)
+
+
+@dataclass(eq=False)
+class Certificate:
+    """Result of :func:`dcmg.certify`: Assumptions 1, 2, 4 and the bounds of Theorem 2.
+
+    ``results`` maps each lambda set (``consensus``, ``sweeps``, ``random``, ``worst_case``) to its
+    points: ``lam`` (N, m), ``S`` (N, m, m) the symmetric part of dM/dlambda, ``min_eig``,
+    ``dd_margin``, ``converged``, ``residual``.
+    """
+
+    case: Case
+    results: dict
+    lam_eq: np.ndarray
+    dgs: list
+    assumption1: dict
+    assumption2: dict
+    assumption4: dict
+    bounds: dict
+    line_time_constants: np.ndarray
+    line_s: np.ndarray
+    #: with averaged converters: what the certificate still states (None when all zero-order)
+    converter: dict | None = None
+
+    applicable = True
+
+    @property
+    def passed(self) -> bool:
+        return bool(self.assumption1["passed"] and self.assumption2["passed"]
+                    and self.assumption4["passed"])
+
+    def to_dict(self) -> dict:
+        a1 = {k: v for k, v in self.assumption1.items()}
+        return {"case": self.case.name, "scheme": self.case.variant, "dgs": self.dgs,
+                "lambda_equilibrium": self.lam_eq.tolist(),
+                "assumption1": a1, "assumption2": self.assumption2,
+                "assumption4": self.assumption4, "bounds": self.bounds, "passed": self.passed,
+                "converter": self.converter}
+
+    def to_frame(self):
+        """One row per evaluated lambda point: set, lambda, smallest eigenvalue, margin, S entries."""
+        import pandas as pd
+
+        rows = []
+        m = len(self.dgs)
+        for name, r in self.results.items():
+            df = pd.DataFrame(r["lam"], columns=[f"lambda[{d}]" for d in self.dgs])
+            df.insert(0, "set", name)
+            df["converged"] = r["converged"]
+            df["residual"] = r["residual"]
+            df["min_eig"] = r["min_eig"]
+            df["dd_margin"] = r["dd_margin"]
+            for i in range(m):
+                for j in range(i, m):
+                    df[f"S[{self.dgs[i]},{self.dgs[j]}]"] = r["S"][:, i, j]
+            rows.append(df)
+        return pd.concat(rows, ignore_index=True)
+
+    def save(self, out: str | Path) -> list[Path]:
+        """``certificate.json``, ``points.csv`` and ``monotonicity.png`` into ``out``."""
+        return save(out, self.write)
+
+    def write(self, out: Path) -> list[Path]:
+        """The files of :meth:`save` written into the directory ``out``."""
+        return [write_text(out / "certificate.json", to_json(self.to_dict())),
+                write_frame(self.to_frame().set_index("set"), out / "points.csv"),
+                *save_figures(self.plot(), out / "monotonicity.png")]
+
+    def plot(self, ax=None):
+        """Selected entries of dM/dlambda|sym on the consensus line (the Case Study 1 panel)."""
+        from ..plotting import plot_certificate
+
+        return plot_certificate(self, ax=ax)

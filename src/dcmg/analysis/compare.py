@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from pydantic import Field
@@ -25,6 +27,7 @@ from ..arguments import AnyOf, Callback, Items, Real, Text, checked
 from ..case import Case, case_rule
 from ..controllers import CONTROLLERS
 from ..errors import InputError, InputTypeError, SolverError
+from ..io import save, save_figures, to_json, write_frame, write_text
 from ..simulate import ATOL_RULE, RTOL_RANGE, T_END_MAX
 from ..threads import dense_threads
 from .protocol import Options, StudyAnalysis
@@ -142,7 +145,6 @@ def compare(case: Case, controllers: Sequence[str] = DEFAULT, t_end: float | Non
     Comparison
         A failed run (the integrator stopped) is kept with its error and partial trajectory.
     """
-    from ..results import Comparison
     from ..simulate import simulate
 
     if isinstance(controllers, str):
@@ -210,3 +212,103 @@ def study_check(o: CompareOptions, case: Case) -> None:
 
 STUDY = StudyAnalysis("compare", 4, compare, "dcmg.compare", CompareOptions, COLUMNS,
                       study_point, study_check, fixed=("controllers",), per_controller=True)
+
+
+@dataclass(eq=False)
+class Comparison:
+    """Result of :func:`dcmg.compare`: one run per controller spec, measured alike.
+
+    ``runs`` maps each spec to its :class:`Trajectory` (partial when the run failed, see
+    ``errors``); ``wall_s`` the wall time of each run (compilation excluded after the first).
+    """
+
+    case: Case
+    specs: list
+    runs: dict
+    errors: dict
+    wall_s: dict
+
+    def windows_frame(self):
+        """One row per (controller, event window): the metrics of
+        :func:`dcmg.analysis.compare.window_metrics`."""
+        import pandas as pd
+
+        rows = []
+        for spec in self.specs:
+            if spec in self.runs:
+                for r in window_metrics(self.runs[spec]):
+                    rows.append({"controller": spec, **r})
+        return pd.DataFrame(rows)
+
+    def to_frame(self):
+        """One row per controller: containment over the whole run, and the worst of each window
+        metric over the windows with the controller active. Containment of a run that did not
+        complete is False when its partial trajectory left the band and None (not established)
+        when it did not: what a run would have done after it stopped is unknown."""
+        import pandas as pd
+
+        from .certificate import not_applicable
+
+        W = self.windows_frame()
+        rows = []
+        for spec in self.specs:
+            run = self.runs.get(spec)
+            c = (run.case if run is not None else self.case).controller
+            row = {"controller": spec, "completed": spec not in self.errors,
+                   "V_min": c.V_min, "V_max": c.V_max}
+            if run is not None and not W.empty:
+                w = W[(W.controller == spec) & W.control_on]
+                u_in = bool((w.u_min >= c.V_min).all() and (w.u_max <= c.V_max).all())
+                bus_in = bool((w.bus_min >= c.V_min).all() and (w.bus_max <= c.V_max).all())
+                complete = spec not in self.errors
+                row.update({
+                    "u_min": w.u_min.min(), "u_max": w.u_max.max(),
+                    "u_contained": u_in if complete or not u_in else None,
+                    "u_outside_s": w.u_outside_s.sum(),
+                    "bus_min": w.bus_min.min(), "bus_max": w.bus_max.max(),
+                    "bus_contained": bus_in if complete or not bus_in else None,
+                    "bus_outside_s": w.bus_outside_s.sum(),
+                    "sharing_spread_max": w.sharing_spread_end.max(),
+                    "settling_max_s": w.settling_s.max(),
+                    "windows_not_settled": int(w.settling_s.isna().sum()),
+                    "current_peak_pu": w.current_peak_pu.max(),
+                    "current_overshoot_pu": w.current_overshoot_pu.max(),
+                    "avg_voltage_error_max": w.avg_voltage_error_end.abs().max(),
+                    "steps": run.stats.get("steps"), "wall_s": self.wall_s.get(spec),
+                })
+            cert = not_applicable(run.case if run is not None else self.case)
+            row["certificate"] = "applies" if not cert else "not applicable"
+            row["error"] = self.errors.get(spec, "")
+            rows.append(row)
+        return pd.DataFrame(rows).set_index("controller")
+
+    def to_dict(self) -> dict:
+        return {"case": self.case.name, "scheme": self.case.variant, "controllers": self.specs,
+                "summary": self.to_frame().reset_index().to_dict(orient="records"),
+                "windows": self.windows_frame().to_dict(orient="records"),
+                "errors": self.errors}
+
+    def save(self, out: str | Path, figures: bool = True) -> list[Path]:
+        """``comparison.csv`` (per controller), ``comparison_windows.csv``, ``comparison.json`` and
+        one figure per quantity (``compare_<quantity>.png``)."""
+        return save(out, lambda d: self.write(d, figures=figures))
+
+    def write(self, out: Path, figures: bool = True) -> list[Path]:
+        """The files of :meth:`save` written into the directory ``out``."""
+        paths = [write_frame(self.to_frame(), out / "comparison.csv"),
+                 write_frame(self.windows_frame().set_index(["controller", "window"]),
+                             out / "comparison_windows.csv"),
+                 write_text(out / "comparison.json", to_json(self.to_dict()))]
+        if figures:
+            from ..plotting import COMPARE_QUANTITIES
+
+            for q in COMPARE_QUANTITIES:
+                paths += save_figures(self.plot(q), out / f"compare_{q}.png")
+        return paths
+
+    def plot(self, quantity: str = "dg_voltages"):
+        """One figure of ``quantity`` (:data:`dcmg.plotting.COMPARE_QUANTITIES`) with every
+        controller: a panel per controller, or overlaid for the grid-wide signals."""
+        from ..plotting import plot_comparison
+
+        return plot_comparison(self, quantity)

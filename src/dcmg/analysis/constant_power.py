@@ -10,13 +10,15 @@ The share ``s`` turns a fraction of every load into constant power at the same n
 from __future__ import annotations
 
 import functools
-from dataclasses import replace
+from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
 from ..arguments import Flag, Real, Reals, checked
 from ..case import Case, case_rule
 from ..errors import InputError, NonUniqueEquilibrium, SolverError
+from ..io import save, save_figures, to_json, write_frame, write_text
 from ..threads import dense_threads
 
 #: the most shares a sweep takes (each costs an equilibrium, a continuation and an eigen-solve)
@@ -176,7 +178,6 @@ def cpl_sweep(case: Case, shares=None, simulate: bool = True, limit: bool = True
     -------
     ConstantPowerSweep
     """
-    from ..results import ConstantPowerSweep
 
     shares = np.linspace(0.0, 1.0, 11) if shares is None else np.asarray(shares, float).ravel()
     if shares.size == 0 or not np.all(np.isfinite(shares)) or np.any((shares < 0) | (shares > 1)):
@@ -184,3 +185,47 @@ def cpl_sweep(case: Case, shares=None, simulate: bool = True, limit: bool = True
     rows = [_point(case, float(s), simulate) for s in np.unique(shares)]
     lim = stability_limit(case) if limit else None
     return ConstantPowerSweep(case=case, rows=rows, limit=lim)
+
+
+@dataclass(eq=False)
+class ConstantPowerSweep:
+    """Result of :func:`dcmg.cpl_sweep`: one row per constant-power share (equilibrium,
+    loadability limit, rightmost mode, damping, and the scenario's containment and sharing) and
+    the share where stability or the equilibrium is lost (``limit``, or None)."""
+
+    case: Case
+    rows: list
+    limit: dict | None = None
+
+    def to_frame(self):
+        import pandas as pd
+
+        return pd.DataFrame(self.rows).set_index("share")
+
+    def to_dict(self) -> dict:
+        def clean(v):
+            if isinstance(v, float | np.floating):
+                return None if not np.isfinite(v) else float(v)
+            return v.item() if isinstance(v, np.generic) else v
+
+        return {"case": self.case.name, "scheme": self.case.variant,
+                "points": [{k: clean(v) for k, v in r.items()} for r in self.rows],
+                "limit": None if self.limit is None else {k: clean(v) for k, v in
+                                                          self.limit.items()}}
+
+    def save(self, out: str | Path) -> list[Path]:
+        """``cpl_sweep.csv``, ``cpl_sweep.json`` and ``cpl_sweep.png``."""
+        return save(out, self.write)
+
+    def write(self, out: Path) -> list[Path]:
+        """The files of :meth:`save` written into the directory ``out``."""
+        return [write_frame(self.to_frame(), out / "cpl_sweep.csv"),
+                write_text(out / "cpl_sweep.json", to_json(self.to_dict())),
+                *save_figures(self.plot(), out / "cpl_sweep.png", out / "cpl_sweep.pdf")]
+
+    def plot(self):
+        """Rightmost eigenvalue, loadability limit and (when simulated) the lowest bus voltage
+        against the constant-power share."""
+        from ..plotting import plot_cpl_sweep
+
+        return plot_cpl_sweep(self)

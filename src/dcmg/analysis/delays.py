@@ -28,6 +28,9 @@ lost.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from pathlib import Path
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -35,6 +38,7 @@ import scipy.sparse.linalg as spla
 from ..arguments import AnyOf, Flag, Integer, Real, Reals, checked
 from ..case import Case, case_rule
 from ..errors import InputError, SolverError
+from ..io import save, save_figures, to_json, write_frame, write_text
 from ..links import sources
 from ..model import Model
 from ..threads import dense_threads
@@ -560,7 +564,6 @@ def delay_eig(case: Case, delay: float | None, N: int = 24, k: int = 12):
 
 def _delay_eig(case: Case, delay: float | None, N: int, k: int,
                y_ideal: np.ndarray | None = None):
-    from ..results import DelayModes
 
     if delay is None:
         d = equivalent_delays(case)
@@ -663,7 +666,6 @@ def delay_margin(case: Case, d_max: float = 10.0, tol: float = 1e-3, N: int = 24
     -------
     DelayMargin
     """
-    from ..results import DelayMargin
 
     _check_delay(case, d_max, "d_max", zero_ok=False)
     if not (isinstance(points, int) and 2 <= points <= 10_000):
@@ -699,3 +701,128 @@ def delay_margin(case: Case, d_max: float = 10.0, tol: float = 1e-3, N: int = 24
     return DelayMargin(case=case, result=out, delays=np.array([d for d, _ in scan]),
                        max_real=np.array([r.max_real for _, r in scan]),
                        converged=np.array([r.converged for _, r in scan]), checks=checks)
+
+
+@dataclass(eq=False)
+class DelayModes:
+    """Result of :func:`dcmg.delay_eig`: the rightmost characteristic roots of the linearization
+    with every link delayed by ``delay`` [s] (refined, with their relative residuals), the
+    verdict without the conserved modes, and whether they are trusted (``converged``): the
+    argument principle counted as many roots right of a line left of them as the discretization
+    found (``verified``; ``check`` has the line ``abscissa``, the ``count``, the ``found`` and the
+    eigen-``solver``), or, when no count could be made, the rightmost root with ``2 N`` nodes
+    (``rightmost_2N``) agrees to 1e-6."""
+
+    case: Case
+    delay: float
+    roots: np.ndarray
+    residuals: np.ndarray
+    max_real: float
+    stable: bool
+    converged: bool
+    N: int
+    rightmost_2N: complex | None
+    verified: bool | None = None
+    check: dict = field(default_factory=dict)
+
+    def to_frame(self):
+        import pandas as pd
+
+        return pd.DataFrame({"re": self.roots.real, "im": self.roots.imag,
+                             "freq_hz": np.abs(self.roots.imag) / (2 * np.pi),
+                             "residual": self.residuals})
+
+    def to_dict(self) -> dict:
+        return {"case": self.case.name, "scheme": self.case.variant, "delay_s": self.delay,
+                "stable": self.stable, "max_real": self.max_real, "converged": self.converged,
+                "N": self.N, "verified": self.verified, "check": dict(self.check),
+                "rightmost_2N": (None if self.rightmost_2N is None else
+                                 [self.rightmost_2N.real, self.rightmost_2N.imag]),
+                "roots": [[float(z.real), float(z.imag)] for z in self.roots],
+                "residuals": self.residuals.tolist()}
+
+    def save(self, out: str | Path) -> list[Path]:
+        """``delay_modes.csv``, ``delay_modes.json`` and ``delay_modes.png``."""
+        return save(out, lambda d: [write_frame(self.to_frame(), d / "delay_modes.csv"),
+                                    write_text(d / "delay_modes.json", to_json(self.to_dict())),
+                                    *save_figures(self.plot(), d / "delay_modes.png",
+                                                  d / "delay_modes.pdf")])
+
+    def plot(self):
+        """The roots in the complex plane."""
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(5.5, 4.0), layout="constrained")
+        ax.plot(self.roots.real, self.roots.imag, "x")
+        ax.axvline(0.0, color="k", lw=0.7)
+        ax.set_xlabel("Re [1/s]")
+        ax.set_ylabel("Im [rad/s]")
+        ax.grid(alpha=0.3)
+        ax.set_title(f"Rightmost roots, link delay {self.delay:g} s: {self.case.label}",
+                     fontsize=9)
+        return fig
+
+
+@dataclass(eq=False)
+class DelayMargin:
+    """Result of :func:`dcmg.delay_margin`: ``result`` (``margin_s`` or None, the rightmost root
+    just past it and its frequency), the scanned delays with the rightmost non-conserved real part
+    at each and whether the spectral discretization converged there, and the simulation checks
+    at 0.9 and 1.1 times the margin."""
+
+    case: Case
+    result: dict
+    delays: np.ndarray
+    max_real: np.ndarray
+    converged: np.ndarray
+    checks: list
+
+    @property
+    def margin_s(self) -> float | None:
+        return self.result["margin_s"]
+
+    def to_frame(self):
+        import pandas as pd
+
+        return pd.DataFrame({"delay_s": self.delays, "max_real": self.max_real,
+                             "stable": self.max_real < 0, "converged": self.converged}
+                            ).set_index("delay_s")
+
+    def to_dict(self) -> dict:
+        def clean(v):
+            if isinstance(v, complex | np.complexfloating):
+                return [float(v.real), float(v.imag)]
+            if isinstance(v, float | np.floating):
+                return float(v) if np.isfinite(v) else None
+            return v.item() if isinstance(v, np.generic) else v
+
+        return {"case": self.case.name, "scheme": self.case.variant,
+                **{k: clean(v) for k, v in self.result.items()},
+                "scan": [{"delay_s": float(d), "max_real": float(r), "converged": bool(c)}
+                         for d, r, c in zip(self.delays, self.max_real, self.converged,
+                                            strict=True)],
+                "simulation_checks": [{k: clean(v) for k, v in c.items()} for c in self.checks]}
+
+    def save(self, out: str | Path) -> list[Path]:
+        """``delay_margin.csv``, ``delay_margin.json`` and ``delay_margin.png``."""
+        return save(out, lambda d: [write_frame(self.to_frame(), d / "delay_margin.csv"),
+                                    write_text(d / "delay_margin.json", to_json(self.to_dict())),
+                                    *save_figures(self.plot(), d / "delay_margin.png",
+                                                  d / "delay_margin.pdf")])
+
+    def plot(self):
+        """The rightmost non-conserved real part against the common link delay."""
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(7.0, 3.4), layout="constrained")
+        ax.semilogx(self.delays, self.max_real, "o-", ms=3, lw=1.1)
+        ax.axhline(0.0, color="k", lw=0.7)
+        if self.margin_s is not None:
+            ax.axvline(self.margin_s, color="tab:red", ls="--", lw=0.9)
+            ax.annotate(f"delay margin {self.margin_s:.4g} s", (self.margin_s, 0.0),
+                        xytext=(4, 6), textcoords="offset points", color="tab:red", fontsize=8)
+        ax.set_xlabel("delay of every link [s]")
+        ax.set_ylabel("rightmost root, Re [1/s]")
+        ax.grid(alpha=0.3, which="both")
+        ax.set_title(f"Delay margin: {self.case.label}", fontsize=10)
+        return fig

@@ -19,6 +19,10 @@ residual; a sweep keeps that state and changes only the parameter in the Jacobia
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
 import numpy as np
 import scipy.linalg as sla
 from pydantic import Field
@@ -28,7 +32,8 @@ from ..arguments import Callback, Items, Real, Reals, Text, checked
 from ..case import Case, case_rule
 from ..controllers.registry import PARAMS, sweepable
 from ..errors import InputError
-from ..model import Model
+from ..io import atomic_write, save, save_figures, to_json, write_frame, write_npz, write_text
+from ..model import Layout, Model
 from ..operating import Operating
 from ..steady import (
     ScaledSystem,
@@ -105,7 +110,6 @@ def eig(case: Case, operating_point: str = "normal", at: float | None = None,
         ``residual`` is the max abs of the right-hand side at the linearization state (the drift,
         for a frozen state); ``equilibrium`` says whether that state is an equilibrium.
     """
-    from ..results import EigenResult
 
     case = with_lambda_star(case)
     if state_at is not None:
@@ -186,7 +190,6 @@ def sweep(case: Case, path: str, values, tie: tuple[str, ...] | list[str] = (),
     -------
     SweepResult
     """
-    from ..results import SweepResult
 
     if not isinstance(path, str):
         raise InputError(f"sweep: path = {path!r}: must be a dotted parameter path")
@@ -282,3 +285,225 @@ def study_check(o: EigOptions, case: Case) -> None:
 
 
 STUDY = StudyAnalysis("eig", 3, eig, "dcmg.eig", EigOptions, METRICS, study_point, study_check)
+
+
+@dataclass(eq=False)
+class EigenResult:
+    """Linearization of a case at an equilibrium and its modes (held states removed).
+
+    ``A`` is the state matrix over ``names``; ``right``/``left`` the eigenvectors (``w_i^H v_i = 1``);
+    ``participation_complex[k, i] = v_ki conj(w_ki)``; ``B`` maps the per-bus constant-current loads
+    (``input_names``) into the states.
+    """
+
+    case: Case
+    op: Operating
+    operating_point: str
+    y: np.ndarray
+    A: np.ndarray
+    names: list
+    eigenvalues: np.ndarray
+    right: np.ndarray
+    left: np.ndarray
+    participation_complex: np.ndarray
+    residual: float
+    keep: np.ndarray
+    B: np.ndarray
+    input_names: list
+    equilibrium: bool = True
+    #: number of conserved linear sums of the controllers' states (docs/controllers.md): each is
+    #: an exact zero eigenvalue, the direction along the manifold of equilibria the sum labels
+    conserved: int = 0
+
+    @cached_property
+    def conserved_modes(self) -> np.ndarray:
+        """Mask of the modes of the conserved sums: the ``conserved`` eigenvalues nearest zero."""
+        mask = np.zeros(self.eigenvalues.size, bool)
+        if self.conserved:
+            mask[np.argsort(np.abs(self.eigenvalues))[:self.conserved]] = True
+        return mask
+
+    @property
+    def max_real(self) -> float:
+        """Largest real part over the modes, the conserved sums' zero modes left out."""
+        ev = self.eigenvalues[~self.conserved_modes]
+        return float(ev.real.max()) if ev.size else float("-inf")
+
+    @property
+    def stable(self) -> bool:
+        """Every mode but the conserved sums' decays (those are exact zeros: each sum keeps the
+        value it has, and the rest of the state converges)."""
+        return self.max_real < 0
+
+    @property
+    def freq_hz(self) -> np.ndarray:
+        return np.abs(self.eigenvalues.imag) / (2 * np.pi)
+
+    @property
+    def damping(self) -> np.ndarray:
+        a = np.abs(self.eigenvalues)
+        return np.where(a > 0, -self.eigenvalues.real / np.where(a > 0, a, 1.0), 1.0)
+
+    @property
+    def participation(self) -> np.ndarray:
+        """Magnitudes of the participation factors normalized per mode (columns sum to one)."""
+        P = np.abs(self.participation_complex)
+        return P / P.sum(axis=0, keepdims=True)
+
+    @property
+    def slowest(self) -> int:
+        """Index of the mode closest to the imaginary axis (the conserved sums' left out)."""
+        re = np.where(self.conserved_modes, -np.inf, self.eigenvalues.real)
+        return int(np.argmax(re))
+
+    @property
+    def least_damped(self) -> int | None:
+        """Index of the oscillatory mode with the smallest damping ratio (None if none)."""
+        osc = np.flatnonzero(np.abs(self.eigenvalues.imag) > 1e-9 * np.abs(self.eigenvalues))
+        return None if osc.size == 0 else int(osc[np.argmin(self.damping[osc])])
+
+    def modes(self, top: int = 5) -> list[dict]:
+        P = self.participation
+        out = []
+        for i, ev in enumerate(self.eigenvalues):
+            idx = np.argsort(-P[:, i])[:top]
+            out.append({"re": float(ev.real), "im": float(ev.imag), "freq_hz": float(self.freq_hz[i]),
+                        "damping": float(self.damping[i]),
+                        "participation": {self.names[k]: float(P[k, i]) for k in idx}})
+        return out
+
+    @property
+    def equilibrium_table(self) -> dict:
+        """lambda and zeta at the equilibrium (the paper's Table "Equilibrium")."""
+        lay = Layout.of(self.case.network, self.case.controller)
+        dgs = self.case.network.dgs
+        return {b: dict(zip(dgs, lay.state(self.y, b).tolist(), strict=True))
+                for b in ("lambda", "zeta")}
+
+    def to_dict(self) -> dict:
+        ld = self.least_damped
+        return {"case": self.case.name, "scheme": self.case.variant,
+                "operating_point": self.operating_point, "n_states": len(self.names),
+                "eigenvalues": [[float(e.real), float(e.imag)] for e in self.eigenvalues],
+                "max_real": self.max_real, "stable": self.stable,
+                "conserved_sums": self.conserved,
+                "conserved_eigenvalues": [[float(e.real), float(e.imag)]
+                                          for e in self.eigenvalues[self.conserved_modes]],
+                "slowest_mode": self.slowest, "least_damped_mode": ld,
+                "equilibrium": self.equilibrium_table, "is_equilibrium": self.equilibrium,
+                "equilibrium_residual" if self.equilibrium else "drift": self.residual,
+                "modes": self.modes()}
+
+    def to_frame(self):
+        """One row per mode: eigenvalue, frequency, damping, the most participating state."""
+        import pandas as pd
+
+        P = self.participation
+        top = [self.names[k] for k in np.argmax(P, axis=0)]
+        return pd.DataFrame({"re": self.eigenvalues.real, "im": self.eigenvalues.imag,
+                             "freq_hz": self.freq_hz, "damping": self.damping,
+                             "time_constant_s": np.where(self.eigenvalues.real < 0,
+                                                         -1 / self.eigenvalues.real, np.inf),
+                             "dominant_state": top, "dominant_participation": P.max(axis=0),
+                             "conserved_sum": self.conserved_modes})
+
+    def participation_frame(self):
+        """States x modes table of normalized participation factors."""
+        import pandas as pd
+
+        return pd.DataFrame(self.participation, index=self.names,
+                            columns=[f"mode{i}" for i in range(len(self.eigenvalues))])
+
+    def to_statespace(self):
+        """A python-control ``StateSpace``: inputs the per-bus load currents, outputs all states."""
+        try:
+            import control
+        except ImportError:
+            from ..errors import InputError
+
+            raise InputError("to_statespace needs python-control: pip install 'dcmg[control]'") from None
+        n = len(self.names)
+        return control.ss(self.A, self.B, np.eye(n), np.zeros((n, self.B.shape[1])),
+                          states=list(self.names), inputs=list(self.input_names),
+                          outputs=list(self.names))
+
+    def save(self, out: str | Path) -> list[Path]:
+        """``eigen.json``, ``modes.csv``, ``participation.csv``, ``linear_model.npz`` and ``.mat``,
+        ``eigenvalues.png``."""
+        return save(out, self.write)
+
+    def write(self, out: Path) -> list[Path]:
+        """The files of :meth:`save` written into the directory ``out``."""
+        import scipy.io
+
+        data = {"A": self.A, "B": self.B, "states": np.array(self.names, dtype=object),
+                "inputs": np.array(self.input_names, dtype=object),
+                "eigenvalues": self.eigenvalues}
+        return [write_text(out / "eigen.json", to_json(self.to_dict())),
+                write_frame(self.to_frame(), out / "modes.csv"),
+                write_frame(self.participation_frame(), out / "participation.csv"),
+                write_npz(out / "linear_model.npz", data),
+                atomic_write(out / "linear_model.mat", lambda p: scipy.io.savemat(p, data)),
+                *save_figures(self.plot(), out / "eigenvalues.png")]
+
+    def plot(self, zoom: float | None = None):
+        """Eigenvalue map: all modes and a zoom near the imaginary axis (half-width ``zoom``)."""
+        from ..plotting import plot_eigen
+
+        return plot_eigen(self, zoom=zoom)
+
+
+@dataclass(eq=False)
+class SweepResult:
+    """Eigenvalues along a parameter sweep (``paths`` all set to each of ``values``)."""
+
+    case: Case
+    paths: list
+    values: np.ndarray
+    eigenvalues: np.ndarray   # (n_points, n_states) complex
+    max_real: np.ndarray
+    lam: np.ndarray
+    zeta: np.ndarray
+    residual: np.ndarray
+    newton: np.ndarray        # whether a Newton solve was needed at the point
+    operating_point: str = "normal"
+
+    @property
+    def stable(self) -> np.ndarray:
+        return self.max_real < 0
+
+    def to_dict(self, eigenvalues: bool = True) -> dict:
+        pts = []
+        for k, v in enumerate(self.values):
+            d = {"value": float(v), "max_real": float(self.max_real[k]),
+                 "stable": bool(self.stable[k]), "equilibrium_residual": float(self.residual[k])}
+            if eigenvalues:
+                d["eigenvalues"] = [[float(e.real), float(e.imag)] for e in self.eigenvalues[k]]
+            pts.append(d)
+        return {"case": self.case.name, "scheme": self.case.variant, "paths": self.paths,
+                "operating_point": self.operating_point, "all_stable": bool(self.stable.all()),
+                "sweep": pts}
+
+    def to_frame(self):
+        """One row per (point, mode)."""
+        import pandas as pd
+
+        n, m = self.eigenvalues.shape
+        return pd.DataFrame({"value": np.repeat(self.values, m), "mode": np.tile(np.arange(m), n),
+                             "re": self.eigenvalues.real.ravel(), "im": self.eigenvalues.imag.ravel()})
+
+    def save(self, out: str | Path) -> list[Path]:
+        """``sweep.json``, ``sweep.csv`` and the loci ``sweep_loci.png``."""
+        return save(out, self.write)
+
+    def write(self, out: Path) -> list[Path]:
+        """The files of :meth:`save` written into the directory ``out``."""
+        return [write_text(out / "sweep.json", to_json(self.to_dict())),
+                write_frame(self.to_frame().set_index("value"), out / "sweep.csv"),
+                *save_figures(self.plot(), out / "sweep_loci.png", out / "sweep_loci.pdf")]
+
+    def plot(self, zoom: float | None = None):
+        """Eigenvalue loci coloured by the swept value: full view and a zoom near the imaginary axis."""
+        from ..plotting import plot_sweep
+
+        return plot_sweep(self, zoom=zoom)

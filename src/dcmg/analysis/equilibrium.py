@@ -1,20 +1,27 @@
-"""The public equilibrium analysis: :func:`equilibrium` returns an :class:`~dcmg.results.Equilibrium`.
+"""The public equilibrium analysis: :func:`equilibrium` returns an :class:`Equilibrium`.
 
 The solve itself is part of the numerical core (:mod:`dcmg.steady`).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
 import numpy as np
 from pydantic import Field
 
+from .. import metrics
 from ..arguments import Flag, Instance, Real, checked
 from ..case import Case, case_rule
+from ..controllers import CONTROLLERS
 from ..errors import InputError, ModelError
 from ..events import normal_operation, operating_at
-from ..model import Model
+from ..io import save, to_json, write_frame, write_text
+from ..model import Layout, Model
 from ..operating import Operating
-from ..steady import equilibrium_of, with_lambda_star
+from ..steady import LOADABILITY_MAX, equilibrium_of, with_lambda_star
 from ..threads import dense_threads
 from .protocol import Options, StudyAnalysis, number
 
@@ -41,7 +48,6 @@ def equilibrium(case: Case, at: float | None = None, op: Operating | None = None
     -------
     Equilibrium
     """
-    from ..results import Equilibrium
 
     case = with_lambda_star(case)
     if op is None:
@@ -107,3 +113,190 @@ def study_point(case: Case, o: EquilibriumOptions) -> dict:
 
 STUDY = StudyAnalysis("equilibrium", 1, equilibrium, "dcmg.equilibrium", EquilibriumOptions,
                       METRICS, study_point)
+
+
+@dataclass(eq=False)
+class Equilibrium:
+    """An equilibrium of the closed loop for one operating state.
+
+    ``residual`` is the max abs of the right-hand side at ``y`` (SI units per second);
+    ``sigma_min`` the smallest singular value of the scaled Jacobian relative to the largest.
+    With constant-power loads, ``constant_power`` says whether the demand is served as constant
+    power (``served``: every such load's bus at or above its threshold ``V_P``), the power
+    demanded and drawn, and the loads below their threshold; ``loadability`` is the factor on
+    every load's constant power at which the constant-power branch ends (``inf`` beyond the search
+    range, None when not computed; below 1 when the demand cannot be served as constant power),
+    ``loadability_end`` what ends the branch there (``threshold``, ``fold``, ``set-point range``,
+    or a ``solver stall`` that makes the value a lower bound: the label before the colon) and
+    ``branch`` says which equilibrium ``y`` is.
+    """
+
+    case: Case
+    op: Operating
+    y: np.ndarray
+    residual: float
+    residual_scaled: float
+    method: str
+    nfev: int
+    sigma_min: float
+    conditioning: str | None = None
+    loadability: float | None = None
+    loadability_end: str | None = None
+    branch: str | None = None
+    constant_power: dict | None = None
+
+    @cached_property
+    def layout(self) -> Layout:
+        return Layout.of(self.case.network, self.case.controller)
+
+    def block(self, name: str) -> np.ndarray:
+        return self.y[self.layout.slice(name)]
+
+    @property
+    def u(self) -> np.ndarray:
+        return Model(self.case.network, self.case.controller, self.op).u(self.y)
+
+    @property
+    def saturated(self) -> np.ndarray:
+        """Connected DGs of the nested family whose leakage is active."""
+        c = self.case.controller
+        return (self.op.dg_on & c.nested_family
+                & metrics.saturated(self.layout.state(self.y, "v"), c.v_pos, c.v_neg))
+
+    @property
+    def sharing_spread(self) -> float:
+        return metrics.sharing_spread(self.block("I_G"), self.case.network.I_rated, self.op.dg_on)
+
+    @property
+    def lambda_spread(self) -> float:
+        """Spread of lambda over the connected DGs of the nested family (NaN without any)."""
+        return metrics.consensus_spread(self.layout.state(self.y, "lambda"),
+                                        self.op.dg_on & self.case.controller.nested_family)
+
+    @property
+    def voltage_ok(self) -> bool:
+        """Every connected DG voltage u in [V_min, V_max]."""
+        c = self.case.controller
+        u = self.u[self.op.dg_on]
+        return bool(np.all((u >= c.V_min) & (u <= c.V_max)))
+
+    @property
+    def bus_voltage_ok(self) -> bool:
+        """Every energized bus voltage in [V_min, V_max] (u is bounded by the controller by
+        construction; the buses are not)."""
+        c = self.case.controller
+        V = self.block("V_N")[self.op.bus_on]
+        return bool(np.all((V >= c.V_min) & (V <= c.V_max)))
+
+    def to_dict(self) -> dict:
+        """The JSON form (lists in SI units)."""
+        net = self.case.network
+        lay = self.layout
+        y = self.y
+        return {
+            "case": self.case.name, "scheme": self.case.variant,
+            "connected_dgs": [net.dgs[i] for i in np.flatnonzero(self.op.dg_on)],
+            "dgs": list(net.dgs), "lines": list(net.lines), "buses": list(net.buses),
+            **{b: lay.state(y, b).tolist() for b in ("lambda", "zeta", "v")},
+            "u": self.u.tolist(), "I_G": y[lay.I_G].tolist(), "I_E": y[lay.I_E].tolist(),
+            "V_N": y[lay.V_N].tolist(),
+            "I_G_pu": (y[lay.I_G] / net.I_rated).tolist(),
+            "residual": self.residual, "residual_scaled": self.residual_scaled,
+            "sharing_spread": self.sharing_spread, "lambda_spread": self.lambda_spread,
+            "saturated": self.saturated.tolist(), "voltage_ok": self.voltage_ok,
+            "bus_voltage_ok": self.bus_voltage_ok,
+            "unique": True, "sigma_min_rel": self.sigma_min, "conditioning": self.conditioning,
+            "solver": {"method": self.method, "nfev": self.nfev},
+            "controllers": list(self.case.controller.types),
+            "states": {d: {b: float(y[lay.offsets[b] + i])
+                               for b in CONTROLLERS[self.case.controller.types[i]].state_names}
+                       for i, d in enumerate(net.dgs)},
+            "lambda_star": self.case.controller.reported_lambda_star,
+            "constant_power_W": float(np.sum(self.op.P_on)),
+            "loadability": self.loadability, "loadability_end": self.loadability_end,
+            "branch": self.branch, "constant_power": self.constant_power,
+            "converters": self._converters(),
+        }
+
+    def constant_power_lines(self) -> list[str]:
+        """Plain-language lines on the constant-power loads (none without them): whether the
+        demand is served as constant power, the loadability limit and what ends it, and which
+        equilibrium this is."""
+        cp = self.constant_power
+        if cp is None:
+            return []
+        out = []
+        if cp["served"]:
+            out.append(f"constant-power loads: {cp['demand_W']:.6g} W, served as constant power "
+                       "(every such load's bus at or above its threshold V_P)")
+        else:
+            worst = min(cp["below_threshold"], key=lambda r: r["V"] - r["V_P"])
+            out.append(
+                f"constant-power loads: the demand of {cp['demand_W']:.6g} W cannot be served as "
+                f"constant power: {', '.join(r['load'] for r in cp['below_threshold'])} below "
+                f"the threshold V_P (e.g. {worst['load']}'s bus at {worst['V']:.4g} V < V_P = "
+                f"{worst['V_P']:.4g} V), where a load draws the conductance P / V_P^2; the loads "
+                f"draw {cp['drawn_W']:.6g} W")
+        lim, end = self.loadability, self.loadability_end or ""
+        drawn = cp.get("limit_drawn_W")
+        there = (f", of which the loads draw {drawn:.6g} W there" if drawn is not None
+                 and abs(drawn - (lim or 0) * cp["demand_W"]) > 1e-6 * cp["demand_W"] else "")
+        bound = "at least" if end.startswith("solver stall") else "at most"
+        if lim is None:
+            out.append(f"loadability limit: {end or 'not computed'}")
+        elif lim == float("inf"):
+            out.append(f"loadability limit: beyond {LOADABILITY_MAX:g}x the constant power")
+        elif lim < 1.0:
+            out.append(f"as constant power the grid can serve {bound} {lim:.4g}x the demand "
+                       f"({lim * cp['demand_W']:.6g} W demanded{there}): {end}")
+        else:
+            out.append(f"loadability limit {lim:.4g}x the constant power ({lim * cp['demand_W']:.6g}"
+                       f" W demanded{there}; margin {100 * (lim - 1):.3g} %): {end}")
+        out.append(f"equilibrium: {self.branch}")
+        return out
+
+    def _converters(self) -> dict | None:
+        """The averaged converters' output voltages and duty cycles (None when all zero-order)."""
+        net = self.case.network
+        cv = net.converter.idx
+        if not cv.size:
+            return None
+        d = Model(net, self.case.controller, self.op).duty(self.y)
+        return {"dgs": [net.dgs[i] for i in cv], "v_C": self.y[self.layout.slice("v_C")].tolist(),
+                "duty": d.tolist()}
+
+    def to_frame(self):
+        """Per-DG table: connection, current (A and p.u.), u, v, lambda, zeta, saturation (and,
+        with averaged converters, their output voltage v_C and duty cycle)."""
+        import pandas as pd
+
+        net, lay, y, c = self.case.network, self.layout, self.y, self.case.controller
+        df = pd.DataFrame({
+            "controller": list(c.types),
+            "connected": self.op.dg_on, "I_G": y[lay.I_G], "I_G_pu": y[lay.I_G] / net.I_rated,
+            "u": self.u, **{b: y[lay.slice(b)] for b in lay.states},
+            "saturated": self.saturated,
+        }, index=pd.Index(net.dgs, name="dg"))
+        cv = self._converters()
+        if cv:
+            idx = net.converter.idx
+            for k, v in (("v_C", cv["v_C"]), ("duty", cv["duty"])):
+                col = np.full(net.n_dg, np.nan)
+                col[idx] = v
+                df[k] = col
+        return df
+
+    def save(self, out: str | Path) -> list[Path]:
+        """Write ``equilibrium.json`` and ``equilibrium.csv`` into ``out``."""
+        return save(out, self.write)
+
+    def write(self, out: Path) -> list[Path]:
+        """The files of :meth:`save` written into the directory ``out``."""
+        return [write_text(out / "equilibrium.json", to_json(self.to_dict())),
+                write_frame(self.to_frame(), out / "equilibrium.csv")]
+
+    def plot(self):
+        """Bar chart of per-unit DG currents and DG voltages."""
+        from ..plotting import plot_equilibrium
+
+        return plot_equilibrium(self)

@@ -12,7 +12,8 @@ integrator, set the time scale that ``tau_p`` and ``tau_d`` must exceed.
 from __future__ import annotations
 
 import functools
-from dataclasses import replace
+from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -22,6 +23,7 @@ from ..converter import PARAMS as CONVERTER_PARAMS
 from ..converter import problems as converter_problems
 from ..errors import InputError, NonUniqueEquilibrium, SolverError
 from ..events import normal_operation
+from ..io import save, save_figures, to_json, write_frame, write_text
 from ..model import Model
 from ..threads import dense_threads
 
@@ -156,7 +158,6 @@ def converter_sweep(case: Case, f_v=None, simulate: bool = True):
     -------
     ConverterSweep
     """
-    from ..results import ConverterSweep
 
     grid = np.geomspace(0.01, 300.0, 16) if f_v is None else np.asarray(f_v, float).ravel()
     if grid.size == 0 or not np.all(np.isfinite(grid)) or np.any(grid <= 0):
@@ -174,3 +175,66 @@ def converter_sweep(case: Case, f_v=None, simulate: bool = True):
         scen = {"zero-order": _scenario(zero), "averaged": _scenario(with_converter(case))}
     return ConverterSweep(case=case, rows=rows, zero_order=ref, separation_limit_hz=limit,
                           scenario=scen)
+
+
+@dataclass(eq=False)
+class ConverterSweep:
+    """Result of :func:`dcmg.converter_sweep`: one row per voltage-loop bandwidth ``f_v``
+    (rightmost mode, the fast subsystem's slowest time constant ``epsilon_s`` at the equilibrium,
+    ``ratio = min(tau_p, tau_d) / epsilon``, ``slowdown`` against the zero-order model), the
+    zero-order reference row, the separation limit [Hz] (or None) and the scenario with each
+    converter model (or None)."""
+
+    case: Case
+    rows: list
+    zero_order: dict
+    separation_limit_hz: float | None = None
+    scenario: dict | None = None
+
+    def to_frame(self):
+        import pandas as pd
+
+        return pd.DataFrame(self.rows).set_index("f_v")
+
+    def scenario_frame(self):
+        """One row per converter model: the scenario's containment, duty cycles and sharing."""
+        import pandas as pd
+
+        return pd.DataFrame(self.scenario or {}).T.rename_axis("converter")
+
+    def to_dict(self) -> dict:
+        def clean(v):
+            if isinstance(v, float | np.floating):
+                return None if not np.isfinite(v) else float(v)
+            return v.item() if isinstance(v, np.generic) else v
+
+        def row(r):
+            return {k: clean(v) for k, v in r.items()}
+
+        return {"case": self.case.name, "scheme": self.case.variant,
+                "points": [row(r) for r in self.rows], "zero_order": row(self.zero_order),
+                "separation_limit_hz": self.separation_limit_hz,
+                "slowdown_threshold": 1.1,
+                "scenario": None if self.scenario is None else
+                {k: row(v) for k, v in self.scenario.items()}}
+
+    def save(self, out: str | Path) -> list[Path]:
+        """``converter_sweep.csv``, ``converter_scenario.csv``, ``converter_sweep.json`` and
+        ``converter_sweep.png``."""
+        return save(out, self.write)
+
+    def write(self, out: Path) -> list[Path]:
+        """The files of :meth:`save` written into the directory ``out``."""
+        paths = [write_frame(self.to_frame(), out / "converter_sweep.csv"),
+                 write_text(out / "converter_sweep.json", to_json(self.to_dict()))]
+        if self.scenario:
+            paths.append(write_frame(self.scenario_frame(), out / "converter_scenario.csv"))
+        return paths + save_figures(self.plot(), out / "converter_sweep.png",
+                                    out / "converter_sweep.pdf")
+
+    def plot(self):
+        """epsilon (with the zero-order value and the separation limit) and the rightmost
+        eigenvalue against the voltage-loop bandwidth."""
+        from ..plotting import plot_converter_sweep
+
+        return plot_converter_sweep(self)

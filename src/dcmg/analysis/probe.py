@@ -13,6 +13,9 @@ The global-stability probe).
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from pathlib import Path
+
 import numpy as np
 from pydantic import Field
 
@@ -21,10 +24,12 @@ from ..case import Case, case_rule
 from ..controllers import CONTROLLERS
 from ..errors import InputError, SolverError
 from ..events import Scenario, normal_operation
+from ..io import save, save_figures, to_json, write_frame, write_text
 from ..model import Layout, Model
 from ..simulate import RTOL_RANGE, T_END_MAX
 from ..threads import dense_threads
-from .protocol import Options, StudyAnalysis
+from .certificate import Certificate
+from .protocol import NotApplicable, Options, StudyAnalysis
 
 #: a box half-width, in units of the state's scale
 BOX_HALF_WIDTH = Real(0.0, 1e3)
@@ -169,7 +174,6 @@ def probe(case: Case, samples: int = 16, box: dict | None = None, seed: int = 0,
     -------
     Probe
     """
-    from ..results import NotApplicable, Probe
     from ..simulate import simulate
     from .certificate import certify
     from .eigen import eig
@@ -271,7 +275,7 @@ METRICS: dict[str, tuple[str, str]] = {
 
 
 def study_point(case: Case, o: ProbeOptions) -> dict:
-    """One study point: the probe's :meth:`~dcmg.results.Probe.metrics`."""
+    """One study point: the probe's :meth:`Probe.metrics`."""
     return probe(case, samples=o.samples, box=o.box, seed=o.seed, t_end=o.t_end,
                  reach_tol=o.reach_tol, rtol=o.rtol, certificate=o.certificate).metrics()
 
@@ -282,3 +286,131 @@ def study_check(o: ProbeOptions, case: Case) -> None:
 
 STUDY = StudyAnalysis("probe", 5, probe, "dcmg.probe", ProbeOptions, METRICS, study_point,
                       study_check)
+
+
+@dataclass(eq=False)
+class Probe:
+    """Result of :func:`dcmg.probe`: random initial states around the equilibrium, simulated.
+
+    ``distance[k, i]`` is sample k's scaled RMS distance from the equilibrium at ``t[i]`` (NaN after
+    a failed run stopped); ``rate[k]`` its fitted exponential rate [1/s]; ``reached[k]`` whether
+    its final distance is below ``reach_tol``. ``eig_rate`` is the linearization's slowest rate,
+    ``certificate`` the case's :class:`Certificate` (None when not computed or not applicable).
+    ``peaks[block][k]`` is sample k's largest deviation from the equilibrium in that state block
+    over its run, in units of the states' scales (NaN for a failed run).
+    """
+
+    case: Case
+    t: np.ndarray
+    distance: np.ndarray
+    initial: np.ndarray
+    reached: np.ndarray
+    rate: np.ndarray
+    status: list
+    errors: list
+    box: dict
+    seed: int
+    reach_tol: float
+    rtol: float
+    eig_rate: float
+    certificate: Certificate | None
+    y_eq: np.ndarray
+    peaks: dict = field(default_factory=dict)
+
+    @property
+    def samples(self) -> int:
+        return int(self.reached.size)
+
+    @property
+    def fraction_reached(self) -> float:
+        return float(np.mean(self.reached)) if self.reached.size else float("nan")
+
+    @property
+    def overshoot(self) -> np.ndarray:
+        """Largest distance over the run divided by the initial distance, per sample."""
+        with np.errstate(all="ignore"):
+            return np.nanmax(self.distance, axis=1) / self.distance[:, 0]
+
+    def metrics(self) -> dict:
+        """The scalar summary (also the study metrics of the ``probe`` analysis)."""
+        r = self.rate[np.isfinite(self.rate)]
+        cert = self.certificate
+        rate_cert = cert.bounds.get("rate") if cert is not None else None
+        at_eq = (cert.bounds.get("at_equilibrium") or {}).get("rate") if cert is not None else None
+        med = float(np.median(r)) if r.size else float("nan")
+        return {
+            "samples": self.samples, "reached": int(self.reached.sum()),
+            "fraction_reached": self.fraction_reached,
+            "failed": int(sum(s != "ok" for s in self.status)),
+            "rate_min": float(r.min()) if r.size else float("nan"), "rate_median": med,
+            "rate_max": float(r.max()) if r.size else float("nan"),
+            "eig_rate": self.eig_rate,
+            "rate_over_eig": med / self.eig_rate if self.eig_rate > 0 else float("nan"),
+            "overshoot_max": float(np.nanmax(self.overshoot)),
+            "distance_end_max": float(np.nanmax(self.distance[:, -1])),
+            "t_end": float(self.t[-1]),
+            "certificate_passed": None if cert is None else cert.passed,
+            "assumption4": None if cert is None else cert.assumption4.get("verdict"),
+            "certificate_rate": rate_cert, "certificate_rate_at_equilibrium": at_eq,
+        }
+
+    def to_dict(self) -> dict:
+        def clean(v):
+            if isinstance(v, float | np.floating):
+                return float(v) if np.isfinite(v) else None
+            return v.item() if isinstance(v, np.generic) else v
+
+        return {"case": self.case.name, "scheme": self.case.variant, "box": self.box,
+                "seed": self.seed, "reach_tol": self.reach_tol, "rtol": self.rtol,
+                **{k: clean(v) for k, v in self.metrics().items()},
+                "samples_table": [{k: clean(v) for k, v in row.items()}
+                                  for row in self.to_frame().reset_index().to_dict("records")]}
+
+    def to_frame(self):
+        """One row per sample: status, initial, peak and final distance, reached, fitted rate,
+        and each state block's peak deviation (``peak_<block>``, in units of its scale)."""
+        import pandas as pd
+
+        return pd.DataFrame({"sample": np.arange(self.samples), "status": self.status,
+                             "distance_start": self.distance[:, 0],
+                             "distance_peak": np.nanmax(self.distance, axis=1),
+                             "distance_end": self.distance[:, -1], "reached": self.reached,
+                             "rate": self.rate,
+                             **{f"peak_{b}": v for b, v in self.peaks.items()},
+                             "error": self.errors}).set_index("sample")
+
+    def save(self, out: str | Path) -> list[Path]:
+        """``probe.json``, ``samples.csv``, ``distance.csv`` and ``probe.png``."""
+        import pandas as pd
+
+        dist = pd.DataFrame(self.distance.T, index=pd.Index(self.t, name="t"),
+                            columns=[f"sample{k}" for k in range(self.samples)])
+        return save(out, lambda d: [write_text(d / "probe.json", to_json(self.to_dict())),
+                                    write_frame(self.to_frame(), d / "samples.csv"),
+                                    write_frame(dist, d / "distance.csv"),
+                                    *save_figures(self.plot(), d / "probe.png")])
+
+    def plot(self):
+        """Every sample's distance to the equilibrium against time, with the linearization's
+        slowest rate drawn through the median tail."""
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(7.0, 3.6), layout="constrained")
+        t = np.maximum(self.t, self.t[self.t > 0][0] if np.any(self.t > 0) else 1e-6)
+        for k in range(self.samples):
+            ax.loglog(t, self.distance[k], lw=0.8, alpha=0.6,
+                      color="tab:blue" if self.reached[k] else "tab:red")
+        ax.axhline(self.reach_tol, color="k", ls=":", lw=0.8)
+        m = self.metrics()
+        if self.eig_rate > 0 and np.isfinite(m["rate_median"]):
+            tt = np.geomspace(max(t[0], 0.05 / self.eig_rate), t[-1], 50)
+            d_ref = np.nanmedian(self.distance[:, -1])
+            ax.loglog(tt, d_ref * np.exp(self.eig_rate * (t[-1] - tt)), "k--", lw=0.9,
+                      label=f"slowest mode exp(-{self.eig_rate:.3g} t)")
+            ax.legend(fontsize=8, loc="lower left")
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("scaled RMS distance to equilibrium")
+        ax.grid(alpha=0.3, which="both")
+        ax.set_title(f"Global-stability probe: {self.case.label}: {m['reached']}/{m['samples']} "
+                     "reached", fontsize=10)
+        return fig

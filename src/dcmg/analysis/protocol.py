@@ -11,9 +11,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict
+
+from ..case import Case
+from ..io import save, to_json, write_text
 
 
 class Options(BaseModel):
@@ -74,3 +78,39 @@ class StudyAnalysis:
 def number(x) -> float:
     """A metric's float: NaN for None."""
     return float("nan") if x is None else float(x)
+
+
+@dataclass(eq=False)
+class NotApplicable:
+    """Result of :func:`dcmg.certify` for a case the paper's certificate does not cover (a DG on
+    another controller than the paper's): ``reason`` says why."""
+
+    case: Case
+    reason: str
+    applicable = False
+    passed = False
+
+    def to_dict(self) -> dict:
+        return {"case": self.case.name, "scheme": self.case.variant, "applicable": False,
+                "passed": False, "reason": self.reason,
+                "controllers": dict(zip(self.case.network.dgs, self.case.controller.types,
+                                        strict=True))}
+
+    def to_frame(self):
+        import pandas as pd
+
+        return pd.DataFrame({"set": [], "reason": []})
+
+    def save(self, out: str | Path) -> list[Path]:
+        """``certificate.json`` into ``out``."""
+        return save(out, lambda d: [write_text(d / "certificate.json", to_json(self.to_dict()))])
+
+    def plot(self, ax=None):
+        """A panel that states the reason (nothing to draw)."""
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(6, 1.6)) if ax is None else (ax.figure, ax)
+        ax.axis("off")
+        ax.text(0.01, 0.5, f"certificate not applicable: {self.reason}", wrap=True, fontsize=9,
+                va="center")
+        return fig

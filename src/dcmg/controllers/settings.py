@@ -117,6 +117,13 @@ class Controller:
         """DGs on the nested controller or its predecessor (v, lambda, zeta states)."""
         return np.array([CONTROLLERS[t].nested_kernel for t in self.types], bool)
 
+    @property
+    def reported_lambda_star(self) -> float | None:
+        """lambda* of the nested DGs when their ``B_lambda`` leakage is on (what a result reports),
+        else None."""
+        nested = self.mask("nested")
+        return float(self.lambda_star[nested][0]) if np.any(self.B_lambda[nested] > 0) else None
+
     @cached_property
     def groups(self) -> dict[str, np.ndarray]:
         """Controller name -> indices of its DGs, in the order of first appearance."""

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..results import Trajectory
+from ..trajectory import Trajectory
 
 
 @dataclass
