@@ -12,7 +12,7 @@ Prints side by side, in one run:
   roots checked by the argument-principle count instead of the 2N generator) at one thread;
 - the 6 rightmost roots of that 1,225-row generator (paper4 with every link delayed 0.5 s) at
   one thread: all its eigenvalues by LAPACK against shift-invert Arnoldi on the sparse matrix,
-  each checked by the argument-principle count (``dcmg.analysis.delays.rightmost_roots``).
+  each checked by the argument-principle count (``dcmg.numerics.dde.rightmost_roots``).
 
 Each arm is timed in interleaved rounds (every arm once per round, so a change of the machine's
 load hits them alike); the minimum over the rounds is printed, wall time and the process' CPU time
@@ -43,6 +43,7 @@ from _common import interleaved_best  # noqa: E402
 
 import dcmg  # noqa: E402
 from dcmg.analysis import delays  # noqa: E402
+from dcmg.numerics import dde  # noqa: E402
 
 
 def blas_pool() -> str:
@@ -65,13 +66,13 @@ def threads(n: int):
 def method_before():
     """The eigen-solve of the delayed roots before this change: dense LAPACK for every generator
     and the rightmost root computed again with 2N nodes (dense), no root count."""
-    saved = delays.DENSE_MAX, delays.count_roots
-    delays.DENSE_MAX = 10**9
-    delays.count_roots = lambda *a, **k: None
+    saved = dde.DENSE_MAX, dde.count_roots
+    dde.DENSE_MAX = 10**9
+    dde.count_roots = lambda *a, **k: None
     try:
         yield
     finally:
-        delays.DENSE_MAX, delays.count_roots = saved
+        dde.DENSE_MAX, dde.count_roots = saved
 
 
 def arm(n: int, ctx, f):
@@ -91,7 +92,7 @@ def main():
     case = dcmg.load_case("paper4")
     _, m, y = delays.delayed_model(case, 0.5)
     A0, As, taus, _ = delays.delay_system(m, y)
-    G = delays.generator(A0, As, taus, 150)
+    G = dde.generator(A0, As, taus, 150)
     dcmg.delay_margin(case, points=2)                  # warm-up: imports, caches
     margins = {}
 
@@ -100,7 +101,7 @@ def main():
     def roots(solver):
         def run():
             info = {}
-            r, _ = delays.rightmost_roots(A0, As, taus, N=150, k=6, solver=solver, info=info)
+            r, _ = dde.rightmost_roots(A0, As, taus, N=150, k=6, solver=solver, info=info)
             found[solver] = (r, info)
         return run
 

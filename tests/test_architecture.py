@@ -55,7 +55,7 @@ def test_no_private_attribute_of_a_model_is_read_outside_its_module():
 #: each module's layer, lowest first; a module may import only from its own layer or below
 LAYERS = {
     "foundation": ("version", "errors", "arguments", "numba_cache", "metrics", "threads", "io"),
-    "numerics": ("sparselu", "integrate"),
+    "numerics": ("numerics", "sparselu", "integrate"),
     "components": ("control", "loads", "converter", "links", "controllers"),
     "model": ("network", "operating", "events", "case", "kernels", "model"),
     "steady": ("steady", "analysis.quasi_steady"),

@@ -175,7 +175,9 @@ def test_per_link_override_and_bad_event(paper4_raw):
 from scipy.special import lambertw  # noqa: E402
 
 from dcmg.analysis import delays  # noqa: E402
-from dcmg.analysis.delays import count_roots, margin_of, rightmost_roots  # noqa: E402
+from dcmg.analysis.delays import margin_of  # noqa: E402
+from dcmg.numerics import dde  # noqa: E402
+from dcmg.numerics.dde import count_roots, rightmost_roots  # noqa: E402
 
 
 def delayed_consensus_verdict(L):
@@ -267,7 +269,7 @@ def test_root_count_with_two_delays_matches_the_discretization(seed):
     As = [rng.normal(size=(n, n)) * delayed * rng.uniform(0.3, 1.5),
           rng.normal(size=(n, n)) * delayed * rng.uniform(0.1, 1.0)]
     taus = sorted(rng.uniform(0.1, 3.0, 2).tolist())
-    ev = np.linalg.eigvals(delays.generator(A0, As, taus, 96))
+    ev = np.linalg.eigvals(dde.generator(A0, As, taus, 96))
     re = np.sort(ev.real)[::-1]
     lines = [0.5 * (re[j - 1] + re[j]) for j in range(1, 9) if re[j - 1] - re[j] > 1e-6]
     assert len(lines) >= 3
@@ -320,12 +322,12 @@ def test_sparse_search_falls_back_to_dense_when_the_count_disagrees(monkeypatch)
     count forced one higher), the dense eigenvalues are taken and the result says it is not
     verified."""
     A0, As, taus = paper4_delayed(0.5)
-    true_count = delays.count_roots
-    monkeypatch.setattr(delays, "count_roots", lambda *a, **k: true_count(*a, **k) + 1)
+    true_count = dde.count_roots
+    monkeypatch.setattr(dde, "count_roots", lambda *a, **k: true_count(*a, **k) + 1)
     info = {}
     r, _ = rightmost_roots(A0, As, taus, N=96, k=6, solver="sparse", info=info)
     assert info["solver"] == "dense (fallback)" and info["verified"] is False
-    monkeypatch.setattr(delays, "count_roots", true_count)
+    monkeypatch.setattr(dde, "count_roots", true_count)
     ref, _ = rightmost_roots(A0, As, taus, N=96, k=6, solver="dense")
     assert same_roots(r, ref)
 
