@@ -334,17 +334,9 @@ class DelayModes:
 
     def plot(self):
         """The roots in the complex plane."""
-        import matplotlib.pyplot as plt
+        from ..plotting import plot_delay_modes
 
-        fig, ax = plt.subplots(figsize=(5.5, 4.0), layout="constrained")
-        ax.plot(self.roots.real, self.roots.imag, "x")
-        ax.axvline(0.0, color="k", lw=0.7)
-        ax.set_xlabel("Re [1/s]")
-        ax.set_ylabel("Im [rad/s]")
-        ax.grid(alpha=0.3)
-        ax.set_title(f"Rightmost roots, link delay {self.delay:g} s: {self.case.label}",
-                     fontsize=9)
-        return fig
+        return plot_delay_modes(self)
 
 
 @dataclass(eq=False)
@@ -396,17 +388,6 @@ class DelayMargin:
 
     def plot(self):
         """The rightmost non-conserved real part against the common link delay."""
-        import matplotlib.pyplot as plt
+        from ..plotting import plot_delay_margin
 
-        fig, ax = plt.subplots(figsize=(7.0, 3.4), layout="constrained")
-        ax.semilogx(self.delays, self.max_real, "o-", ms=3, lw=1.1)
-        ax.axhline(0.0, color="k", lw=0.7)
-        if self.margin_s is not None:
-            ax.axvline(self.margin_s, color="tab:red", ls="--", lw=0.9)
-            ax.annotate(f"delay margin {self.margin_s:.4g} s", (self.margin_s, 0.0),
-                        xytext=(4, 6), textcoords="offset points", color="tab:red", fontsize=8)
-        ax.set_xlabel("delay of every link [s]")
-        ax.set_ylabel("rightmost root, Re [1/s]")
-        ax.grid(alpha=0.3, which="both")
-        ax.set_title(f"Delay margin: {self.case.label}", fontsize=10)
-        return fig
+        return plot_delay_margin(self)

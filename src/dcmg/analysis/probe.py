@@ -393,24 +393,6 @@ class Probe:
     def plot(self):
         """Every sample's distance to the equilibrium against time, with the linearization's
         slowest rate drawn through the median tail."""
-        import matplotlib.pyplot as plt
+        from ..plotting import plot_probe
 
-        fig, ax = plt.subplots(figsize=(7.0, 3.6), layout="constrained")
-        t = np.maximum(self.t, self.t[self.t > 0][0] if np.any(self.t > 0) else 1e-6)
-        for k in range(self.samples):
-            ax.loglog(t, self.distance[k], lw=0.8, alpha=0.6,
-                      color="tab:blue" if self.reached[k] else "tab:red")
-        ax.axhline(self.reach_tol, color="k", ls=":", lw=0.8)
-        m = self.metrics()
-        if self.eig_rate > 0 and np.isfinite(m["rate_median"]):
-            tt = np.geomspace(max(t[0], 0.05 / self.eig_rate), t[-1], 50)
-            d_ref = np.nanmedian(self.distance[:, -1])
-            ax.loglog(tt, d_ref * np.exp(self.eig_rate * (t[-1] - tt)), "k--", lw=0.9,
-                      label=f"slowest mode exp(-{self.eig_rate:.3g} t)")
-            ax.legend(fontsize=8, loc="lower left")
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel("scaled RMS distance to equilibrium")
-        ax.grid(alpha=0.3, which="both")
-        ax.set_title(f"Global-stability probe: {self.case.label}: {m['reached']}/{m['samples']} "
-                     "reached", fontsize=10)
-        return fig
+        return plot_probe(self)

@@ -107,10 +107,6 @@ class NotApplicable:
 
     def plot(self, ax=None):
         """A panel that states the reason (nothing to draw)."""
-        import matplotlib.pyplot as plt
+        from ..plotting import plot_not_applicable
 
-        fig, ax = plt.subplots(figsize=(6, 1.6)) if ax is None else (ax.figure, ax)
-        ax.axis("off")
-        ax.text(0.01, 0.5, f"certificate not applicable: {self.reason}", wrap=True, fontsize=9,
-                va="center")
-        return fig
+        return plot_not_applicable(self, ax=ax)
