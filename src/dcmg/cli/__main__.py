@@ -1,0 +1,5 @@
+"""``python -m dcmg.cli``: the ``dcmg`` command."""
+
+from . import main
+
+main()

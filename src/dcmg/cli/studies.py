@@ -1,0 +1,174 @@
+"""Many runs: ``study``, ``study-plot`` and ``reproduce`` (the paper)."""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from ..errors import InputError
+from .common import SafePath, StepProgress, cli, guard
+
+
+@cli.command("study")
+@click.argument("study_file", metavar="STUDY.toml", type=SafePath(dir_okay=False))
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="A running Dask scheduler (tcp://host:8786); default: a local cluster.")
+@click.option("--workers", type=click.IntRange(1, 4096), default=None,
+              help="Workers of the local cluster (default: one per core).")
+@click.option("--serial", is_flag=True, help="Run every point in this process, without Dask.")
+@click.option("--out", default=None, type=SafePath(file_okay=False),
+              help="Results directory (default: out/study-<name>).")
+@click.option("--resume", is_flag=True, help="Continue the study in --out: compute only the "
+                                               "points without a row.")
+@click.option("--chunk", type=click.IntRange(1, 10_000), default=None,
+              help="Points per task (default: the study's, 'auto' = about 20 tasks per worker).")
+@click.option("--connect-timeout", type=click.FloatRange(0.1, 3600), default=15.0,
+              show_default=True,
+              help="How long to try reaching --scheduler, to wait for its first worker, and to "
+                   "wait when it has none left [s].")
+@guard
+def study_cmd(study_file, scheduler, workers, serial, out, resume, chunk, connect_timeout):
+    """Run the study in STUDY.toml (docs/studies.md): a base case, parameters to vary over a grid
+    or at random (any dotted path, the scheme, or an analysis option), one analysis per point
+    (simulate, equilibrium, certify, eig, compare, probe) and the metrics to keep. Points run on a
+    Dask local cluster (or at --scheduler ADDRESS), and each finished point is written to a
+    partitioned Parquet store in --out with its parameters, metrics, status, error and run time;
+    a failing point is recorded and the study goes on; --resume skips what is done. A 2,000-point
+    eigenvalue study of paper4 takes about 42 s wall on 2 workers on a quiet 2-core machine
+    (python benchmarks/bench_study.py)."""
+    from ..studies import load_study, study
+
+    st = load_study(study_file)
+    t0 = __import__("time").perf_counter()
+    with _study_bar() as bar:
+        res = study(st, out=out, scheduler=scheduler, workers=workers, serial=serial,
+                    resume=resume, chunk=chunk, progress=bar, connect_timeout=connect_timeout)
+    c = res.counts
+    click.echo(f"study {st.name}: {c['done']}/{c['points']} points done ({c['failed']} failed, "
+               f"{c['remaining']} remaining) in {__import__('time').perf_counter() - t0:.1f} s")
+    if c["failed"]:
+        df = res.to_frame()
+        first = df[df["status"] != "ok"].iloc[0]
+        click.echo(f"  first failure, point {int(first['point'])}: {first['error']}")
+    click.echo(f"results in {res.root}/ (results/*.parquet, one row per point"
+               + ("; results.csv" if res.complete else "") + f"); plot with: dcmg study-plot "
+               f"{res.root} {res.metrics[0]}" + (f" --x {res.params[0]}" if res.params else ""))
+
+
+@cli.command("study-plot")
+@click.argument("directory", type=SafePath(file_okay=False))
+@click.argument("metric")
+@click.option("--x", "x", default=None, metavar="PARAM", help="Parameter on the x axis (lines).")
+@click.option("--y", "y", default=None, metavar="PARAM",
+              help="Second parameter (with --x: a heat map of the mean).")
+@click.option("--by", default=None, metavar="PARAM", help="One line per value of this parameter.")
+@click.option("--out", default=None, type=SafePath(dir_okay=False),
+              help="Figure file (default: DIRECTORY/plots/<metric>[-<x>][-<y>].png); the "
+                   "aggregated table is written beside it as a .csv of the same name.")
+@guard
+def study_plot_cmd(directory, metric, x, y, by, out):
+    """Plot METRIC of the study in DIRECTORY against one parameter (--x; lines, one per --by
+    value, with the min-max band over the other parameters), two (--x and --y: a heat map of the
+    mean) or none (a histogram over the points). The aggregated table (mean, min, max, count)
+    goes to a CSV beside the figure; it is printed when it has at most 20 rows, else a summary:
+    min, median and max of the mean and the three lowest and highest rows."""
+    from pathlib import Path
+
+    from ..io import check_output_file, save_figure, write_frame
+    from ..studies import open_study
+
+    if y is not None and x is None:
+        raise InputError("--y needs --x")
+    if y is not None and by is not None:
+        raise InputError("--by goes with a line plot (--x without --y)")
+    if out is not None and Path(out).suffix.lower() not in (".png", ".pdf", ".svg"):
+        raise InputError(f"--out {out}: give a figure file ending in .png, .pdf or .svg")
+    res = open_study(directory)
+    agg = res.aggregate(metric, x, y, by)
+    fig = res.plot(metric, x, y, by)
+    name = "-".join(k.replace("/", "_") for k in (metric, x, y, by) if k)
+    path = Path(out) if out is not None else Path(directory) / "plots" / f"{name}.png"
+    table = path.with_suffix(".csv")
+    check_output_file(table)
+    save_figure(fig, check_output_file(path))
+    write_frame(agg, table)
+    click.echo(res.describe(agg, metric))
+    click.echo(f"table: {table} ({len(agg)} rows: mean, min, max, count)")
+    click.echo(f"figure: {path}")
+
+
+def _study_bar():
+    """The study's progress: a live bar with done, failed and remaining on a terminal, else one
+    line on stderr at every tenth of the points (for batch-job logs)."""
+    if not sys.stderr.isatty():
+        class _Lines:
+            step = None
+
+            def __enter__(self):
+                return self
+
+            def __call__(self, done, failed, total):
+                k = (10 * done) // max(total, 1)
+                if k != self.step:
+                    self.step = k
+                    click.echo(f"study: {done}/{total} done, {failed} failed, {total - done} "
+                               "remaining", err=True)
+
+            def __exit__(self, *exc):
+                return False
+
+        return _Lines()
+
+    class _Bar:
+        def __enter__(self):
+            from rich.console import Console
+            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+            self.p = Progress(TextColumn("study"), BarColumn(),
+                              TextColumn("{task.fields[done]} done, {task.fields[failed]} failed, "
+                                         "{task.fields[left]} remaining"), TimeElapsedColumn(),
+                              transient=True, console=Console(stderr=True))
+            self.p.__enter__()
+            self.task = self.p.add_task("study", total=1, done=0, failed=0, left=0)
+            return self
+
+        def __call__(self, done, failed, total):
+            self.p.update(self.task, completed=done, total=max(total, 1), done=done,
+                          failed=failed, left=total - done)
+
+        def __exit__(self, *exc):
+            return self.p.__exit__(*exc)
+
+    return _Bar()
+
+
+@cli.command("reproduce")
+@click.option("--out", default="out/reproduce", show_default=True, type=SafePath(file_okay=False))
+@click.option("--only", default=None, help="Comma-separated case studies: CS1,CS2,CS3,CS4,GES,INTRO,BEYOND.")
+@click.option("--quick", is_flag=True,
+              help="Coarser certificate grids and sweeps (measured on a quiet 2-core machine, "
+                   "warm: about 87 s instead of 130 s).")
+@click.option("--no-sensitivity", is_flag=True,
+              help="Skip rerunning the unreproduced claims under the alternative completions.")
+@guard
+def reproduce_cmd(out, only, quick, no_sensitivity):
+    """Run the paper's case studies 1-4, check every claim and write the report (index.html,
+    figures, tables): the conclusion, the claims with their rules and verdicts, and how each
+    unreproduced verdict moves under the alternative completions of the paper's open choices."""
+    import time
+
+    from ..io import check_output_dir
+    from ..reproduce import reproduce
+
+    check_output_dir(out)
+    names = only.split(",") if only else None
+    t0 = time.perf_counter()
+    with StepProgress() as progress:
+        r = reproduce(out, only=names, quick=quick, progress=progress,
+                      sensitivity=not no_sensitivity)
+    df = r.claims_frame()
+    for _, c in df.iterrows():
+        click.echo(f"{c['verdict']:15s} {c['id']:22s} {c['measured'][:90]}")
+    click.echo(r.headline.summary())
+    click.echo(f"{time.perf_counter() - t0:.0f} s; report: {out}/index.html")
