@@ -31,14 +31,14 @@ import dcmg  # noqa: E402
 from dcmg.analysis.eigen import sweep  # noqa: E402
 from dcmg.events import normal_operation  # noqa: E402
 from dcmg.model import Model  # noqa: E402
-from dcmg.steady import _initial_guess  # noqa: E402
+from dcmg.steady import initial_guess  # noqa: E402
 
 
 def naive_point(tau):
     case = dcmg.load_case("paper4", scheme="4",
                           overrides={"controller.tau_p": tau, "controller.tau_d": tau})
     m = Model(case.network, case.controller, normal_operation(case))
-    y0 = _initial_guess(m)
+    y0 = initial_guess(m)
     free = ~m.held
 
     def F(x):

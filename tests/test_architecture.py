@@ -58,7 +58,7 @@ LAYERS = {
     "numerics": ("numerics", "sparselu", "integrate"),
     "components": ("control", "loads", "converter", "links", "controllers"),
     "model": ("network", "operating", "events", "case", "kernels", "model"),
-    "steady": ("steady", "analysis.quasi_steady"),
+    "steady": ("steady",),
     "drawing": ("plotting",),
     "analyses": ("simulate", "trajectory", "analysis"),
     "edges": ("casefile", "casewriter", "cases", "importers", "generate",

@@ -116,7 +116,7 @@ def _feeder(n_bus=40, seed=3, **ctrl):
 
 
 def test_sparse_newton_agrees_with_dense(monkeypatch):
-    from dcmg import steady as E
+    from dcmg.steady import newton as E
 
     case = _feeder()
     dense = dcmg.equilibrium(case)

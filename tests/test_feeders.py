@@ -197,7 +197,7 @@ def test_sparse_and_dense_paths_agree(ieee33, monkeypatch):
                                                                     solver="sparse"))
     assert sd[0] == ss[0]  # same steps: the two loops are one method
     np.testing.assert_allclose(Ys, Yd, rtol=1e-8, atol=1e-6)
-    from dcmg import steady as E
+    from dcmg.steady import newton as E
 
     dense = dcmg.equilibrium(ieee33)
     monkeypatch.setattr(E, "DENSE_MAX", 10)

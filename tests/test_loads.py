@@ -382,8 +382,8 @@ def test_quasi_steady_map_with_constant_power():
     """With constant power the fast subsystem's unknowns include the bus voltages: its Jacobian and
     lambda-derivative match central differences, and at the equilibrium's lambda the quasi-steady
     state is the equilibrium's (currents and bus voltages)."""
-    from dcmg.analysis.quasi_steady import FastSubsystem
     from dcmg.steady import with_lambda_star
+    from dcmg.steady.quasi_steady import FastSubsystem
 
     case = with_lambda_star(dcmg.with_constant_power(dcmg.load_case("paper4"), 0.25))
     fs = FastSubsystem(Model(case.network, case.controller, normal_operation(case)))

@@ -38,10 +38,10 @@ from ..events import case_windows, normal_operation
 from ..io import save, save_figures, to_json, write_frame, write_text
 from ..model import Model
 from ..steady import with_lambda_star
+from ..steady.quasi_steady import FastSolution, FastSubsystem
 from ..threads import dense_threads
 from .equilibrium import equilibrium
 from .protocol import NotApplicable, Options, StudyAnalysis, number
-from .quasi_steady import FastSolution, FastSubsystem
 
 # --- Assumption 1 ---------------------------------------------------------------------------------
 

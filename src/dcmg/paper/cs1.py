@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..analysis.quasi_steady import FastSubsystem
 from ..errors import DcmgError
 from ..events import normal_operation
 from ..metrics import saturated
 from ..model import Model
+from ..steady.quasi_steady import FastSubsystem
 from .claims import (
     FIGURE_TOL,
     MUCH_LARGER,

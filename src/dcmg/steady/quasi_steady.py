@@ -37,7 +37,8 @@ import scipy.sparse.linalg as spla
 from .. import control as ctl
 from ..loads import W_P, cpl_current, d_cpl_current
 from ..model import Model
-from ..steady import SubsetController, network_steady_state, p_map, p_map_derivative, v_of_p
+from .network import network_steady_state
+from .variables import SubsetController, p_map, p_map_derivative, v_of_p
 
 
 @dataclass
