@@ -11,7 +11,6 @@ from hypothesis import strategies as st
 
 import dcmg
 from dcmg import integrate as I
-from dcmg import sparselu as SLU
 from dcmg.casefile import build_case
 from dcmg.cli import cli
 from dcmg.errors import InputError, SolverError
@@ -19,6 +18,9 @@ from dcmg.events import case_windows
 from dcmg.generate import generate
 from dcmg.integrate import Options, integrate_window
 from dcmg.model import Model
+from dcmg.numerics import plan as P
+from dcmg.numerics import rosenbrock as R
+from dcmg.numerics import sparselu as SLU
 from dcmg.steady import network_steady_state, with_lambda_star
 
 from .conftest import case_of
@@ -118,8 +120,8 @@ def test_error_norm_ignores_held_states():
     e = np.array([1.0, 0.0, 0.0, 1.0])
     y = np.zeros(4)
     atol = np.ones(4)
-    assert I._wrms(e, y, y, 0.0, atol, np.ones(4)) == pytest.approx(np.sqrt(0.5))
-    assert I._wrms(e, y, y, 0.0, atol, np.array([1.0, 0, 0, 1])) == pytest.approx(1.0)
+    assert R._wrms(e, y, y, 0.0, atol, np.ones(4)) == pytest.approx(np.sqrt(0.5))
+    assert R._wrms(e, y, y, 0.0, atol, np.array([1.0, 0, 0, 1])) == pytest.approx(1.0)
 
 
 def _rlc(extra_dgs):
@@ -198,7 +200,7 @@ def test_cross_check_methods_agree_with_the_default(method):
 def test_refined_path_without_a_full_lu_halves_the_step(monkeypatch):
     """Where the full LU is too large to keep, a step whose refinement fails is retried smaller;
     the answer is the full LU's all the same."""
-    monkeypatch.setattr(I, "FULL_OPS_MAX", 0)
+    monkeypatch.setattr(P, "FULL_OPS_MAX", 0)
     m, y0, w = _feeder_window(40, 0)
     o = Options(rtol=1e-3, atol=1e-3, solver="refined")
     assert I.plan(m, o).full is None

@@ -1,7 +1,7 @@
 """Where numba keeps dcmg's compiled kernels: one cache directory per version of their sources.
 
 numba invalidates a cached function when *its own* source file changes, not when a function it
-calls from another file does: the compiled integrator loop (:mod:`dcmg.integrate`) inlines the
+calls from another file does: the compiled integrator loop (:mod:`dcmg.numerics.rosenbrock`) inlines the
 kernels (:mod:`dcmg.kernels`), the controller functions (:mod:`dcmg.control`) and the load
 characteristics (:mod:`dcmg.loads`), so after an edit of those it would keep running the old
 kernels. Keying the cache directory on a hash of all these sources makes every version compile
@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numba
 
-SOURCES = ("control.py", "loads.py", "converter.py", "kernels.py", "sparselu.py", "integrate.py",
-           "numba_cache.py")
+SOURCES = ("control.py", "loads.py", "converter.py", "kernels.py", "numerics/sparselu.py",
+           "numerics/dense_lu.py", "numerics/history.py", "numerics/rosenbrock.py", "numba_cache.py")
 
 
 def cache_dir() -> Path:
