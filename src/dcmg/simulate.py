@@ -129,14 +129,32 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
     opts = Options(rtol=rtol, atol=atol, h_max=h_max, method=method, max_steps=int(max_steps))
     compile_s = warmup(Model(net, ctrl, wins[0].op), opts)
     t0_wall = time.perf_counter()
-    if t_eval is None:
-        t_out = default_times(scen)
-    else:
-        t_out = np.unique(t_eval)
+    t_out = default_times(scen) if t_eval is None else np.unique(t_eval)
     if t_out.size and (t_out[0] < 0 or t_out[-1] > scen.t_end):
         raise InputError(f"{case.source}: t_eval must lie within [0, {scen.t_end:g}] s")
     m0 = Model(net, ctrl, wins[0].op.replace(control_on=False))
-    if scen.start == "equilibrium":      # the closed loop has been running: start at rest
+    y = _initial_state(case, m0, y0, atol)
+    _check_run(case, wins, t_out, m0.layout, max_steps)
+    run = _Run(case, wins, t_out, opts, m0, compile_s, rtol, atol)
+    y, hist = run.links_at_start(y)
+    start = _consensus_start(case) if scen.lambda0 == "equilibrium" else None
+    started = False
+    for k, w in enumerate(wins):
+        y = run.window(k, w, y, start is not None and w.op.control_on and not started, start,
+                       hist)
+        started = started or w.op.control_on
+        if progress is not None:
+            progress(w.end, scen.t_end)
+    traj = run.trajectory(time.perf_counter() - t0_wall)
+    check_trajectory(case, m0.layout, traj.t, traj.y)
+    return traj
+
+
+def _initial_state(case: Case, m0: Model, y0: np.ndarray | None, atol) -> np.ndarray:
+    """The run's start: the equilibrium for ``scenario.start = "equilibrium"`` (the closed loop
+    has been running), else the network's steady state at rest; or ``y0`` (checked)."""
+    net, ctrl = case.network, case.controller
+    if case.scenario.start == "equilibrium":
         y = equilibrium_of(Model(net, ctrl, normal_operation(case)))["y"]
     else:
         y = network_steady_state(m0)
@@ -148,9 +166,12 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
     if isinstance(atol, np.ndarray) and atol.size not in (1, y.size):
         raise InputError(f"{case.source}: atol: an array needs {y.size} values (the state layout), "
                          f"got {atol.size}")
-    start = _consensus_start(case) if scen.lambda0 == "equilibrium" else None
-    started = False
-    lay0 = m0.layout
+    return y
+
+
+def _check_run(case: Case, wins, t_out: np.ndarray, lay0, max_steps: int) -> None:
+    """Refuse, before any work, a run whose output, delayed links or packets would not fit."""
+    net = case.network
     if t_out.size * lay0.n > OUTPUT_VALUES_MAX:
         raise InputError(f"{case.source}: t_eval: {t_out.size} times x {lay0.n} states = "
                          f"{t_out.size * lay0.n:.3g} output values ({8e-9 * t_out.size * lay0.n:.3g}"
@@ -169,63 +190,80 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
             f"{case.source}: communication: the sampled links would exchange about "
             f"{n_packets:.3g} packet operations over the run, more than the {PACKETS_MAX:.0e} a run "
             f"may hold (memory): use a longer period, fewer links or a shorter run")
-    sched = schedule(wins, lay0, net, scen.t_end)       # packets of the sampled links
-    buf = sched.buffer()
-    hist = None
-    if lay0.n_rx:                       # every receiver starts with the sender's present state
+
+
+class _Run:
+    """A run in progress: its windows integrated one after another, the outputs gathered."""
+
+    def __init__(self, case, wins, t_out, opts, m0, compile_s, rtol, atol):
+        self.case, self.wins, self.t_out, self.opts, self.m0 = case, wins, t_out, opts, m0
+        self.compile_s, self.rtol, self.atol = compile_s, rtol, atol
+        self.sched = schedule(wins, m0.layout, case.network, case.scenario.t_end)
+        self.buf = self.sched.buffer()          # packets of the sampled links
+        self.Ys, self.us, self.win_of, self.ends = [], [], [], []
+        self.stats = np.zeros(len(STAT_NAMES), np.int64)
+        self.plans = set()
+
+    def links_at_start(self, y: np.ndarray) -> tuple[np.ndarray, History | None]:
+        """Every receiver starts with the sender's present state; the history of the states
+        continuous delayed links carry."""
+        lay0, net = self.m0.layout, self.case.network
+        if not lay0.n_rx:
+            return y, None
         y = init_copies(y, lay0, net)
-        if any(np.any((w.op.link_period == 0) & (w.op.link_delay > 0)) for w in wins):
-            hist = History(np.unique(sources(lay0, net)), 0.0, y, np.zeros_like(y))
-    Ys, us, win_of, ends = [], [], [], []
-    stats = np.zeros(len(STAT_NAMES), np.int64)
-    plans = set()
-    for k, w in enumerate(wins):
+        if any(np.any((w.op.link_period == 0) & (w.op.link_delay > 0)) for w in self.wins):
+            return y, History(np.unique(sources(lay0, net)), 0.0, y, np.zeros_like(y))
+        return y, None
+
+    def window(self, k: int, w, y: np.ndarray, first_on: bool, start, hist) -> np.ndarray:
+        """Integrate window ``k`` from ``y``; its end state. A failure raises a SolverError
+        that carries the partial trajectory."""
+        net, ctrl, opts = self.case.network, self.case.controller, self.opts
         m = Model(net, ctrl, w.op, links=True)
         lay = m.layout
         y = y.copy()
-        if start is not None and w.op.control_on and not started and ctrl.nested_family.any():
+        if first_on and ctrl.nested_family.any():
             fam = ctrl.nested_family            # scenario.lambda0 = "equilibrium"
             y[lay.lam] = np.where(fam, start[0], y[lay.lam])
             y[lay.zeta] = np.where(fam, start[1], y[lay.zeta])
-        started = started or w.op.control_on
         y[lay.I_G][~w.op.dg_on] = 0.0     # breaker open: current forced to zero and held
         if lay.n_cv:                      # and its converter off (inductor current zero)
             y[lay.slice("i_L")][~w.op.dg_on[net.converter.idx]] = 0.0
         y[lay.I_E][~w.op.line_on] = 0.0
-        last = k == len(wins) - 1
+        last = k == len(self.wins) - 1
+        t_out = self.t_out
         sel = (t_out >= w.start) & ((t_out <= w.end) if last else (t_out < w.end))
         y_start = y
         if lay.n_rx and k > 0:          # a link that was ideal: its copies start from its source
-            y = refresh_copies(y, lay, net, wins[k - 1].op, w.op, buf, w.start, sched.n_slots)
-        ev_t, ev_op = sched.window(w.start, w.end, last)
-        plans.add(method if method in ("radau", "bdf") else plan(m, opts).description)
+            y = refresh_copies(y, lay, net, self.wins[k - 1].op, w.op, self.buf, w.start,
+                               self.sched.n_slots)
+        ev_t, ev_op = self.sched.window(w.start, w.end, last)
+        self.plans.add(opts.method if opts.method in ("radau", "bdf") else plan(m, opts).description)
         y, Y, st, status, t_reached = integrate_window(m, y, w.start, w.end, t_out[sel], opts,
-                                                       packets=(ev_t, ev_op, buf), history=hist)
-        stats += st
+                                                       packets=(ev_t, ev_op, self.buf),
+                                                       history=hist)
+        self.stats += st
+        if status != 0:                 # the outputs reached before it stopped
+            Y = Y[t_out[sel] <= t_reached]
+        self.Ys.append(Y)
+        self.us.append(m.u(Y))
+        self.win_of.append(np.full(Y.shape[0], k))
+        self.ends.append(y.copy())
         if status != 0:
-            keep = t_out[sel] <= t_reached
-            Ys.append(Y[keep])
-            us.append(m.u(Y[keep]))
-            win_of.append(np.full(int(keep.sum()), k))
-            ends.append(y.copy())
-            partial = _trajectory(case, t_out[: sum(len(a) for a in Ys)], Ys, us, win_of,
-                                  wins[: k + 1], ends, stats, 0.0, compile_s, rtol, atol, m0,
-                                  plans)
+            n = sum(len(a) for a in self.Ys)
+            partial = _trajectory(self.case, t_out[:n], self.Ys, self.us, self.win_of,
+                                  self.wins[: k + 1], self.ends, self.stats, 0.0, self.compile_s,
+                                  self.rtol, self.atol, self.m0, self.plans)
             err = SolverError(_failure(m, y if np.all(np.isfinite(y)) else y_start, status,
                                        t_reached, w))
             err.partial = partial
             raise err
-        Ys.append(Y)
-        us.append(m.u(Y))
-        win_of.append(np.full(Y.shape[0], k))
-        ends.append(y.copy())
-        if progress is not None:
-            progress(w.end, scen.t_end)
-    wall = time.perf_counter() - t0_wall
-    traj = _trajectory(case, t_out, Ys, us, win_of, wins, ends, stats, wall, compile_s, rtol, atol,
-                       m0, plans)
-    check_trajectory(case, m0.layout, traj.t, traj.y)
-    return traj
+        return y
+
+    def trajectory(self, wall: float) -> Trajectory:
+        return _trajectory(self.case, self.t_out, self.Ys, self.us, self.win_of, self.wins,
+                           self.ends, self.stats, wall, self.compile_s, self.rtol, self.atol,
+                           self.m0, self.plans)
 
 
 #: multiples of the grid's voltage scale (the nominal voltage, the band's top, the converters'

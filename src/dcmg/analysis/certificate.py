@@ -249,7 +249,6 @@ def certify(case: Case, lambda_min: float = -2.0, lambda_max: float = 2.0, point
                          " need lambda_min < lambda_max")
     reason = not_applicable(case)
     if reason:
-
         return NotApplicable(case, reason)
     case = with_lambda_star(case)
     eq = equilibrium(case, loadability=False)
@@ -260,6 +259,48 @@ def certify(case: Case, lambda_min: float = -2.0, lambda_max: float = 2.0, point
     lam_eq = eq.block("lambda")[fs.dgs]
     rng = np.random.default_rng(seed)
     s = np.linspace(lambda_min, lambda_max, points)
+    sets = _lambda_sets(case, s, lam_eq, m, lambda_min, lambda_max, samples, rng, include)
+    n_search = (maxiter + 1) * POPSIZE * m if search else 0
+    total = sum(v.shape[0] for v in sets.values()) + n_search + points * (m + 1) + 1
+    done = {"n": 0}
+
+    def tick(k):
+        done["n"] = min(done["n"] + k, total)
+        if progress is not None:
+            progress(done["n"], total)
+
+    results = {}
+    for k, v in sets.items():
+        results[k] = evaluate(fs, v, lam_eq, tol)
+        tick(v.shape[0])
+    worst = None
+    if search:
+        x, account = _worst_case(fs, lam_eq, tol, lambda_min, lambda_max, seed, maxiter, tick)
+        done["n"] = max(done["n"], total - points * (m + 1) - 1)   # it may stop early
+        tick(0)
+        results["worst_case"] = r = evaluate(fs, x[None], lam_eq, tol)
+        worst = {"lambda": x.tolist(), "min_eig": float(r["min_eig"][0]), **account}
+    a4, min_eig = _assumption4(results, worst, tol, lambda_min, lambda_max)
+    # Assumption 2 and Theorem 2 on the consensus line, the sweeps and the equilibrium
+    line_sol = fs.solve(np.concatenate([sets["consensus"], sets["sweeps"], lam_eq[None]]), tol=tol,
+                        continuation_from=lam_eq, sensitivity=False)
+    tc = slowest_fast_time_constant(fs, line_sol)
+    tick(total)
+    a2 = _assumption2(case, model, fs, line_sol, tc, threshold)
+    bounds = _bounds(fs, line_sol, min_eig, a2["not_converged"])
+    a1 = assumption1(case)
+    conv = _converter_statement(fs, results, line_sol, tc, a2, bounds)
+    return Certificate(case=case, results=results, lam_eq=lam_eq,
+                       dgs=[case.network.dgs[i] for i in fs.dgs], assumption1=a1, assumption2=a2,
+                       assumption4=a4, bounds=bounds, line_time_constants=tc[:points], line_s=s,
+                       converter=conv)
+
+
+def _lambda_sets(case: Case, s: np.ndarray, lam_eq: np.ndarray, m: int, lambda_min: float,
+                 lambda_max: float, samples: int, rng, include) -> dict:
+    """The lambda points evaluated: the consensus line, one-DG sweeps through the equilibrium,
+    random points in the box and the ``include`` ones."""
+    points = s.size
     sets = {"consensus": np.repeat(s[:, None], m, axis=1)}
     sweeps = []
     for i in range(m):
@@ -278,40 +319,30 @@ def certify(case: Case, lambda_min: float = -2.0, lambda_max: float = 2.0, point
         if inc.ndim != 2 or inc.shape[1] != m or not np.all(np.isfinite(inc)):
             raise InputError(f"{case.source}: include: need finite rows of {m} lambda values")
         sets["included"] = np.clip(inc, lambda_min, lambda_max)
-    n_search = (maxiter + 1) * POPSIZE * m if search else 0
-    total = sum(v.shape[0] for v in sets.values()) + n_search + points * (m + 1) + 1
-    done = {"n": 0}
+    return sets
 
-    def tick(k):
-        done["n"] = min(done["n"] + k, total)
-        if progress is not None:
-            progress(done["n"], total)
 
-    results = {}
-    for k, v in sets.items():
-        results[k] = evaluate(fs, v, lam_eq, tol)
-        tick(v.shape[0])
+def _worst_case(fs: FastSubsystem, lam_eq, tol, lambda_min, lambda_max, seed, maxiter, tick):
+    """The differential-evolution search for the smallest eigenvalue of the symmetric part over
+    the box: its optimum and its account (points not evaluated count as 1e3)."""
+    not_eval = {"n": 0}
+    evals = {"n": 0}
 
-    worst = None
-    if search:
-        not_eval = {"n": 0}
-        evals = {"n": 0}
+    def obj(X):
+        r = evaluate(fs, np.asarray(X).T, lam_eq, tol)
+        not_eval["n"] += int(np.sum(~r["converged"]))
+        evals["n"] += r["converged"].size
+        tick(r["converged"].size)
+        return np.where(r["converged"], r["min_eig"], 1e3)
 
-        def obj(X):
-            r = evaluate(fs, np.asarray(X).T, lam_eq, tol)
-            not_eval["n"] += int(np.sum(~r["converged"]))
-            evals["n"] += r["converged"].size
-            tick(r["converged"].size)
-            return np.where(r["converged"], r["min_eig"], 1e3)
+    x, f, nfev = worst_case(obj, [(lambda_min, lambda_max)] * fs.m, seed=seed, maxiter=maxiter)
+    return x, {"evaluations": evals["n"], "not_converged": not_eval["n"]}
 
-        x, f, nfev = worst_case(obj, [(lambda_min, lambda_max)] * m, seed=seed, maxiter=maxiter)
-        done["n"] = max(done["n"], total - points * (m + 1) - 1)   # it may stop early
-        tick(0)
-        r = evaluate(fs, x[None], lam_eq, tol)
-        results["worst_case"] = r
-        worst = {"lambda": x.tolist(), "min_eig": float(r["min_eig"][0]),
-                 "evaluations": evals["n"], "not_converged": not_eval["n"]}
 
+def _assumption4(results: dict, worst: dict | None, tol: float, lambda_min: float,
+                 lambda_max: float) -> tuple[dict, float]:
+    """Assumption 4's verdict over every evaluated point: the smallest eigenvalue, a witness
+    where it fails (or a point not evaluated), the margins; and that smallest eigenvalue."""
     allv = np.concatenate([r["min_eig"] for r in results.values()])
     conv = np.concatenate([r["converged"] for r in results.values()])
     lam_all = np.concatenate([r["lam"] for r in results.values()])
@@ -353,12 +384,13 @@ def certify(case: Case, lambda_min: float = -2.0, lambda_max: float = 2.0, point
                           + (f", at {rest} h(lambda) did not converge" if rest else "")
                           + "; the assumption is not certified over the box")
     a4["duty_infeasible"] = n_duty
+    return a4, min_eig
 
-    # Assumption 2 and Theorem 2 on the consensus line, the sweeps and the equilibrium
-    line_sol = fs.solve(np.concatenate([sets["consensus"], sets["sweeps"], lam_eq[None]]), tol=tol,
-                        continuation_from=lam_eq, sensitivity=False)
-    tc = slowest_fast_time_constant(fs, line_sol)
-    tick(total)
+
+def _assumption2(case: Case, model: Model, fs: FastSubsystem, line_sol: FastSolution,
+                 tc: np.ndarray, threshold: float) -> dict:
+    """Assumption 2 (time-scale separation): the fast subsystem's slowest time constant
+    epsilon on the consensus line, the sweeps and the equilibrium against min(tau_p, tau_d)."""
     a2_bad = int(np.sum(~line_sol.converged))
     eps = float(np.nanmax(tc)) if np.any(line_sol.converged) else float("nan")
     eps_eq = float(tc[-1])
@@ -378,23 +410,23 @@ def certify(case: Case, lambda_min: float = -2.0, lambda_max: float = 2.0, point
     if a2_bad:
         a2["note"] = (f"{a2_bad} point(s) where h(lambda) did not converge are not evaluated: "
                       "epsilon is not certified over the lambda set")
+    return a2
+
+
+def _bounds(fs: FastSubsystem, line_sol: FastSolution, min_eig: float, a2_bad: int) -> dict:
+    """Theorem 2's constants (nu, Phi, gamma, the rate) at the line's quasi-steady states."""
     b = theorem2_bounds(fs, line_sol)
     nanmin = lambda x: float(np.nanmin(x)) if np.any(np.isfinite(x)) else float("nan")  # noqa: E731
-    bounds = {"nu": nanmin(b["nu"]), "Phi": nanmin(b["Phi"]),
-              "gamma": min_eig, "rate": nanmin(b["rate"]),
-              "positive": {"nu": nanmin(b["nu"]) > 0, "Phi": nanmin(b["Phi"]) > 0,
-                           "gamma": bool(min_eig > 0)},
-              "not_converged": a2_bad,
-              "at_equilibrium": {"nu": float(b["nu"][-1]), "Phi": float(b["Phi"][-1]),
-                                 "rate": float(b["rate"][-1])},
-              "note": ("local slopes at the quasi-steady states of the consensus line, the sweeps "
-                       "and the equilibrium; 'passed' covers Assumptions 1, 2 and 4, the bounds are "
-                       "reported beside it (globally the secant slopes of the bounded tanh tend to 0)")}
-    a1 = assumption1(case)
-    conv = _converter_statement(fs, results, line_sol, tc, a2, bounds)
-    return Certificate(case=case, results=results, lam_eq=lam_eq, dgs=[case.network.dgs[i] for i in d],
-                       assumption1=a1, assumption2=a2, assumption4=a4, bounds=bounds,
-                       line_time_constants=tc[:points], line_s=s, converter=conv)
+    return {"nu": nanmin(b["nu"]), "Phi": nanmin(b["Phi"]),
+            "gamma": min_eig, "rate": nanmin(b["rate"]),
+            "positive": {"nu": nanmin(b["nu"]) > 0, "Phi": nanmin(b["Phi"]) > 0,
+                         "gamma": bool(min_eig > 0)},
+            "not_converged": a2_bad,
+            "at_equilibrium": {"nu": float(b["nu"][-1]), "Phi": float(b["Phi"][-1]),
+                               "rate": float(b["rate"][-1])},
+            "note": ("local slopes at the quasi-steady states of the consensus line, the sweeps "
+                     "and the equilibrium; 'passed' covers Assumptions 1, 2 and 4, the bounds are "
+                     "reported beside it (globally the secant slopes of the bounded tanh tend to 0)")}
 
 
 def _converter_statement(fs: FastSubsystem, results: dict, line_sol: FastSolution,

@@ -10,7 +10,7 @@ Jacobian we have. A Rosenbrock method does exactly that: each step is linearly i
 Newton iteration (no convergence failures when a tanh saturates) and costs one Jacobian, one LU and
 one right-hand side per stage. scipy ships no Rosenbrock method and runs its step loop in Python
 (about 0.1-0.3 ms per step); here the whole loop is compiled with numba, with a dense LU for small
-systems and a compiled sparse LU on the fixed pattern (:mod:`dcmg.sparselu`) for large ones, so no
+systems and a compiled sparse LU on the fixed pattern (:mod:`dcmg.numerics.sparselu`) for large ones, so no
 Python runs per step at any size.
 
 Methods (:data:`METHODS`; ``Options.method``):
@@ -81,7 +81,7 @@ STATUS = {int(s): s.message for s in Status}
 
 
 #: the counters of a window: accepted and rejected steps, right-hand sides, Jacobians, LU
-#: factorizations, steps retried because a static pivot was too small (:mod:`dcmg.sparselu`),
+#: factorizations, steps retried because a static pivot was too small (:mod:`.sparselu`),
 #: iterative-refinement iterations, factorizations of the full LU (:class:`Plan`), and steps
 #: retried with half the size because refinement did not converge and no full LU was kept
 STAT_NAMES = ("steps", "rejected_steps", "rhs_evals", "jac_evals", "lu_decompositions",

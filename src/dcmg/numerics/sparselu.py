@@ -6,7 +6,7 @@ UMFPACK or KLU bindings are called from Python, so each step pays Python's overh
 per call on this machine, more than the factorization of a near-tree matrix of a few thousand
 states costs), and none of them can be called from numba-compiled code without ctypes pointers,
 which would disable numba's on-disk cache. With the factorization compiled, the whole step loop
-is compiled (:mod:`dcmg.integrate`) and no Python runs per step.
+is compiled (:mod:`dcmg.numerics.rosenbrock`) and no Python runs per step.
 
 Two phases:
 
@@ -256,7 +256,7 @@ def flops(sym: Symbolic) -> int:
 @nb.njit(cache=True, nogil=True)
 def assemble(val, jdata, jmap, diag, d):
     """Values of ``W = d I - J`` on the filled pattern (``val`` overwritten); entries of ``J`` with
-    ``jmap[e] < 0`` are left out (:attr:`dcmg.integrate.Plan.split`)."""
+    ``jmap[e] < 0`` are left out (:class:`dcmg.numerics.plan.Plan`)."""
     val[:] = 0.0
     for e in range(jdata.size):
         if jmap[e] >= 0:
