@@ -135,3 +135,29 @@ def test_no_import_circle_beyond_the_known_ones():
         g.add_edges_from((mod, d) for d in deps if d)      # the package itself aside
     circles = {frozenset(c) for c in nx.strongly_connected_components(g) if len(c) > 1}
     assert circles == KNOWN_CIRCLES, [sorted(c) for c in circles ^ KNOWN_CIRCLES]
+
+
+# --- sizes (issue 25) ---------------------------------------------------------------------------
+
+MODULE_LINES_MAX = 600
+FUNCTION_LINES_MAX = 120
+#: the paper's claim tables: one entry per claim of a case study, long by nature
+CLAIM_TABLES = {("paper/cs1.py", "claims"), ("paper/cs2.py", "claims")}
+
+
+def test_no_module_is_over_600_lines():
+    long = {str(f.relative_to(SRC)): n for f in sorted(SRC.rglob("*.py"))
+            if (n := len(f.read_text(encoding="utf-8").splitlines())) > MODULE_LINES_MAX}
+    assert not long, long
+
+
+def test_no_function_is_over_120_lines_outside_the_claim_tables():
+    long = {}
+    for f in sorted(SRC.rglob("*.py")):
+        rel = f.relative_to(SRC).as_posix()
+        for node in ast.walk(ast.parse(f.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                n = node.end_lineno - min([node.lineno] + [d.lineno for d in node.decorator_list]) + 1
+                if n > FUNCTION_LINES_MAX and (rel, node.name) not in CLAIM_TABLES:
+                    long[f"{rel}:{node.name}"] = n
+    assert not long, long

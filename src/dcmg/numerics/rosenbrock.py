@@ -384,8 +384,7 @@ def rosenbrock(y0, t0, t1, t_out, control, tableau, packets, solver, delayed, sy
     Y = np.empty((t_out.size, n))
     stats = np.zeros(9, np.int64)
     y = y0.copy()
-    t = t0
-    k = 0
+    t, k = t0, 0
     ke = apply_packets(y, buf, ev_t, ev_op, 0, t)
     nd = rx.size
     if nd:
@@ -402,10 +401,8 @@ def rosenbrock(y0, t0, t1, t_out, control, tableau, packets, solver, delayed, sy
     h = _initial_step(y, f0, t1 - t0, rtol, atol, h_max, rhs_args)
     stats[2] += 3
     need_jac = True
-    jd = np.empty(0)
-    Jd = np.empty((1, 1))
-    LU = np.empty((1, 1))
-    piv = np.zeros(1, np.int64)
+    jd, Jd = np.empty(0), np.empty((1, 1))
+    LU, piv = np.empty((1, 1)), np.zeros(1, np.int64)
     ws = _workspace(kind, n, sym, full)
     h_full = np.inf                    # kind 2: the full LU is used for steps >= h_full / 2
     U = np.empty((tm.size, n))
