@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from dcmg.events import case_windows, normal_operation
 from dcmg.model import Model
+from dcmg.model.events import case_windows, normal_operation
 from dcmg.steady import equilibrium_of, network_steady_state, with_lambda_star
 
 

@@ -31,8 +31,8 @@ from _common import CPU_NOTE, interleaved, load_line  # noqa: E402
 import dcmg  # noqa: E402
 from dcmg import control as C  # noqa: E402
 from dcmg.analysis.certificate import dM_sym  # noqa: E402
-from dcmg.events import normal_operation  # noqa: E402
 from dcmg.model import Model  # noqa: E402
+from dcmg.model.events import normal_operation  # noqa: E402
 from dcmg.steady import network_steady_state  # noqa: E402
 from dcmg.steady.quasi_steady import FastSubsystem  # noqa: E402
 

@@ -30,9 +30,9 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _common import CPU_NOTE, interleaved, load_line  # noqa: E402
 
 import dcmg  # noqa: E402
-from dcmg.events import windows  # noqa: E402
-from dcmg.integrate import Options, integrate_window  # noqa: E402
 from dcmg.model import Model  # noqa: E402
+from dcmg.model.events import windows  # noqa: E402
+from dcmg.model.integrate import Options, integrate_window  # noqa: E402
 
 
 def main():

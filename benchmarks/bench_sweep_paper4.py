@@ -29,8 +29,8 @@ from _common import CPU_NOTE, interleaved, load_line  # noqa: E402
 
 import dcmg  # noqa: E402
 from dcmg.analysis.eigen import sweep  # noqa: E402
-from dcmg.events import normal_operation  # noqa: E402
 from dcmg.model import Model  # noqa: E402
+from dcmg.model.events import normal_operation  # noqa: E402
 from dcmg.steady import initial_guess  # noqa: E402
 
 

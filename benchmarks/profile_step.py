@@ -26,12 +26,12 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _common import CPU_NOTE, interleaved, load_line  # noqa: E402
 
 import dcmg  # noqa: E402
-from dcmg import integrate as I  # noqa: E402
-from dcmg import kernels as K  # noqa: E402
 from dcmg.casefile import build_case  # noqa: E402
-from dcmg.events import case_windows, normal_operation  # noqa: E402
 from dcmg.generate import generate  # noqa: E402
 from dcmg.model import Model  # noqa: E402
+from dcmg.model import integrate as I  # noqa: E402
+from dcmg.model import kernels as K  # noqa: E402
+from dcmg.model.events import case_windows, normal_operation  # noqa: E402
 from dcmg.numerics import sparselu as S  # noqa: E402
 from dcmg.steady import equilibrium_of, with_lambda_star  # noqa: E402
 

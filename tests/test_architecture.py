@@ -44,7 +44,8 @@ def test_no_private_attribute_of_a_model_is_read_outside_its_module():
     import re
 
     pattern = re.compile(r"\b(model|m)\._[a-zA-Z]")
-    hits = [f"{f.relative_to(SRC)}:{k}" for f in sorted(SRC.rglob("*.py")) if f.name != "model.py"
+    hits = [f"{f.relative_to(SRC)}:{k}" for f in sorted(SRC.rglob("*.py"))
+            if f.relative_to(SRC).as_posix() != "model/assembly.py"
             for k, line in enumerate(f.read_text(encoding="utf-8").splitlines(), 1)
             if pattern.search(line)]
     assert not hits, hits
@@ -57,7 +58,7 @@ LAYERS = {
     "foundation": ("version", "errors", "arguments", "numba_cache", "metrics", "threads", "io"),
     "numerics": ("numerics",),
     "components": ("control", "loads", "converter", "links", "controllers"),
-    "model": ("network", "operating", "events", "case", "kernels", "model", "integrate"),
+    "model": ("model",),
     "steady": ("steady",),
     "drawing": ("plotting",),
     "analyses": ("simulate", "trajectory", "analysis"),
@@ -69,7 +70,7 @@ LAYERS = {
 KNOWN = {
     # the compiled step loop calls the system's compiled kernels by name: numba does not cache a
     # loop that takes compiled functions as arguments (docs/architecture.md)
-    ("numerics.rosenbrock", "kernels"), ("numerics.window", "kernels"),
+    ("numerics.rosenbrock", "model.kernels"), ("numerics.window", "model.kernels"),
 }
 #: the import circles today (strongly connected modules, module-level and lazy imports alike):
 #: none since each result class lives with its analysis (issue 25)

@@ -11,8 +11,8 @@ import dcmg
 from dcmg import control as C
 from dcmg.analysis import certificate as cert
 from dcmg.cli import cli
-from dcmg.events import normal_operation
 from dcmg.model import Model
+from dcmg.model.events import normal_operation
 from dcmg.steady.quasi_steady import FastSubsystem
 
 from .conftest import SCHEMES, case_of

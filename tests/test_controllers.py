@@ -18,8 +18,8 @@ from hypothesis import strategies as st
 
 import dcmg
 from dcmg.cases import builtin_raw
-from dcmg.events import case_windows, normal_operation
 from dcmg.model import Model
+from dcmg.model.events import case_windows, normal_operation
 
 from .conftest import case_of, grid_raw
 
@@ -455,8 +455,7 @@ def test_every_registry_parameter_reaches_the_schema_and_the_controller():
             assert np.all(np.asarray(getattr(c, name)) == p.default), name
 
 
-CORE = ["network", "operating", "events", "controllers", "control", "kernels", "model", "steady",
-        "integrate", "simulate", "case", "metrics"]
+CORE = ["model", "controllers", "control", "numerics", "steady", "simulate", "metrics"]
 FORBIDDEN = ("analysis", "casefile", "importers", "cli", "io", "cases", "paper", "plotting",
              "reproduce", "docgen", "generate", "studies")
 

@@ -19,8 +19,8 @@ from dcmg.cli import cli
 from dcmg.control import d_omega1
 from dcmg.converter import W_D, clip, clip_inverse, clip_vec, d_clip
 from dcmg.errors import InputError, SolverError
-from dcmg.events import normal_operation
 from dcmg.model import Model
+from dcmg.model.events import normal_operation
 
 from .conftest import case_of, grid_raw
 

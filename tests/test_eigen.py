@@ -12,7 +12,7 @@ from dcmg.analysis.eigen import eig, linear_model, modes_of, sweep
 from dcmg.cli import cli, sweep_values
 from dcmg.errors import InputError
 from dcmg.model import Model
-from dcmg.operating import Operating
+from dcmg.model.operating import Operating
 
 from .conftest import case_of
 from .test_jacobian import fd_jacobian

@@ -8,9 +8,9 @@ from hypothesis import strategies as st
 import dcmg
 from dcmg import control
 from dcmg.errors import NonUniqueEquilibrium
-from dcmg.events import operating_at
-from dcmg.integrate import Options, integrate_window
 from dcmg.model import Model
+from dcmg.model.events import operating_at
+from dcmg.model.integrate import Options, integrate_window
 from dcmg.steady import p_of_v, v_of_p
 
 from .conftest import case_of, nodal_admittance, random_grid

@@ -6,8 +6,8 @@ import pytest
 import dcmg
 from dcmg.cases import builtin_raw
 from dcmg.errors import InputError
-from dcmg.events import windows
 from dcmg.model import Model
+from dcmg.model.events import windows
 
 from .conftest import case_of, grid_raw
 

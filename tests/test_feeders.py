@@ -14,12 +14,12 @@ import dcmg
 from dcmg.casefile import build_case, load_case
 from dcmg.cli import cli
 from dcmg.errors import InputError
-from dcmg.events import windows
 from dcmg.generate import generate
 from dcmg.importers import feeder_to_raw, from_pandapower, read_matpower
-from dcmg.integrate import Options, integrate_window
 from dcmg.model import Model
-from dcmg.operating import Operating
+from dcmg.model.events import windows
+from dcmg.model.integrate import Options, integrate_window
+from dcmg.model.operating import Operating
 
 from .test_jacobian import fd_jacobian, random_state
 

@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from dcmg.integrate import Options, integrate_window
 from dcmg.model import Model
+from dcmg.model.integrate import Options, integrate_window
+from dcmg.model.operating import Operating
 from dcmg.numerics import tableaus as I
 from dcmg.numerics.dense_lu import lu_factor, lu_solve
-from dcmg.operating import Operating
 
 from .conftest import case_of
 

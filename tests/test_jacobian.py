@@ -5,9 +5,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dcmg.events import windows
 from dcmg.model import Model
-from dcmg.operating import Operating
+from dcmg.model.events import windows
+from dcmg.model.operating import Operating
 
 from .conftest import SCHEMES, case_of, grid_raw
 

@@ -11,9 +11,9 @@ import pytest
 
 import dcmg
 from dcmg.errors import InputError
-from dcmg.events import case_windows
 from dcmg.links import directed, schedule, sources
 from dcmg.model import Layout
+from dcmg.model.events import case_windows
 
 from .conftest import case_of
 

@@ -10,8 +10,8 @@ import pytest
 import dcmg
 from dcmg import Trajectory
 from dcmg.control import omega2, sigma
-from dcmg.events import windows
 from dcmg.model import Layout
+from dcmg.model.events import windows
 from dcmg.paper import cs1, cs2
 from dcmg.paper.claims import NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED
 from dcmg.paper.context import Context

@@ -10,7 +10,7 @@ import pytest
 import dcmg
 from dcmg import Trajectory
 from dcmg.errors import SolverError
-from dcmg.events import windows
+from dcmg.model.events import windows
 from dcmg.paper import claims as C
 from dcmg.paper.claims import NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED, Check, Claim
 from dcmg.paper.context import Alternative, Context, alternatives

@@ -6,10 +6,10 @@ from hypothesis import strategies as st
 from scipy.integrate import simpson
 
 import dcmg
-from dcmg.events import windows
-from dcmg.integrate import Options, integrate_window
 from dcmg.model import Model
-from dcmg.operating import Operating
+from dcmg.model.events import windows
+from dcmg.model.integrate import Options, integrate_window
+from dcmg.model.operating import Operating
 from dcmg.steady import network_steady_state
 
 from .conftest import case_of, grid_raw, random_grid

@@ -11,8 +11,8 @@ from hypothesis import strategies as st
 import dcmg
 from dcmg.analysis.probe import DEFAULT_BOX, fit_rate, initial_states, state_scales
 from dcmg.errors import InputError
-from dcmg.events import normal_operation
 from dcmg.model import Layout, Model
+from dcmg.model.events import normal_operation
 
 from .conftest import case_of, grid_raw
 
@@ -123,7 +123,7 @@ def test_probe_rejects_bad_input(scheme5):
 def test_simulate_from_a_given_state(scheme5):
     lay = Layout.of(scheme5.network, scheme5.controller)
     eq = dcmg.equilibrium(scheme5)
-    run = scheme5.replace(scenario=dcmg.events.Scenario(t_end=1.0, events=()))
+    run = scheme5.replace(scenario=dcmg.model.events.Scenario(t_end=1.0, events=()))
     tr = dcmg.simulate(run, t_eval=[0.0, 1.0], y0=eq.y)
     assert np.allclose(tr.y[0], eq.y)
     assert np.allclose(tr.y[-1], eq.y, atol=1e-5)   # the equilibrium stays put

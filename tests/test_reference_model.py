@@ -10,8 +10,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import dcmg
-from dcmg.events import windows
 from dcmg.model import Model
+from dcmg.model.events import windows
 
 from .conftest import SCHEMES
 
@@ -103,7 +103,7 @@ def test_trajectory_matches_independent_integration():
     traj = dcmg.simulate(case, t_eval=t_eval, rtol=1e-9, atol=1e-9)
 
     net = case.network
-    op = dcmg.operating.Operating.base(net, control_on=False)
+    op = dcmg.model.operating.Operating.base(net, control_on=False)
     ni, nj, nk = net.n_dg, net.n_line, net.n_bus
     # initial state: network steady state under u = V*, by a long relaxation of the reference model
     y = np.zeros(traj.y.shape[1])

@@ -10,14 +10,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import dcmg
-from dcmg import integrate as I
 from dcmg.casefile import build_case
 from dcmg.cli import cli
 from dcmg.errors import InputError, SolverError
-from dcmg.events import case_windows
 from dcmg.generate import generate
-from dcmg.integrate import Options, integrate_window
 from dcmg.model import Model
+from dcmg.model import integrate as I
+from dcmg.model.events import case_windows
+from dcmg.model.integrate import Options, integrate_window
 from dcmg.numerics import plan as P
 from dcmg.numerics import rosenbrock as R
 from dcmg.numerics import sparselu as SLU

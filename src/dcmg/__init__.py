@@ -24,13 +24,13 @@ from .analysis.equilibrium import Equilibrium, equilibrium
 from .analysis.inner_loops import ConverterSweep, converter_sweep, with_converter
 from .analysis.probe import Probe, probe
 from .analysis.protocol import NotApplicable
-from .case import Case
 from .casefile import load_case
 from .cases import builtin_names
 from .controllers import Assembly, ControllerType, Param, Part, State, register_controller
 from .errors import DcmgError, InputError, ModelError, NonUniqueEquilibrium, SolverError
 from .generate import generate
 from .importers import import_case
+from .model.case import Case
 from .plugins import load_plugin
 from .simulate import simulate
 from .studies import StudyResult, open_study, study

@@ -19,7 +19,7 @@ from . import numba_cache  # noqa: F401  (sets numba's cache directory before an
 
 # The static functions below take plain numbers/arrays so that the same source runs on numpy arrays
 # (post-processing) and, through ``register_jitable``, inside the compiled kernels of
-# :mod:`dcmg.kernels`.
+# :mod:`dcmg.model.kernels`.
 
 
 @register_jitable

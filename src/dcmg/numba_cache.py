@@ -2,7 +2,7 @@
 
 numba invalidates a cached function when *its own* source file changes, not when a function it
 calls from another file does: the compiled integrator loop (:mod:`dcmg.numerics.rosenbrock`) inlines the
-kernels (:mod:`dcmg.kernels`), the controller functions (:mod:`dcmg.control`) and the load
+kernels (:mod:`dcmg.model.kernels`), the controller functions (:mod:`dcmg.control`) and the load
 characteristics (:mod:`dcmg.loads`), so after an edit of those it would keep running the old
 kernels. Keying the cache directory on a hash of all these sources makes every version compile
 (or load) its own consistent set. Must run before numba decorates them (this module is imported
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numba
 
-SOURCES = ("control.py", "loads.py", "converter.py", "kernels.py", "numerics/sparselu.py",
+SOURCES = ("control.py", "loads.py", "converter.py", "model/kernels.py", "numerics/sparselu.py",
            "numerics/dense_lu.py", "numerics/history.py", "numerics/rosenbrock.py", "numba_cache.py")
 
 

@@ -2,7 +2,7 @@
 
 The run starts from the steady state of the network under ``u = V*`` with the controller states at
 zero (docs/model.md, Events and the start of a run). Between events the model is autonomous and
-integrated by :mod:`dcmg.integrate`; at an
+integrated by :mod:`dcmg.model.integrate`; at an
 event the integrator restarts cleanly from the state left by the previous window, after the event's
 state changes (currents of DGs and lines that are out are forced to zero).
 """
@@ -15,10 +15,12 @@ from collections.abc import Callable
 import numpy as np
 
 from .arguments import AnyOf, Callback, Choice, Integer, Real, Reals, Table, checked
-from .case import Case, case_rule
 from .errors import InputError, SolverError
-from .events import Scenario, case_windows, normal_operation
-from .integrate import (
+from .links import PACKETS_MAX, init_copies, packet_count, refresh_copies, schedule, sources
+from .model import Model
+from .model.case import Case, case_rule
+from .model.events import Scenario, case_windows, normal_operation
+from .model.integrate import (
     METHOD_NAMES,
     STAT_NAMES,
     STATUS,
@@ -29,8 +31,6 @@ from .integrate import (
     plan,
     warmup,
 )
-from .links import PACKETS_MAX, init_copies, packet_count, refresh_copies, schedule, sources
-from .model import Model
 from .steady import equilibrium_of, network_steady_state, with_lambda_star
 from .threads import dense_threads
 from .trajectory import Trajectory
@@ -100,7 +100,7 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
         Called as ``progress(t, t_end)`` after each event window.
     method : str
         ``auto`` (default: ``rodas4``), ``rodas3``, ``ros34pw2``, or scipy's ``radau`` / ``bdf`` as
-        cross-checks (:mod:`dcmg.integrate`).
+        cross-checks (:mod:`dcmg.model.integrate`).
     max_steps : int
         Step limit per event window.
     y0 : array, optional

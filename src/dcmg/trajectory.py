@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 
 from . import metrics
-from .case import Case
 from .controllers import integration_error
 from .errors import InputError
-from .events import Window
 from .io import save, save_figures, to_json, write_frame, write_text
 from .model import Layout, Model
+from .model.case import Case
+from .model.events import Window
 
 #: groups of time-series columns that :meth:`Trajectory.to_frame` (``select=``) and
 #: ``dcmg simulate --save`` may name, besides the single quantities: ``u`` and

@@ -32,11 +32,11 @@ from pydantic import Field
 
 from .. import control as ctl
 from ..arguments import Callback, Flag, Integer, Real, Reals, checked
-from ..case import Case, case_rule
 from ..errors import InputError
-from ..events import case_windows, normal_operation
 from ..io import save, save_figures, to_json, write_frame, write_text
 from ..model import Model
+from ..model.case import Case, case_rule
+from ..model.events import case_windows, normal_operation
 from ..steady import with_lambda_star
 from ..steady.quasi_steady import FastSolution, FastSubsystem
 from ..threads import dense_threads

@@ -24,10 +24,10 @@ from pydantic import Field
 
 from .. import metrics
 from ..arguments import AnyOf, Callback, Items, Real, Text, checked
-from ..case import Case, case_rule
 from ..controllers import CONTROLLERS
 from ..errors import InputError, InputTypeError, SolverError
 from ..io import save, save_figures, to_json, write_frame, write_text
+from ..model.case import Case, case_rule
 from ..simulate import ATOL_RULE, RTOL_RANGE, T_END_MAX
 from ..threads import dense_threads
 from .protocol import Options, StudyAnalysis
@@ -60,7 +60,7 @@ def fleet(case: Case, spec: str) -> Case:
         raise InputError(f"{case.source}: controllers = {spec!r}: the case has no communication "
                          "links for the controllers that communicate")
     from ..errors import ModelError
-    from ..events import case_windows
+    from ..model.events import case_windows
 
     out = case.replace(controller=ctrl)
     try:

@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from ..arguments import Flag, Real, Reals, checked
-from ..case import Case, case_rule
 from ..errors import InputError, NonUniqueEquilibrium, SolverError
 from ..io import save, save_figures, to_json, write_frame, write_text
+from ..model.case import Case, case_rule
 from ..threads import dense_threads
 
 #: the most shares a sweep takes (each costs an equilibrium, a continuation and an eigen-solve)
@@ -96,7 +96,7 @@ def _departs(case: Case, eq, max_real: float) -> bool:
     leaves the equilibrium for good (bus voltages more than 1 % of V_n away in the last quarter of
     the run). The run lasts 30 time constants of the rightmost mode (at least 20 s, at most
     2000 s)."""
-    from ..events import Event, Scenario
+    from ..model.events import Event, Scenario
     from ..simulate import simulate as run
 
     net = case.network

@@ -27,11 +27,11 @@ from pathlib import Path
 import numpy as np
 
 from ..arguments import AnyOf, Flag, Integer, Real, Reals, checked
-from ..case import Case, case_rule
 from ..errors import InputError
 from ..io import save, save_figures, to_json, write_frame, write_text
 from ..links import sources
 from ..model import Model
+from ..model.case import Case, case_rule
 from ..numerics.dde import rightmost_roots
 from ..threads import dense_threads
 
@@ -53,7 +53,7 @@ def _with_delays(case: Case, delay: float | np.ndarray) -> Case:
 
 def _ideal_equilibrium(c: Case) -> np.ndarray:
     """The equilibrium of ``c`` in normal operation with ideal links (the same for any delay)."""
-    from ..events import normal_operation
+    from ..model.events import normal_operation
     from ..steady import equilibrium_of
 
     return equilibrium_of(Model(c.network, c.controller, normal_operation(c)))["y"]
@@ -67,8 +67,8 @@ def delayed_model(case: Case, delay: float | np.ndarray, y_ideal: np.ndarray | N
     its model with the receivers' copies, and the equilibrium state (the ideal links' one, the
     copies equal to their sources; ``y_ideal``, when given, is that equilibrium without the
     copies, not solved again)."""
-    from ..events import normal_operation
     from ..links import init_copies
+    from ..model.events import normal_operation
 
     c = _with_delays(case, delay)
     y = _ideal_equilibrium(c) if y_ideal is None else y_ideal
@@ -216,7 +216,7 @@ def _grows(case: Case, delay: float, max_real: float, y_ideal: np.ndarray | None
     constants of the rightmost mode (20 to 600 s)."""
     from dataclasses import replace
 
-    from ..events import Event, Scenario
+    from ..model.events import Event, Scenario
     from ..simulate import simulate
 
     c, m, y_eq = delayed_model(case, delay, y_ideal)

@@ -27,14 +27,13 @@ import numpy as np
 import scipy.linalg as sla
 from pydantic import Field
 
-from .. import events
 from ..arguments import Callback, Items, Real, Reals, Text, checked
-from ..case import Case, case_rule
 from ..controllers.registry import PARAMS, sweepable
 from ..errors import InputError
 from ..io import atomic_write, save, save_figures, to_json, write_frame, write_npz, write_text
-from ..model import Layout, Model
-from ..operating import Operating
+from ..model import Layout, Model, events
+from ..model.case import Case, case_rule
+from ..model.operating import Operating
 from ..steady import (
     ScaledSystem,
     check_steady_state,

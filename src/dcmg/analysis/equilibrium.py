@@ -14,13 +14,13 @@ from pydantic import Field
 
 from .. import metrics
 from ..arguments import Flag, Instance, Real, checked
-from ..case import Case, case_rule
 from ..controllers import CONTROLLERS
 from ..errors import InputError, ModelError
-from ..events import normal_operation, operating_at
 from ..io import save, to_json, write_frame, write_text
 from ..model import Layout, Model
-from ..operating import Operating
+from ..model.case import Case, case_rule
+from ..model.events import normal_operation, operating_at
+from ..model.operating import Operating
 from ..steady import LOADABILITY_MAX, equilibrium_of, with_lambda_star
 from ..threads import dense_threads
 from .protocol import Options, StudyAnalysis, number

@@ -18,13 +18,13 @@ from pathlib import Path
 import numpy as np
 
 from ..arguments import Flag, Reals, checked
-from ..case import Case, case_rule
 from ..converter import PARAMS as CONVERTER_PARAMS
 from ..converter import problems as converter_problems
 from ..errors import InputError, NonUniqueEquilibrium, SolverError
-from ..events import normal_operation
 from ..io import save, save_figures, to_json, write_frame, write_text
 from ..model import Model
+from ..model.case import Case, case_rule
+from ..model.events import normal_operation
 from ..threads import dense_threads
 
 #: relative growth of epsilon that counts as the inner loops setting the fast time scale

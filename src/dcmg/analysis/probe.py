@@ -20,12 +20,12 @@ import numpy as np
 from pydantic import Field
 
 from ..arguments import Flag, Integer, Real, Table, Unchecked, checked
-from ..case import Case, case_rule
 from ..controllers import CONTROLLERS
 from ..errors import InputError, SolverError
-from ..events import Scenario, normal_operation
 from ..io import save, save_figures, to_json, write_frame, write_text
 from ..model import Layout, Model
+from ..model.case import Case, case_rule
+from ..model.events import Scenario, normal_operation
 from ..simulate import RTOL_RANGE, T_END_MAX
 from ..threads import dense_threads
 from .certificate import Certificate

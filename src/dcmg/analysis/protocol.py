@@ -16,8 +16,8 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict
 
-from ..case import Case
 from ..io import save, to_json, write_text
+from ..model.case import Case
 
 
 class Options(BaseModel):

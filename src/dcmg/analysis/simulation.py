@@ -8,7 +8,7 @@ from typing import Literal
 
 from pydantic import Field
 
-from ..case import Case
+from ..model.case import Case
 from ..simulate import simulate
 from .protocol import Options, StudyAnalysis, number
 

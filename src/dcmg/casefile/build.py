@@ -12,14 +12,14 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
-from ..case import Case
 from ..controllers import CONTROLLERS, Controller, make_controller
 from ..controllers.params import Band
 from ..controllers.registry import PARAMS, TYPE_FIELD
 from ..errors import InputError, InputTypeError, ModelError
-from ..events import LOAD_FIELDS, Event, Scenario, operating_point, validate_event, windows
 from ..links import LINK_FIELDS
-from ..network import Network
+from ..model.case import Case
+from ..model.events import LOAD_FIELDS, Event, Scenario, operating_point, validate_event, windows
+from ..model.network import Network
 from .network import build_network, names_per_dg, per_dg, require, resolve
 from .reading import first_error, flatten_paths, set_path
 from .schema import VARIANT_META, CaseIn, case_model

@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Any
 
 from ..arguments import AnyOf, FilePath, Integer, Table, Text, Unchecked, checked
-from ..case import Case
+from ..model.case import Case
 from .build import build_case
 from .reading import parse_cli_value, read_toml
 

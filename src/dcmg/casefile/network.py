@@ -14,7 +14,7 @@ from ..errors import InputError
 from ..links import LINK_FIELDS, LinkModel
 from ..links import problems as link_problems
 from ..loads import V_P_DEFAULT
-from ..network import Network
+from ..model.network import Network
 from .schema import CaseIn, CommIn, PerUnit, RLIn
 
 

@@ -211,7 +211,7 @@ class _Atol(click.ParamType):
     def convert(self, value, param, ctx):
         if isinstance(value, (float, int, dict)):
             return value
-        from ..integrate import atol_keys
+        from ..model.integrate import atol_keys
 
         try:
             return float(value)

@@ -18,7 +18,7 @@ The controller contributes to the closed loop in two parts:
   of its own states (``A`` entries and constants) and the linear part of the converter set-point
   ``u = U y + u0`` of its DGs. The model's analytic Jacobian holds these entries exactly.
 - a nonlinear part, for controllers of the nested family only: their DG-local nonlinearities
-  (omega1, omega2, sigma, the leakage rho) run in the compiled kernels of :mod:`dcmg.kernels`, with
+  (omega1, omega2, sigma, the leakage rho) run in the compiled kernels of :mod:`dcmg.model.kernels`, with
   analytic derivatives, selected per DG.
 
 A new linear controller is a subclass implementing :meth:`assemble` (and :meth:`initial_states` /

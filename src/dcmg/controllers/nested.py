@@ -15,7 +15,7 @@ the model stays differentiable (the paper's modification 3 replaced a non-smooth
 paper does not give).
 
 The linear terms are written here as sparse triplets; the nonlinear ones (omega1, omega2, sigma, rho)
-run in :mod:`dcmg.kernels` with the static functions of :mod:`dcmg.control`.
+run in :mod:`dcmg.model.kernels` with the static functions of :mod:`dcmg.control`.
 """
 
 from __future__ import annotations
@@ -60,7 +60,7 @@ STATES = (State("v", "V", "the integrator of the inner voltage loop (omega1's ar
           State("zeta", "p.u.", "the dual consensus state", box="zeta"))
 
 
-#: the nested family's per-DG kernel parameters (rows of ``P``, :mod:`dcmg.kernels`), by name
+#: the nested family's per-DG kernel parameters (rows of ``P``, :mod:`dcmg.model.kernels`), by name
 P_ROWS = ("iLG", "itau", "itaup", "Lam", "D1", "D2", "k_p", "K_I", "D_I", "K_v", "alpha", "fam",
           "sat")
 (P_ILG, P_ITAU, P_ITAUP, P_LAM, P_D1, P_D2, P_KP, P_KI, P_DI, P_KV, P_ALPHA, P_FAM,

@@ -15,7 +15,7 @@ class Options:
     ----------
     rtol, atol : float
         Relative and absolute tolerances (``atol`` may be per state or, for a grid's model, per
-        state group: :func:`dcmg.integrate.atol_vector`).
+        state group: :func:`dcmg.model.integrate.atol_vector`).
     h_max : float
         Largest step [s] (``inf``: none).
     max_steps : int

@@ -55,7 +55,7 @@ import enum
 import numba as nb
 import numpy as np
 
-from .. import kernels as K
+from ..model import kernels as K
 from . import sparselu as SLU
 from .dense_lu import lu_factor, lu_solve
 from .history import hist_at, push, set_copies
@@ -516,6 +516,6 @@ the breakpoints ``brk``; the non-autonomous term ``g_i h dF/dt`` is the copies' 
 times the history's derivative; the history grows with the accepted steps.
 
 ``system = (rhs_args, jac_args, Jind, Jptr)``: the arguments after the state of
-:func:`dcmg.kernels.rhs` and :func:`dcmg.kernels.jac_data` (passed on, never read here) and the
+:func:`dcmg.model.kernels.rhs` and :func:`dcmg.model.kernels.jac_data` (passed on, never read here) and the
 Jacobian's compressed-column pattern.
 """

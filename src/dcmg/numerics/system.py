@@ -1,5 +1,5 @@
 """What the integrator needs of a system ``y' = f(y)`` (time enters only through events, packets
-and delayed terms): :class:`System`. A grid's model makes one (:func:`dcmg.integrate.system_of`);
+and delayed terms): :class:`System`. A grid's model makes one (:func:`dcmg.model.integrate.system_of`);
 nothing here knows a grid."""
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ class System:
         Number of states.
     rhs_args, jac_args : tuple
         The arguments after the state of the compiled right-hand side and Jacobian values
-        (:func:`dcmg.kernels.rhs`, :func:`dcmg.kernels.jac_data`; passed on, never read).
+        (:func:`dcmg.model.kernels.rhs`, :func:`dcmg.model.kernels.jac_data`; passed on, never read).
     jac_indices, jac_indptr : ndarray
         The Jacobian's compressed-column pattern (its values come in this order).
     fun, jac : callable

@@ -8,7 +8,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .. import kernels as K
+from ..model import kernels as K
 from .history import History, no_history
 from .options import Options
 from .plan import Plan, plan

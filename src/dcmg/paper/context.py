@@ -13,9 +13,9 @@ import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from ..case import Case
 from ..casefile import build_case, load_case
 from ..cases import builtin_raw
+from ..model.case import Case
 
 #: certificate settings: the full run, and the coarse one of --quick and of the sensitivity screening
 CERT_FULL = {"points": 201, "samples": 2000, "maxiter": 60}

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import DcmgError
-from ..events import normal_operation
 from ..metrics import saturated
 from ..model import Model
+from ..model.events import normal_operation
 from ..steady.quasi_steady import FastSubsystem
 from .claims import (
     FIGURE_TOL,

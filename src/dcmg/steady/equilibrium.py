@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..case import Case
 from ..errors import SolverError
-from ..events import normal_operation
 from ..model import Model
+from ..model.case import Case
+from ..model.events import normal_operation
 from .constant_power import solve_equilibrium_cpl
 from .network import has_constant_power
 from .newton import solve_equilibrium

@@ -122,7 +122,7 @@ def solve_equilibrium(model: Model, y0: np.ndarray | None = None, tol: float = 1
 def _settled_state(model: Model, y0: np.ndarray) -> np.ndarray | None:
     """The closed loop integrated from ``y0`` over many of its slow time constants (a starting
     point for Newton where it stalls); None when the integration fails."""
-    from ..integrate import Options, integrate_window
+    from ..model.integrate import Options, integrate_window
 
     c, on = model.ctrl, model.op.dg_on
     T = 50.0 * max(float(np.max(CONTROLLERS[name].time_constant(c, idx[on[idx]]), initial=0.0))

@@ -20,9 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ModelError
-from .links import LINK_ATTR, LINK_FIELDS
-from .links import problems as link_problems
+from ..errors import ModelError
+from ..links import LINK_ATTR, LINK_FIELDS
+from ..links import problems as link_problems
 from .network import Network, check_topology
 from .operating import Operating
 

@@ -15,11 +15,11 @@ import networkx as nx
 import numpy as np
 import scipy.sparse as sp
 
-from .errors import ModelError
+from ..errors import ModelError
 
 if TYPE_CHECKING:
-    from .converter import Converter
-    from .links import LinkModel
+    from ..converter import Converter
+    from ..links import LinkModel
 
 
 @dataclass(frozen=True)
@@ -74,9 +74,9 @@ class Network:
     link_model: LinkModel | None = None
 
     def __post_init__(self):
-        from .converter import Converter
-        from .links import LinkModel
-        from .loads import V_P_DEFAULT
+        from ..converter import Converter
+        from ..links import LinkModel
+        from ..loads import V_P_DEFAULT
 
         if self.link_model is None:
             object.__setattr__(self, "link_model", LinkModel.ideal(len(self.links)))
@@ -105,7 +105,7 @@ class Network:
         converter's inner loops make its output equal its set-point there)."""
         from dataclasses import replace
 
-        from .converter import Converter
+        from ..converter import Converter
 
         return replace(self, converter=Converter.zero_order(self.n_dg))
 

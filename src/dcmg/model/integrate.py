@@ -9,15 +9,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from .numerics import plan as numerics_plan
-from .numerics import window
-from .numerics.history import History
-from .numerics.options import Options
-from .numerics.plan import Plan
-from .numerics.rosenbrock import STAT_NAMES, STATUS, Status
-from .numerics.system import System
-from .numerics.tableaus import METHOD_NAMES, METHODS
-from .numerics.window import NO_PACKETS, WindowResult
+from ..numerics import plan as numerics_plan
+from ..numerics import window
+from ..numerics.history import History
+from ..numerics.options import Options
+from ..numerics.plan import Plan
+from ..numerics.rosenbrock import STAT_NAMES, STATUS, Status
+from ..numerics.system import System
+from ..numerics.tableaus import METHOD_NAMES, METHODS
+from ..numerics.window import NO_PACKETS, WindowResult
 
 __all__ = ["ATOL_GROUPS", "METHODS", "METHOD_NAMES", "NO_PACKETS", "STATUS", "STAT_NAMES",
            "History", "Options", "Plan", "Status", "System", "WindowResult", "atol_keys",
@@ -66,14 +66,14 @@ ATOL_GROUPS = {"A": ("I_G", "I_E", "i_L", "x_v"), "V": ("V_N", "v_C", "x_c"), "c
 
 def _state_groups() -> dict[str, str]:
     """The tolerance group of every registered controller state, by name."""
-    from .controllers import CONTROLLERS
+    from ..controllers import CONTROLLERS
 
     return {st.name: st.group for ct in CONTROLLERS.values() for st in ct.states}
 
 
 def atol_keys() -> tuple[str, ...]:
     """The keys a per-group ``atol`` mapping accepts."""
-    from .model import CONVERTER_BLOCKS, NETWORK_BLOCKS
+    from .assembly import CONVERTER_BLOCKS, NETWORK_BLOCKS
 
     return tuple(ATOL_GROUPS) + NETWORK_BLOCKS + tuple(_state_groups()) + CONVERTER_BLOCKS
 
@@ -112,7 +112,7 @@ def atol_vector(layout, atol, default: float = 1e-6) -> np.ndarray:
 def inter_dg_couplings(model) -> np.ndarray:
     """Mask of the Jacobian entries (data order) that couple controller or converter states of
     two different DGs: the consensus terms of ideal communication links."""
-    from .model import CONVERTER_BLOCKS
+    from .assembly import CONVERTER_BLOCKS
 
     lay = model.layout
     owner = np.full(lay.n, -1, np.int64)
@@ -130,7 +130,7 @@ def inter_dg_couplings(model) -> np.ndarray:
 def delayed_copies(model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The receivers' copies that a continuous delayed link feeds in this window: copy index,
     source state and delay (:mod:`dcmg.links`)."""
-    from .links import sources
+    from ..links import sources
 
     lay, net, op = model.layout, model.net, model.op
     if not (model.links and lay.n_rx):

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
-from .controllers import Controller
+from ..controllers import Controller
 from .events import Scenario
 from .network import Network
 
@@ -49,7 +49,7 @@ class Case:
         """This case built again with extra dotted-path overrides (``{"controller.tau_p": 20}``),
         validated like ``--set``."""
         if self.builder is None:
-            from .errors import InputError
+            from ..errors import InputError
 
             raise InputError(f"{self.source or self.name}: this case cannot be rebuilt with "
                              "overrides (it was not made from a case file)")
@@ -65,6 +65,6 @@ class Case:
 
 def case_rule():
     """The API's rule for a ``case`` argument (:mod:`dcmg.arguments`)."""
-    from .arguments import Instance
+    from ..arguments import Instance
 
     return Instance(Case, "a dcmg Case (from dcmg.load_case)")

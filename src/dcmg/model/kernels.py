@@ -30,10 +30,10 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from . import control as C
-from . import converter as CV
-from . import loads as LD
-from .controllers.nested import (  # the rows of P and entries of S: compile-time constants
+from .. import control as C
+from .. import converter as CV
+from .. import loads as LD
+from ..controllers.nested import (  # the rows of P and entries of S: compile-time constants
     P_ALPHA,
     P_D1,
     P_D2,

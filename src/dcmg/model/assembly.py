@@ -35,14 +35,14 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from . import control as ctl
+from .. import control as ctl
+from ..controllers import CONTROLLERS, Assembly, Controller
+from ..controllers.nested import kernel_parameters
+from ..controllers.registry import SHIPPED
+from ..converter import STATES
+from ..errors import ModelError
+from ..loads import W_P
 from . import kernels as K
-from .controllers import CONTROLLERS, Assembly, Controller
-from .controllers.nested import kernel_parameters
-from .controllers.registry import SHIPPED
-from .converter import STATES
-from .errors import ModelError
-from .loads import W_P
 from .network import Network
 from .operating import Operating
 
@@ -154,7 +154,7 @@ class Layout:
             cv = net.converter.idx
             out += [f"{b}[{net.dgs[i]}]" for b in CONVERTER_BLOCKS for i in cv]
         if self.n_rx:                   # receiver copies: rx.<channel>[sender>receiver]
-            from .links import directed
+            from ..links import directed
 
             snd, rcv = directed(net.links)
             out += [f"rx.{ch}[{net.dgs[a]}>{net.dgs[b]}]" for a, b in zip(snd, rcv, strict=True)
@@ -336,7 +336,7 @@ class Model:
     def _rx_base(self, li: np.ndarray, lj: np.ndarray) -> np.ndarray:
         """Per Laplacian entry (receiver ``li``, sender ``lj``): the column of its directed link's
         first copy when the link is sampled or delayed now, else -1 (dcmg.links)."""
-        from .links import directed_index
+        from ..links import directed_index
 
         net, op = self.net, self.op
         d = directed_index(net.links, net.n_dg, lj, li)
@@ -477,7 +477,7 @@ class Model:
         cv = self.net.converter.idx
         if not cv.size:
             return np.zeros(y.shape[:-1] + (0,))
-        from .converter import clip_vec
+        from ..converter import clip_vec
 
         lay = self.layout
         g = {k: v[cv] for k, v in self.net.converter.gains().items()}
@@ -533,7 +533,7 @@ class Model:
 
     def integration_error(self, y: np.ndarray) -> np.ndarray:
         """``Lambda I_G - sigma(lambda)`` per DG (NaN outside the nested family)."""
-        from .controllers import integration_error
+        from ..controllers import integration_error
 
         lay = self.layout
         return integration_error(self.ctrl, np.asarray(y)[..., lay.I_G], self.net.I_rated,
@@ -552,7 +552,7 @@ class Model:
         return sp.csc_matrix((data, self._jac_indices, self._jac_indptr), shape=(n, n))
 
     def _pack(self) -> None:
-        """Flat arrays for :mod:`dcmg.kernels`: :attr:`rhs_args` ``(Arow, Aind, Adat, c, P, S, off,
+        """Flat arrays for :mod:`dcmg.model.kernels`: :attr:`rhs_args` ``(Arow, Aind, Adat, c, P, S, off,
         Qi, Qf, Ci, Cf, Dptr, Di, Dc)`` and :attr:`jac_args` ``(J0, nlpos, P, S, off, Qi, Qf, Ci,
         Cf, Dptr, Di, Dc)``, the kernels' argument lists after the state."""
         lay = self.layout
@@ -564,7 +564,7 @@ class Model:
         cvx = (self._Ci, self._Cf, self._Dptr, self._Di, self._Dc)
         self._jac_indices = self._jac_indices.astype(np.int64)
         self._jac_indptr = self._jac_indptr.astype(np.int64)
-        #: the arguments of :func:`dcmg.kernels.rhs` and :func:`dcmg.kernels.jac_data` after ``y``
+        #: the arguments of :func:`dcmg.model.kernels.rhs` and :func:`dcmg.model.kernels.jac_data` after ``y``
         #: (what the integrator passes on without reading them)
         self.rhs_args = (np.repeat(np.arange(lay.n, dtype=np.int64), np.diff(A.indptr)),
                          A.indices.astype(np.int64), A.data.astype(float), self.c.astype(float),
