@@ -408,3 +408,13 @@ def check_arguments(fn: Callable, values: dict[str, Any], where: str | None = No
 def rules_of(fn: Callable) -> dict[str, Rule] | None:
     """The rules a public function was declared with (None for an undecorated one)."""
     return getattr(fn, "rules", None)
+
+
+def default_of(fn: Callable, name: str) -> Any:
+    """The default of parameter ``name`` of ``fn`` (through its decorators): an analysis' defaults
+    are written once, in its function's signature, and its study options and command-line options
+    read them from there."""
+    p = inspect.signature(fn).parameters[name]
+    if p.default is inspect.Parameter.empty:
+        raise TypeError(f"{getattr(fn, '__name__', fn)}: parameter {name!r} has no default")
+    return p.default

@@ -31,7 +31,7 @@ import scipy.optimize as so
 from pydantic import Field
 
 from .. import control as ctl
-from ..arguments import Callback, Flag, Integer, Real, Reals, checked
+from ..arguments import Callback, Flag, Integer, Real, Reals, checked, default_of
 from ..errors import InputError
 from ..io import save, save_figures, to_json, write_frame, write_text
 from ..model import Model
@@ -480,12 +480,12 @@ def _set_summary(r: dict) -> dict:
 # --- as a study runs it (dcmg.analysis.protocol) ------------------------------------------------
 
 class CertifyOptions(Options):
-    lambda_min: float = -2.0
-    lambda_max: float = 2.0
-    points: int = Field(201, ge=2)
-    samples: int = Field(2000, ge=0)
-    search: bool = True
-    seed: int = Field(0, ge=0)
+    lambda_min: float = default_of(certify, "lambda_min")
+    lambda_max: float = default_of(certify, "lambda_max")
+    points: int = Field(default_of(certify, "points"), ge=2)
+    samples: int = Field(default_of(certify, "samples"), ge=0)
+    search: bool = default_of(certify, "search")
+    seed: int = Field(default_of(certify, "seed"), ge=0)
 
 
 #: the scalar metrics of a certificate in a study: name -> (type, meaning)

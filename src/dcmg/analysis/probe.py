@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from pydantic import Field
 
-from ..arguments import Flag, Integer, Real, Table, Unchecked, checked
+from ..arguments import Flag, Integer, Real, Table, Unchecked, checked, default_of
 from ..controllers import CONTROLLERS
 from ..errors import InputError, SolverError
 from ..io import save, save_figures, to_json, write_frame, write_text
@@ -242,13 +242,13 @@ def _distance(Y: np.ndarray, y_eq: np.ndarray, scale: np.ndarray, moving: np.nda
 # --- as a study runs it (dcmg.analysis.protocol) ------------------------------------------------
 
 class ProbeOptions(Options):
-    samples: int = Field(8, ge=1, le=100_000)
-    box: dict[str, float] | None = None
-    seed: int = Field(0, ge=0)
-    t_end: float | None = Field(None, gt=0)
-    reach_tol: float = Field(1e-3, gt=0, lt=1)
-    rtol: float = 1e-8
-    certificate: bool = True
+    samples: int = Field(8, ge=1, le=100_000)       # fewer than a single probe's: a study has many
+    box: dict[str, float] | None = default_of(probe, "box")
+    seed: int = Field(default_of(probe, "seed"), ge=0)
+    t_end: float | None = Field(default_of(probe, "t_end"), gt=0)
+    reach_tol: float = Field(default_of(probe, "reach_tol"), gt=0, lt=1)
+    rtol: float = default_of(probe, "rtol")
+    certificate: bool = default_of(probe, "certificate")
 
 
 #: the scalar metrics of a probe in a study: name -> (type, meaning)

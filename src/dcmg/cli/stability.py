@@ -6,6 +6,10 @@ from __future__ import annotations
 import click
 import numpy as np
 
+from ..analysis.certificate import certify
+from ..analysis.delays import delay_margin
+from ..analysis.probe import probe
+from ..arguments import default_of
 from ..errors import InputError
 from .common import SET_HELP, SafePath, cli, fmt_lam, guard, load, overrides, progress_bar, sweep_values
 
@@ -15,14 +19,15 @@ from .common import SET_HELP, SafePath, cli, fmt_lam, guard, load, overrides, pr
 @click.option("--scheme", "-s", default=None,
               help="Variant of the case; 'all' runs every numbered scheme (Case Study 1).")
 @click.option("--set", "sets", multiple=True, metavar="PATH=VALUE", help=SET_HELP)
-@click.option("--lambda-min", type=float, default=-2.0, show_default=True)
-@click.option("--lambda-max", type=float, default=2.0, show_default=True)
-@click.option("--points", type=int, default=201, show_default=True,
+@click.option("--lambda-min", type=float, default=default_of(certify, "lambda_min"), show_default=True)
+@click.option("--lambda-max", type=float, default=default_of(certify, "lambda_max"), show_default=True)
+@click.option("--points", type=int, default=default_of(certify, "points"), show_default=True,
               help="Points on the consensus line and on each one-DG sweep.")
-@click.option("--samples", type=int, default=2000, show_default=True, help="Random points in the box.")
+@click.option("--samples", type=int, default=default_of(certify, "samples"), show_default=True,
+              help="Random points in the box.")
 @click.option("--no-search", is_flag=True, help="Skip the worst-case search.")
-@click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--threshold", type=float, default=10.0, show_default=True,
+@click.option("--seed", type=int, default=default_of(certify, "seed"), show_default=True)
+@click.option("--threshold", type=float, default=default_of(certify, "threshold"), show_default=True,
               help="Required min(tau_p, tau_d) / epsilon for Assumption 2.")
 @click.option("--json", "as_json", is_flag=True, help="One JSON object on stdout.")
 @click.option("--out", default=None, type=SafePath(file_okay=False),
@@ -31,7 +36,6 @@ from .common import SET_HELP, SafePath, cli, fmt_lam, guard, load, overrides, pr
 def certify_cmd(case, scheme, sets, lambda_min, lambda_max, points, samples, no_search, seed,
                 threshold, as_json, out):
     """Check the stability certificate (Assumptions 1, 2, 4, Theorem 2 bounds) of CASE."""
-    from ..analysis.certificate import certify
     from ..io import check_output_dir, to_json
     from ..paper.studies import case_study_1
 
@@ -329,7 +333,7 @@ def converter_sweep_cmd(case, scheme, sets, f_v, no_simulate, out, as_json):
 @click.argument("case")
 @click.option("--scheme", "-s", default=None, help="Variant of the case (paper4: 1..5, pi).")
 @click.option("--set", "sets", multiple=True, metavar="PATH=VALUE", help=SET_HELP)
-@click.option("--d-max", type=float, default=10.0, show_default=True,
+@click.option("--d-max", type=float, default=default_of(delay_margin, "d_max"), show_default=True,
               help="Largest common link delay searched [s].")
 @click.option("--no-simulate", is_flag=True, help="Skip the simulation checks at 0.9 and 1.1 "
                                                   "times the margin.")
@@ -345,7 +349,6 @@ def delay_margin_cmd(case, scheme, sets, d_max, no_simulate, out, as_json):
     10 s), and so does --set controller.tau_d=0.2 (a margin of 0.79 s, checked by simulation)."""
     from pathlib import Path
 
-    from ..analysis.delays import delay_margin
     from ..io import check_output_dir, to_json
 
     c = load(case, scheme, sets)
@@ -396,16 +399,16 @@ def _group_values(value: str, keys, what: str) -> dict[str, float]:
 @click.argument("case")
 @click.option("--scheme", "-s", default=None, help="Variant of the case (paper4: 1..5, pi).")
 @click.option("--set", "sets", multiple=True, metavar="PATH=VALUE", help=SET_HELP)
-@click.option("--samples", type=click.IntRange(1, 100_000), default=16, show_default=True,
-              help="Random initial states.")
+@click.option("--samples", type=click.IntRange(1, 100_000), default=default_of(probe, "samples"),
+              show_default=True, help="Random initial states.")
 @click.option("--box", default=None, metavar="GROUP=HALF,...",
               help="Half-widths of the box around the equilibrium in units of each state's scale "
                    "(default I=1,V=0.5,v=1,lambda=2,zeta=2,x=0: currents in ratings, voltages in "
                    "V_n, v in D; docs/studies.md).")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=int, default=default_of(probe, "seed"), show_default=True)
 @click.option("--t-end", type=float, default=None,
               help="Length of each run [s] (default: 10 slowest time constants, 10 s to 1e7 s).")
-@click.option("--reach-tol", type=float, default=1e-3, show_default=True,
+@click.option("--reach-tol", type=float, default=default_of(probe, "reach_tol"), show_default=True,
               help="Final scaled RMS distance below which a sample has reached the equilibrium.")
 @click.option("--no-certificate", is_flag=True, help="Skip the certificate set beside.")
 @click.option("--out", "out", default=None, type=SafePath(file_okay=False),
@@ -423,7 +426,7 @@ def probe_cmd(case, scheme, sets, samples, box, seed, t_end, reach_tol, no_certi
     (longer on the first run after installing, which compiles the kernels)."""
     from pathlib import Path
 
-    from ..analysis.probe import DEFAULT_BOX, probe
+    from ..analysis.probe import DEFAULT_BOX
     from ..io import check_output_dir, to_json
 
     c = load(case, scheme, sets)
