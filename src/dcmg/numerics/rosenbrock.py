@@ -192,7 +192,7 @@ def _workspace(kind, n, sym, full):
     return val, lv, uv, fval, flv, fuv, work, rd, frd
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def _jacobian(y, t, kind, n, jac_args, Jind, Jptr, rx, pos, tau, Ht, Hy, Hf, hn, Ft):
     """The Jacobian's values on the pattern (and its dense form for the dense LU); with delayed
     terms, ``Ft = dF/dt`` through the copies: ``J[:, rx] d(copies)/dt``."""
@@ -210,48 +210,7 @@ def _jacobian(y, t, kind, n, jac_args, Jind, Jptr, rx, pos, tau, Ht, Hy, Hf, hn,
     return jd, Jd
 
 
-@nb.njit(cache=True, nogil=True)
-def _dense_w(Jd, d, n):
-    """The dense LU of ``W = d I - J``."""
-    W = -Jd
-    for i in range(n):
-        W[i, i] += d
-    return lu_factor(W)
-
-
-@nb.njit(cache=True, nogil=True)
-def _sparse_w(use_full, jd, d, sym, full, ws):
-    """The sparse LU of ``W = d I - J`` on ``sym`` (or ``full``); True when a static pivot was
-    too small (:mod:`dcmg.numerics.sparselu`)."""
-    val, lv, uv, fval, flv, fuv, work, rd, frd = ws
-    if use_full:
-        v, lvv, uvv, r = fval, flv, fuv, frd
-        perm, jmap, diag, ptr, dpos, lpos, lrow, lcol, upos, urow, ucol, optr, opt, opu, last, nol = full
-    else:
-        v, lvv, uvv, r = val, lv, uv, rd
-        perm, jmap, diag, ptr, dpos, lpos, lrow, lcol, upos, urow, ucol, optr, opt, opu, last, nol = sym
-    SLU.assemble(v, jd, jmap, diag, d)
-    bad = SLU.factor(v, dpos, lpos, lrow, lcol, optr, opt, opu, last, nol, SLU.PIVOT_TOL, d, r,
-                     work) >= 0
-    if not bad:
-        SLU.pack(v, r, lpos, upos, urow, lvv, uvv)
-    return bad
-
-
-@nb.njit(cache=True, nogil=True)
-def _factor_w(kind, use_full, Jd, jd, d, n, sym, full, ws, LU, piv, stats):
-    """The LU of ``W = d I - J`` by the window's solver (the dense one replaces ``LU, piv``);
-    ``bad``: a static pivot of the sparse LU was too small."""
-    if kind == 0:
-        LU, piv = _dense_w(Jd, d, n)
-        return LU, piv, False
-    bad = _sparse_w(use_full, jd, d, sym, full, ws)
-    if use_full:
-        stats[7] += 1
-    return LU, piv, bad
-
-
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def _clamp(t, h, t1, ke, ev_t, kb, brk):
     """The step from ``t``, ended on the next delay breakpoint or packet (or the window's end)
     when it would reach within 5 % of it; returns ``(h, t_stop, clamped, kb)``."""
@@ -266,70 +225,7 @@ def _clamp(t, h, t1, ke, ev_t, kb, brk):
     return h, t_stop, clamped, kb
 
 
-@nb.njit(cache=True, nogil=True)
-def _solve_w(kind, use_full, LU, piv, sym, full, ws, r, jd, left_out, kappa, y, rtol, atol, wmov,
-             stats):
-    """``W^-1 r`` by the window's linear solver; kind 2 refines the preconditioner's solve with
-    the splitting iteration (``dx <- P^-1 (J_left_out dx)``) until the weighted RMS norm of a
-    correction is below ``kappa``. Returns the solution and whether it converged."""
-    if kind == 0:
-        return lu_solve(LU, piv, r), True
-    val, lv, uv, fval, flv, fuv, work, rd, frd = ws
-    if kind == 2 and use_full:
-        return SLU.solve(flv, full[6], full[7], fuv, full[9], full[10], frd, full[0], r), True
-    slrow, slcol, surow, sucol, sperm = sym[6], sym[7], sym[9], sym[10], sym[0]
-    x = SLU.solve(lv, slrow, slcol, uv, surow, sucol, rd, sperm, r)
-    if kind == 1:
-        return x, True
-    drow, dcol, dent = left_out
-    n = r.size
-    dx = x
-    for _ in range(MAX_REFINE):
-        res = np.zeros(n)
-        for q in range(dent.size):
-            res[drow[q]] += jd[dent[q]] * dx[dcol[q]]
-        dx = SLU.solve(lv, slrow, slcol, uv, surow, sucol, rd, sperm, res)
-        x += dx
-        stats[6] += 1
-        if _wrms(dx, y, y, rtol, atol, wmov) <= kappa:
-            return x, True
-    return x, False
-
-
-@nb.njit(cache=True, nogil=True)
-def _stages(y, f0, t, h, U, Ft, tableau, kind, use_full, LU, piv, sym, full, ws, jd, left_out,
-            kappa, rtol, atol, wmov, rx, pos, tau, Ht, Hy, Hf, hn, rhs_args, stats):
-    """The stages ``U`` of one step; False when a refined solve did not converge."""
-    ta, tC, tm, te, tc, tg, gam, expo = tableau
-    nd = rx.size
-    for i in range(tm.size):
-        same = True
-        yi = y.copy()
-        for j in range(i):
-            if ta[i, j] != 0.0:
-                yi += ta[i, j] * U[j]
-                same = False
-        if same and (tc[i] == 0.0 or nd == 0):
-            r = f0.copy()
-        else:
-            if nd:
-                set_copies(yi, t + tc[i] * h, rx, pos, tau, Ht, Hy, Hf, hn)
-            r = K.rhs(yi, *rhs_args)
-            stats[2] += 1
-        for j in range(i):
-            if tC[i, j] != 0.0:
-                r += (tC[i, j] / h) * U[j]
-        if nd and tg[i] != 0.0:
-            r += (h * tg[i]) * Ft
-        x, ok = _solve_w(kind, use_full, LU, piv, sym, full, ws, r, jd, left_out, kappa, y, rtol,
-                         atol, wmov, stats)
-        if not ok:
-            return False
-        U[i] = x
-    return True
-
-
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def _combine(y, U, tm, te):
     """The step's new state and its error estimate from the stages."""
     ynew = y.copy()
@@ -342,7 +238,7 @@ def _combine(y, U, tm, te):
     return ynew, ee
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def _outputs(Y, k, t_out, t, tn, h, y, f0, ynew, f1, after, rx, pos, tau, Ht, Hy, Hf, hn):
     """The output times in the accepted step ``[t, tn]`` by cubic Hermite interpolation (a time
     at ``tn`` itself only when not ``after`` a packet there); returns the next output index."""
@@ -369,47 +265,139 @@ def _finish(Y, k, t_out, y, t, status, ke, buf, ev_t, ev_op):
 
 
 @nb.njit(cache=True, nogil=True)
+def _start(y, t0, t1, t_out, Y, rtol, atol, h_max, buf, ev_t, ev_op, delayed, rhs_args, stats):
+    """A window's start: the packets due at ``t0``, the delayed copies, the outputs at or before
+    ``t0``, the right-hand side, the history's first point and the first step."""
+    rx, pos, tau, brk, hcols, Ht, Hy, Hf, hn = delayed
+    k = 0
+    ke = apply_packets(y, buf, ev_t, ev_op, 0, t0)
+    if rx.size:
+        set_copies(y, t0, rx, pos, tau, Ht, Hy, Hf, hn)
+    while k < t_out.size and t_out[k] <= t0:
+        Y[k] = y
+        k += 1
+    f0 = K.rhs(y, *rhs_args)
+    h = 0.0
+    if t1 > t0:
+        if rx.size:
+            Ht, Hy, Hf, hn = push(Ht, Hy, Hf, hn, t0, y, f0, hcols)
+            h_max = min(h_max, np.min(tau))
+        h = _initial_step(y, f0, t1 - t0, rtol, atol, h_max, rhs_args)
+        stats[2] += 3
+    return k, ke, f0, h, h_max, Ht, Hy, Hf, hn
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _sparse_w(v, jd, d, sym, r, work, lvv, uvv):
+    """The sparse LU of ``W = d I - J`` on the pattern ``sym`` (:mod:`.sparselu`); True when a
+    static pivot was too small."""
+    perm, jmap, diag, ptr, dpos, lpos, lrow, lcol, upos, urow, ucol, optr, opt, opu, last, nol = sym
+    SLU.assemble(v, jd, jmap, diag, d)
+    bad = SLU.factor(v, dpos, lpos, lrow, lcol, optr, opt, opu, last, nol, SLU.PIVOT_TOL, d, r,
+                     work) >= 0
+    if not bad:
+        SLU.pack(v, r, lpos, upos, urow, lvv, uvv)
+    return bad
+
+
+@nb.njit(cache=True, nogil=True)
+def _refine(x, jd, left_out, lv, lrow, lcol, uv, urow, ucol, rd, perm, y, rtol, atol, wmov,
+            kappa, stats):
+    """The splitting iteration ``dx <- P^-1 (J_left_out dx)`` on the preconditioner's solve ``x``
+    (in place) until the weighted RMS norm of a correction is below ``kappa``; whether it got
+    there in :data:`MAX_REFINE` iterations."""
+    drow, dcol, dent = left_out
+    dx = x
+    for _ in range(MAX_REFINE):
+        res = np.zeros(x.size)
+        for q in range(dent.size):
+            res[drow[q]] += jd[dent[q]] * dx[dcol[q]]
+        dx = SLU.solve(lv, lrow, lcol, uv, urow, ucol, rd, perm, res)
+        x += dx
+        stats[6] += 1
+        if _wrms(dx, y, y, rtol, atol, wmov) <= kappa:
+            return True
+    return False
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _packets(y, buf, ev_t, ev_op, ke, t, rhs_args, stats):
+    """The packets due at ``t`` applied (the held copies jump) and the right-hand side there."""
+    ke = apply_packets(y, buf, ev_t, ev_op, ke, t)
+    stats[2] += 1
+    return ke, K.rhs(y, *rhs_args)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _factor(kind, use_full, Jd, jd, d, sym, full, ws, LU, piv, stats):
+    """The LU of ``W = d I - J`` by the window's solver (the dense one replaces ``LU, piv``);
+    ``bad``: a static pivot of the sparse LU was too small."""
+    val, lv, uv, fval, flv, fuv, work, rd, frd = ws
+    if kind == 0:
+        W = -Jd
+        for i in range(W.shape[0]):
+            W[i, i] += d
+        LU, piv = lu_factor(W)
+        return LU, piv, False
+    if use_full:
+        stats[7] += 1
+        return LU, piv, _sparse_w(fval, jd, d, full, frd, work, flv, fuv)
+    return LU, piv, _sparse_w(val, jd, d, sym, rd, work, lv, uv)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _stage_state(y, U, ta, i):
+    """Stage ``i``'s state ``y + sum_j a_ij U_j``, and whether it is ``y`` itself."""
+    same = True
+    yi = y.copy()
+    for j in range(i):
+        if ta[i, j] != 0.0:
+            yi += ta[i, j] * U[j]
+            same = False
+    return yi, same
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _stage_terms(r, U, tC, i, h, tg, Ft, nd):
+    """Stage ``i``'s right-hand side completed: ``+ sum_j (C_ij / h) U_j`` and, with delayed
+    terms, ``+ h g_i dF/dt``."""
+    for j in range(i):
+        if tC[i, j] != 0.0:
+            r += (tC[i, j] / h) * U[j]
+    if nd and tg[i] != 0.0:
+        r += (h * tg[i]) * Ft
+
+
+@nb.njit(cache=True, nogil=True)
 def rosenbrock(y0, t0, t1, t_out, control, tableau, packets, solver, delayed, system):
     """One window with a Rosenbrock method, the one step loop of dcmg (arguments:
     :data:`LOOP_ARGUMENTS`). Returns ``(y_end, Y_out, stats, status, t_reached, Ht, Hy, Hf, hn)``:
     the states at ``t_out``, the counters of :data:`STAT_NAMES`, a :class:`Status` value, and the
-    delayed terms' history grown by the accepted steps."""
+    delayed terms' history grown by the accepted steps. Its per-step helpers are inlined
+    (``inline="always"``) and the stages are written here: as calls they cost 8-25 % of its time
+    on paper4, measured."""
     rtol, atol, wmov, h_max, max_steps = control
     ta, tC, tm, te, tc, tg, gam, expo = tableau
     ev_t, ev_op, buf = packets
     kind, sym, full, has_full, kappa, left_out = solver
+    sperm, slrow, slcol, surow, sucol = sym[0], sym[6], sym[7], sym[9], sym[10]
+    fperm, flrow, flcol, furow, fucol = full[0], full[6], full[7], full[9], full[10]
     rx, pos, tau, brk, hcols, Ht, Hy, Hf, hn = delayed
     rhs_args, jac_args, Jind, Jptr = system
-    n = y0.size
+    n, nd = y0.size, rx.size
     Y = np.empty((t_out.size, n))
     stats = np.zeros(9, np.int64)
-    y = y0.copy()
-    t, k = t0, 0
-    ke = apply_packets(y, buf, ev_t, ev_op, 0, t)
-    nd = rx.size
-    if nd:
-        set_copies(y, t, rx, pos, tau, Ht, Hy, Hf, hn)
-    while k < t_out.size and t_out[k] <= t0:
-        Y[k] = y
-        k += 1
+    y, t = y0.copy(), t0
+    k, ke, f0, h, h_max, Ht, Hy, Hf, hn = _start(y, t0, t1, t_out, Y, rtol, atol, h_max, buf, ev_t,
+                                                  ev_op, delayed, rhs_args, stats)
     if t1 <= t0:
         return y, Y, stats, 0, t, Ht, Hy, Hf, hn
-    f0 = K.rhs(y, *rhs_args)
-    if nd:
-        Ht, Hy, Hf, hn = push(Ht, Hy, Hf, hn, t, y, f0, hcols)
-        h_max = min(h_max, np.min(tau))
-    h = _initial_step(y, f0, t1 - t0, rtol, atol, h_max, rhs_args)
-    stats[2] += 3
-    need_jac = True
+    ws = _workspace(kind, n, sym, full)
+    val, lv, uv, fval, flv, fuv, work, rd, frd = ws
     jd, Jd = np.empty(0), np.empty((1, 1))
     LU, piv = np.empty((1, 1)), np.zeros(1, np.int64)
-    ws = _workspace(kind, n, sym, full)
-    h_full = np.inf                    # kind 2: the full LU is used for steps >= h_full / 2
-    U = np.empty((tm.size, n))
-    Ft = np.zeros(n)
-    last_rejected = False
-    status = 0
-    kb = 0
+    U, Ft = np.empty((tm.size, n)), np.zeros(n)
+    need_jac, last_rejected, h_full, status, kb = True, False, np.inf, 0, 0
     while t < t1:
         if stats[0] + stats[1] >= max_steps:
             status = -1
@@ -418,9 +406,7 @@ def rosenbrock(y0, t0, t1, t_out, control, tableau, packets, solver, delayed, sy
         h, t_stop, clamped, kb = _clamp(t, h, t1, ke, ev_t, kb, brk)
         if h <= 1e-14 * max(1.0, abs(t)):
             if t_stop < t1:               # a packet due (almost) now: take it and go on
-                ke = apply_packets(y, buf, ev_t, ev_op, ke, t_stop)
-                f0 = K.rhs(y, *rhs_args)
-                stats[2] += 1
+                ke, f0 = _packets(y, buf, ev_t, ev_op, ke, t_stop, rhs_args, stats)
                 h = h_free
                 continue
             status = -2
@@ -430,24 +416,43 @@ def rosenbrock(y0, t0, t1, t_out, control, tableau, packets, solver, delayed, sy
                                Ft)
             stats[3] += 1
             need_jac = False
-        d = 1.0 / (gam * h)
-        use_full = kind == 2 and h >= 0.5 * h_full
-        LU, piv, bad = _factor_w(kind, use_full, Jd, jd, d, n, sym, full, ws, LU, piv, stats)
+        d = 1.0 / (gam * h)               # W = d I - J: dense LU, or the sparse one (kind 2: or
+        use_full = kind == 2 and h >= 0.5 * h_full          # the full LU, refinement failing)
+        LU, piv, bad = _factor(kind, use_full, Jd, jd, d, sym, full, ws, LU, piv, stats)
         if bad:                           # a tiny static pivot: retry with half the step
             stats[5] += 1
-            h = 0.5 * h
-            last_rejected = True
+            h, last_rejected = 0.5 * h, True
             continue
         stats[4] += 1
-        if not _stages(y, f0, t, h, U, Ft, tableau, kind, use_full, LU, piv, sym, full, ws, jd,
-                       left_out, kappa, rtol, atol, wmov, rx, pos, tau, Ht, Hy, Hf, hn,
-                       rhs_args, stats):
-            if has_full:                  # switch this step to the full LU and redo it
-                h_full = h
-            else:                         # or, without one, retry with half the step
-                stats[8] += 1
-                h = 0.5 * h
-                last_rejected = True
+        restart = False
+        for i in range(tm.size):          # the stages
+            yi, same = _stage_state(y, U, ta, i)
+            if same and (tc[i] == 0.0 or nd == 0):
+                r = f0.copy()
+            else:
+                if nd:
+                    set_copies(yi, t + tc[i] * h, rx, pos, tau, Ht, Hy, Hf, hn)
+                r = K.rhs(yi, *rhs_args)
+                stats[2] += 1
+            _stage_terms(r, U, tC, i, h, tg, Ft, nd)
+            if kind == 0:
+                U[i] = lu_solve(LU, piv, r)
+            elif use_full:
+                U[i] = SLU.solve(flv, flrow, flcol, fuv, furow, fucol, frd, fperm, r)
+            else:
+                x = SLU.solve(lv, slrow, slcol, uv, surow, sucol, rd, sperm, r)
+                if kind == 2 and not _refine(x, jd, left_out, lv, slrow, slcol, uv, surow, sucol,
+                                             rd, sperm, y, rtol, atol, wmov, kappa, stats):
+                    # refinement did not converge: switch this step to the full LU and redo it
+                    if has_full:
+                        h_full = h
+                    else:                 # or, without one, retry with half the step
+                        stats[8] += 1
+                        h, last_rejected = 0.5 * h, True
+                    restart = True
+                    break
+                U[i] = x
+        if restart:
             continue
         ynew, ee = _combine(y, U, tm, te)
         tn = t + h
@@ -463,24 +468,18 @@ def rosenbrock(y0, t0, t1, t_out, control, tableau, packets, solver, delayed, sy
                 break
             k = _outputs(Y, k, t_out, t, tn, h, y, f0, ynew, f1, clamped and t_stop < t1, rx,
                          pos, tau, Ht, Hy, Hf, hn)
-            t = tn
-            y = ynew
-            f0 = f1
+            t, y, f0 = tn, ynew, f1
             if nd:
                 Ht, Hy, Hf, hn = push(Ht, Hy, Hf, hn, t, y, f0, hcols)
             stats[0] += 1
             need_jac = True
-            h = h * (min(1.0, fac) if last_rejected else fac)
-            last_rejected = False
+            h, last_rejected = h * (min(1.0, fac) if last_rejected else fac), False
             if clamped and t_stop < t1:   # packets arrive: the held copies jump
-                ke = apply_packets(y, buf, ev_t, ev_op, ke, t)
-                f0 = K.rhs(y, *rhs_args)
-                stats[2] += 1
+                ke, f0 = _packets(y, buf, ev_t, ev_op, ke, t, rhs_args, stats)
                 h = max(h, h_free)        # the step was cut short by the event, not the error
         else:
             stats[1] += 1
-            h = h * fac
-            last_rejected = True
+            h, last_rejected = h * fac, True
         h = min(h, h_max)
         if h < 0.25 * h_full:             # small steps again: back to the preconditioner
             h_full = np.inf
