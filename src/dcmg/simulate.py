@@ -27,10 +27,12 @@ from .model.integrate import (
     History,
     Options,
     atol_keys,
-    integrate_window,
-    plan,
+    atol_vector,
+    system_of,
     warmup,
 )
+from .numerics.plan import plan
+from .numerics.window import integrate_window
 from .steady import equilibrium_of, network_steady_state, with_lambda_star
 from .threads import dense_threads
 from .trajectory import Trajectory
@@ -203,6 +205,7 @@ class _Run:
         self.Ys, self.us, self.win_of, self.ends = [], [], [], []
         self.stats = np.zeros(len(STAT_NAMES), np.int64)
         self.plans = set()
+        self.atol_states = atol_vector(m0.layout, opts.atol)      # the layout of every window
 
     def links_at_start(self, y: np.ndarray) -> tuple[np.ndarray, History | None]:
         """Every receiver starts with the sender's present state; the history of the states
@@ -238,8 +241,10 @@ class _Run:
             y = refresh_copies(y, lay, net, self.wins[k - 1].op, w.op, self.buf, w.start,
                                self.sched.n_slots)
         ev_t, ev_op = self.sched.window(w.start, w.end, last)
-        self.plans.add(opts.method if opts.method in ("radau", "bdf") else plan(m, opts).description)
-        y, Y, st, status, t_reached = integrate_window(m, y, w.start, w.end, t_out[sel], opts,
+        system = system_of(m, self.atol_states, delayed=hist is not None)
+        self.plans.add(opts.method if opts.method in ("radau", "bdf") else
+                       plan(system, opts).description)
+        y, Y, st, status, t_reached = integrate_window(system, y, w.start, w.end, t_out[sel], opts,
                                                        packets=(ev_t, ev_op, self.buf),
                                                        history=hist)
         self.stats += st
