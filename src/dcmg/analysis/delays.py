@@ -327,10 +327,13 @@ class DelayModes:
 
     def save(self, out: str | Path) -> list[Path]:
         """``delay_modes.csv``, ``delay_modes.json`` and ``delay_modes.png``."""
-        return save(out, lambda d: [write_frame(self.to_frame(), d / "delay_modes.csv"),
-                                    write_text(d / "delay_modes.json", to_json(self.to_dict())),
-                                    *save_figures(self.plot(), d / "delay_modes.png",
-                                                  d / "delay_modes.pdf")])
+        return save(out, self.write)
+
+    def write(self, out: Path) -> list[Path]:
+        """The files of :meth:`save` written into the directory ``out``."""
+        return [write_frame(self.to_frame(), out / "delay_modes.csv"),
+                write_text(out / "delay_modes.json", to_json(self.to_dict())),
+                *save_figures(self.plot(), out / "delay_modes.png", out / "delay_modes.pdf")]
 
     def plot(self):
         """The roots in the complex plane."""
@@ -381,10 +384,13 @@ class DelayMargin:
 
     def save(self, out: str | Path) -> list[Path]:
         """``delay_margin.csv``, ``delay_margin.json`` and ``delay_margin.png``."""
-        return save(out, lambda d: [write_frame(self.to_frame(), d / "delay_margin.csv"),
-                                    write_text(d / "delay_margin.json", to_json(self.to_dict())),
-                                    *save_figures(self.plot(), d / "delay_margin.png",
-                                                  d / "delay_margin.pdf")])
+        return save(out, self.write)
+
+    def write(self, out: Path) -> list[Path]:
+        """The files of :meth:`save` written into the directory ``out``."""
+        return [write_frame(self.to_frame(), out / "delay_margin.csv"),
+                write_text(out / "delay_margin.json", to_json(self.to_dict())),
+                *save_figures(self.plot(), out / "delay_margin.png", out / "delay_margin.pdf")]
 
     def plot(self):
         """The rightmost non-conserved real part against the common link delay."""

@@ -381,14 +381,18 @@ class Probe:
 
     def save(self, out: str | Path) -> list[Path]:
         """``probe.json``, ``samples.csv``, ``distance.csv`` and ``probe.png``."""
+        return save(out, self.write)
+
+    def write(self, out: Path) -> list[Path]:
+        """The files of :meth:`save` written into the directory ``out``."""
         import pandas as pd
 
         dist = pd.DataFrame(self.distance.T, index=pd.Index(self.t, name="t"),
                             columns=[f"sample{k}" for k in range(self.samples)])
-        return save(out, lambda d: [write_text(d / "probe.json", to_json(self.to_dict())),
-                                    write_frame(self.to_frame(), d / "samples.csv"),
-                                    write_frame(dist, d / "distance.csv"),
-                                    *save_figures(self.plot(), d / "probe.png")])
+        return [write_text(out / "probe.json", to_json(self.to_dict())),
+                write_frame(self.to_frame(), out / "samples.csv"),
+                write_frame(dist, out / "distance.csv"),
+                *save_figures(self.plot(), out / "probe.png")]
 
     def plot(self):
         """Every sample's distance to the equilibrium against time, with the linearization's

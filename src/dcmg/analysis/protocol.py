@@ -103,7 +103,11 @@ class NotApplicable:
 
     def save(self, out: str | Path) -> list[Path]:
         """``certificate.json`` into ``out``."""
-        return save(out, lambda d: [write_text(d / "certificate.json", to_json(self.to_dict()))])
+        return save(out, self.write)
+
+    def write(self, out: Path) -> list[Path]:
+        """The files of :meth:`save` written into the directory ``out``."""
+        return [write_text(out / "certificate.json", to_json(self.to_dict()))]
 
     def plot(self, ax=None):
         """A panel that states the reason (nothing to draw)."""
