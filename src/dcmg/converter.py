@@ -29,6 +29,13 @@ makes the converter transparent: ``v_C = u`` and ``i_L = I_G``, provided the dut
 follow: ``m* = clip^-1(R_f I_G + u)``, the current error ``e_i = -K_aw (clip(m*) - m*) / K_ic``
 (zero without limits, and within ``w exp(-distance / w)`` of it inside them), ``x_v = (1 - k_ff)
 I_G + e_i`` and ``x_c = m* - u - K_pc e_i``.
+
+In the closed-loop model (:mod:`dcmg.model`) this module declares the converter's part:
+:data:`STATES` (the state blocks the model lays out for the averaged DGs), :func:`terms` (the
+linear equations as sparse triplets, with ``clip`` taken as the identity, and the packed
+nonlinear terms), :func:`add_terms` and :func:`add_jacobian` (the nonlinear terms inside the
+compiled kernels: the nested set-point's nonlinear part into the loops, and the duty-cycle
+limits' ``clip(m) - m``), :meth:`Converter.steady` (the steady state) and :func:`duty_cycle`.
 """
 
 from __future__ import annotations
@@ -154,6 +161,190 @@ class Converter:
         e_i = -g["K_aw"] * (need - m) / g["K_ic"]     # dx_c/dt = 0 with the clip's residual
         return {"i_L": I_G, "v_C": u, "x_v": (1.0 - self.k_ff[idx]) * I_G + e_i,
                 "x_c": m - u - g["K_pc"] * e_i, "duty": need / self.V_dc[idx], "feasible": ok}
+
+
+@dataclass
+class Terms:
+    """The averaged converters' part of a model (:func:`terms`).
+
+    Attributes
+    ----------
+    A : list
+        ``(rows, cols, vals)`` triplets of the linear equations.
+    c : list
+        ``(rows, vals)`` constants of their rows.
+    Ci, Cf, Dptr, Di, Dc : np.ndarray
+        The nonlinear terms packed for :func:`add_terms`: ``Ci`` (6 x n_cv, int) DG index, rows
+        of x_v, i_L, x_c, nonlinear flag, limits flag; ``Cf`` (10 x n_cv) K_iv, K_pc K_pv / L_f,
+        K_ic K_pv, K_pc K_pv, 1 / L_f, K_aw, the clip bounds and width, m0 (the constant of
+        m); ``Dptr`` (n_cv + 1) delimits each converter's entries of ``m``'s gradient: ``Di``
+        (5 x n_D, int) column, component of the set-point's nonlinear part it carries (-1 none,
+        0 v, 1 lambda, 2 I_G) and the Jacobian positions of the x_v, i_L, x_c rows there (set by
+        :meth:`place`), ``Dc`` (n_D) the linear coefficient.
+    keys : np.ndarray
+        Jacobian keys ``col * n + row`` of those positions (3 x n_D).
+    """
+
+    A: list
+    c: list
+    Ci: np.ndarray
+    Cf: np.ndarray
+    Dptr: np.ndarray
+    Di: np.ndarray
+    Dc: np.ndarray
+    keys: np.ndarray
+
+    @classmethod
+    def none(cls) -> Terms:
+        return cls([], [], np.zeros((6, 0), np.int64), np.zeros((10, 0)), np.zeros(1, np.int64),
+                   np.zeros((5, 0), np.int64), np.zeros(0), np.zeros((3, 0), np.int64))
+
+    def place(self, keys: np.ndarray) -> None:
+        """Set the Jacobian positions in ``Di`` from the sorted keys of the whole pattern."""
+        if self.Di.shape[1]:
+            self.Di[2:] = np.searchsorted(keys, self.keys)
+
+    @property
+    def packed(self) -> tuple:
+        """``(Ci, Cf, Dptr, Di, Dc)``, the kernels' arguments."""
+        return self.Ci, self.Cf, self.Dptr, self.Di, self.Dc
+
+
+def terms(conv: Converter, offsets: dict, n: int, dg_on: np.ndarray, inv_L: np.ndarray,
+          nested: np.ndarray, U: list, u0: np.ndarray) -> Terms:
+    """The averaged converters' equations in a model of ``n`` states (module docstring): the
+    blocks :data:`STATES` at ``offsets``, ``dg_on`` and ``inv_L`` (``1 / L_G``, zero when out)
+    per DG, ``nested`` the DGs whose set-point has the nested family's nonlinear part, and the
+    set-points' linear part ``u = U y + u0`` (triplets ``(dg_rows, cols, vals)``), which the
+    loops track."""
+    cv = conv.idx
+    if not cv.size:
+        return Terms.none()
+    q = np.arange(cv.size)
+    oI = offsets["I_G"]
+    iL, vC, xv, xc = (offsets[b] + q for b in STATES)
+    on = dg_on[cv].astype(float)
+    g = {k: v[cv] for k, v in conv.gains().items()}
+    Kpc, Kic, Kpv, Kiv, Kaw = g["K_pc"], g["K_ic"], g["K_pv"], g["K_iv"], g["K_aw"]
+    gm = Kpc * Kpv
+    iLf, iCf = on / conv.L_f[cv], on / conv.C_f[cv]
+    Rf, kff = conv.R_f[cv], conv.k_ff[cv]
+    A = [
+        (oI + cv, vC, inv_L[cv]),                      # L_G dI_G: +v_C
+        (vC, iL, iCf), (vC, oI + cv, -iCf),            # C_f dv_C: i_L - I_G
+        (xv, vC, -on * Kiv),                           # dx_v: K_iv (u - v_C)
+        # L_f di_L: m - R_f i_L - v_C,  m = K_pc e_i + x_c + v_C with e_i as below
+        (iL, vC, -iLf * gm), (iL, xv, iLf * Kpc), (iL, iL, -iLf * (Kpc + Rf)), (iL, xc, iLf),
+        (xc, vC, -on * Kic * Kpv), (xc, xv, on * Kic), (xc, iL, -on * Kic),  # dx_c: K_ic e_i
+        (iL, oI + cv, iLf * Kpc * kff), (xc, oI + cv, on * Kic * kff),    # + k_ff I_G in e_i
+    ]
+    # m's linear part without u (the kernels need m itself when the duty cycle is limited)
+    mc = [(q, vC, 1.0 - gm), (q, xv, Kpc), (q, iL, -Kpc), (q, xc, np.ones(cv.size)),
+          (q, oI + cv, Kpc * kff)]
+    pos = np.full(dg_on.size, -1)
+    pos[cv] = q
+    for r, col, v in U:                                # u's linear part, into the loops
+        v = np.broadcast_to(v, r.shape)
+        sel = pos[r] >= 0
+        if not sel.any():
+            continue
+        k, cl, vv = pos[r[sel]], col[sel], v[sel]
+        A += [(xv[k], cl, on[k] * Kiv[k] * vv), (iL[k], cl, iLf[k] * gm[k] * vv),
+              (xc[k], cl, on[k] * Kic[k] * Kpv[k] * vv)]
+        mc.append((k, cl, gm[k] * vv))
+    u0c = u0[cv]
+    c = [(xv, on * Kiv * u0c), (iL, iLf * gm * u0c), (xc, on * Kic * Kpv * u0c)]
+    # nonlinear parts: the nested family's set-point (when its controller runs) and the clip
+    nested = nested[cv]
+    limited = conv.limited[cv]
+    nl = (nested | limited) & (on > 0)
+    rows_c = [np.asarray(t[0]) for t in mc]
+    cols_c = [np.asarray(t[1]) for t in mc]
+    coef_c = [np.broadcast_to(t[2], np.shape(t[0])) for t in mc]
+    comp_c = [np.full(np.size(t[0]), -1) for t in mc]
+    ov, ol = offsets.get("v", 0), offsets.get("lambda", 0)
+    for comp, base in ((0, ov), (1, ol), (2, oI)):
+        kk = q[nested]
+        rows_c.append(kk)
+        cols_c.append(base + cv[kk])
+        coef_c.append(np.zeros(kk.size))
+        comp_c.append(np.full(kk.size, comp))
+    R = np.concatenate(rows_c)
+    Cc = np.concatenate(cols_c).astype(np.int64)
+    V = np.concatenate(coef_c).astype(float)
+    Q = np.concatenate(comp_c)
+    keep = nl[R]
+    R, Cc, V, Q = R[keep], Cc[keep], V[keep], Q[keep]
+    key = R.astype(np.int64) * n + Cc
+    uk, inv = np.unique(key, return_inverse=True)
+    coef = np.zeros(uk.size)
+    np.add.at(coef, inv, V)
+    comp = np.full(uk.size, -1)
+    np.maximum.at(comp, inv, Q)
+    Rk, Ck = uk // n, uk % n
+    Dptr = np.searchsorted(Rk, np.arange(cv.size + 1)).astype(np.int64)
+    keys = np.vstack([Ck * n + xv[Rk], Ck * n + iL[Rk], Ck * n + xc[Rk]])
+    Di = np.vstack([Ck, comp, np.zeros((3, Ck.size), np.int64)]).astype(np.int64)
+    lo, hi, w = (a[cv] for a in conv.clip_bounds())
+    m0 = gm * u0c
+    Ci = np.ascontiguousarray(np.vstack([cv, xv, iL, xc, nl, limited & (on > 0)]), dtype=np.int64)
+    Cf = np.ascontiguousarray(np.vstack([on * Kiv, iLf * gm, on * Kic * Kpv, gm, iLf, on * Kaw,
+                                         lo, hi, w, m0]), dtype=float)
+    return Terms(A, c, Ci, Cf, Dptr, Di, coef, keys)
+
+
+@register_jitable(inline="always")
+def add_terms(f, y, unl, Ci, Cf, Dptr, Di, Dc):
+    """Add the averaged converters' nonlinear terms to the right-hand side ``f`` at ``y``: the
+    set-points' nonlinear part ``unl`` (per DG) into the loops, and with duty-cycle limits
+    ``clip(m) - m`` into the inductor and current-integrator rows (arrays of :class:`Terms`)."""
+    for q in range(Ci.shape[1]):
+        if Ci[4, q] == 0:
+            continue
+        Nu = unl[Ci[0, q]]
+        f[Ci[1, q]] += Cf[0, q] * Nu
+        f[Ci[2, q]] += Cf[1, q] * Nu
+        f[Ci[3, q]] += Cf[2, q] * Nu
+        if Ci[5, q] != 0:
+            m = Cf[9, q] + Cf[3, q] * Nu
+            for k in range(Dptr[q], Dptr[q + 1]):
+                m += Dc[k] * y[Di[0, k]]
+            ex = clip(m, Cf[6, q], Cf[7, q], Cf[8, q]) - m
+            f[Ci[2, q]] += Cf[4, q] * ex
+            f[Ci[3, q]] += Cf[5, q] * ex
+
+
+@register_jitable(inline="always")
+def add_jacobian(data, y, unl, dNu, Ci, Cf, Dptr, Di, Dc):
+    """Add the derivatives of :func:`add_terms` to the Jacobian's data (``dNu``: the set-points'
+    nonlinear part's derivatives in ``v``, ``lambda``, ``I_G`` per DG)."""
+    for q in range(Ci.shape[1]):
+        if Ci[4, q] == 0:
+            continue
+        i = Ci[0, q]
+        dc = 0.0                              # d clip / dm - 1
+        if Ci[5, q] != 0:
+            m = Cf[9, q] + Cf[3, q] * unl[i]
+            for k in range(Dptr[q], Dptr[q + 1]):
+                m += Dc[k] * y[Di[0, k]]
+            dc = d_clip(m, Cf[6, q], Cf[7, q], Cf[8, q]) - 1.0
+        for k in range(Dptr[q], Dptr[q + 1]):
+            dN = dNu[Di[1, k], i] if Di[1, k] >= 0 else 0.0
+            dm = Dc[k] + Cf[3, q] * dN
+            data[Di[2, k]] += Cf[0, q] * dN
+            data[Di[3, k]] += Cf[1, q] * dN + Cf[4, q] * dc * dm
+            data[Di[4, k]] += Cf[2, q] * dN + Cf[5, q] * dc * dm
+
+
+def duty_cycle(conv: Converter, v_C, x_v, i_L, x_c, I_G, u) -> np.ndarray:
+    """Duty cycles of the averaged converters (arrays over ``conv.idx``, any leading axes) at
+    their states, output currents ``I_G`` and set-points ``u``."""
+    cv = conv.idx
+    g = {k: v[cv] for k, v in conv.gains().items()}
+    e_i = g["K_pv"] * (u - v_C) + x_v + conv.k_ff[cv] * I_G - i_L
+    m = g["K_pc"] * e_i + x_c + v_C
+    lo, hi, w = (a[cv] for a in conv.clip_bounds())
+    return clip_vec(m, lo, hi, w) / conv.V_dc[cv]
 
 
 def problems(conv: Converter, dgs: tuple[str, ...] | list[str], V_n: float) -> str:

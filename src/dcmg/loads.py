@@ -17,6 +17,12 @@ resistance that destabilizes DC grids.
 
 The functions take numbers or arrays and compile inside the kernels (``register_jitable``), like
 :mod:`dcmg.control`.
+
+In the closed-loop model (:mod:`dcmg.model`) the linear parts ``G V + I_cte`` are entries of the
+network's constant matrix; this module declares the nonlinear part: :func:`terms` packs the loads
+whose constant-power part is on (their bus-voltage rows and constants), :func:`add_current` adds
+``-I_P(V) / C`` to the right-hand side and :func:`add_conductance` its derivative to the
+Jacobian's bus-voltage diagonal, inside the compiled kernels.
 """
 
 from __future__ import annotations
@@ -52,6 +58,37 @@ def d_cpl_current(V, P, V_P, w):
     m = _smooth_max(V, V_P, w)
     s = 0.5 * (1.0 + np.tanh(0.5 * (V - V_P) / w))       # dm/dV, the logistic function
     return P * (1.0 / (m * m) - 2.0 * V * s / (m * m * m))
+
+
+def terms(load_bus: np.ndarray, P_on: np.ndarray, V_P: np.ndarray, bus_on: np.ndarray,
+          inv_C: np.ndarray, offset: int) -> tuple[np.ndarray, np.ndarray]:
+    """The constant-power parts' terms in a model: for each load with ``P_on != 0`` on a connected
+    bus, the row of its bus-voltage state (``offset`` is the ``V_N`` block's) and the columns of
+    ``Qf`` (3 x n_q): ``P / C`` [W/F] of its bus, its threshold ``V_P`` and the
+    transition width ``w`` [V]."""
+    q = np.flatnonzero((P_on != 0) & bus_on[load_bus])
+    rows = (offset + load_bus[q]).astype(np.int64)
+    Vq = V_P[q]
+    Qf = np.ascontiguousarray(np.vstack([inv_C[load_bus[q]] * P_on[q], Vq, W_P * Vq]),
+                              dtype=float).reshape(3, -1)
+    return rows, Qf
+
+
+@register_jitable(inline="always")
+def add_current(f, y, Qi, Qf):
+    """``f[r] -= I_P(y[r]) / C`` for each packed load (``Qi[0]`` its row, ``Qf`` from
+    :func:`terms`)."""
+    for q in range(Qi.shape[1]):
+        r = Qi[0, q]
+        f[r] -= cpl_current(y[r], Qf[0, q], Qf[1, q], Qf[2, q])
+
+
+@register_jitable(inline="always")
+def add_conductance(data, y, Qi, Qf):
+    """``data[Qi[1]] -= dI_P/dV / C``: the loads' entries on the Jacobian's bus-voltage diagonal
+    (``Qi[1]`` their positions in the Jacobian's data)."""
+    for q in range(Qi.shape[1]):
+        data[Qi[1, q]] -= d_cpl_current(y[Qi[0, q]], Qf[0, q], Qf[1, q], Qf[2, q])
 
 
 def drawn_power(V, P, V_P):

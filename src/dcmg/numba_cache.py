@@ -17,8 +17,9 @@ from pathlib import Path
 
 import numba
 
-SOURCES = ("control.py", "loads.py", "converter.py", "model/kernels.py", "numerics/sparselu.py",
-           "numerics/dense_lu.py", "numerics/history.py", "numerics/rosenbrock.py", "numba_cache.py")
+SOURCES = ("control.py", "loads.py", "converter.py", "controllers/nested.py", "model/kernels.py",
+           "numerics/sparselu.py", "numerics/dense_lu.py", "numerics/history.py",
+           "numerics/rosenbrock.py", "numba_cache.py")
 
 
 def cache_dir() -> Path:

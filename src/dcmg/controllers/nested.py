@@ -14,13 +14,17 @@ no constant leakages (``B_v = B_zeta = B_lambda = 0``). The smooth leakage rho(v
 the model stays differentiable (the paper's modification 3 replaced a non-smooth one, which the
 paper does not give).
 
-The linear terms are written here as sparse triplets; the nonlinear ones (omega1, omega2, sigma, rho)
-run in :mod:`dcmg.model.kernels` with the static functions of :mod:`dcmg.control`.
+The linear terms are written here as sparse triplets (:meth:`Nested.assemble`); the nonlinear ones
+(omega1, omega2, sigma, rho) too: their parameters packed by :func:`kernel_parameters`, their six
+DG-diagonal Jacobian blocks by :func:`jacobian_pattern`, and the terms themselves by
+:func:`add_terms` and :func:`add_jacobian`, which the compiled kernels of :mod:`dcmg.model.kernels`
+call with the static functions of :mod:`dcmg.control`.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from numba.extending import register_jitable
 
 from .. import control as ctl
 from .base import Assembly, ControllerType, Part, State
@@ -87,6 +91,89 @@ def kernel_parameters(ctrl, active: np.ndarray, Lam: np.ndarray, inv_L: np.ndarr
     vals = {"V*": c.V_star, "b": c.b, "v_pos": c.v_pos, "v_neg": c.v_neg,
             "control_on": float(control_on), "has_omega2": has2}
     return P, np.array([vals[k] for k in S_ENTRIES])
+
+
+#: the nonlinear Jacobian blocks, (row block, column block), in the order of :func:`add_jacobian`'s
+#: positions ``nlpos``
+JACOBIAN_BLOCKS = (("I_G", "v"), ("I_G", "I_G"), ("I_G", "lambda"), ("v", "v"), ("v", "lambda"),
+                   ("lambda", "lambda"))
+
+
+def jacobian_pattern(fam: np.ndarray, offsets: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns of the nonlinear terms' Jacobian entries for the nested-family DGs
+    ``fam`` (indices), block by block as :data:`JACOBIAN_BLOCKS` (``offsets``: the state
+    vector's blocks; ``v`` and ``lambda`` taken as 0 when absent, with ``fam`` then empty)."""
+    def o(b):
+        return offsets.get(b, 0)
+    rows = np.concatenate([o(r) + fam for r, _ in JACOBIAN_BLOCKS])
+    cols = np.concatenate([o(c) + fam for _, c in JACOBIAN_BLOCKS])
+    return rows, cols
+
+
+@register_jitable(inline="always")
+def add_terms(f, y, P, S, off, unl):
+    """Add the nested family's nonlinear terms to the right-hand side ``f`` at state ``y``:
+    ``u = omega1(v) - omega2(lambda, I_G)`` into ``L_G dI_G/dt``, ``K_v sigma - rho(v) v`` into
+    ``tau dv/dt`` and ``-sigma`` into ``tau_p dlambda/dt`` (``P``, ``S`` from
+    :func:`kernel_parameters`; ``off`` the offsets of ``I_G``, ``v``, ``lambda`` and ``n_dg``).
+    When ``unl`` is not empty, the set-points' nonlinear part ``u`` is written into it per DG (an
+    averaged converter's loops take it, :mod:`dcmg.converter`)."""
+    if S[S_ON] == 0.0:
+        return
+    want = unl.size > 0
+    oI, ov, ol, ni = off[0], off[1], off[2], off[3]
+    Vs, b, vp, vn = S[S_VSTAR], S[S_B], S[S_VPOS], S[S_VNEG]
+    has2 = S[S_HAS2] != 0.0
+    for i in range(ni):
+        if P[P_FAM, i] == 0.0:
+            continue
+        v = y[ov + i]
+        lam = y[ol + i]
+        u = ctl.omega1(v, Vs, P[P_D1, i])
+        if has2:
+            u -= ctl.omega2(lam, y[oI + i], P[P_LAM, i], P[P_D2, i], P[P_KP, i])
+        sg = ctl.sigma(lam, P[P_KI, i], P[P_DI, i]) if P[P_SAT, i] != 0.0 else lam
+        f[oI + i] += P[P_ILG, i] * u
+        f[ov + i] += P[P_ITAU, i] * (P[P_KV, i] * sg - ctl.gamma(v, P[P_ALPHA, i], b, vp, vn))
+        f[ol + i] -= P[P_ITAUP, i] * sg
+        if want:
+            unl[i] = u
+
+
+@register_jitable(inline="always")
+def add_jacobian(data, y, nlpos, P, S, off, unl, dNu):
+    """Add the derivatives of :func:`add_terms` to the Jacobian's data at the positions ``nlpos``
+    (6 x n_dg, the blocks of :data:`JACOBIAN_BLOCKS`). When ``unl`` is not empty, the set-points'
+    nonlinear part goes into it and its derivatives in ``v``, ``lambda``, ``I_G`` into the rows of
+    ``dNu`` (3 x n_dg)."""
+    if S[S_ON] == 0.0:
+        return
+    want = unl.size > 0
+    oI, ov, ol, ni = off[0], off[1], off[2], off[3]
+    Vs, b, vp, vn = S[S_VSTAR], S[S_B], S[S_VPOS], S[S_VNEG]
+    has2 = S[S_HAS2] != 0.0
+    for i in range(ni):
+        if P[P_FAM, i] == 0.0:
+            continue
+        v = y[ov + i]
+        lam = y[ol + i]
+        d1 = ctl.d_omega1(v, P[P_D1, i])
+        data[nlpos[0, i]] += P[P_ILG, i] * d1
+        if want:
+            dNu[0, i] = d1
+            unl[i] = ctl.omega1(v, Vs, P[P_D1, i])
+        if has2:
+            g = ctl.d_omega2_dI(lam, y[oI + i], P[P_LAM, i], P[P_D2, i], P[P_KP, i])
+            data[nlpos[1, i]] -= P[P_ILG, i] * g
+            data[nlpos[2, i]] += P[P_ILG, i] * g / P[P_LAM, i]
+            if want:
+                dNu[1, i] = g / P[P_LAM, i]
+                dNu[2, i] = -g
+                unl[i] -= ctl.omega2(lam, y[oI + i], P[P_LAM, i], P[P_D2, i], P[P_KP, i])
+        data[nlpos[3, i]] -= P[P_ITAU, i] * ctl.d_gamma(v, P[P_ALPHA, i], b, vp, vn)
+        ds = ctl.d_sigma(lam, P[P_DI, i]) if P[P_SAT, i] != 0.0 else 1.0
+        data[nlpos[4, i]] += P[P_ITAU, i] * P[P_KV, i] * ds
+        data[nlpos[5, i]] -= P[P_ITAUP, i] * ds
 
 
 def sigma_centre(ctrl) -> np.ndarray:

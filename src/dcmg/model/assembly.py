@@ -36,12 +36,11 @@ import numpy as np
 import scipy.sparse as sp
 
 from .. import control as ctl
-from ..controllers import CONTROLLERS, Assembly, Controller
+from .. import converter, loads
+from ..controllers import CONTROLLERS, Assembly, Controller, nested
 from ..controllers.nested import kernel_parameters
 from ..controllers.registry import SHIPPED
-from ..converter import STATES
 from ..errors import ModelError
-from ..loads import W_P
 from . import kernels as K
 from .network import Network
 from .operating import Operating
@@ -49,7 +48,7 @@ from .operating import Operating
 #: the blocks of the network's states, ahead of the controllers' (:meth:`Layout.of`)
 NETWORK_BLOCKS = ("I_G", "I_E", "V_N")
 #: the blocks of the averaged converters' states (:mod:`dcmg.converter`)
-CONVERTER_BLOCKS = STATES
+CONVERTER_BLOCKS = converter.STATES
 #: what a directed link carries besides the sender's controller states: its current and its
 #: bus voltage (:attr:`Layout.channels`)
 NETWORK_CHANNELS = ("I_G", "V_bus")
@@ -294,7 +293,12 @@ class Model:
         c[lay.I_G] += uI * u0
         self._U = U
         self._u0 = u0
-        cv_keys = self._converter_terms(T, c, U, u0)
+        cvt = converter.terms(net.converter, o, lay.n, dg_on, self._iLG,
+                              ctrl.nested_family & bool(op.control_on), U, u0)
+        T += cvt.A
+        for r, v in cvt.c:
+            np.add.at(c, r, v)
+        self._cvt = cvt
         rows = np.concatenate([t[0] for t in T])
         cols = np.concatenate([t[1] for t in T])
         vals = np.concatenate([np.broadcast_to(t[2], t[0].shape) for t in T])
@@ -303,32 +307,25 @@ class Model:
         A.sort_indices()
         self.A = A
         self.c = c
-        # nonlinear DG-diagonal Jacobian blocks of the nested family:
-        # (I_G,v) (I_G,I_G) (I_G,lam) (v,v) (v,lam) (lam,lam)
-        fam = np.flatnonzero(ctrl.nested_family)
-        ov, ol = o.get("v", 0), o.get("lambda", 0)
-        nl_r = np.concatenate([oI + fam, oI + fam, oI + fam, ov + fam, ov + fam, ol + fam])
-        nl_c = np.concatenate([ov + fam, oI + fam, ol + fam, ov + fam, ol + fam, ol + fam])
+        # the nested family's nonlinear DG-diagonal Jacobian blocks (dcmg.controllers.nested)
+        nl_r, nl_c = nested.jacobian_pattern(np.flatnonzero(ctrl.nested_family), o)
         # constant-power loads: -I_P(V_N) / C on their bus rows (diagonal Jacobian entries)
-        q = np.flatnonzero((op.P_on != 0) & bus_on[net.load_bus])
-        qrow = oV + net.load_bus[q]
+        qrow, self._Qf = loads.terms(net.load_bus, op.P_on, net.V_P_load, bus_on, iC, oV)
         Acoo = A.tocoo()
         key_A = Acoo.col.astype(np.int64) * n + Acoo.row
         key_nl = nl_c.astype(np.int64) * n + nl_r
         key_q = qrow.astype(np.int64) * (n + 1)
-        keys = np.union1d(np.union1d(np.union1d(key_A, key_nl), key_q), cv_keys)  # = CSC order
+        keys = np.union1d(np.union1d(np.union1d(key_A, key_nl), key_q),
+                          cvt.keys.ravel())                        # = CSC order
         self._jac_data0 = np.zeros(keys.size)
         self._jac_data0[np.searchsorted(keys, key_A)] = Acoo.data
-        nl_pos = np.zeros((6, lay.n_dg), np.int64)
-        nl_pos[:, fam] = np.searchsorted(keys, key_nl).reshape(6, -1)
+        nl_pos = np.zeros((len(nested.JACOBIAN_BLOCKS), lay.n_dg), np.int64)
+        fam = np.flatnonzero(ctrl.nested_family)
+        nl_pos[:, fam] = np.searchsorted(keys, key_nl).reshape(len(nested.JACOBIAN_BLOCKS), -1)
         self._nl_pos = nl_pos
-        V_P = net.V_P_load[q]
         self._Qi = np.ascontiguousarray(np.vstack([qrow, np.searchsorted(keys, key_q)]),
                                         dtype=np.int64).reshape(2, -1)
-        self._Qf = np.ascontiguousarray(np.vstack([iC[net.load_bus[q]] * op.P_on[q], V_P,
-                                                   W_P * V_P]), dtype=float).reshape(3, -1)
-        if self._Di.shape[1]:            # the converters' nonlinear entries: their positions
-            self._Di[2:] = np.searchsorted(keys, self._cv_keys3)
+        cvt.place(keys)
         self._jac_indices = (keys % n).astype(np.int64)
         self._jac_indptr = np.searchsorted(keys // n, np.arange(n + 1)).astype(np.int64)
         self._pack()
@@ -344,107 +341,7 @@ class Model:
         use = (d >= 0) & ~ideal[np.maximum(d, 0) // 2]
         return np.where(use, self.layout.offsets["rx"] + d * len(self.layout.channels), -1)
 
-    # --- averaged converters ------------------------------------------------------------------
-    def _converter_terms(self, T: list, c: np.ndarray, U: list, u0: np.ndarray) -> np.ndarray:
-        """Append the averaged converters' linear terms (:mod:`dcmg.converter`) to ``T`` and ``c``
-        (with ``clip`` taken as the identity) and pack their nonlinear terms for the kernels.
-
-        ``Ci`` (6 x n_cv, int): DG index, rows of x_v, i_L, x_c, nonlinear flag, limits flag;
-        ``Cf`` (10 x n_cv): K_iv, K_pc K_pv / L_f, K_ic K_pv, K_pc K_pv, 1 / L_f, K_aw, the clip
-        bounds and width, m0 (the constant of m); ``Dptr`` (n_cv + 1) delimits each converter's
-        entries of ``m``'s gradient: ``Di`` (5 x n_D, int) column, component of the set-point's
-        nonlinear part it carries (-1 none, 0 v, 1 lambda, 2 I_G) and the Jacobian positions of
-        the x_v, i_L, x_c rows there, ``Dc`` (n_D) the linear coefficient. Returns the Jacobian
-        keys (col * n + row) of those positions."""
-        net, lay, op = self.net, self.layout, self.op
-        conv = net.converter
-        cv = conv.idx
-        q = np.arange(cv.size)
-        n = lay.n
-        if not cv.size:
-            self._Ci = np.zeros((6, 0), np.int64)
-            self._Cf = np.zeros((10, 0))
-            self._Dptr = np.zeros(1, np.int64)
-            self._Di = np.zeros((5, 0), np.int64)
-            self._Dc = np.zeros(0)
-            self._cv_keys3 = np.zeros((3, 0), np.int64)
-            return np.zeros(0, np.int64)
-        o = lay.offsets
-        oI = o["I_G"]
-        iL, vC, xv, xc = (o[b] + q for b in CONVERTER_BLOCKS)
-        on = op.dg_on[cv].astype(float)
-        g = {k: v[cv] for k, v in conv.gains().items()}
-        Kpc, Kic, Kpv, Kiv, Kaw = g["K_pc"], g["K_ic"], g["K_pv"], g["K_iv"], g["K_aw"]
-        gm = Kpc * Kpv
-        iLf, iCf = on / conv.L_f[cv], on / conv.C_f[cv]
-        Rf, kff = conv.R_f[cv], conv.k_ff[cv]
-        T += [
-            (oI + cv, vC, self._iLG[cv]),                  # L_G dI_G: +v_C
-            (vC, iL, iCf), (vC, oI + cv, -iCf),            # C_f dv_C: i_L - I_G
-            (xv, vC, -on * Kiv),                           # dx_v: K_iv (u - v_C)
-            # L_f di_L: m - R_f i_L - v_C,  m = K_pc e_i + x_c + v_C with e_i as below
-            (iL, vC, -iLf * gm), (iL, xv, iLf * Kpc), (iL, iL, -iLf * (Kpc + Rf)), (iL, xc, iLf),
-            (xc, vC, -on * Kic * Kpv), (xc, xv, on * Kic), (xc, iL, -on * Kic),  # dx_c: K_ic e_i
-            (iL, oI + cv, iLf * Kpc * kff), (xc, oI + cv, on * Kic * kff),    # + k_ff I_G in e_i
-        ]
-        # m's linear part without u (the kernels need m itself when the duty cycle is limited)
-        mc = [(q, vC, 1.0 - gm), (q, xv, Kpc), (q, iL, -Kpc), (q, xc, np.ones(cv.size)),
-              (q, oI + cv, Kpc * kff)]
-        pos = np.full(net.n_dg, -1)
-        pos[cv] = q
-        for r, col, v in U:                                # u's linear part, into the loops
-            v = np.broadcast_to(v, r.shape)
-            sel = pos[r] >= 0
-            if not sel.any():
-                continue
-            k, cl, vv = pos[r[sel]], col[sel], v[sel]
-            T += [(xv[k], cl, on[k] * Kiv[k] * vv), (iL[k], cl, iLf[k] * gm[k] * vv),
-                  (xc[k], cl, on[k] * Kic[k] * Kpv[k] * vv)]
-            mc.append((k, cl, gm[k] * vv))
-        u0c = u0[cv]
-        np.add.at(c, xv, on * Kiv * u0c)
-        np.add.at(c, iL, iLf * gm * u0c)
-        np.add.at(c, xc, on * Kic * Kpv * u0c)
-        # nonlinear parts: the nested family's set-point (when its controller runs) and the clip
-        nested = self.ctrl.nested_family[cv] & bool(op.control_on)
-        limited = conv.limited[cv]
-        nl = (nested | limited) & (on > 0)
-        rows_c = [np.asarray(t[0]) for t in mc]
-        cols_c = [np.asarray(t[1]) for t in mc]
-        coef_c = [np.broadcast_to(t[2], np.shape(t[0])) for t in mc]
-        comp_c = [np.full(np.size(t[0]), -1) for t in mc]
-        ov, ol = o.get("v", 0), o.get("lambda", 0)
-        for comp, base in ((0, ov), (1, ol), (2, oI)):
-            kk = q[nested]
-            rows_c.append(kk)
-            cols_c.append(base + cv[kk])
-            coef_c.append(np.zeros(kk.size))
-            comp_c.append(np.full(kk.size, comp))
-        R = np.concatenate(rows_c)
-        Cc = np.concatenate(cols_c).astype(np.int64)
-        V = np.concatenate(coef_c).astype(float)
-        Q = np.concatenate(comp_c)
-        keep = nl[R]
-        R, Cc, V, Q = R[keep], Cc[keep], V[keep], Q[keep]
-        key = R.astype(np.int64) * n + Cc
-        uk, inv = np.unique(key, return_inverse=True)
-        coef = np.zeros(uk.size)
-        np.add.at(coef, inv, V)
-        comp = np.full(uk.size, -1)
-        np.maximum.at(comp, inv, Q)
-        Rk, Ck = uk // n, uk % n
-        self._Dptr = np.searchsorted(Rk, np.arange(cv.size + 1)).astype(np.int64)
-        self._Dc = coef
-        self._cv_keys3 = np.vstack([Ck * n + xv[Rk], Ck * n + iL[Rk], Ck * n + xc[Rk]])
-        self._Di = np.vstack([Ck, comp, np.zeros((3, Ck.size), np.int64)]).astype(np.int64)
-        lo, hi, w = (a[cv] for a in conv.clip_bounds())
-        m0 = gm * u0c
-        self._Ci = np.ascontiguousarray(np.vstack([cv, xv, iL, xc, nl, limited & (on > 0)]),
-                                        dtype=np.int64)
-        self._Cf = np.ascontiguousarray(np.vstack([on * Kiv, iLf * gm, on * Kic * Kpv, gm, iLf,
-                                                   on * Kaw, lo, hi, w, m0]), dtype=float)
-        return self._cv_keys3.ravel()
-
+    # --- averaged converters ---------------------------------------------------------------
     def converter_steady(self, y: np.ndarray) -> np.ndarray:
         """``y`` with the averaged converters' states at their steady state for its DG currents
         and set-points (:meth:`dcmg.converter.Converter.steady`; disconnected DGs' untouched)."""
@@ -474,19 +371,14 @@ class Model:
         """Duty cycles of the averaged converters (any leading axes; columns in DG order of
         ``net.converter.idx``)."""
         y = np.asarray(y, float)
-        cv = self.net.converter.idx
+        conv = self.net.converter
+        cv = conv.idx
         if not cv.size:
             return np.zeros(y.shape[:-1] + (0,))
-        from ..converter import clip_vec
-
         lay = self.layout
-        g = {k: v[cv] for k, v in self.net.converter.gains().items()}
-        vC, xv, iL, xc = (y[..., lay.slice(b)] for b in ("v_C", "x_v", "i_L", "x_c"))
-        IG = y[..., lay.I_G][..., cv]
-        e_i = g["K_pv"] * (self.u(y)[..., cv] - vC) + xv + self.net.converter.k_ff[cv] * IG - iL
-        m = g["K_pc"] * e_i + xc + vC
-        lo, hi, w = (a[cv] for a in self.net.converter.clip_bounds())
-        return clip_vec(m, lo, hi, w) / self.net.converter.V_dc[cv]
+        blocks = {b: y[..., lay.slice(b)] for b in CONVERTER_BLOCKS}
+        return converter.duty_cycle(conv, blocks["v_C"], blocks["x_v"], blocks["i_L"],
+                                    blocks["x_c"], y[..., lay.I_G][..., cv], self.u(y)[..., cv])
 
     # --- held states ---------------------------------------------------------------------------
     @cached_property
@@ -561,7 +453,7 @@ class Model:
         o = lay.offsets
         off = np.array([o["I_G"], o.get("v", 0), o.get("lambda", 0), lay.n_dg], dtype=np.int64)
         A = self.A
-        cvx = (self._Ci, self._Cf, self._Dptr, self._Di, self._Dc)
+        cvx = self._cvt.packed
         self._jac_indices = self._jac_indices.astype(np.int64)
         self._jac_indptr = self._jac_indptr.astype(np.int64)
         #: the arguments of :func:`dcmg.model.kernels.rhs` and :func:`dcmg.model.kernels.jac_data` after ``y``
