@@ -162,3 +162,37 @@ def test_no_function_is_over_120_lines_outside_the_claim_tables():
                 if n > FUNCTION_LINES_MAX and (rel, node.name) not in CLAIM_TABLES:
                     long[f"{rel}:{node.name}"] = n
     assert not long, long
+
+
+# --- the paper's reproduction as a client of the public API -------------------------------------
+
+#: the packages and modules whose ``__all__`` is dcmg's public API ("" is the package itself)
+PUBLIC = ("", "analysis", "arguments", "casefile", "cases", "control", "controllers", "errors",
+          "io", "metrics", "model", "plotting", "steady", "threads")
+
+
+def test_the_paper_package_uses_only_the_public_api():
+    """dcmg.paper imports only names that dcmg or one of its :data:`PUBLIC` packages lists in
+    ``__all__`` (its own modules aside), as a user's script would (issue 25, item 6)."""
+    import importlib
+
+    bad = []
+    for f in sorted((SRC / "paper").glob("*.py")):
+        for node in ast.walk(ast.parse(f.read_text(encoding="utf-8"))):
+            if not isinstance(node, ast.ImportFrom) or node.level == 1:
+                continue                       # the paper's own modules
+            if node.level:
+                mod = ".".join(["dcmg"] + ([node.module] if node.module else []))
+                rel = node.module or ""
+            elif (node.module or "").startswith("dcmg"):
+                mod, rel = node.module, node.module.removeprefix("dcmg").lstrip(".")
+            else:
+                continue
+            where = f"paper/{f.name}:{node.lineno}"
+            if rel not in PUBLIC:
+                bad.append(f"{where}: imports from dcmg.{rel}, not a public package")
+                continue
+            exported = set(getattr(importlib.import_module(mod), "__all__", ()))
+            bad += [f"{where}: {mod}.{a.name} is not in its __all__" for a in node.names
+                    if a.name not in exported and (rel or a.name not in PUBLIC)]
+    assert not bad, bad

@@ -17,6 +17,11 @@ from numba.extending import register_jitable
 
 from . import numba_cache  # noqa: F401  (sets numba's cache directory before anything is compiled)
 
+__all__ = [
+    "d_gamma", "d_omega1", "d_omega2_dI", "d_rho", "d_sigma", "gamma", "omega1", "omega1_unit",
+    "omega2", "rho", "sigma",
+]
+
 # The static functions below take plain numbers/arrays so that the same source runs on numpy arrays
 # (post-processing) and, through ``register_jitable``, inside the compiled kernels of
 # :mod:`dcmg.model.kernels`.

@@ -8,6 +8,11 @@ the file. :class:`NonUniqueEquilibrium` (exit 1) and :class:`SolverError` (exit 
 answers that are not results. Anything else reaching the CLI is a bug in dcmg: one line, exit 4.
 """
 
+__all__ = [
+    "DcmgError", "InputError", "InputTypeError", "ModelError", "NonUniqueEquilibrium",
+    "SolverError", "WriteError", "interrupted",
+]
+
 #: CLI exit codes
 EXIT_OK, EXIT_NON_UNIQUE, EXIT_INPUT, EXIT_SOLVER, EXIT_INTERNAL = 0, 1, 2, 3, 4
 

@@ -15,6 +15,12 @@ import numpy as np
 
 from .errors import WriteError
 
+__all__ = [
+    "MANIFEST", "atomic_write", "check_output_dir", "check_output_file", "output_dir",
+    "process_alive", "save", "save_figure", "save_figures", "to_json", "write_bytes",
+    "write_frame", "write_npz", "write_text",
+]
+
 
 def _clean(obj):
     """JSON-safe copy: numpy scalars to Python, NaN/inf to None."""

@@ -4,6 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = [
+    "average_voltage", "band_report", "consensus_spread", "saturated", "settling_time",
+    "sharing_spread", "voltage_containment",
+]
+
 
 def sharing_spread(I_G: np.ndarray, I_rated: np.ndarray, on: np.ndarray) -> float:
     """Proportional current sharing spread ``max_i(I_i / I_rated,i) - min_i(...)`` over connected DGs."""

@@ -29,6 +29,10 @@ from typing import TypeVar
 from .arguments import Integer, checked
 from .errors import InputError
 
+__all__ = [
+    "DEFAULT", "ENV", "blas_threads", "dense_threads", "limited", "set_blas_threads",
+]
+
 #: the environment variable that sets the thread count
 ENV = "DCMG_BLAS_THREADS"
 

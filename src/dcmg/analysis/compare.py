@@ -25,6 +25,7 @@ from pydantic import Field
 from .. import metrics
 from ..arguments import AnyOf, Callback, Items, Real, Text, checked
 from ..controllers import CONTROLLERS
+from ..controllers.registry import SHIPPED
 from ..errors import InputError, InputTypeError, SolverError
 from ..io import save, save_figures, to_json, write_frame, write_text
 from ..model.case import Case, case_rule
@@ -32,8 +33,9 @@ from ..simulate import ATOL_RULE, RTOL_RANGE, T_END_MAX
 from ..threads import dense_threads
 from .protocol import Options, StudyAnalysis
 
-#: what a comparison runs when no controllers are named
-DEFAULT = ("nested", "predecessor", "droop", "secondary")
+#: what a comparison runs when no controllers are named: every shipped controller, in the
+#: registry's order (a shipped controller added to the registry is compared by default)
+DEFAULT = tuple(ct.name for ct in SHIPPED)
 #: settling bands: p.u. of the ratings for the currents, a fraction of D for the DG voltages
 SETTLE_I_PU = 0.02
 SETTLE_U_D = 0.02
@@ -174,7 +176,7 @@ def compare(case: Case, controllers: Sequence[str] = DEFAULT, t_end: float | Non
 # --- as a study runs it (dcmg.analysis.protocol) ------------------------------------------------
 
 class CompareOptions(Options):
-    controllers: list[str] = Field(["nested", "droop", "secondary"], min_length=1)
+    controllers: list[str] = Field(list(DEFAULT), min_length=1)
     t_end: float | None = Field(None, gt=0)
     rtol: float = 1e-6
     atol: float = 1e-6

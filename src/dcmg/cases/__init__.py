@@ -7,6 +7,10 @@ from importlib import resources
 
 from ..errors import InputError
 
+__all__ = [
+    "builtin_names", "builtin_raw",
+]
+
 
 def builtin_names() -> list[str]:
     """Names of the built-in cases."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 import numpy as np
 
+from ..controllers.registry import SHIPPED
 from ..errors import InputError, NonUniqueEquilibrium, SolverError
 from .common import SET_HELP, SafePath, cli, guard, load, load_plugins, progress_bar, tolerances
 
@@ -164,11 +165,11 @@ def simulate_cmd(case, scheme, sets, t_end, out, fmt, rtol, atol, method, max_st
 
 @cli.command("compare")
 @click.argument("case")
-@click.option("--controllers", "-c", default=",".join(("nested", "predecessor", "droop",
-                                                       "secondary")), show_default=True,
-              help="Comma-separated controller specs: a controller (nested, predecessor, droop, "
-                   "secondary) for every DG, 'case' for the case's own, or one name per DG "
-                   "joined by '/' (nested/droop/nested/droop).")
+@click.option("--controllers", "-c", default=",".join(ct.name for ct in SHIPPED), show_default=True,
+              help="Comma-separated controller specs: a controller (one of `dcmg controllers`, "
+                   "a plug-in's too) for every DG, 'case' for the case's own, or one name per DG "
+                   "joined by '/' (nested/droop/nested/droop). Default: every shipped "
+                   "controller.")
 @click.option("--scheme", "-s", default=None, help="Variant of the case (paper4: 1..5, pi).")
 @click.option("--set", "sets", multiple=True, metavar="PATH=VALUE", help=SET_HELP)
 @click.option("--t-end", type=float, default=None, help="Stop time [s] (default: the scenario's).")

@@ -11,9 +11,9 @@ from __future__ import annotations
 from .base import Assembly, ControllerType, Part, State
 from .nested import current_set_point, integration_error
 from .params import Band, Param
-from .registry import CONTROLLERS, PARAMS, register_controller
+from .registry import CONTROLLERS, PARAMS, register_controller, used_by
 from .settings import Controller, make_controller
 
 __all__ = ["CONTROLLERS", "PARAMS", "Assembly", "Band", "Controller", "ControllerType", "Param",
            "Part", "State", "current_set_point", "integration_error", "make_controller",
-           "register_controller"]
+           "register_controller", "used_by"]

@@ -176,6 +176,14 @@ def add_jacobian(data, y, nlpos, P, S, off, unl, dNu):
         data[nlpos[5, i]] -= P[P_ITAUP, i] * ds
 
 
+def set_point(ctrl, v: np.ndarray, lam: np.ndarray, I_G: np.ndarray,
+              Lam: np.ndarray) -> np.ndarray:
+    """The set-point ``u = omega1(v) - omega2(lambda, I_G)`` [V] (any leading axes; numpy, the
+    expression :func:`add_terms` compiles)."""
+    return (ctl.omega1(v, ctrl.V_star, ctrl.D1)
+            - ctl.omega2(lam, I_G, Lam, ctrl.D2, ctrl.k_p))
+
+
 def sigma_centre(ctrl) -> np.ndarray:
     """Centre ``K_I`` of sigma per DG: 1 p.u. for the paper's controller, 0 for the predecessor
     (whose sigma is the identity); 1 for DGs outside the family (unused)."""

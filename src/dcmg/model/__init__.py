@@ -5,5 +5,6 @@ compiled kernels (:mod:`.kernels`), and the model as the integrator's system
 (:mod:`.integrate`)."""
 
 from .assembly import CONVERTER_BLOCKS, NETWORK_BLOCKS, Layout, Model
+from .events import normal_operation
 
-__all__ = ["CONVERTER_BLOCKS", "NETWORK_BLOCKS", "Layout", "Model"]
+__all__ = ["CONVERTER_BLOCKS", "NETWORK_BLOCKS", "Layout", "Model", "normal_operation"]

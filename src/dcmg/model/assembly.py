@@ -35,7 +35,6 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from .. import control as ctl
 from .. import converter, loads
 from ..controllers import CONTROLLERS, Assembly, Controller, nested
 from ..controllers.nested import kernel_parameters
@@ -284,7 +283,7 @@ class Model:
                     np.add.at(u0, r, v)
                 self.invariants += ct.invariants(asm)
         # u drives the RL filter of a zero-order DG directly; an averaged converter's inner loops
-        # track it instead (and its capacitor voltage drives the filter, _converter_terms)
+        # track it instead (and its capacitor voltage drives the filter, dcmg.converter.terms)
         uI = self._iLG.copy()
         uI[net.converter.idx] = 0.0
         self._uI = uI
@@ -417,10 +416,9 @@ class Model:
         IG = y[..., lay.I_G]
         out = (self._U_matrix @ y.reshape(-1, y.shape[-1]).T).T.reshape(IG.shape) + self._u0
         if self.op.control_on and self.ctrl.nested_family.any():
-            v, lam = y[..., lay.v], y[..., lay.lam]
-            c, fam = self.ctrl, self.ctrl.nested_family
-            nl = ctl.omega1(v, c.V_star, c.D1) - ctl.omega2(lam, IG, self.Lam, c.D2, c.k_p)
-            out = np.where(fam, nl, out)
+            nl = nested.set_point(self.ctrl, lay.state(y, "v"), lay.state(y, "lambda"), IG,
+                                  self.Lam)
+            out = np.where(self.ctrl.nested_family, nl, out)
         return out
 
     def integration_error(self, y: np.ndarray) -> np.ndarray:
@@ -472,6 +470,11 @@ class Model:
     def jac_indptr(self) -> np.ndarray:
         """Column pointers of the Jacobian's compressed-column pattern."""
         return self._jac_indptr
+
+    @property
+    def has_constant_power(self) -> bool:
+        """Whether a connected load has a constant-power part (nonlinear terms in the kernels)."""
+        return self._Qi.shape[1] > 0
 
     @property
     def inv_L_dg(self) -> np.ndarray:

@@ -23,10 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..analysis.constant_power import cpl_sweep, stability_limit
-from ..analysis.delays import delay_margin
-from ..analysis.inner_loops import converter_sweep, with_converter
-from ..simulate import simulate
+from .. import converter_sweep, cpl_sweep, delay_margin, simulate, stability_limit, with_converter
 from .context import Context
 
 SCHEMES = ("4", "5", "pi")

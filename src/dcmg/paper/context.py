@@ -13,9 +13,9 @@ import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from .. import Case
 from ..casefile import build_case, load_case
 from ..cases import builtin_raw
-from ..model.case import Case
 
 #: certificate settings: the full run, and the coarse one of --quick and of the sensitivity screening
 CERT_FULL = {"points": 201, "samples": 2000, "maxiter": 60}
@@ -160,7 +160,7 @@ class Context:
         """The certificate of ``case`` under this context's settings (see the class docstring)."""
         import numpy as np
 
-        from ..analysis.certificate import certify
+        from .. import certify
 
         box = {"lambda_min": CERT_BOX[0], "lambda_max": CERT_BOX[1], "seed": SEED}
 

@@ -7,9 +7,8 @@ import numpy as np
 
 from ..errors import DcmgError
 from ..metrics import saturated
-from ..model import Model
-from ..model.events import normal_operation
-from ..steady.quasi_steady import FastSubsystem
+from ..model import Model, normal_operation
+from ..steady import FastSubsystem
 from .claims import (
     FIGURE_TOL,
     MUCH_LARGER,
@@ -96,7 +95,7 @@ def witness_state(cert) -> dict | None:
         return None
     case = cert.case
     fs = FastSubsystem(Model(case.network, case.controller, normal_operation(case)))
-    from ..analysis.certificate import dM_sym
+    from ..analysis import dM_sym
 
     sol = fs.solve(np.asarray(w)[None], continuation_from=cert.lam_eq)
     c = case.controller

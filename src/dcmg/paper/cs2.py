@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from .. import control as ctl
+from .. import simulate
 from ..controllers import current_set_point
-from ..simulate import simulate
 from .claims import (
     NEGLIGIBLE,
     REPRODUCED,

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..analysis.eigen import eig, sweep
+from .. import eig, simulate, sweep
 from ..metrics import saturated
 from ..model import Layout
-from ..simulate import simulate
 from .claims import (
     FIGURE_TOL,
     NEGLIGIBLE,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..simulate import simulate
+from .. import simulate
 from .claims import (
     MUCH_LARGER,
     SHARING_TOL,

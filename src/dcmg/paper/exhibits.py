@@ -37,7 +37,7 @@ def _f(a) -> str:
 
 def controller_caption(case) -> str:
     """The parameters of the case's controller(s), every registry parameter they read."""
-    from ..controllers.registry import PARAMS, used_by
+    from ..controllers import PARAMS, used_by
 
     c = case.controller
     used = {t for t in c.types}

@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..analysis.probe import DEFAULT_BOX, probe
+from .. import probe
+from ..analysis import DEFAULT_BOX
 from .claims import REPRODUCED, Check, Claim, verdict_of_checks
 from .context import Context
 

@@ -15,8 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..analysis.compare import compare
-from ..analysis.equilibrium import equilibrium
+from .. import compare, equilibrium
 from ..errors import NonUniqueEquilibrium, SolverError
 from .claims import (
     NEGLIGIBLE,

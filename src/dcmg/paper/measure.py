@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..trajectory import Trajectory
+from .. import Trajectory
 
 
 @dataclass

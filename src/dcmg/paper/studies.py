@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..analysis.certificate import certify
+from .. import certify
 from ..arguments import FilePath, Items, Table, Text, Unchecked, checked
 from ..casefile import load_case, variant_names
 from ..errors import InputError

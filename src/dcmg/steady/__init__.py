@@ -47,10 +47,12 @@ from .constant_power import (
 from .equilibrium import check_steady_state, equilibrium_of, with_lambda_star
 from .network import continue_power, has_constant_power, network_steady_state, power_homotopy, scaled_power
 from .newton import DENSE_MAX, initial_guess, solve_equilibrium
+from .quasi_steady import FastSolution, FastSubsystem
 from .variables import ScaledSystem, SubsetController, p_map, p_map_derivative, p_of_v, v_of_p
 
 __all__ = [
-    "DENSE_MAX", "LOADABILITY_MAX", "ScaledSystem", "SubsetController", "check_steady_state",
+    "DENSE_MAX", "LOADABILITY_MAX", "FastSolution", "FastSubsystem", "ScaledSystem",
+    "SubsetController", "check_steady_state",
     "constant_power_capacity", "constant_power_loads", "continue_power", "equilibrium_of",
     "has_constant_power", "initial_guess", "network_steady_state", "p_map", "p_map_derivative",
     "p_of_v", "power_homotopy", "scaled_power", "solve_equilibrium", "solve_equilibrium_cpl",

@@ -48,9 +48,9 @@ def network_steady_state(model: Model) -> np.ndarray:
     return y1
 
 
-def has_constant_power(model) -> bool:
+def has_constant_power(model: Model) -> bool:
     """Whether ``model`` has a connected load with a constant-power part."""
-    return getattr(model, "_Qi", np.zeros((2, 0))).shape[1] > 0
+    return model.has_constant_power
 
 
 def has_duty_limits(model: Model) -> bool:

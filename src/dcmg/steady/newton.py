@@ -228,7 +228,10 @@ def _certainly_infeasible(model: Model) -> str:
 
 
 class _ShiftedSources:
-    """A controller-off model whose DGs all hold ``u = edge`` (for :func:`_feasibility_hint`)."""
+    """A controller-off model whose DGs all hold ``u = edge`` (for :func:`_feasibility_hint`;
+    its network solve is the linear one: the loads' constant-power parts are left out)."""
+
+    has_constant_power = False
 
     def __init__(self, m: Model, edge: float):
         self.held, self.A, self.layout = m.held, m.A, m.layout
