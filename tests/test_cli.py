@@ -98,3 +98,49 @@ def test_non_unique_json(tmp_path):
     assert r.exit_code == 1
     d = json.loads(r.output.splitlines()[0] if r.output.startswith("{\"") else r.output.split("dcmg:")[0])
     assert d["unique"] is False
+
+
+# --- dcmg metrics: every analysis of the registry, one point ------------------------------------
+
+def test_metrics_offers_every_registered_analysis_and_reports_its_declared_metrics(tmp_path):
+    """The command's kinds are the registry's; its output has exactly the metrics the analysis
+    declares, and they are the public function's own numbers (eig: the largest real part of
+    the eigenvalues dcmg.eig computes; the JSON file and the printed JSON agree)."""
+    import numpy as np
+
+    import dcmg
+    from dcmg.analysis import study_analyses
+    from dcmg.studies.analyses import metric_names
+
+    kind_arg = next(p for p in cli.commands["metrics"].params if p.name == "kind")
+    assert tuple(kind_arg.type.choices) == tuple(study_analyses())
+    out = tmp_path / "m.json"
+    r = run("metrics", "eig", "paper4", "--scheme", "4", "--set", "controller.tau_p=20",
+            "--json", "--out", str(out))
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.output)
+    assert doc == json.loads(out.read_text())
+    assert list(doc["metrics"]) == metric_names("eig", doc["options"])
+    ev = dcmg.eig(dcmg.load_case("paper4", scheme="4",
+                                 overrides={"controller.tau_p": 20})).eigenvalues
+    assert doc["metrics"]["max_real"] == pytest.approx(float(np.max(ev.real)), rel=1e-9)
+    assert doc["metrics"]["n_states"] == ev.size
+    r = run("metrics", "compare", "paper4", "-o", "t_end=5", "-o", 'controllers=["droop"]')
+    assert r.exit_code == 0, r.output
+    names = [line.split()[0] for line in r.output.splitlines()[1:]]
+    assert names == metric_names("compare", {"controllers": ["droop"]})
+
+
+@pytest.mark.parametrize("args, words", [
+    (("eig", "paper4", "-o", "bogus=1"), ["bogus", "unknown field"]),
+    (("simulate", "paper4", "-o", "t_end=-1"), ["t_end = -1", "greater than 0"]),
+    (("probe", "paper4", "-o", "samples=1.5"), ["samples = 1.5", "integer"]),
+    (("simulate", "paper4", "-o", "t_end"), ["NAME=VALUE"]),
+    (("nokind", "paper4"), ["nokind"]),
+])
+def test_metrics_refuses_bad_options_in_one_line(args, words):
+    r = subprocess.run([sys.executable, "-m", "dcmg.cli", "metrics", *args], capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and all(w in lines[0] for w in words), r.stderr

@@ -6,8 +6,12 @@ import sys
 
 import click
 
+from ..analysis import study_analyses
 from ..errors import InputError
-from .common import SafePath, StepProgress, cli, guard
+from .common import SET_HELP, SafePath, StepProgress, cli, guard, load
+
+#: the analyses a study (and ``dcmg metrics``) can run: the registry's kinds
+KINDS = tuple(study_analyses())
 
 
 @cli.command("study")
@@ -31,7 +35,7 @@ from .common import SafePath, StepProgress, cli, guard
 def study_cmd(study_file, scheduler, workers, serial, out, resume, chunk, connect_timeout):
     """Run the study in STUDY.toml (docs/studies.md): a base case, parameters to vary over a grid
     or at random (any dotted path, the scheme, or an analysis option), one analysis per point
-    (simulate, equilibrium, certify, eig, compare, probe) and the metrics to keep. Points run on a
+    (one of the registry's, see dcmg metrics --help) and the metrics to keep. Points run on a
     Dask local cluster (or at --scheduler ADDRESS), and each finished point is written to a
     partitioned Parquet store in --out with its parameters, metrics, status, error and run time;
     a failing point is recorded and the study goes on; --resume skips what is done. A 2,000-point
@@ -54,6 +58,59 @@ def study_cmd(study_file, scheduler, workers, serial, out, resume, chunk, connec
     click.echo(f"results in {res.root}/ (results/*.parquet, one row per point"
                + ("; results.csv" if res.complete else "") + f"); plot with: dcmg study-plot "
                f"{res.root} {res.metrics[0]}" + (f" --x {res.params[0]}" if res.params else ""))
+
+
+@cli.command("metrics", help=(
+    "Run analysis KIND on CASE once, as one point of a study would, and print the scalar "
+    "metrics it declares (the columns a study records; docs/studies.md lists them). KIND is one "
+    f"of the analyses in the registry: {', '.join(KINDS)}; an analysis module that declares "
+    "STUDY is one here, in studies and in the docs' tables without an edit elsewhere. --option "
+    "NAME=VALUE sets an option of [analysis] (a TOML value; the same names and rules as in a "
+    "study file)."))
+@click.argument("kind", metavar="KIND", type=click.Choice(KINDS))
+@click.argument("case")
+@click.option("--scheme", "-s", default=None, help="Variant of the case (paper4: 1..5, pi).")
+@click.option("--set", "sets", multiple=True, metavar="PATH=VALUE", help=SET_HELP)
+@click.option("--option", "-o", "options", multiple=True, metavar="NAME=VALUE",
+              help="An option of the analysis (repeatable), e.g. -o t_end=50 or "
+                   "-o 'controllers=[\"nested\", \"droop\"]'.")
+@click.option("--out", default=None, type=SafePath(dir_okay=False),
+              help="Also write the metrics to this JSON file (atomically).")
+@click.option("--json", "as_json", is_flag=True, help="Print the metrics as JSON.")
+@guard
+def metrics_cmd(kind, case, scheme, sets, options, out, as_json):
+    import math
+    from pathlib import Path
+
+    from ..casefile import parse_cli_value
+    from ..io import to_json, write_text
+    from ..studies.analyses import check_options, metric_types, run_analysis, validated_options
+
+    given = {}
+    for text in options:
+        if "=" not in text:
+            raise InputError(f"--option {text!r}: expected NAME=VALUE (for example t_end=50)")
+        name, value = text.split("=", 1)
+        given[name.strip()] = parse_cli_value(value)
+    opts = validated_options(kind, given, f"dcmg metrics {kind}: --option")
+    c = load(case, scheme, sets)
+    check_options(kind, opts, c)
+    values = run_analysis(kind, c, opts.model_dump())
+    types = metric_types(kind, opts.model_dump())
+    clean = {k: (None if isinstance(v, float) and math.isnan(v) else v)
+             for k, v in values.items()}
+    doc = {"case": c.name, "scheme": c.variant, "kind": kind, "options": opts.model_dump(),
+           "metrics": clean}
+    if out is not None:
+        write_text(Path(out), to_json(doc))
+    if as_json:
+        click.echo(to_json(doc))
+        return
+    width = max(len(k) for k in values)
+    click.echo(f"{kind} of {c.name}" + (f" scheme {c.variant}" if c.variant else "") + ":")
+    for k, v in values.items():
+        shown = f"{v:.6g}" if types[k] == "float" else str(v)
+        click.echo(f"  {k:<{width}s}  {shown}")
 
 
 @cli.command("study-plot")

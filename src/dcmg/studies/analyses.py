@@ -12,9 +12,10 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel
+from pydantic import BaseModel, ValidationError
 
 from ..analysis.registry import study_analyses
+from ..errors import InputError
 
 #: the kinds of ``[analysis]``, in the docs' order
 ANALYSES = tuple(study_analyses())
@@ -89,7 +90,35 @@ def as_declared(kind: str, options: dict) -> dict:
     return out
 
 
-def run_analysis(kind: str, case, options: dict) -> dict[str, Any]:
-    """Run analysis ``kind`` on ``case`` with ``options`` and return all its metrics."""
+def validation_error(e: ValidationError, source: str, prefix: str = "") -> InputError:
+    """The first error of a pydantic validation as one line: ``source: field = value: rule``
+    (``prefix`` before the field's name)."""
+    err = e.errors()[0]
+    loc = prefix + ".".join(str(p) if not isinstance(p, int) else f"[{p}]" for p in err["loc"]
+                   if not (isinstance(p, str) and ("[" in p or p in ("float", "str", "int"))))
+    loc = loc.replace(".[", "[")
+    msg = err["msg"]
+    msg = msg[0].lower() + msg[1:]
+    if err["type"] == "missing":
+        return InputError(f"{source}: {loc}: required field is missing")
+    if err["type"] == "extra_forbidden":
+        return InputError(f"{source}: {loc}: unknown field")
+    val = err.get("input")
+    shown = "" if isinstance(val, dict) else f" = {val!r:.80}"
+    return InputError(f"{source}: {loc}{shown}: {msg.removeprefix('value error, ')}")
+
+
+def validated_options(kind: str, options: dict, source: str) -> BaseModel:
+    """``options`` of analysis ``kind`` validated by its options' schema (one-line
+    :class:`~dcmg.errors.InputError` naming ``source`` and the option when not)."""
+    try:
+        return option_model(kind).model_validate(as_declared(kind, options))
+    except ValidationError as e:
+        raise validation_error(e, source) from None
+
+
+def run_analysis(kind: str, case, options: dict | None = None) -> dict[str, Any]:
+    """Run analysis ``kind`` on ``case`` with ``options`` (its ``[analysis]`` options, defaults
+    for the rest) and return all its metrics: one point of a study (``dcmg metrics``)."""
     a = study_analyses()[kind]
-    return a.run(case, a.options.model_validate(as_declared(kind, options)))
+    return a.run(case, validated_options(kind, options or {}, f"analysis {kind!r}"))

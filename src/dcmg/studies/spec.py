@@ -42,7 +42,14 @@ from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, mode
 
 from ..arguments import FilePath, checked
 from ..errors import InputError
-from .analyses import ANALYSES, FIXED_OPTIONS, check_options, metric_names, option_model
+from .analyses import (
+    ANALYSES,
+    FIXED_OPTIONS,
+    check_options,
+    metric_names,
+    option_model,
+    validation_error,
+)
 
 #: the largest study (points; the table of points is held in memory)
 MAX_POINTS = 1_000_000
@@ -243,22 +250,6 @@ def split_point(values: dict, scheme: str | None, fixed: dict, options: dict
     return scheme, over, opts
 
 
-def _first_error(e: ValidationError, source: str, prefix: str = "") -> InputError:
-    err = e.errors()[0]
-    loc = prefix + ".".join(str(p) if not isinstance(p, int) else f"[{p}]" for p in err["loc"]
-                   if not (isinstance(p, str) and ("[" in p or p in ("float", "str", "int"))))
-    loc = loc.replace(".[", "[")
-    msg = err["msg"]
-    msg = msg[0].lower() + msg[1:]
-    if err["type"] == "missing":
-        return InputError(f"{source}: {loc}: required field is missing")
-    if err["type"] == "extra_forbidden":
-        return InputError(f"{source}: {loc}: unknown field")
-    val = err.get("input")
-    shown = "" if isinstance(val, dict) else f" = {val!r:.80}"
-    return InputError(f"{source}: {loc}{shown}: {msg.removeprefix('value error, ')}")
-
-
 def parse_study(text: str, source: str, base_dir: Path | None = None) -> Study:
     """Validate a study (TOML text): its schema, its base case, every parameter path, the
     analysis options and metric names. One-line :class:`InputError` naming the file and field."""
@@ -276,7 +267,7 @@ def parse_study(text: str, source: str, base_dir: Path | None = None) -> Study:
     try:
         spec = StudyIn.model_validate(raw)
     except ValidationError as e:
-        raise _first_error(e, source) from None
+        raise validation_error(e, source) from None
     from ..casefile import flatten_paths
 
     spec.set = flatten_paths(spec.set, f"{source}: set")   # a dotted key is a nested table
@@ -330,7 +321,7 @@ def parse_study(text: str, source: str, base_dir: Path | None = None) -> Study:
     try:
         opt_model.model_validate(study.options)
     except ValidationError as e:
-        raise _first_error(e, source, prefix="analysis.") from None
+        raise validation_error(e, source, prefix="analysis.") from None
     known = metric_names(study.kind, study.options)
     for name in study.metrics:
         if name not in known:
