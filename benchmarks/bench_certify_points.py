@@ -29,8 +29,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _common import CPU_NOTE, interleaved, load_line  # noqa: E402
 
 import dcmg  # noqa: E402
-from dcmg import control as C  # noqa: E402
 from dcmg.analysis.certificate import dM_sym  # noqa: E402
+from dcmg.controllers import nested_functions as C  # noqa: E402
 from dcmg.model import Model  # noqa: E402
 from dcmg.model.events import normal_operation  # noqa: E402
 from dcmg.steady import network_steady_state  # noqa: E402

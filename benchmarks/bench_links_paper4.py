@@ -35,7 +35,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _common import CPU_NOTE, cvode_available, interleaved, load_line  # noqa: E402
 
 import dcmg  # noqa: E402
-from dcmg.links import init_copies, sources  # noqa: E402
+from dcmg.components.links import init_copies, sources  # noqa: E402
 from dcmg.model import Model  # noqa: E402
 from dcmg.model.events import case_windows  # noqa: E402
 from dcmg.model.integrate import Options, integrate_window  # noqa: E402

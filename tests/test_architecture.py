@@ -57,7 +57,7 @@ def test_no_private_attribute_of_a_model_is_read_outside_its_module():
 LAYERS = {
     "foundation": ("version", "errors", "arguments", "numba_cache", "metrics", "threads", "io"),
     "numerics": ("numerics",),
-    "components": ("control", "loads", "converter", "links", "controllers"),
+    "components": ("components", "controllers"),
     "model": ("model",),
     "steady": ("steady",),
     "drawing": ("plotting",),
@@ -167,7 +167,7 @@ def test_no_function_is_over_120_lines_outside_the_claim_tables():
 # --- the paper's reproduction as a client of the public API -------------------------------------
 
 #: the packages and modules whose ``__all__`` is dcmg's public API ("" is the package itself)
-PUBLIC = ("", "analysis", "arguments", "casefile", "cases", "control", "controllers", "errors",
+PUBLIC = ("", "analysis", "arguments", "casefile", "cases", "components", "controllers", "errors",
           "io", "metrics", "model", "plotting", "steady", "threads")
 
 

@@ -8,9 +8,9 @@ import scipy.optimize as so
 from click.testing import CliRunner
 
 import dcmg
-from dcmg import control as C
 from dcmg.analysis import certificate as cert
 from dcmg.cli import cli
+from dcmg.controllers import nested_functions as C
 from dcmg.model import Model
 from dcmg.model.events import normal_operation
 from dcmg.steady.quasi_steady import FastSubsystem

@@ -4,8 +4,8 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from dcmg import control as C
 from dcmg import load_case
+from dcmg.controllers import nested_functions as C
 
 c = load_case("paper4", scheme="4").controller
 

@@ -455,7 +455,7 @@ def test_every_registry_parameter_reaches_the_schema_and_the_controller():
             assert np.all(np.asarray(getattr(c, name)) == p.default), name
 
 
-CORE = ["model", "controllers", "control", "numerics", "steady", "simulate", "metrics"]
+CORE = ["model", "controllers", "components", "numerics", "steady", "simulate", "metrics"]
 FORBIDDEN = ("analysis", "casefile", "importers", "cli", "io", "cases", "paper", "plotting",
              "reproduce", "docgen", "generate", "studies")
 

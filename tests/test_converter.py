@@ -16,8 +16,8 @@ from hypothesis import strategies as st
 import dcmg
 from dcmg.analysis.inner_loops import fast_time_constant, with_converter
 from dcmg.cli import cli
-from dcmg.control import d_omega1
-from dcmg.converter import W_D, clip, clip_inverse, clip_vec, d_clip
+from dcmg.components.converter import W_D, clip, clip_inverse, clip_vec, d_clip
+from dcmg.controllers.nested_functions import d_omega1
 from dcmg.errors import InputError, SolverError
 from dcmg.model import Model
 from dcmg.model.events import normal_operation

@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import dcmg
-from dcmg import control
+from dcmg.controllers import nested_functions as control
 from dcmg.errors import NonUniqueEquilibrium
 from dcmg.model import Model
 from dcmg.model.events import operating_at

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import dcmg
+from dcmg.components.links import directed, schedule, sources
 from dcmg.errors import InputError
-from dcmg.links import directed, schedule, sources
 from dcmg.model import Layout
 from dcmg.model.events import case_windows
 

@@ -11,8 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import dcmg
+from dcmg.components.loads import V_P_DEFAULT, W_P, cpl_current, d_cpl_current
 from dcmg.errors import InputError, SolverError
-from dcmg.loads import V_P_DEFAULT, W_P, cpl_current, d_cpl_current
 from dcmg.model import Layout, Model
 from dcmg.model.events import normal_operation
 from dcmg.steady import network_steady_state

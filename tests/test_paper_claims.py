@@ -9,7 +9,7 @@ import pytest
 
 import dcmg
 from dcmg import Trajectory
-from dcmg.control import omega2, sigma
+from dcmg.controllers.nested_functions import omega2, sigma
 from dcmg.model import Layout
 from dcmg.model.events import windows
 from dcmg.paper import cs1, cs2

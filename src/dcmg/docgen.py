@@ -17,8 +17,8 @@ DOCS = Path(__file__).resolve().parents[2] / "docs"
 
 
 def converter_table() -> str:
-    """One row per averaged-converter parameter (:data:`dcmg.converter.PARAMS`)."""
-    from .converter import MODELS, PARAMS
+    """One row per averaged-converter parameter (:data:`dcmg.components.converter.PARAMS`)."""
+    from .components.converter import MODELS, PARAMS
 
     rows = ["| field | unit | default | bounds | what |", "|---|---|---|---|---|",
             f"| `model` | | `\"{MODELS[0]}\"` | {', '.join(f'`{m}`' for m in MODELS)} | the "

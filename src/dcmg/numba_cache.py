@@ -1,12 +1,13 @@
 """Where numba keeps dcmg's compiled kernels: one cache directory per version of their sources.
 
 numba invalidates a cached function when *its own* source file changes, not when a function it
-calls from another file does: the compiled integrator loop (:mod:`dcmg.numerics.rosenbrock`) inlines the
-kernels (:mod:`dcmg.model.kernels`), the controller functions (:mod:`dcmg.control`) and the load
-characteristics (:mod:`dcmg.loads`), so after an edit of those it would keep running the old
-kernels. Keying the cache directory on a hash of all these sources makes every version compile
-(or load) its own consistent set. Must run before numba decorates them (this module is imported
-first by :mod:`dcmg.control`).
+calls from another file does: the compiled integrator loop (:mod:`dcmg.numerics.rosenbrock`)
+inlines the kernels (:mod:`dcmg.model.kernels`), which inline the components' compiled terms
+(:mod:`dcmg.controllers.nested` with :mod:`dcmg.controllers.nested_functions`,
+:mod:`dcmg.components.loads`, :mod:`dcmg.components.converter`), so after an edit of those it
+would keep running the old kernels. Keying the cache directory on a hash of all these sources
+makes every version compile (or load) its own consistent set. Must run before numba decorates
+them (the modules with compiled functions import this one first).
 """
 
 from __future__ import annotations
@@ -17,9 +18,10 @@ from pathlib import Path
 
 import numba
 
-SOURCES = ("control.py", "loads.py", "converter.py", "controllers/nested.py", "model/kernels.py",
-           "numerics/sparselu.py", "numerics/dense_lu.py", "numerics/history.py",
-           "numerics/rosenbrock.py", "numba_cache.py")
+SOURCES = ("controllers/nested_functions.py", "controllers/nested.py", "components/loads.py",
+           "components/converter.py", "model/kernels.py", "numerics/sparselu.py",
+           "numerics/dense_lu.py", "numerics/history.py", "numerics/rosenbrock.py",
+           "numba_cache.py")
 
 
 def cache_dir() -> Path:

@@ -15,8 +15,8 @@ from collections.abc import Callable
 import numpy as np
 
 from .arguments import AnyOf, Callback, Choice, Integer, Real, Reals, Table, checked
+from .components.links import PACKETS_MAX, init_copies, packet_count, refresh_copies, schedule, sources
 from .errors import InputError, SolverError
-from .links import PACKETS_MAX, init_copies, packet_count, refresh_copies, schedule, sources
 from .model import Model
 from .model.case import Case, case_rule
 from .model.events import Scenario, case_windows, normal_operation

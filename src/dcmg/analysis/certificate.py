@@ -16,7 +16,7 @@
   leakage, scaled by ``(K_v Lambda)^-1``), ``gamma`` (the monotonicity constant of M) and the
   boundary-layer rate ``2 Upsilon_min(P_f*) / Upsilon_max(Q_f*)``, evaluated at the quasi-steady
   states of the lambda set (local slopes: globally the secant slopes of the bounded tanh tend to 0).
-- Averaged converters (:mod:`dcmg.converter`): h(lambda), and with it Assumption 4, is unchanged
+- Averaged converters (:mod:`dcmg.components.converter`): h(lambda), and with it Assumption 4, is unchanged
   (their steady state is transparent, checked against their duty-cycle limits); epsilon includes
   their states; the Theorem-2 rate bound is not established for them (``converter`` says so).
 """
@@ -30,8 +30,8 @@ import numpy as np
 import scipy.optimize as so
 from pydantic import Field
 
-from .. import control as ctl
 from ..arguments import Callback, Flag, Integer, Real, Reals, checked, default_of
+from ..controllers import nested_functions as ctl
 from ..errors import InputError
 from ..io import save, save_figures, to_json, write_frame, write_text
 from ..model import Model

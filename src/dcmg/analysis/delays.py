@@ -1,7 +1,7 @@
 """Small-signal stability with communication delays, and delay margins (docs/small-signal.md,
 Delays).
 
-With transport delays on the links (continuous links with ``delay > 0``, :mod:`dcmg.links`) the
+With transport delays on the links (continuous links with ``delay > 0``, :mod:`dcmg.components.links`) the
 linearization at an equilibrium is a delay differential equation::
 
     dx/dt = A_0 x(t) + sum_l A_l x(t - d_l)
@@ -27,9 +27,9 @@ from pathlib import Path
 import numpy as np
 
 from ..arguments import AnyOf, Flag, Integer, Real, Reals, checked
+from ..components.links import sources
 from ..errors import InputError
 from ..io import save, save_figures, to_json, write_frame, write_text
-from ..links import sources
 from ..model import Model
 from ..model.case import Case, case_rule
 from ..numerics.dde import rightmost_roots
@@ -67,7 +67,7 @@ def delayed_model(case: Case, delay: float | np.ndarray, y_ideal: np.ndarray | N
     its model with the receivers' copies, and the equilibrium state (the ideal links' one, the
     copies equal to their sources; ``y_ideal``, when given, is that equilibrium without the
     copies, not solved again)."""
-    from ..links import init_copies
+    from ..components.links import init_copies
     from ..model.events import normal_operation
 
     c = _with_delays(case, delay)

@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from ..arguments import Flag, Reals, checked
-from ..converter import PARAMS as CONVERTER_PARAMS
-from ..converter import problems as converter_problems
+from ..components.converter import PARAMS as CONVERTER_PARAMS
+from ..components.converter import problems as converter_problems
 from ..errors import InputError, NonUniqueEquilibrium, SolverError
 from ..io import save, save_figures, to_json, write_frame, write_text
 from ..model import Model
@@ -34,7 +34,7 @@ SLOWDOWN = 1.1
 @checked(case=case_rule())
 def with_converter(case: Case, **params) -> Case:
     """``case`` with every DG on the averaged converter model; ``params`` set converter parameters
-    for every DG (``f_v=30.0``; names of :data:`dcmg.converter.PARAMS`), checked against their
+    for every DG (``f_v=30.0``; names of :data:`dcmg.components.converter.PARAMS`), checked against their
     bounds and the loops' rules. The rest of the case (a constant-power share, for example) is
     kept."""
     kw = {}

@@ -12,11 +12,11 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
+from ..components.links import LINK_FIELDS
 from ..controllers import CONTROLLERS, Controller, make_controller
 from ..controllers.params import Band
 from ..controllers.registry import PARAMS, TYPE_FIELD
 from ..errors import InputError, InputTypeError, ModelError
-from ..links import LINK_FIELDS
 from ..model.case import Case
 from ..model.events import LOAD_FIELDS, Event, Scenario, operating_point, validate_event, windows
 from ..model.network import Network

@@ -5,15 +5,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..components.converter import MODELS as CONVERTER_MODELS
+from ..components.converter import PARAMS as CONVERTER_PARAMS
+from ..components.converter import Converter
+from ..components.converter import problems as converter_problems
+from ..components.links import LINK_FIELDS, LinkModel
+from ..components.links import problems as link_problems
+from ..components.loads import V_P_DEFAULT
 from ..controllers.params import Band, resolve_symbolic
-from ..converter import MODELS as CONVERTER_MODELS
-from ..converter import PARAMS as CONVERTER_PARAMS
-from ..converter import Converter
-from ..converter import problems as converter_problems
 from ..errors import InputError
-from ..links import LINK_FIELDS, LinkModel
-from ..links import problems as link_problems
-from ..loads import V_P_DEFAULT
 from ..model.network import Network
 from .schema import CaseIn, CommIn, PerUnit, RLIn
 

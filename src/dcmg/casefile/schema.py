@@ -7,9 +7,9 @@ from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
+from ..components.converter import MODELS as CONVERTER_MODELS
+from ..components.converter import PARAMS as CONVERTER_PARAMS
 from ..controllers.registry import PARAMS, TYPE_DEFAULT, TYPE_FIELD, VERSION
-from ..converter import MODELS as CONVERTER_MODELS
-from ..converter import PARAMS as CONVERTER_PARAMS
 
 Num = Annotated[float, Field(allow_inf_nan=False)]
 
@@ -173,7 +173,7 @@ class CommIn(Strict):
     links: list[Annotated[list[str], Field(min_length=2, max_length=2)]] | None = None
     weights: list[Weight] | None = None
     adjacency: list[list[Range(0.0, 1e9, "(a link weight)")]] | None = None
-    # the link model (dcmg.links): defaults for every link, overrides per link
+    # the link model (dcmg.components.links): defaults for every link, overrides per link
     period: LinkSeconds = Field(0.0, description="sampling period [s] (0: continuous)")
     jitter: LinkSeconds = Field(0.0, description="largest sampling jitter [s]")
     delay: LinkSeconds = Field(0.0, description="transport delay [s]")
@@ -204,7 +204,7 @@ ControllerIn = controller_model()
 
 
 def _converter_model():
-    """The ``[converter]`` schema, generated from :data:`dcmg.converter.PARAMS`: ``model`` (one
+    """The ``[converter]`` schema, generated from :data:`dcmg.components.converter.PARAMS`: ``model`` (one
     name or one per DG) and each parameter as a number or a per-DG list (bounds checked after)."""
     from pydantic import create_model
 

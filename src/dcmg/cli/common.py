@@ -14,8 +14,8 @@ import sys
 import click
 import numpy as np
 
+from ..components.converter import PARAMS as CONVERTER_PARAMS
 from ..controllers.registry import set_help
-from ..converter import PARAMS as CONVERTER_PARAMS
 from ..errors import (
     EXIT_INPUT,
     EXIT_INTERNAL,

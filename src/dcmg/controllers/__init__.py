@@ -8,6 +8,7 @@ Each controller is one module declaring its parameters, states and equations
 
 from __future__ import annotations
 
+from . import nested_functions
 from .base import Assembly, ControllerType, Part, State
 from .nested import current_set_point, integration_error
 from .params import Band, Param
@@ -16,4 +17,4 @@ from .settings import Controller, make_controller
 
 __all__ = ["CONTROLLERS", "PARAMS", "Assembly", "Band", "Controller", "ControllerType", "Param",
            "Part", "State", "current_set_point", "integration_error", "make_controller",
-           "register_controller", "used_by"]
+           "nested_functions", "register_controller", "used_by"]

@@ -92,7 +92,7 @@ class Assembly:
     lap_i: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     lap_j: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     lap_w: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    #: receiver copies (dcmg.links): the rx block's offset and, per Laplacian entry, the column
+    #: receiver copies (dcmg.components.links): the rx block's offset and, per Laplacian entry, the column
     #: offset of its directed link's copies (-1: read the sender's own state)
     rx_base: np.ndarray | None = None
     #: what a directed link carries (:attr:`dcmg.model.Layout.channels`): the controller

@@ -18,7 +18,7 @@ The linear terms are written here as sparse triplets (:meth:`Nested.assemble`); 
 (omega1, omega2, sigma, rho) too: their parameters packed by :func:`kernel_parameters`, their six
 DG-diagonal Jacobian blocks by :func:`jacobian_pattern`, and the terms themselves by
 :func:`add_terms` and :func:`add_jacobian`, which the compiled kernels of :mod:`dcmg.model.kernels`
-call with the static functions of :mod:`dcmg.control`.
+call with the static functions of :mod:`dcmg.controllers.nested_functions`.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numba.extending import register_jitable
 
-from .. import control as ctl
+from . import nested_functions as ctl
 from .base import Assembly, ControllerType, Part, State
 from .params import Band, Param
 
@@ -117,7 +117,7 @@ def add_terms(f, y, P, S, off, unl):
     ``tau dv/dt`` and ``-sigma`` into ``tau_p dlambda/dt`` (``P``, ``S`` from
     :func:`kernel_parameters`; ``off`` the offsets of ``I_G``, ``v``, ``lambda`` and ``n_dg``).
     When ``unl`` is not empty, the set-points' nonlinear part ``u`` is written into it per DG (an
-    averaged converter's loops take it, :mod:`dcmg.converter`)."""
+    averaged converter's loops take it, :mod:`dcmg.components.converter`)."""
     if S[S_ON] == 0.0:
         return
     want = unl.size > 0

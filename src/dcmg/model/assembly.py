@@ -3,7 +3,7 @@
 States, in this order: ``I_G`` (DG currents), ``I_E`` (line currents), ``V_N`` (bus voltages), then
 three controller-state slots per DG (the blocks ``v``, ``lambda``, ``zeta``, named after the paper's
 controller; each controller names the slots it uses, :mod:`dcmg.controllers`). ``I_P`` is the
-current of the loads' constant-power parts (:mod:`dcmg.loads`)::
+current of the loads' constant-power parts (:mod:`dcmg.components.loads`)::
 
     L_G dI_G/dt = u - beta_G V_N - R_G I_G             u: the DG's controller
     L_E dI_E/dt = -beta_E V_N - R_E I_E
@@ -35,7 +35,7 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from .. import converter, loads
+from ..components import converter, loads
 from ..controllers import CONTROLLERS, Assembly, Controller, nested
 from ..controllers.nested import kernel_parameters
 from ..controllers.registry import SHIPPED
@@ -46,7 +46,7 @@ from .operating import Operating
 
 #: the blocks of the network's states, ahead of the controllers' (:meth:`Layout.of`)
 NETWORK_BLOCKS = ("I_G", "I_E", "V_N")
-#: the blocks of the averaged converters' states (:mod:`dcmg.converter`)
+#: the blocks of the averaged converters' states (:mod:`dcmg.components.converter`)
 CONVERTER_BLOCKS = converter.STATES
 #: what a directed link carries besides the sender's controller states: its current and its
 #: bus voltage (:attr:`Layout.channels`)
@@ -152,7 +152,7 @@ class Layout:
             cv = net.converter.idx
             out += [f"{b}[{net.dgs[i]}]" for b in CONVERTER_BLOCKS for i in cv]
         if self.n_rx:                   # receiver copies: rx.<channel>[sender>receiver]
-            from ..links import directed
+            from ..components.links import directed
 
             snd, rcv = directed(net.links)
             out += [f"rx.{ch}[{net.dgs[a]}>{net.dgs[b]}]" for a, b in zip(snd, rcv, strict=True)
@@ -283,7 +283,7 @@ class Model:
                     np.add.at(u0, r, v)
                 self.invariants += ct.invariants(asm)
         # u drives the RL filter of a zero-order DG directly; an averaged converter's inner loops
-        # track it instead (and its capacitor voltage drives the filter, dcmg.converter.terms)
+        # track it instead (and its capacitor voltage drives the filter, dcmg.components.converter.terms)
         uI = self._iLG.copy()
         uI[net.converter.idx] = 0.0
         self._uI = uI
@@ -331,8 +331,8 @@ class Model:
 
     def _rx_base(self, li: np.ndarray, lj: np.ndarray) -> np.ndarray:
         """Per Laplacian entry (receiver ``li``, sender ``lj``): the column of its directed link's
-        first copy when the link is sampled or delayed now, else -1 (dcmg.links)."""
-        from ..links import directed_index
+        first copy when the link is sampled or delayed now, else -1 (dcmg.components.links)."""
+        from ..components.links import directed_index
 
         net, op = self.net, self.op
         d = directed_index(net.links, net.n_dg, lj, li)
@@ -343,7 +343,7 @@ class Model:
     # --- averaged converters ---------------------------------------------------------------
     def converter_steady(self, y: np.ndarray) -> np.ndarray:
         """``y`` with the averaged converters' states at their steady state for its DG currents
-        and set-points (:meth:`dcmg.converter.Converter.steady`; disconnected DGs' untouched)."""
+        and set-points (:meth:`dcmg.components.converter.Converter.steady`; disconnected DGs' untouched)."""
         y = np.array(y, float, copy=True)
         lay, conv = self.layout, self.net.converter
         cv = conv.idx

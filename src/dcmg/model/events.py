@@ -6,7 +6,7 @@ Actions:
   states stay at zero.
 - ``scale`` / ``set``: multiply / set a load's ``G``, ``I_cte`` or ``P`` (a scale multiplies the present
   value); ``set`` also changes a communication link's ``period``, ``jitter``, ``delay`` or ``loss``
-  (:mod:`dcmg.links`: a link degrading).
+  (:mod:`dcmg.components.links`: a link degrading).
 - ``disconnect`` / ``connect``: open / close a DG, load, bus, line or communication link. A
   disconnected DG's current is forced to zero and held, its links leave the communication graph and
   its controller states are held until it reconnects, when they resume. A disconnected load has
@@ -20,9 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..components.links import LINK_ATTR, LINK_FIELDS
+from ..components.links import problems as link_problems
 from ..errors import ModelError
-from ..links import LINK_ATTR, LINK_FIELDS
-from ..links import problems as link_problems
 from .network import Network, check_topology
 from .operating import Operating
 

@@ -40,7 +40,7 @@ def integrate_window(model, y0: np.ndarray, t0: float, t1: float, t_out: np.ndar
                      opts: Options, packets: tuple | None = None,
                      history: History | None = None) -> WindowResult:
     """Integrate ``model`` from ``(t0, y0)`` to ``t1``; states at the sorted times ``t_out``.
-    ``packets``: ``(ev_t, ev_op, buf)`` of the window (:mod:`dcmg.links`; ``buf`` is updated in
+    ``packets``: ``(ev_t, ev_op, buf)`` of the window (:mod:`dcmg.components.links`; ``buf`` is updated in
     place), default none; ``history``: the past of the states links carry, for a run with
     continuous delayed links (it grows with the run)."""
     system = system_of(model, opts.atol, delayed=history is not None)
@@ -129,8 +129,8 @@ def inter_dg_couplings(model) -> np.ndarray:
 
 def delayed_copies(model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The receivers' copies that a continuous delayed link feeds in this window: copy index,
-    source state and delay (:mod:`dcmg.links`)."""
-    from ..links import sources
+    source state and delay (:mod:`dcmg.components.links`)."""
+    from ..components.links import sources
 
     lay, net, op = model.layout, model.net, model.op
     if not (model.links and lay.n_rx):

@@ -6,13 +6,13 @@ The kernels compose the components' terms; each component writes its own (one mo
   ``A``'s entries in CSR order ``(Arow, Aind, Adat)`` and ``c`` (one flat loop over the entries:
   no inner loops of varying length, whose mispredicted branches cost more than the arithmetic;
   the sums are the same); its Jacobian is the constant ``J0`` on the fixed pattern;
-- the loads' constant-power parts: ``Qi``, ``Qf`` (:func:`dcmg.loads.terms`,
-  :func:`dcmg.loads.add_current`, :func:`dcmg.loads.add_conductance`);
+- the loads' constant-power parts: ``Qi``, ``Qf`` (:func:`dcmg.components.loads.terms`,
+  :func:`dcmg.components.loads.add_current`, :func:`dcmg.components.loads.add_conductance`);
 - the nested family of controllers: ``P``, ``S``, ``off`` and the Jacobian positions ``nlpos``
   (:func:`dcmg.controllers.nested.kernel_parameters`, :func:`~dcmg.controllers.nested.add_terms`,
   :func:`~dcmg.controllers.nested.add_jacobian`);
-- the averaged converters: ``Ci, Cf, Dptr, Di, Dc`` (:class:`dcmg.converter.Terms`,
-  :func:`dcmg.converter.add_terms`, :func:`dcmg.converter.add_jacobian`), which take the
+- the averaged converters: ``Ci, Cf, Dptr, Di, Dc`` (:class:`dcmg.components.converter.Terms`,
+  :func:`dcmg.components.converter.add_terms`, :func:`dcmg.components.converter.add_jacobian`), which take the
   nested set-points' nonlinear part.
 
 The components' functions are compiled into these kernels (``register_jitable``, inlined); numba
@@ -24,7 +24,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .. import converter, loads
+from ..components import converter, loads
 from ..controllers import nested
 
 _jit = nb.njit(cache=True, nogil=True)

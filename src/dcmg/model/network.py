@@ -18,8 +18,8 @@ import scipy.sparse as sp
 from ..errors import ModelError
 
 if TYPE_CHECKING:
-    from ..converter import Converter
-    from ..links import LinkModel
+    from ..components.converter import Converter
+    from ..components.links import LinkModel
 
 
 @dataclass(frozen=True)
@@ -38,12 +38,12 @@ class Network:
         DG names; ``dg_bus`` bus index, ``R_dg`` [ohm], ``L_dg`` [H] (filter), ``I_rated`` [A].
     loads : tuple of str
         Load names; ``load_bus`` bus index, ``G_load`` [S], ``I_load`` [A] (constant current),
-        ``P_load`` [W] (constant power, :mod:`dcmg.loads`) and ``V_P_load`` [V] (its threshold; by
+        ``P_load`` [W] (constant power, :mod:`dcmg.components.loads`) and ``V_P_load`` [V] (its threshold; by
         default ``0.7 V_n``).
     converter : Converter, optional
-        The DGs' converter models (:mod:`dcmg.converter`; default: every DG zero-order).
+        The DGs' converter models (:mod:`dcmg.components.converter`; default: every DG zero-order).
     link_model : LinkModel, optional
-        The communication links' sampling, delay and loss (:mod:`dcmg.links`; default: ideal).
+        The communication links' sampling, delay and loss (:mod:`dcmg.components.links`; default: ideal).
     links : ndarray of shape (m, 2)
         Communication links as pairs of DG indices; ``link_weight`` the adjacency weights a_ij.
     """
@@ -74,9 +74,9 @@ class Network:
     link_model: LinkModel | None = None
 
     def __post_init__(self):
-        from ..converter import Converter
-        from ..links import LinkModel
-        from ..loads import V_P_DEFAULT
+        from ..components.converter import Converter
+        from ..components.links import LinkModel
+        from ..components.loads import V_P_DEFAULT
 
         if self.link_model is None:
             object.__setattr__(self, "link_model", LinkModel.ideal(len(self.links)))
@@ -105,7 +105,7 @@ class Network:
         converter's inner loops make its output equal its set-point there)."""
         from dataclasses import replace
 
-        from ..converter import Converter
+        from ..components.converter import Converter
 
         return replace(self, converter=Converter.zero_order(self.n_dg))
 

@@ -30,7 +30,7 @@ class Operating:
     I_load: np.ndarray
     control_on: bool
     P_load: np.ndarray | None = None
-    #: the links' present parameters (dcmg.links; events may change them)
+    #: the links' present parameters (dcmg.components.links; events may change them)
     link_period: np.ndarray | None = None
     link_jitter: np.ndarray | None = None
     link_delay: np.ndarray | None = None

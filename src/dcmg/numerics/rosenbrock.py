@@ -153,7 +153,7 @@ def _step_factor(err, expo):
 
 @nb.njit(cache=True, nogil=True)
 def apply_packets(y, buf, ev_t, ev_op, ke, t):
-    """Apply the packet events (:class:`dcmg.links.Schedule`) due at time ``t`` from index ``ke``
+    """Apply the packet events (:class:`dcmg.components.links.Schedule`) due at time ``t`` from index ``ke``
     on; returns the index of the next one. Rows of ``ev_op``: kind, a, b, c, d. Kinds: 0 copy
     ``y[b] = y[a]`` (stamp ``buf[c]``), 1 capture ``buf[b] = y[a]`` (its time into ``buf[c]``),
     2 delivery ``y[b] = buf[a]`` unless its capture time ``buf[d]`` is older than the copy's

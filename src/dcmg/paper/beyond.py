@@ -12,7 +12,7 @@ The paper's results rest on linear loads and zero-order converters. On ``paper4`
   fast subsystem's slowest time constant against the voltage-loop bandwidth (Assumption 2's
   epsilon), the bandwidth below which the inner loops set it, the scenario with either model, and
   the constant-power stability limit with the converters;
-- the communication links as they really are (:mod:`dcmg.links`): the delay margin of every
+- the communication links as they really are (:mod:`dcmg.components.links`): the delay margin of every
   link delayed alike (:func:`dcmg.delay_margin`, also on ieee33), and the scenario with every link
   sampled at 10 Hz and losing a growing share of its packets.
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import control as ctl
 from .. import simulate
 from ..controllers import current_set_point
+from ..controllers import nested_functions as ctl
 from .claims import (
     NEGLIGIBLE,
     REPRODUCED,

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse.linalg as spla
 
-from .. import control as ctl
+from ..components.loads import drawn_power
+from ..controllers import nested_functions as ctl
 from ..errors import SolverError
-from ..loads import drawn_power
 from ..model import Model
 from .network import continue_power, power_homotopy, scaled_power, solve_network
 from .newton import solve_equilibrium
@@ -22,7 +22,7 @@ def constant_power_loads(model: Model, y: np.ndarray) -> dict:
     """The connected loads of ``model`` with a constant-power part, at the state ``y``.
 
     Returns ``index`` (load indices), ``V`` (their bus voltages [V]), ``V_P`` (thresholds [V]),
-    ``P`` (demand [W]), ``drawn`` (the power each draws [W], :func:`dcmg.loads.drawn_power`) and
+    ``P`` (demand [W]), ``drawn`` (the power each draws [W], :func:`dcmg.components.loads.drawn_power`) and
     ``served``: whether each is in its constant-power regime, ``V >= V_P`` (below the threshold
     the load draws a conductance ``P / V_P^2`` instead of its demand).
     """

@@ -11,7 +11,7 @@ well-conditioned substitute for v of :mod:`dcmg.steady`::
     e(p) - sigma(lambda) + Lambda I_G = 0                      (v-equation, p.u.)
     Lambda (I_G - A_u u - b) = 0,  u = V* + D1 w(p) - D2 tanh(k_p (Lambda I_G - lambda))
 
-With constant-power loads (:mod:`dcmg.loads`) the network part is nonlinear and the energized
+With constant-power loads (:mod:`dcmg.components.loads`) the network part is nonlinear and the energized
 bus voltages ``V`` join the unknowns, with ``R_G I_G = u - beta_G V`` in place of the affine map and
 KCL at every bus, ``Y_net V + I_cte + I_P(V) = beta_G^T I_G`` (``Y_net`` without the DG filters).
 It is solved by damped Newton with the analytic Jacobian, vectorized over many lambda points at
@@ -19,7 +19,7 @@ once; points that fail are retried by continuation along the straight path from 
 lambda. ``dh/dlambda`` follows from the implicit function theorem with one (batched) linear solve.
 A point whose scaled residual stays above the tolerance is reported as not converged.
 
-Averaged converters (:mod:`dcmg.converter`) do not change h: at a steady state their inner loops'
+Averaged converters (:mod:`dcmg.components.converter`) do not change h: at a steady state their inner loops'
 integral action makes the output equal the set-point, so the reduced equations are those of the
 zero-order model; their states are filled in from it (:meth:`FastSubsystem.full_state`). A point
 where a converter would need a duty cycle beyond its limits has no such steady state and is
@@ -34,8 +34,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .. import control as ctl
-from ..loads import W_P, cpl_current, d_cpl_current
+from ..components.loads import W_P, cpl_current, d_cpl_current
+from ..controllers import nested_functions as ctl
 from ..model import Model
 from .network import network_steady_state
 from .variables import SubsetController, p_map, p_map_derivative, v_of_p

@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from .. import control as ctl
 from ..controllers import CONTROLLERS
+from ..controllers import nested_functions as ctl
 from ..model import Model
 
 

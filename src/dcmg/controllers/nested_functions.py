@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numba.extending import register_jitable
 
-from . import numba_cache  # noqa: F401  (sets numba's cache directory before anything is compiled)
+from .. import numba_cache  # noqa: F401  (sets numba's cache directory before anything is compiled)
 
 __all__ = [
     "d_gamma", "d_omega1", "d_omega2_dI", "d_rho", "d_sigma", "gamma", "omega1", "omega1_unit",

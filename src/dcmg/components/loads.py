@@ -16,7 +16,7 @@ Its incremental conductance ``dI_P/dV`` is ``-P / V^2`` in the normal range: the
 resistance that destabilizes DC grids.
 
 The functions take numbers or arrays and compile inside the kernels (``register_jitable``), like
-:mod:`dcmg.control`.
+:mod:`dcmg.controllers.nested_functions`.
 
 In the closed-loop model (:mod:`dcmg.model`) the linear parts ``G V + I_cte`` are entries of the
 network's constant matrix; this module declares the nonlinear part: :func:`terms` packs the loads
@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 from numba.extending import register_jitable
 
-from . import numba_cache  # noqa: F401  (numba's cache directory is set before anything is compiled)
+from .. import numba_cache  # noqa: F401  (numba's cache directory is set before anything is compiled)
 
 #: default threshold of the constant-power part, as a fraction of the nominal voltage
 V_P_DEFAULT = 0.7

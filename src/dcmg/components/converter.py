@@ -45,7 +45,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numba.extending import register_jitable
 
-from . import numba_cache  # noqa: F401  (numba's cache directory is set before anything is compiled)
+from .. import numba_cache  # noqa: F401  (numba's cache directory is set before anything is compiled)
 
 #: the converter models, the first being the default
 MODELS = ("zero-order", "averaged")
