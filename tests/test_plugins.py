@@ -296,3 +296,33 @@ def test_a_case_loaded_before_the_plugin_runs_it_with_the_plugins_defaults():
     cmp = dcmg.compare(case, ["droop_restore"], t_end=30.0)
     want = registry.PARAMS["k_r"].default
     assert cmp.runs["droop_restore"].case.controller.k_r.tolist() == [want] * 4
+
+
+def test_a_plugin_state_declared_equilibrium_start_starts_at_its_equilibrium():
+    """scenario.lambda0 = equilibrium starts, at activation, every state its controller declares
+    with equilibrium_start (not only the nested family's): the example's restoration integral
+    jumps to its value at the normal-operation equilibrium (that of dcmg.equilibrium); declared
+    without it, it starts from zero."""
+    import dataclasses
+
+    plugins.load_plugin(EXAMPLE)
+    base = registry.CONTROLLERS["droop_restore"]
+
+    class Warm(type(base)):
+        name = "droop_restore_warm"
+        states = tuple(dataclasses.replace(s, equilibrium_start=True) for s in base.states)
+
+    dcmg.register_controller(Warm())
+    t_eval = np.array([9.0, 10.0, 12.0])
+    for name, warm in (("droop_restore_warm", True), ("droop_restore", False)):
+        case = dcmg.load_case("paper4", overrides={"scenario.lambda0": "equilibrium",
+                                                   "controller.type": name})
+        tr = dcmg.simulate(case, t_end=12.0, t_eval=t_eval)
+        xi = tr.y[:, tr.layout.slice("xi")]
+        assert np.all(xi[0] == 0.0)                         # held at zero before activation
+        eq = dcmg.equilibrium(case).block("xi")
+        assert np.abs(eq).max() > 1e-3                      # a start that differs from zero
+        if warm:
+            np.testing.assert_allclose(xi[1], eq, atol=1e-12)
+        else:
+            assert np.all(xi[1] == 0.0)

@@ -16,6 +16,7 @@ import numpy as np
 
 from .arguments import AnyOf, Callback, Choice, Integer, Real, Reals, Table, checked
 from .components.links import PACKETS_MAX, init_copies, packet_count, refresh_copies, schedule, sources
+from .controllers import CONTROLLERS
 from .errors import InputError, SolverError
 from .model import Model
 from .model.case import Case, case_rule
@@ -53,12 +54,21 @@ def default_times(scenario: Scenario, n: int = 8001, per_event: int = 60) -> np.
     return t[t <= t_end]
 
 
-def _consensus_start(case: Case) -> tuple[np.ndarray, np.ndarray]:
-    """lambda and zeta at the normal-operation equilibrium (``scenario.lambda0 = "equilibrium"``;
-    applied to the DGs of the nested family, whose consensus states they are)."""
+def _consensus_start(case: Case) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """``scenario.lambda0 = "equilibrium"``: per controller state declared with
+    ``equilibrium_start`` (the nested family's lambda and zeta), the DGs whose controller has it
+    and its values at the normal-operation equilibrium."""
     m = Model(case.network, case.controller, normal_operation(case))
     y = equilibrium_of(m)["y"]
-    return m.layout.state(y, "lambda").copy(), m.layout.state(y, "zeta").copy()
+    types = case.controller.types
+    out = {}
+    for ct in {CONTROLLERS[t].name: CONTROLLERS[t] for t in types}.values():
+        for s in ct.states:
+            if s.equilibrium_start and s.name not in out:
+                dgs = np.array([any(x.name == s.name and x.equilibrium_start
+                                    for x in CONTROLLERS[t].states) for t in types])
+                out[s.name] = (dgs, m.layout.state(y, s.name).copy())
+    return out
 
 
 #: the most values a trajectory may hold (output times x states: 800 MB of float64)
@@ -225,10 +235,9 @@ class _Run:
         m = Model(net, ctrl, w.op, links=True)
         lay = m.layout
         y = y.copy()
-        if first_on and ctrl.nested_family.any():
-            fam = ctrl.nested_family            # scenario.lambda0 = "equilibrium"
-            y[lay.lam] = np.where(fam, start[0], y[lay.lam])
-            y[lay.zeta] = np.where(fam, start[1], y[lay.zeta])
+        if first_on:                            # scenario.lambda0 = "equilibrium"
+            for name, (dgs, value) in start.items():
+                y[lay.slice(name)] = np.where(dgs, value, y[lay.slice(name)])
         y[lay.I_G][~w.op.dg_on] = 0.0     # breaker open: current forced to zero and held
         if lay.n_cv:                      # and its converter off (inductor current zero)
             y[lay.slice("i_L")][~w.op.dg_on[net.converter.idx]] = 0.0

@@ -62,6 +62,10 @@ class State:
     box : str
         The probe's box group that sets how far from the equilibrium it is drawn
         (:data:`dcmg.analysis.probe.DEFAULT_BOX`: ``v``, ``lambda`` or ``zeta``).
+    equilibrium_start : bool
+        With ``scenario.lambda0 = "equilibrium"`` the state starts, when the controller starts,
+        at its value at the normal-operation equilibrium (a controller that has been running);
+        else from zero. The nested family's ``lambda`` and ``zeta``.
     """
 
     name: str
@@ -70,6 +74,7 @@ class State:
     group: str = "ctrl"
     scale: float | str = 1.0
     box: str = "lambda"
+    equilibrium_start: bool = False
 
     def scale_for(self, band: Band) -> float:
         """:attr:`scale` in the state's unit for ``band``."""

@@ -60,8 +60,8 @@ B_LAMBDA = Param("B_lambda", r"B_\lambda", "", 0.0, 0.0, 1e9, True,
 STATES = (State("v", "V", "the integrator of the inner voltage loop (omega1's argument)",
                 scale="D", box="v"),
           State("lambda", "p.u.", "the primal consensus state (the current set-point's argument)",
-                box="lambda"),
-          State("zeta", "p.u.", "the dual consensus state", box="zeta"))
+                box="lambda", equilibrium_start=True),
+          State("zeta", "p.u.", "the dual consensus state", box="zeta", equilibrium_start=True))
 
 
 #: the nested family's per-DG kernel parameters (rows of ``P``, :mod:`dcmg.model.kernels`), by name

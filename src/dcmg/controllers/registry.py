@@ -85,6 +85,9 @@ def _problem(ct: ControllerType, replace: bool) -> str | None:
             return f"states: {s.name!r}: group {s.group!r} is not one of {STATE_GROUPS}"
         if s.box not in STATE_BOXES:
             return f"states: {s.name!r}: box {s.box!r} is not one of {STATE_BOXES}"
+        if not isinstance(s.equilibrium_start, bool):
+            return (f"states: {s.name!r}: equilibrium_start {s.equilibrium_start!r} is not "
+                    "True or False")
         if isinstance(s.scale, str) and s.scale not in SYMBOLS or not isinstance(
                 s.scale, str | int | float) or (not isinstance(s.scale, str) and not s.scale > 0):
             return f"states: {s.name!r}: scale {s.scale!r} is neither > 0 nor one of {SYMBOLS}"
