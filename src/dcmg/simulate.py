@@ -15,6 +15,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .arguments import AnyOf, Callback, Choice, Integer, Real, Reals, Table, checked
+from .components import converter
 from .components.links import PACKETS_MAX, init_copies, packet_count, refresh_copies, schedule, sources
 from .controllers import CONTROLLERS
 from .errors import InputError, SolverError
@@ -240,7 +241,8 @@ class _Run:
                 y[lay.slice(name)] = np.where(dgs, value, y[lay.slice(name)])
         y[lay.I_G][~w.op.dg_on] = 0.0     # breaker open: current forced to zero and held
         if lay.n_cv:                      # and its converter off (inductor current zero)
-            y[lay.slice("i_L")][~w.op.dg_on[net.converter.idx]] = 0.0
+            for b in converter.ZERO_WHEN_OUT:
+                y[lay.slice(b)][~w.op.dg_on[net.converter.idx]] = 0.0
         y[lay.I_E][~w.op.line_on] = 0.0
         last = k == len(self.wins) - 1
         t_out = self.t_out

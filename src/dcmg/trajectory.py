@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from . import metrics
+from .components import converter
 from .controllers import integration_error
 from .errors import InputError
 from .io import save, save_figures, to_json, write_frame, write_text
@@ -31,7 +32,7 @@ OUTPUT_GROUPS = {
     "lines": ("I_E",),
     "buses": ("V_N",),
     "controllers": (),
-    "converters": ("i_L", "v_C", "x_v", "x_c"),
+    "converters": converter.STATES,
     "links": ("rx",),
 }
 
@@ -158,7 +159,7 @@ class Trajectory:
         out = np.array(self.u, copy=True)
         cv = self.case.network.converter.idx
         if cv.size:
-            out[:, cv] = self.block("v_C")
+            out[:, cv] = converter.output_voltage({b: self.block(b) for b in converter.STATES})
         return out
 
     def _converter_summary(self) -> dict | None:

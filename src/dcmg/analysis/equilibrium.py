@@ -14,6 +14,7 @@ from pydantic import Field
 
 from .. import metrics
 from ..arguments import Flag, Instance, Real, checked
+from ..components import converter
 from ..controllers import CONTROLLERS
 from ..errors import InputError, ModelError
 from ..io import save, to_json, write_frame, write_text
@@ -262,8 +263,9 @@ class Equilibrium:
         if not cv.size:
             return None
         d = Model(net, self.case.controller, self.op).duty(self.y)
-        return {"dgs": [net.dgs[i] for i in cv], "v_C": self.y[self.layout.slice("v_C")].tolist(),
-                "duty": d.tolist()}
+        v_out = converter.output_voltage({b: self.y[self.layout.slice(b)]
+                                          for b in converter.STATES})
+        return {"dgs": [net.dgs[i] for i in cv], "v_C": v_out.tolist(), "duty": d.tolist()}
 
     def to_frame(self):
         """Per-DG table: connection, current (A and p.u.), u, v, lambda, zeta, saturation (and,

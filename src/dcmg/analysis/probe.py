@@ -20,6 +20,7 @@ import numpy as np
 from pydantic import Field
 
 from ..arguments import Flag, Integer, Real, Table, Unchecked, checked, default_of
+from ..components import converter
 from ..controllers import CONTROLLERS
 from ..errors import InputError, SolverError
 from ..io import save, save_figures, to_json, write_frame, write_text
@@ -38,7 +39,8 @@ BOX_HALF_WIDTH = Real(0.0, 1e3)
 DEFAULT_BOX = {"I": 1.0, "V": 0.5, "v": 1.0, "lambda": 2.0, "zeta": 2.0, "x": 0.0}
 #: which blocks of the state vector each box group covers (and every controller state joins the
 #: group its declaration names, :attr:`dcmg.controllers.State.box`)
-GROUPS = {"I": ("I_G", "I_E", "i_L"), "V": ("V_N", "v_C"), "x": ("x_v", "x_c")}
+GROUPS = {g: base + tuple(b for b, h in converter.BOX_GROUPS.items() if h == g)
+          for g, base in (("I", ("I_G", "I_E")), ("V", ("V_N",)), ("x", ()))}
 
 
 def _controller_states(case: Case) -> dict:
@@ -60,8 +62,9 @@ def state_scales(case: Case) -> np.ndarray:
     for name, st in _controller_states(case).items():
         s[lay.slice(name)] = st.scale_for(ctrl.band)
     if lay.n_cv:
-        s[lay.slice("i_L")] = net.I_rated[net.converter.idx]
-        s[lay.slice("v_C")] = ctrl.V_n
+        for b, v in converter.scales(net.converter, net.I_rated[net.converter.idx],
+                                     ctrl.V_n).items():
+            s[lay.slice(b)] = v
     return s
 
 

@@ -53,6 +53,12 @@ MODELS = ("zero-order", "averaged")
 W_D = 0.002
 #: states of an averaged converter, in the order of the state vector's converter blocks
 STATES = ("i_L", "v_C", "x_v", "x_c")
+#: each state's absolute-tolerance group, by unit (``atol={"A": ..., "V": ...}``)
+TOLERANCE_GROUPS = {"i_L": "A", "v_C": "V", "x_v": "A", "x_c": "V"}
+#: each state's group in the global-stability probe's box (:data:`dcmg.analysis.DEFAULT_BOX`)
+BOX_GROUPS = {"i_L": "I", "v_C": "V", "x_v": "x", "x_c": "x"}
+#: the states forced to zero, and held, while the DG's breaker is open (its inductor current)
+ZERO_WHEN_OUT = ("i_L",)
 
 
 @dataclass(frozen=True)
@@ -336,15 +342,43 @@ def add_jacobian(data, y, unl, dNu, Ci, Cf, Dptr, Di, Dc):
             data[Di[4, k]] += Cf[2, q] * dN + Cf[5, q] * dc * dm
 
 
-def duty_cycle(conv: Converter, v_C, x_v, i_L, x_c, I_G, u) -> np.ndarray:
+def duty_cycle(conv: Converter, states: dict, I_G, u) -> np.ndarray:
     """Duty cycles of the averaged converters (arrays over ``conv.idx``, any leading axes) at
-    their states, output currents ``I_G`` and set-points ``u``."""
+    their ``states`` (:data:`STATES` -> values), output currents ``I_G`` and set-points ``u``."""
     cv = conv.idx
+    v_C, x_v, i_L, x_c = (states[b] for b in ("v_C", "x_v", "i_L", "x_c"))
     g = {k: v[cv] for k, v in conv.gains().items()}
     e_i = g["K_pv"] * (u - v_C) + x_v + conv.k_ff[cv] * I_G - i_L
     m = g["K_pc"] * e_i + x_c + v_C
     lo, hi, w = (a[cv] for a in conv.clip_bounds())
     return clip_vec(m, lo, hi, w) / conv.V_dc[cv]
+
+
+def output_voltage(states: dict):
+    """The averaged converters' output voltage [V] (the filter capacitor's) at their ``states``
+    (:data:`STATES` -> values)."""
+    return states["v_C"]
+
+
+def scales(conv: Converter, I_rated: np.ndarray, V_n: float) -> dict[str, np.ndarray]:
+    """The natural scale of each state of the averaged converters [SI units]: the inductor
+    current its DG's rating ``I_rated`` (over ``conv.idx``), the capacitor voltage ``V_n``, the
+    loop integrators 1 (the global-stability probe draws and measures on these)."""
+    n = conv.idx.size
+    return {"i_L": np.asarray(I_rated, float), "v_C": np.full(n, float(V_n)),
+            "x_v": np.ones(n), "x_c": np.ones(n)}
+
+
+def solve_scales(conv: Converter, I_rated: np.ndarray,
+                 V_n: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per state, the ``(row, column)`` scales of the steady-state solve (p.u. of volts and
+    amperes; ``I_rated`` over ``conv.idx``): rows turn a derivative into a p.u. residual, columns
+    are the p.u. bases."""
+    cv = conv.idx
+    g = {k: v[cv] for k, v in conv.gains().items()}
+    Ir = np.asarray(I_rated, float)
+    return {"i_L": (conv.L_f[cv] / V_n, Ir), "v_C": (conv.C_f[cv] / Ir, V_n),
+            "x_v": (1.0 / (g["K_iv"] * V_n), Ir), "x_c": (1.0 / (g["K_ic"] * Ir), V_n)}
 
 
 def problems(conv: Converter, dgs: tuple[str, ...] | list[str], V_n: float) -> str:

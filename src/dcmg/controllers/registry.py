@@ -17,6 +17,7 @@ import keyword
 import re
 
 from ..arguments import Flag, Instance, checked
+from ..components import converter
 from ..errors import InputError
 from .base import STATE_BOXES, STATE_GROUPS, ControllerType
 from .droop import Droop
@@ -43,7 +44,7 @@ VERSION = [0]
 TYPE_FIELD = "type"
 TYPE_DEFAULT = "nested"
 #: the blocks of the state vector outside the controllers (a controller state may not take them)
-RESERVED_STATES = ("I_G", "I_E", "V_N", "V_bus", "i_L", "v_C", "x_v", "x_c", "rx", "u")
+RESERVED_STATES = ("I_G", "I_E", "V_N", "V_bus", *converter.STATES, "rx", "u")
 #: how many states one controller may have (a bound on the work, not of the layout)
 MAX_STATES = 64
 _NAME = re.compile(r"^[a-z][a-z0-9_]{0,39}$")

@@ -363,7 +363,9 @@ class Model:
         cv = self.net.converter.idx
         if cv.size:
             out = np.array(out, copy=True)
-            out[..., cv] = np.asarray(y, float)[..., self.layout.slice("v_C")]
+            y = np.asarray(y, float)
+            out[..., cv] = converter.output_voltage(
+                {b: y[..., self.layout.slice(b)] for b in CONVERTER_BLOCKS})
         return out
 
     def duty(self, y: np.ndarray) -> np.ndarray:
@@ -376,8 +378,7 @@ class Model:
             return np.zeros(y.shape[:-1] + (0,))
         lay = self.layout
         blocks = {b: y[..., lay.slice(b)] for b in CONVERTER_BLOCKS}
-        return converter.duty_cycle(conv, blocks["v_C"], blocks["x_v"], blocks["i_L"],
-                                    blocks["x_c"], y[..., lay.I_G][..., cv], self.u(y)[..., cv])
+        return converter.duty_cycle(conv, blocks, y[..., lay.I_G][..., cv], self.u(y)[..., cv])
 
     # --- held states ---------------------------------------------------------------------------
     @cached_property

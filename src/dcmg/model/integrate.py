@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..components import converter
 from ..numerics import plan as numerics_plan
 from ..numerics import window
 from ..numerics.history import History
@@ -61,7 +62,8 @@ def warmup(model, opts: Options) -> float:
 #: block name (``"lambda"``, ``"V_N"``) overrides its group; a controller's states join the group
 #: they declare (:class:`dcmg.controllers.State`, ``"ctrl"`` for the shipped ones); receiver
 #: copies follow their channel
-ATOL_GROUPS = {"A": ("I_G", "I_E", "i_L", "x_v"), "V": ("V_N", "v_C", "x_c"), "ctrl": ()}
+ATOL_GROUPS = {g: base + tuple(b for b, h in converter.TOLERANCE_GROUPS.items() if h == g)
+               for g, base in (("A", ("I_G", "I_E")), ("V", ("V_N",)), ("ctrl", ()))}
 
 
 def _state_groups() -> dict[str, str]:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from ..components import converter
 from ..controllers import CONTROLLERS
 from ..controllers import nested_functions as ctl
 from ..model import Model
@@ -99,12 +100,8 @@ class ScaledSystem:
         col[lay.V_N] = net.V_n
         if lay.n_cv:                     # averaged converters: p.u. of volts and amperes
             conv = net.converter
-            cv = conv.idx
-            g = {k: v[cv] for k, v in conv.gains().items()}
-            Ir = net.I_rated[cv]
-            for b, r, k in (("i_L", conv.L_f[cv] / net.V_n, Ir), ("v_C", conv.C_f[cv] / Ir, net.V_n),
-                            ("x_v", 1.0 / (g["K_iv"] * net.V_n), Ir),
-                            ("x_c", 1.0 / (g["K_ic"] * Ir), net.V_n)):
+            for b, (r, k) in converter.solve_scales(conv, net.I_rated[conv.idx],
+                                                    net.V_n).items():
                 row[lay.slice(b)], col[lay.slice(b)] = r, k
         for name, idx in c.groups.items():
             r, k = CONTROLLERS[name].row_scale(c, idx, net)
