@@ -163,9 +163,26 @@ def test_each_analysis_yields_exactly_its_declared_metrics(kind):
     opts = {"simulate": {"t_end": 20.0}, "equilibrium": {}, "eig": {},
             "certify": {"samples": 20, "points": 11, "search": False},
             "compare": {"controllers": ["nested", "droop"], "t_end": 20.0},
-            "probe": {"samples": 1, "t_end": 5.0, "certificate": False}}[kind]
+            "probe": {"samples": 1, "t_end": 5.0, "certificate": False},
+            "delay-margin": {"points": 8, "N": 12, "simulate": False}}[kind]
     m = run_analysis(kind, case, opts)
     assert list(m) == metric_names(kind, opts)
+
+
+def test_a_delay_margin_point_is_the_functions_margin_and_its_checks():
+    """The delay-margin study point (a kind added by its module's STUDY alone) reports
+    dcmg.delay_margin's margin and frequency; with a fast dual channel (tau_d = 0.2 s) the
+    margin is finite and the nudged simulations on either side agree with the eigenvalues;
+    without it the loop is stable up to d_max and the margin is missing (NaN)."""
+    fast = dcmg.load_case("paper4", scheme="4", overrides={"controller.tau_d": 0.2})
+    opts = {"points": 8, "N": 12, "d_max": 5.0}
+    m = run_analysis("delay-margin", fast, opts)
+    r = dcmg.delay_margin(fast, **opts)
+    assert m["margin_s"] == r.margin_s and m["frequency_hz"] == r.result["frequency_hz"]
+    assert not m["stable_to_d_max"] and m["checks_agree"] is True and m["frequency_hz"] > 0
+    slow = run_analysis("delay-margin", dcmg.load_case("paper4", scheme="4"),
+                        {**opts, "simulate": False})
+    assert slow["stable_to_d_max"] and np.isnan(slow["margin_s"]) and slow["checks_agree"] is None
 
 
 # --- running -------------------------------------------------------------------------------

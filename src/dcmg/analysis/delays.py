@@ -25,8 +25,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from pydantic import Field
 
-from ..arguments import AnyOf, Flag, Integer, Real, Reals, checked
+from ..arguments import AnyOf, Flag, Integer, Real, Reals, checked, default_of
 from ..components.links import sources
 from ..errors import InputError
 from ..io import save, save_figures, to_json, write_frame, write_text
@@ -34,6 +35,7 @@ from ..model import Model
 from ..model.case import Case, case_rule
 from ..numerics.dde import rightmost_roots
 from ..threads import dense_threads
+from .protocol import Options, StudyAnalysis, number
 
 
 def _with_delays(case: Case, delay: float | np.ndarray) -> Case:
@@ -285,6 +287,45 @@ def delay_margin(case: Case, d_max: float = 10.0, tol: float = 1e-3, N: int = 24
     return DelayMargin(case=case, result=out, delays=np.array([d for d, _ in scan]),
                        max_real=np.array([r.max_real for _, r in scan]),
                        converged=np.array([r.converged for _, r in scan]), checks=checks)
+
+
+# --- as a study runs it (dcmg.analysis.protocol) ------------------------------------------------
+
+class DelayMarginOptions(Options):
+    d_max: float = Field(default_of(delay_margin, "d_max"), gt=0)
+    tol: float = Field(default_of(delay_margin, "tol"), gt=0)
+    N: int = default_of(delay_margin, "N")
+    points: int = default_of(delay_margin, "points")
+    simulate: bool = default_of(delay_margin, "simulate")
+
+
+#: the scalar metrics of a delay margin in a study: name -> (type, meaning)
+METRICS: dict[str, tuple[str, str]] = {
+    "margin_s": ("float", "common link delay at which small-signal stability is lost [s] (NaN: "
+                          "stable at every delay up to d_max)"),
+    "stable_to_d_max": ("bool", "stable at every scanned delay up to d_max"),
+    "frequency_hz": ("float", "frequency of the rightmost root just past the margin [Hz]"),
+    "converged": ("bool", "the spectral discretization converged at every scanned delay"),
+    "checks_agree": ("bool", "the nudged simulations at 0.9 and 1.1 times the margin agree with "
+                             "the eigenvalue verdict (missing without simulate or a margin)"),
+    "evaluations": ("int", "delay-eigenvalue evaluations"),
+}
+
+
+def study_point(case: Case, o: DelayMarginOptions) -> dict:
+    """One study point: the margin and its checks as :data:`METRICS`."""
+    r = delay_margin(case, d_max=o.d_max, tol=o.tol, N=o.N, simulate=o.simulate,
+                     points=o.points)
+    res = r.result
+    return {"margin_s": number(res["margin_s"]), "stable_to_d_max": res["margin_s"] is None,
+            "frequency_hz": number(res.get("frequency_hz")),
+            "converged": bool(np.all(r.converged)),
+            "checks_agree": (all(c["agrees"] for c in r.checks) if r.checks else None),
+            "evaluations": int(res["evaluations"])}
+
+
+STUDY = StudyAnalysis("delay-margin", 6, delay_margin, "dcmg.delay_margin", DelayMarginOptions,
+                      METRICS, study_point)
 
 
 @dataclass(eq=False)
