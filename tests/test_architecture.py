@@ -179,6 +179,11 @@ def test_the_paper_package_uses_only_the_public_api():
     bad = []
     for f in sorted((SRC / "paper").glob("*.py")):
         for node in ast.walk(ast.parse(f.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):   # import dcmg.x: x must be a public package
+                bad += [f"paper/{f.name}:{node.lineno}: imports {a.name}, not a public package"
+                        for a in node.names if a.name.startswith("dcmg.")
+                        and a.name.removeprefix("dcmg.") not in PUBLIC]
+                continue
             if not isinstance(node, ast.ImportFrom) or node.level == 1:
                 continue                       # the paper's own modules
             if node.level:

@@ -508,7 +508,7 @@ def study_point(case: Case, o: CertifyOptions) -> dict:
     c = certify(case, lambda_min=o.lambda_min, lambda_max=o.lambda_max, points=o.points,
                 samples=o.samples, search=o.search, seed=o.seed)
     if not c.applicable:
-        raise ValueError(f"certificate not applicable: {c.reason}")
+        raise InputError(f"{case.source}: the certificate does not apply: {c.reason}")
     a4, b = c.assumption4, c.bounds
     return {"passed": c.passed, "assumption1": bool(c.assumption1["passed"]),
             "assumption2": bool(c.assumption2["passed"]), "assumption4": str(a4["verdict"]),

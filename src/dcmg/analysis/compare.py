@@ -176,7 +176,9 @@ def compare(case: Case, controllers: Sequence[str] = DEFAULT, t_end: float | Non
 # --- as a study runs it (dcmg.analysis.protocol) ------------------------------------------------
 
 class CompareOptions(Options):
-    controllers: list[str] = Field(list(DEFAULT), min_length=1)
+    # a study's default stays these three when a controller is shipped: a study file's metric
+    # columns, and the --resume of its store, must not change under it
+    controllers: list[str] = Field(["nested", "droop", "secondary"], min_length=1)
     t_end: float | None = Field(None, gt=0)
     rtol: float = 1e-6
     atol: float = 1e-6

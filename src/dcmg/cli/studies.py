@@ -83,21 +83,33 @@ def metrics_cmd(kind, case, scheme, sets, options, out, as_json):
     from pathlib import Path
 
     from ..casefile import parse_cli_value
-    from ..io import to_json, write_text
-    from ..studies.analyses import check_options, metric_types, run_analysis, validated_options
+    from ..io import check_output_file, to_json, write_text
+    from ..studies.analyses import (
+        check_options,
+        coerce,
+        metric_types,
+        run_analysis,
+        validated_options,
+    )
 
     given = {}
     for text in options:
-        if "=" not in text:
+        name, eq, value = text.partition("=")
+        name = name.strip()
+        if not eq or not name:
             raise InputError(f"--option {text!r}: expected NAME=VALUE (for example t_end=50)")
-        name, value = text.split("=", 1)
-        given[name.strip()] = parse_cli_value(value)
+        if name in given:
+            raise InputError(f"--option {name}: given twice")
+        given[name] = parse_cli_value(value)
     opts = validated_options(kind, given, f"dcmg metrics {kind}: --option")
+    if out is not None:
+        check_output_file(out)              # before the computation, not after it
     c = load(case, scheme, sets)
     check_options(kind, opts, c)
-    values = run_analysis(kind, c, opts.model_dump())
     types = metric_types(kind, opts.model_dump())
-    clean = {k: (None if isinstance(v, float) and math.isnan(v) else v)
+    values = {k: coerce(v, types[k])        # as a study stores them
+              for k, v in run_analysis(kind, c, opts.model_dump()).items()}
+    clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
              for k, v in values.items()}
     doc = {"case": c.name, "scheme": c.variant, "kind": kind, "options": opts.model_dump(),
            "metrics": clean}

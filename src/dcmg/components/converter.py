@@ -217,12 +217,13 @@ class Terms:
 
 
 def terms(conv: Converter, offsets: dict, n: int, dg_on: np.ndarray, inv_L: np.ndarray,
-          nested: np.ndarray, U: list, u0: np.ndarray) -> Terms:
+          nested: np.ndarray, U: list, u0: np.ndarray, set_point_offsets: tuple) -> Terms:
     """The averaged converters' equations in a model of ``n`` states (module docstring): the
     blocks :data:`STATES` at ``offsets``, ``dg_on`` and ``inv_L`` (``1 / L_G``, zero when out)
-    per DG, ``nested`` the DGs whose set-point has the nested family's nonlinear part, and the
-    set-points' linear part ``u = U y + u0`` (triplets ``(dg_rows, cols, vals)``), which the
-    loops track."""
+    per DG, ``nested`` the DGs whose set-point has a nonlinear part (the nested family's), the
+    offsets of the per-DG blocks that part depends on (``set_point_offsets``, in the order of
+    the rows of ``dNu`` in :func:`add_jacobian`), and the set-points' linear part
+    ``u = U y + u0`` (triplets ``(dg_rows, cols, vals)``), which the loops track."""
     cv = conv.idx
     if not cv.size:
         return Terms.none()
@@ -268,8 +269,7 @@ def terms(conv: Converter, offsets: dict, n: int, dg_on: np.ndarray, inv_L: np.n
     cols_c = [np.asarray(t[1]) for t in mc]
     coef_c = [np.broadcast_to(t[2], np.shape(t[0])) for t in mc]
     comp_c = [np.full(np.size(t[0]), -1) for t in mc]
-    ov, ol = offsets.get("v", 0), offsets.get("lambda", 0)
-    for comp, base in ((0, ov), (1, ol), (2, oI)):
+    for comp, base in enumerate(set_point_offsets):
         kk = q[nested]
         rows_c.append(kk)
         cols_c.append(base + cv[kk])

@@ -99,6 +99,18 @@ JACOBIAN_BLOCKS = (("I_G", "v"), ("I_G", "I_G"), ("I_G", "lambda"), ("v", "v"), 
                    ("lambda", "lambda"))
 
 
+#: the blocks the set-point's nonlinear part depends on, in the order of the rows of
+#: :func:`add_jacobian`'s ``dNu`` (an averaged converter's loops take that part)
+SET_POINT_BLOCKS = ("v", "lambda", "I_G")
+
+
+def kernel_offsets(offsets: dict, n_dg: int) -> np.ndarray:
+    """``off`` of :func:`add_terms`: the offsets of ``I_G``, ``v``, ``lambda`` (0 when absent)
+    and ``n_dg``."""
+    return np.array([offsets["I_G"], offsets.get("v", 0), offsets.get("lambda", 0), n_dg],
+                    dtype=np.int64)
+
+
 def jacobian_pattern(fam: np.ndarray, offsets: dict) -> tuple[np.ndarray, np.ndarray]:
     """Rows and columns of the nonlinear terms' Jacobian entries for the nested-family DGs
     ``fam`` (indices), block by block as :data:`JACOBIAN_BLOCKS` (``offsets``: the state

@@ -1,9 +1,11 @@
 """Closed-loop model (docs/model.md, Equations): state layout, right-hand side and analytic sparse Jacobian.
 
-States, in this order: ``I_G`` (DG currents), ``I_E`` (line currents), ``V_N`` (bus voltages), then
-three controller-state slots per DG (the blocks ``v``, ``lambda``, ``zeta``, named after the paper's
-controller; each controller names the slots it uses, :mod:`dcmg.controllers`). ``I_P`` is the
-current of the loads' constant-power parts (:mod:`dcmg.components.loads`)::
+States, in this order (:class:`Layout`): ``I_G`` (DG currents), ``I_E`` (line currents), ``V_N``
+(bus voltages), then one block per named state of the controllers present (one entry per DG;
+the paper's controller declares ``v``, ``lambda``, ``zeta``, :mod:`dcmg.controllers`), the
+averaged converters' blocks (:mod:`dcmg.components.converter`) and the receivers' copies of
+sampled or delayed links (:mod:`dcmg.components.links`). ``I_P`` is the current of the loads'
+constant-power parts (:mod:`dcmg.components.loads`)::
 
     L_G dI_G/dt = u - beta_G V_N - R_G I_G             u: the DG's controller
     L_E dI_E/dt = -beta_E V_N - R_E I_E
@@ -14,17 +16,21 @@ current of the loads' constant-power parts (:mod:`dcmg.components.loads`)::
     tau_d dzeta/dt   = Lap lambda - B_zeta zeta)
 
 The model composes the network with one controller per DG: each controller writes its constant terms
-(its state rows and the linear part of its set-points, :meth:`ControllerType.assemble`) and the
-DGs of the nested family add their DG-local nonlinearities in the compiled kernels. The right-hand
-side is ``A y + c + N(y)``: ``A`` a constant sparse matrix (the whole network and every linear
-controller term), ``N`` the nonlinearities of the nested-family DGs and of the constant-power
-loads. The Jacobian is ``A + dN/dy``, where ``dN/dy`` has six diagonal blocks over those DGs and
-the bus-voltage diagonal of the constant-power loads; it is assembled into a fixed CSC pattern,
-so one Jacobian costs a few vector operations whatever the grid size.
+(its state rows and the linear part of its set-points, :meth:`ControllerType.assemble`), the
+converter and load modules write theirs (:func:`dcmg.components.converter.terms`,
+:func:`dcmg.components.loads.terms`), and the compiled kernels add the components' nonlinear
+terms. The right-hand side is ``A y + c + N(y)``: ``A`` a constant sparse matrix (the whole
+network and every linear term), ``N`` the nonlinearities of the nested-family DGs, of the
+constant-power loads and of the averaged converters' loops (the nested set-point they track,
+their duty-cycle limits). The Jacobian is ``A + dN/dy``, where ``dN/dy`` has six diagonal blocks
+over the nested-family DGs, the bus-voltage diagonal of the constant-power loads and the
+converters' entries; it is assembled into a fixed CSC pattern, so one Jacobian costs a few vector
+operations whatever the grid size.
 
-States of units that are out (a disconnected DG's current and controller, an open line's current, an
-isolated bus's voltage), the controller states before activation and the slots a controller does
-not use are *held*: their derivative and their Jacobian rows are zero.
+States of units that are out (a disconnected DG's current, controller and converter, an open
+line's current, an isolated bus's voltage), the controller states before activation and the
+blocks a DG's controller does not have are *held*: their derivative and their Jacobian rows are
+zero.
 """
 
 from __future__ import annotations
@@ -293,7 +299,8 @@ class Model:
         self._U = U
         self._u0 = u0
         cvt = converter.terms(net.converter, o, lay.n, dg_on, self._iLG,
-                              ctrl.nested_family & bool(op.control_on), U, u0)
+                              ctrl.nested_family & bool(op.control_on), U, u0,
+                              tuple(o.get(b, 0) for b in nested.SET_POINT_BLOCKS))
         T += cvt.A
         for r, v in cvt.c:
             np.add.at(c, r, v)
@@ -450,7 +457,7 @@ class Model:
         P, S = kernel_parameters(self.ctrl, self.active, self.Lam, self._uI,
                                  bool(self.op.control_on))
         o = lay.offsets
-        off = np.array([o["I_G"], o.get("v", 0), o.get("lambda", 0), lay.n_dg], dtype=np.int64)
+        off = nested.kernel_offsets(o, lay.n_dg)
         A = self.A
         cvx = self._cvt.packed
         self._jac_indices = self._jac_indices.astype(np.int64)

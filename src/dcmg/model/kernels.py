@@ -6,7 +6,8 @@ The kernels compose the components' terms; each component writes its own (one mo
   ``A``'s entries in CSR order ``(Arow, Aind, Adat)`` and ``c`` (one flat loop over the entries:
   no inner loops of varying length, whose mispredicted branches cost more than the arithmetic;
   the sums are the same); its Jacobian is the constant ``J0`` on the fixed pattern;
-- the loads' constant-power parts: ``Qi``, ``Qf`` (:func:`dcmg.components.loads.terms`,
+- the loads' constant-power parts: ``Qf`` and the rows in ``Qi[0]`` (:func:`dcmg.components.loads.terms`;
+  ``Qi[1]`` their Jacobian positions, set by the model),
   :func:`dcmg.components.loads.add_current`, :func:`dcmg.components.loads.add_conductance`);
 - the nested family of controllers: ``P``, ``S``, ``off`` and the Jacobian positions ``nlpos``
   (:func:`dcmg.controllers.nested.kernel_parameters`, :func:`~dcmg.controllers.nested.add_terms`,
