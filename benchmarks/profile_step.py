@@ -43,7 +43,7 @@ def profile(N: int, rounds: int) -> None:
     n = y.size
     pl = I.plan(m, I.Options())
     sym = pl.sym
-    jd = K.jac_data(y, *m.jac_args)
+    jd = K.jac_data(y, m.jac_args)
     val, work, rd = np.empty(sym.nnz), np.empty(n), np.empty(n)
     lv, uv = np.empty(sym.lpos.size), np.empty(sym.upos.size)
     d = 2000.0
@@ -54,8 +54,8 @@ def profile(N: int, rounds: int) -> None:
                  sym.last, sym.nol, S.PIVOT_TOL, d, rd, work)
         S.pack(val, rd, sym.lpos, sym.upos, sym.urow, lv, uv)
 
-    kernels = {"rhs": lambda: K.rhs(y, *m.rhs_args),
-               "jac": lambda: K.jac_data(y, *m.jac_args),
+    kernels = {"rhs": lambda: K.rhs(y, m.rhs_args),
+               "jac": lambda: K.jac_data(y, m.jac_args),
                "factor": factor,
                "solve": lambda: S.solve(lv, sym.lrow, sym.lcol, uv, sym.urow, sym.ucol, rd,
                                         sym.perm, y)}

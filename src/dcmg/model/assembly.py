@@ -440,19 +440,19 @@ class Model:
     # --- right-hand side -----------------------------------------------------------------------
     def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
         """Time derivative ``dy/dt`` (``t`` unused: the model is autonomous within a window)."""
-        return K.rhs(np.asarray(y, float), *self.rhs_args)
+        return K.rhs(np.asarray(y, float), self.rhs_args)
 
     # --- Jacobian ------------------------------------------------------------------------------
     def jac(self, t: float, y: np.ndarray) -> sp.csc_matrix:
         """Analytic Jacobian ``d(rhs)/dy`` as a CSC matrix with a fixed sparsity pattern."""
-        data = K.jac_data(np.asarray(y, float), *self.jac_args)
+        data = K.jac_data(np.asarray(y, float), self.jac_args)
         n = self.layout.n
         return sp.csc_matrix((data, self._jac_indices, self._jac_indptr), shape=(n, n))
 
     def _pack(self) -> None:
         """Flat arrays for :mod:`dcmg.model.kernels`: :attr:`rhs_args` ``(Arow, Aind, Adat, c, P, S, off,
         Qi, Qf, Ci, Cf, Dptr, Di, Dc)`` and :attr:`jac_args` ``(J0, nlpos, P, S, off, Qi, Qf, Ci,
-        Cf, Dptr, Di, Dc)``, the kernels' argument lists after the state."""
+        Cf, Dptr, Di, Dc)``, the kernels' argument tuples after the state."""
         lay = self.layout
         P, S = kernel_parameters(self.ctrl, self.active, self.Lam, self._uI,
                                  bool(self.op.control_on))

@@ -32,8 +32,9 @@ _jit = nb.njit(cache=True, nogil=True)
 
 
 @_jit
-def rhs(y, Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc):
+def rhs(y, args):
     """``A y + c + N(y)``."""
+    Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc = args
     f = c.copy()
     for k in range(Adat.size):
         f[Arow[k]] += Adat[k] * y[Aind[k]]
@@ -46,8 +47,9 @@ def rhs(y, Arow, Aind, Adat, c, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc):
 
 
 @_jit
-def jac_data(y, J0, nlpos, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc):
+def jac_data(y, args):
     """Values of the Jacobian on its fixed CSC pattern (``J0`` holds the constant part)."""
+    J0, nlpos, P, S, off, Qi, Qf, Ci, Cf, Dptr, Di, Dc = args
     data = J0.copy()
     loads.add_conductance(data, y, Qi, Qf)
     ncv = Ci.shape[1]

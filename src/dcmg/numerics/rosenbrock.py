@@ -131,7 +131,7 @@ def _initial_step(y, f0, t_span, rtol, atol, h_max, rhs_args):
     d1 = np.sqrt(d1 / n)
     h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
     h0 = min(h0, t_span)
-    f1 = K.rhs(y + h0 * f0, *rhs_args)
+    f1 = K.rhs(y + h0 * f0, rhs_args)
     d2 = 0.0
     for i in range(n):
         sc = atol[i] + rtol * abs(y[i])
@@ -196,7 +196,7 @@ def _workspace(kind, n, sym, full):
 def _jacobian(y, t, kind, n, jac_args, Jind, Jptr, rx, pos, tau, Ht, Hy, Hf, hn, Ft):
     """The Jacobian's values on the pattern (and its dense form for the dense LU); with delayed
     terms, ``Ft = dF/dt`` through the copies: ``J[:, rx] d(copies)/dt``."""
-    jd = K.jac_data(y, *jac_args)
+    jd = K.jac_data(y, jac_args)
     Jd = np.empty((1, 1))
     if kind == 0:
         Jd = K.csc_to_dense(jd, Jind, Jptr, n)
@@ -276,7 +276,7 @@ def _start(y, t0, t1, t_out, Y, rtol, atol, h_max, buf, ev_t, ev_op, delayed, rh
     while k < t_out.size and t_out[k] <= t0:
         Y[k] = y
         k += 1
-    f0 = K.rhs(y, *rhs_args)
+    f0 = K.rhs(y, rhs_args)
     h = 0.0
     if t1 > t0:
         if rx.size:
@@ -325,7 +325,7 @@ def _packets(y, buf, ev_t, ev_op, ke, t, rhs_args, stats):
     """The packets due at ``t`` applied (the held copies jump) and the right-hand side there."""
     ke = apply_packets(y, buf, ev_t, ev_op, ke, t)
     stats[2] += 1
-    return ke, K.rhs(y, *rhs_args)
+    return ke, K.rhs(y, rhs_args)
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
@@ -432,7 +432,7 @@ def rosenbrock(y0, t0, t1, t_out, control, tableau, packets, solver, delayed, sy
             else:
                 if nd:
                     set_copies(yi, t + tc[i] * h, rx, pos, tau, Ht, Hy, Hf, hn)
-                r = K.rhs(yi, *rhs_args)
+                r = K.rhs(yi, rhs_args)
                 stats[2] += 1
             _stage_terms(r, U, tC, i, h, tg, Ft, nd)
             if kind == 0:
@@ -461,7 +461,7 @@ def rosenbrock(y0, t0, t1, t_out, control, tableau, packets, solver, delayed, sy
         err = _wrms(ee, y, ynew, rtol, atol, wmov)
         fac = _step_factor(err, expo)
         if err <= 1.0:
-            f1 = K.rhs(ynew, *rhs_args)
+            f1 = K.rhs(ynew, rhs_args)
             stats[2] += 1
             if not np.all(np.isfinite(f1)):
                 status = -3
@@ -514,7 +514,8 @@ points, cubic Hermite) at every stage's own time; steps are at most the smallest
 the breakpoints ``brk``; the non-autonomous term ``g_i h dF/dt`` is the copies' Jacobian columns
 times the history's derivative; the history grows with the accepted steps.
 
-``system = (rhs_args, jac_args, Jind, Jptr)``: the arguments after the state of
-:func:`dcmg.model.kernels.rhs` and :func:`dcmg.model.kernels.jac_data` (passed on, never read here) and the
-Jacobian's compressed-column pattern.
+``system = (rhs_args, jac_args, Jind, Jptr)``: the argument tuples of
+:func:`dcmg.model.kernels.rhs` and :func:`dcmg.model.kernels.jac_data` after the state (each passed
+on as one argument, never read here; passing them unpacked, ``K.rhs(y, *rhs_args)``, cost paper4's
+40 s window 2-3 % more, measured) and the Jacobian's compressed-column pattern.
 """

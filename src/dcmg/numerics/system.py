@@ -24,8 +24,9 @@ class System:
     n : int
         Number of states.
     rhs_args, jac_args : tuple
-        The arguments after the state of the compiled right-hand side and Jacobian values
-        (:func:`dcmg.model.kernels.rhs`, :func:`dcmg.model.kernels.jac_data`; passed on, never read).
+        The argument tuples, after the state, of the compiled right-hand side and Jacobian values
+        (:func:`dcmg.model.kernels.rhs`, :func:`dcmg.model.kernels.jac_data`; passed on as one
+        argument each, never read).
     jac_indices, jac_indptr : ndarray
         The Jacobian's compressed-column pattern (its values come in this order).
     fun, jac : callable

@@ -29,8 +29,8 @@ def warmup(system: System, opts: Options) -> float:
                    RODAS3.args(), NO_PACKETS(), Plan(RODAS3, 0, None).args(), no_history(),
                    (system.rhs_args, system.jac_args, system.jac_indices, system.jac_indptr))
     else:
-        K.rhs(y, *system.rhs_args)
-        K.jac_data(y, *system.jac_args)
+        K.rhs(y, system.rhs_args)
+        K.jac_data(y, system.jac_args)
     return time.perf_counter() - t0
 
 
