@@ -86,6 +86,9 @@ class FastSubsystem:
         self.A_u = np.diag(iRG) - np.diag(iRG) @ np.asarray(bG @ X)
         self.b = iRG * np.asarray(bG @ lu.solve(op.I_bus[kb])).ravel()
         self._bus_idx, self._Ylu, self._bG, self._bE = kb, lu, bG, bE
+        #: the energized buses and the incidence matrices of the connected lines and DGs (what a
+        #: verified reduction of the network rebuilds: dcmg.analysis.proof)
+        self.bus_idx, self.beta_E, self.beta_G = kb, bE, bG
         self.Lam = 1.0 / net.I_rated[d]
         self.c = c
         sub = lambda a: np.asarray(a)[d]  # noqa: E731
