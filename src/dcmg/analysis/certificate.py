@@ -40,8 +40,11 @@ from ..model.events import case_windows, normal_operation
 from ..steady import with_lambda_star
 from ..steady.quasi_steady import FastSolution, FastSubsystem
 from ..threads import dense_threads
+from . import theorem2
 from .equilibrium import equilibrium
+from .proof import Proof, prove_fast
 from .protocol import NotApplicable, Options, StudyAnalysis, number
+from .theorem2 import paper_time_constants, slowest_fast_time_constant
 
 # --- Assumption 1 ---------------------------------------------------------------------------------
 
@@ -126,65 +129,6 @@ def worst_case(objective, bounds: list[tuple[float, float]], seed: int = 0, maxi
     return np.asarray(res.x), float(res.fun), int(res.nfev)
 
 
-# --- Assumption 2 and Theorem 2 ---------------------------------------------------------------
-
-def fast_mask(model: Model) -> np.ndarray:
-    """The fast subsystem's states: every state but the nested family's consensus states lambda
-    and zeta (the electrical states, v, and the converters' states)."""
-    lay = model.layout
-    fast = np.ones(lay.n, bool)
-    for b in ("lambda", "zeta"):
-        if lay.has(b):
-            fast[lay.slice(b)] = False
-    return fast & ~model.held
-
-
-def slowest_fast_time_constant(fs: FastSubsystem, sol: FastSolution) -> np.ndarray:
-    """Slowest time constant [s] of the fast subsystem linearized about each h(lambda_k)."""
-    m = fs.model
-    fast = fast_mask(m)
-    out = np.full(sol.lam.shape[0], np.nan)
-    for k in np.flatnonzero(sol.converged):
-        J = m.jac(0.0, fs.full_state(sol, k)).toarray()[np.ix_(fast, fast)]
-        re = np.linalg.eigvals(J).real
-        out[k] = np.inf if np.max(re) >= 0 else 1.0 / np.min(-re)
-    return out
-
-
-def paper_time_constants(case: Case, model: Model) -> dict:
-    """The paper's inertia/damping estimates of the fast time constants."""
-    net, c, op = case.network, case.controller, model.op
-    d, ln, b = op.dg_on, op.line_on, op.bus_on
-    G = model.G_bus
-    cg = np.where(G[b] > 0, net.C[b] / np.where(G[b] > 0, G[b], 1.0), np.inf)
-    return {"L_G/R_G": float(np.max(net.L_dg[d] / net.R_dg[d])),
-            "L_E/R_E": float(np.max(net.L_line[ln] / net.R_line[ln])) if ln.any() else 0.0,
-            "C/G": float(np.max(cg)) if cg.size else 0.0,
-            "tau": float(np.max(c.tau[d]))}
-
-
-def theorem2_bounds(fs: FastSubsystem, sol: FastSolution) -> dict:
-    """Local values of nu, Phi and the boundary-layer rate at each converged point."""
-    c = fs.c
-    ok = sol.converged
-    nu = np.min(ctl.d_omega2_dI(sol.lam, sol.I_G, fs.Lam, fs.D2, fs.k_p), axis=1)
-    dw1 = ctl.d_omega1(sol.v, fs.D1)
-    dg = ctl.d_gamma(sol.v, fs.alpha, c.b, c.v_pos, c.v_neg) + fs.B_v
-    Phi = np.min(dw1 * dg / (fs.K_v * fs.Lam), axis=1)
-    m = fs.model
-    net, op = m.net, m.op
-    d, ln, b = op.dg_on, op.line_on, op.bus_on
-    q_const = np.concatenate([net.L_dg[d], net.L_line[ln], net.C[b]])
-    q_int = np.asarray(c.tau)[fs.dgs] / (fs.K_v * fs.Lam)   # Lipschitz(Omega1) = 1
-    Qmax = max(float(q_const.max()), float(q_int.max()))
-    p_const = np.concatenate([net.R_line[ln], m.G_bus[b]])
-    Pmin = np.minimum(np.min(net.R_dg[d]) + nu, np.minimum(p_const.min() if p_const.size else
-                                                            np.inf, Phi))
-    rate = 2 * Pmin / Qmax
-    nan = np.where(ok, 1.0, np.nan)
-    return {"nu": nu * nan, "Phi": Phi * nan, "rate": rate * nan}
-
-
 # --- the certificate --------------------------------------------------------------------------
 
 def not_applicable(case: Case) -> str:
@@ -208,12 +152,12 @@ def not_applicable(case: Case) -> str:
          threshold=Real(0.0, 1e12, lo_open=True), maxiter=Integer(1, 10_000),
          tol=Real(0.0, 1e-2, lo_open=True), include=Reals(min_len=0, max_len=MAX_POINTS,
                                                            none=True, flat=False),
-         progress=Callback())
+         prove=Flag(), budget=Real(0.0, 1e7, lo_open=True, unit="s"), progress=Callback())
 @dense_threads
 def certify(case: Case, lambda_min: float = -2.0, lambda_max: float = 2.0, points: int = 201,
             samples: int = 2000, search: bool = True, seed: int = 0, threshold: float = 10.0,
             maxiter: int = 60, tol: float = 1e-10, include: np.ndarray | None = None,
-            progress=None):
+            prove: bool = False, budget: float = 300.0, progress=None):
     """Check Assumptions 1, 2 and 4 and evaluate the bounds of Theorem 2 (normal operation).
 
     Parameters
@@ -233,9 +177,16 @@ def certify(case: Case, lambda_min: float = -2.0, lambda_max: float = 2.0, point
         Required ``min(tau_p, tau_d) / epsilon`` for Assumption 2.
     include : array (K, m), optional
         Further lambda points to evaluate (set ``included``), e.g. a witness found before.
+    prove : bool
+        Also decide Assumption 4 over the whole box with validated numerics
+        (:mod:`dcmg.analysis.proof`): ``assumption4["proof"]`` says proved, refuted or
+        undecided; a proof or a refutation decides ``assumption4["passed"]``.
+    budget : float
+        Time budget of the proof [s].
     progress : callable, optional
         ``progress(done, total)`` as lambda points are evaluated (the search's share is estimated
-        from its population size and iteration limit).
+        from its population size and iteration limit); with ``prove``, then the decided share of
+        the proof's chart in thousandths (``progress(k, 1000)``).
 
     Returns
     -------
@@ -281,15 +232,22 @@ def certify(case: Case, lambda_min: float = -2.0, lambda_max: float = 2.0, point
         results["worst_case"] = r = evaluate(fs, x[None], lam_eq, tol)
         worst = {"lambda": x.tolist(), "min_eig": float(r["min_eig"][0]), **account}
     a4, min_eig = _assumption4(results, worst, tol, lambda_min, lambda_max)
+    if prove:
+        start = [a4["witness_lambda"]] if a4["witness_lambda"] is not None else None
+        bar = (lambda f, _t: progress(int(1000 * f), 1000)) if progress is not None else None
+        proof = prove_fast(fs, lambda_min, lambda_max, budget_s=budget, start_points=start,
+                           progress=bar)
+        _decide(a4, proof)
     # Assumption 2 and Theorem 2 on the consensus line, the sweeps and the equilibrium
     line_sol = fs.solve(np.concatenate([sets["consensus"], sets["sweeps"], lam_eq[None]]), tol=tol,
                         continuation_from=lam_eq, sensitivity=False)
     tc = slowest_fast_time_constant(fs, line_sol)
     tick(total)
     a2 = _assumption2(case, model, fs, line_sol, tc, threshold)
-    bounds = _bounds(fs, line_sol, min_eig, a2["not_converged"])
+    bounds = theorem2.bounds(fs, line_sol, min_eig, a2["not_converged"])
     a1 = assumption1(case)
     conv = _converter_statement(fs, results, line_sol, tc, a2, bounds)
+    theorem2.honest_rate(bounds, model, eq.y, a1["passed"] and a2["passed"] and a4["passed"])
     return Certificate(case=case, results=results, lam_eq=lam_eq,
                        dgs=[case.network.dgs[i] for i in fs.dgs], assumption1=a1, assumption2=a2,
                        assumption4=a4, bounds=bounds, line_time_constants=tc[:points], line_s=s,
@@ -387,6 +345,25 @@ def _assumption4(results: dict, worst: dict | None, tol: float, lambda_min: floa
     return a4, min_eig
 
 
+def _decide(a4: dict, proof: Proof) -> None:
+    """Put the proof's answer into Assumption 4's verdict: a proof or a refutation decides
+    ``passed``; undecided leaves the sampled verdict."""
+    a4["proof"] = proof.to_dict()
+    a4["decided"] = proof.verdict
+    if proof.verdict == "proved":
+        a4["passed"] = True
+    elif proof.verdict == "refuted":
+        a4["passed"] = False
+        if a4["verdict"] != "fails":        # the samples had missed it
+            a4["verdict"] = "fails"
+            a4["witness_lambda"] = proof.witness["lambda"]
+            a4["note"] = ("the proof mode found a counterexample the samples missed "
+                          f"(min eigenvalue <= {proof.witness['min_eig_upper']:.3e})")
+    a4["assumption2_over_the_box"] = (
+        "sampled (consensus line, one-DG sweeps, equilibrium): the proof mode does not enclose "
+        "the fast subsystem's slowest mode over the box")
+
+
 def _assumption2(case: Case, model: Model, fs: FastSubsystem, line_sol: FastSolution,
                  tc: np.ndarray, threshold: float) -> dict:
     """Assumption 2 (time-scale separation): the fast subsystem's slowest time constant
@@ -411,22 +388,6 @@ def _assumption2(case: Case, model: Model, fs: FastSubsystem, line_sol: FastSolu
         a2["note"] = (f"{a2_bad} point(s) where h(lambda) did not converge are not evaluated: "
                       "epsilon is not certified over the lambda set")
     return a2
-
-
-def _bounds(fs: FastSubsystem, line_sol: FastSolution, min_eig: float, a2_bad: int) -> dict:
-    """Theorem 2's constants (nu, Phi, gamma, the rate) at the line's quasi-steady states."""
-    b = theorem2_bounds(fs, line_sol)
-    nanmin = lambda x: float(np.nanmin(x)) if np.any(np.isfinite(x)) else float("nan")  # noqa: E731
-    return {"nu": nanmin(b["nu"]), "Phi": nanmin(b["Phi"]),
-            "gamma": min_eig, "rate": nanmin(b["rate"]),
-            "positive": {"nu": nanmin(b["nu"]) > 0, "Phi": nanmin(b["Phi"]) > 0,
-                         "gamma": bool(min_eig > 0)},
-            "not_converged": a2_bad,
-            "at_equilibrium": {"nu": float(b["nu"][-1]), "Phi": float(b["Phi"][-1]),
-                               "rate": float(b["rate"][-1])},
-            "note": ("local slopes at the quasi-steady states of the consensus line, the sweeps "
-                     "and the equilibrium; 'passed' covers Assumptions 1, 2 and 4, the bounds are "
-                     "reported beside it (globally the secant slopes of the bounded tanh tend to 0)")}
 
 
 def _converter_statement(fs: FastSubsystem, results: dict, line_sol: FastSolution,
@@ -486,6 +447,8 @@ class CertifyOptions(Options):
     samples: int = Field(default_of(certify, "samples"), ge=0)
     search: bool = default_of(certify, "search")
     seed: int = Field(default_of(certify, "seed"), ge=0)
+    prove: bool = default_of(certify, "prove")
+    budget: float = Field(default_of(certify, "budget"), gt=0)
 
 
 #: the scalar metrics of a certificate in a study: name -> (type, meaning)
@@ -493,28 +456,35 @@ METRICS: dict[str, tuple[str, str]] = {
     "passed": ("bool", "Assumptions 1, 2 and 4 hold"),
     "assumption1": ("bool", "Assumption 1 (connected communication) holds"),
     "assumption2": ("bool", "Assumption 2 (time-scale separation) holds"),
-    "assumption4": ("str", "Assumption 4 verdict"),
+    "assumption4": ("str", "Assumption 4 verdict (sampled)"),
+    "proof": ("str", "Assumption 4 decided over the box: proved, refuted, undecided, not "
+              "applicable, or not run"),
     "min_eig": ("float", "smallest eigenvalue of the symmetric part of dM/dlambda"),
     "dd_margin": ("float", "smallest diagonal-dominance margin"),
     "epsilon_s": ("float", "time-scale separation epsilon [s]"),
-    "rate": ("float", "Theorem 2 rate over the box [1/s]"),
+    "rate": ("float", "Theorem 2 rate lower bound at the equilibrium [1/s]; NaN where not shown "
+             "(the certificate does not hold, or the bound exceeds the slowest mode)"),
     "rate_at_equilibrium": ("float", "Theorem 2's fast-subsystem (boundary-layer) rate at the "
-                            "equilibrium [1/s]; not a rate of the whole loop"),
+                            "equilibrium [1/s], shown or not; not a rate of the whole loop"),
+    "slowest_mode_rate": ("float", "slowest decay rate of the full linearization [1/s]"),
 }
 
 
 def study_point(case: Case, o: CertifyOptions) -> dict:
     """One study point: the certificate's verdicts and margins as :data:`METRICS`."""
     c = certify(case, lambda_min=o.lambda_min, lambda_max=o.lambda_max, points=o.points,
-                samples=o.samples, search=o.search, seed=o.seed)
+                samples=o.samples, search=o.search, seed=o.seed, prove=o.prove, budget=o.budget)
     if not c.applicable:
         raise InputError(f"{case.source}: the certificate does not apply: {c.reason}")
     a4, b = c.assumption4, c.bounds
     return {"passed": c.passed, "assumption1": bool(c.assumption1["passed"]),
             "assumption2": bool(c.assumption2["passed"]), "assumption4": str(a4["verdict"]),
+            "proof": str(a4.get("decided", "not run")),
             "min_eig": number(a4["min_eig"]), "dd_margin": number(a4["diag_dominance_margin"]),
-            "epsilon_s": number(c.assumption2["epsilon_s"]), "rate": number(b.get("rate")),
-            "rate_at_equilibrium": number((b.get("at_equilibrium") or {}).get("rate"))}
+            "epsilon_s": number(c.assumption2["epsilon_s"]),
+            "rate": number(b["rate_bound"]["value"]),
+            "rate_at_equilibrium": number((b.get("at_equilibrium") or {}).get("rate")),
+            "slowest_mode_rate": number(b.get("slowest_mode_rate"))}
 
 
 def study_check(o: CertifyOptions, case: Case) -> None:
@@ -523,7 +493,7 @@ def study_check(o: CertifyOptions, case: Case) -> None:
                          f"{o.lambda_max!r}")
 
 
-STUDY = StudyAnalysis("certify", 2, certify, "dcmg.certify", CertifyOptions, METRICS,
+STUDY = StudyAnalysis("certify", 3, certify, "dcmg.certify", CertifyOptions, METRICS,
                       study_point, study_check)
 
 

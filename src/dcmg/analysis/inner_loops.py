@@ -66,7 +66,7 @@ def fast_time_constant(model: Model, y: np.ndarray) -> float:
     """Slowest time constant [s] of the fast subsystem (every state but lambda and zeta, held
     states removed; with the converters' states) linearized at ``y``; inf when it is not
     exponentially stable there."""
-    from .certificate import fast_mask
+    from .theorem2 import fast_mask
 
     fast = fast_mask(model)
     J = model.jac(0.0, y).toarray()[np.ix_(fast, fast)]

@@ -311,13 +311,13 @@ class _NoBar:
 
 
 class _RichBar:
-    def __init__(self, total):
+    def __init__(self, total, label="simulating", unit="s"):
         from rich.console import Console
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
         self.total = total
-        self.p = Progress(TextColumn("simulating"), BarColumn(), TextColumn("{task.completed:.0f}/"
-                          "{task.total:.0f} s"), TimeElapsedColumn(), transient=True,
+        self.p = Progress(TextColumn(label), BarColumn(), TextColumn("{task.completed:.0f}/"
+                          "{task.total:.0f} " + unit), TimeElapsedColumn(), transient=True,
                           console=Console(stderr=True))
 
     def __enter__(self):
@@ -329,8 +329,10 @@ class _RichBar:
         return self.p.__exit__(*exc)
 
 
-def progress_bar(total):
-    return _RichBar(total) if sys.stderr.isatty() else _NoBar()
+def progress_bar(total, label: str = "simulating", unit: str = "s"):
+    """A rich progress bar on a terminal (None elsewhere): ``with progress_bar(n) as cb``, then
+    ``cb(done, total)``."""
+    return _RichBar(total, label, unit) if sys.stderr.isatty() else _NoBar()
 
 
 class PluginError(click.ClickException):

@@ -29,12 +29,17 @@ from .common import SET_HELP, SafePath, cli, fmt_lam, guard, load, overrides, pr
 @click.option("--seed", type=int, default=default_of(certify, "seed"), show_default=True)
 @click.option("--threshold", type=float, default=default_of(certify, "threshold"), show_default=True,
               help="Required min(tau_p, tau_d) / epsilon for Assumption 2.")
+@click.option("--prove", is_flag=True,
+              help="Also decide Assumption 4 over the whole box with validated numerics "
+                   "(proved, refuted or undecided; docs/certificate.md, The proof mode).")
+@click.option("--budget", type=float, default=default_of(certify, "budget"), show_default=True,
+              metavar="SECONDS", help="Time budget of --prove.")
 @click.option("--json", "as_json", is_flag=True, help="One JSON object on stdout.")
 @click.option("--out", default=None, type=SafePath(file_okay=False),
               help="Write certificate.json, points.csv and monotonicity.png here.")
 @guard
 def certify_cmd(case, scheme, sets, lambda_min, lambda_max, points, samples, no_search, seed,
-                threshold, as_json, out):
+                threshold, prove, budget, as_json, out):
     """Check the stability certificate (Assumptions 1, 2, 4, Theorem 2 bounds) of CASE."""
     from ..io import check_output_dir, to_json
     from ..paper.studies import case_study_1
@@ -44,6 +49,8 @@ def certify_cmd(case, scheme, sets, lambda_min, lambda_max, points, samples, no_
 
     kw = dict(lambda_min=lambda_min, lambda_max=lambda_max, points=points, samples=samples,
               search=not no_search, seed=seed, threshold=threshold)
+    if prove:
+        kw.update(prove=True, budget=budget)
     if scheme == "all":
         cs = case_study_1(case, overrides=overrides(sets), **kw)
         if out:
@@ -59,7 +66,11 @@ def certify_cmd(case, scheme, sets, lambda_min, lambda_max, points, samples, no_
             click.echo(f"          paper: {r['paper_says'] or '-'} -> {r['agreement']}")
         return
     c = load(case, scheme, sets)
-    cert = certify(c, **kw)
+    if prove and not as_json:
+        with progress_bar(1000, "proving", "/1000 of the chart") as cb:
+            cert = certify(c, **kw, progress=cb)
+    else:
+        cert = certify(c, **kw)
     if out:
         cert.save(out)
     d = cert.to_dict()
@@ -86,11 +97,13 @@ def certify_cmd(case, scheme, sets, lambda_min, lambda_max, points, samples, no_
     for name, st in a4["sets"].items():
         if "min_eig" in st:
             click.echo(f"      {name:11s} {st['points']:6d} points, min eigenvalue {st['min_eig']:.3e}")
-    click.echo(f"  Theorem 2 bounds: nu = {b['nu']:.3g}, Phi = {b['Phi']:.3g}, gamma = {b['gamma']:.3g}, "
-               f"rate = {b['rate']:.3g} (at the equilibrium: nu = {b['at_equilibrium']['nu']:.3g}, "
-               f"Phi = {b['at_equilibrium']['Phi']:.3g}, rate = {b['at_equilibrium']['rate']:.3g}); "
-               "the rate is the fast (boundary-layer) subsystem's, not the whole loop's; the "
-               "verdict covers Assumptions 1, 2 and 4, the bounds are reported beside it")
+    if "proof" in a4:
+        click.echo("  " + proof_line(a4["proof"]))
+    rb = b["rate_bound"]
+    shown = (f"{rb['value']:.3g} 1/s ({rb['note']})" if rb["shown"] else rb["note"])
+    click.echo(f"  Theorem 2 bounds: nu = {b['nu']:.3g}, Phi = {b['Phi']:.3g}, gamma = {b['gamma']:.3g}; "
+               f"rate: {shown}; slowest mode of the linearization "
+               f"{b['slowest_mode_rate']:.3g} 1/s; the verdict covers Assumptions 1, 2 and 4")
     cv = d.get("converter")
     if cv:
         dr = cv["duty_range"]
@@ -103,6 +116,24 @@ def certify_cmd(case, scheme, sets, lambda_min, lambda_max, points, samples, no_
     for note in (a2.get("note"), a4.get("note")):
         if note:
             click.echo(f"  note: {note}")
+
+
+def proof_line(pr: dict) -> str:
+    """One line of the proof mode's answer."""
+    v, t = pr["verdict"], pr["seconds"]
+    if v == "proved":
+        return (f"proof: Assumption 4 PROVED over [{pr['box'][0]:g}, {pr['box'][1]:g}]^n in {t:.1f} s "
+                f"({pr['boxes']} boxes: {pr['certified']} certified, {pr['excluded']} excluded; "
+                f"min eigenvalue >= {pr['gamma_lower']:.3g}, a valid bound, not a tight one)")
+    if v == "refuted":
+        w = pr["witness"]
+        return (f"proof: Assumption 4 REFUTED in {t:.1f} s: at lambda = {fmt_lam(w['lambda'])} the "
+                f"smallest eigenvalue is <= {w['min_eig_upper']:.4g} (verified)")
+    if v == "undecided":
+        return (f"proof: UNDECIDED after {t:.1f} s (budget {pr['budget_s']:g} s): {pr['undecided_boxes']} "
+                f"boxes left, at most {pr['undecided_fraction']:.3g} of the box, finest box "
+                f"{pr['finest_width']:.3g} of the chart")
+    return "proof: not applicable: " + "; ".join(pr["reasons"])
 
 
 @cli.command("eig")

@@ -104,7 +104,8 @@ class Interval:
     @property
     def mid(self) -> np.ndarray:
         """A float inside the interval (the midpoint, rounded)."""
-        m = 0.5 * self.lo + 0.5 * self.hi
+        with np.errstate(invalid="ignore"):
+            m = 0.5 * self.lo + 0.5 * self.hi
         both = np.isfinite(self.lo) & np.isfinite(self.hi)
         return np.where(both, np.clip(m, self.lo, self.hi),
                         np.where(np.isfinite(self.lo), self.lo,
@@ -171,9 +172,10 @@ class Interval:
     def __mul__(self, other) -> Interval:
         o = as_interval(other)
         if o.lo is o.hi and self.lo is self.hi:
-            p = self.lo * o.lo
+            with np.errstate(over="ignore"):
+                p = self.lo * o.lo
             return Interval(*_clean(down(p), up(p)))
-        with np.errstate(invalid="ignore"):
+        with np.errstate(invalid="ignore", over="ignore"):
             a, b, c, d = self.lo * o.lo, self.lo * o.hi, self.hi * o.lo, self.hi * o.hi
             lo = np.minimum(np.minimum(a, b), np.minimum(c, d))
             hi = np.maximum(np.maximum(a, b), np.maximum(c, d))
@@ -192,7 +194,7 @@ class Interval:
     def reciprocal(self) -> Interval:
         """``1 / x``; the whole line where the interval contains 0."""
         zero = (self.lo <= 0) & (self.hi >= 0)
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             lo, hi = down(1.0 / self.hi), up(1.0 / self.lo)
         return Interval(*_clean(np.where(zero, -np.inf, lo), np.where(zero, np.inf, hi)))
 
