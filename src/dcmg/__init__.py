@@ -24,6 +24,7 @@ from .analysis.equilibrium import Equilibrium, equilibrium
 from .analysis.inner_loops import ConverterSweep, converter_sweep, with_converter
 from .analysis.probe import Probe, probe
 from .analysis.protocol import NotApplicable
+from .analysis.tune import TuneResult, tune
 from .casefile import load_case
 from .cases import builtin_names
 from .controllers import Assembly, ControllerType, Param, Part, State, register_controller
@@ -62,10 +63,11 @@ __all__ = [
     "DcmgError", "DelayMargin", "DelayModes",
     "EigenResult", "Equilibrium",
     "InputError", "ModelError", "NonUniqueEquilibrium", "NotApplicable", "Probe", "SolverError",
-    "StudyResult", "SweepResult", "Trajectory", "__version__", "blas_threads", "case_study_1", "cases",
+    "StudyResult", "SweepResult", "Trajectory", "TuneResult", "__version__", "blas_threads",
+    "case_study_1", "cases",
     "certify", "compare",
     "converter_sweep", "cpl_sweep", "delay_eig", "delay_margin", "eig", "equilibrium", "generate",
     "import_case", "load_case", "load_plugin", "open_study", "probe", "register_controller",
     "set_blas_threads", "simulate", "study",
-    "stability_limit", "sweep", "with_constant_power", "with_converter",
+    "stability_limit", "sweep", "tune", "with_constant_power", "with_converter",
 ]

@@ -18,6 +18,7 @@ from .stability import (
     plot_not_applicable,
     plot_probe,
     plot_sweep,
+    plot_tune,
 )
 from .study import HEAT_TICKS, plot_study
 from .style import LEGEND_MAX, UNIT_CMAP, mark_negligible, plt, show_time_ticks, unit_colors, unit_key
@@ -27,6 +28,6 @@ __all__ = [
     "draw_panel", "mark_negligible", "path_label", "plot_certificate", "plot_comparison",
     "plot_converter_sweep", "plot_cpl_sweep", "plot_delay_margin", "plot_delay_modes",
     "plot_eigen", "plot_equilibrium", "plot_monotonicity_grid", "plot_not_applicable",
-    "plot_probe", "plot_study", "plot_sweep", "plot_trajectory", "plt", "show_time_ticks",
+    "plot_probe", "plot_study", "plot_sweep", "plot_trajectory", "plot_tune", "plt", "show_time_ticks",
     "unit_colors", "unit_key",
 ]

@@ -298,3 +298,36 @@ def plot_not_applicable(na, ax=None):
     ax.text(0.01, 0.5, f"certificate not applicable: {na.reason}", wrap=True, fontsize=9,
             va="center")
     return fig
+
+
+def plot_tune(res):
+    """Sharing deviation against the certificate margin of every design a tuning evaluated,
+    coloured by the slowest decay rate; the Pareto front joined and marked by its verdict."""
+    import numpy as np
+
+    df = res.candidates
+    fig, ax = plt.subplots(figsize=(7.5, 4.5), layout="constrained")
+    ok = np.isfinite(df["margin"].to_numpy(float)) & (df["objective"].to_numpy(float) < 1e5)
+    d = df[ok]
+    rate = d["slowest_rate"].to_numpy(float) if "slowest_rate" in d else np.zeros(len(d))
+    sc = ax.scatter(d["margin"], d["objective"], c=np.log10(np.maximum(rate, 1e-300)), s=14,
+                    cmap="viridis", alpha=0.6, label="designs evaluated")
+    fig.colorbar(sc, ax=ax, label="log10 slowest decay rate [1/s]", format="%.3g")
+    fr = res.front
+    fr = fr[np.isfinite(fr["margin"].to_numpy(float))].sort_values("margin")
+    ax.plot(fr["margin"], fr["objective"], "k-", lw=0.8)
+    marks = {"proved": ("*", "tab:green"), "refuted": ("x", "tab:red"),
+             "undecided": ("s", "tab:orange"), "unrefuted (sampled)": ("o", "tab:blue"),
+             "fails (sampled)": ("v", "tab:red")}
+    for v, (mk, col) in marks.items():
+        s = fr[fr["verdict"] == v]
+        if len(s):
+            ax.scatter(s["margin"], s["objective"], marker=mk, s=60, color=col,
+                       edgecolor="k", linewidth=0.5, label=f"front: {v}", zorder=3)
+    ax.axvline(res.margin, color="0.5", ls="--", lw=0.8, label="required margin")
+    ax.set_xlabel("certificate margin: min eigenvalue of dM/dlambda|sym (sampled)")
+    ax.set_ylabel(f"sharing deviation ({res.objective}) [p.u.]")
+    ax.set_yscale("log")
+    ax.set_title(f"{res.case.label}: tuning {', '.join(k.path for k in res.knobs)}", fontsize=9)
+    ax.legend(fontsize=7, loc="best")
+    return fig
