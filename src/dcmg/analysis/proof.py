@@ -46,7 +46,7 @@ from ..numerics.verified import min_eig_lower, rayleigh_upper, solve
 from ..steady.quasi_steady import FastSubsystem
 from ..steady.variables import v_of_p
 
-__all__ = ["Chart", "Proof", "prove_fast"]
+__all__ = ["Chart", "Proof", "fast_subsystem", "prove_fast"]
 
 #: most buses the verified Kron reduction handles (dense interval products)
 MAX_BUSES = 250
@@ -300,6 +300,19 @@ class Chart:
                 lam = self.lam_of_sigma(r["sigma"][keep])
                 tot += float(np.sum(np.prod(lam.width, axis=1)))
         return min(tot / vol, 1.0)
+
+
+def fast_subsystem(case) -> FastSubsystem:
+    """The reduced fast subsystem of ``case`` in normal operation (lambda* set, the equilibrium
+    as the continuation start of h)."""
+    from ..model import Model
+    from ..model.events import normal_operation
+    from ..steady import with_lambda_star
+    from .equilibrium import equilibrium
+
+    case = with_lambda_star(case)
+    eq = equilibrium(case, loadability=False)
+    return FastSubsystem(Model(case.network, case.controller, normal_operation(case)), start=eq.y)
 
 
 @dataclass

@@ -214,7 +214,8 @@ def _study_bar():
 
 @cli.command("reproduce")
 @click.option("--out", default="out/reproduce", show_default=True, type=SafePath(file_okay=False))
-@click.option("--only", default=None, help="Comma-separated case studies: CS1,CS2,CS3,CS4,GES,INTRO,BEYOND.")
+@click.option("--only", default=None,
+              help="Comma-separated case studies: CS1,CS2,CS3,CS4,GES,INTRO,BEYOND,CERTIFIED.")
 @click.option("--quick", is_flag=True,
               help="Coarser certificate grids and sweeps (measured on a quiet 2-core machine, "
                    "warm: about 87 s instead of 130 s).")

@@ -14,18 +14,19 @@ from dataclasses import dataclass, field
 
 from .. import __version__
 from ..threads import dense_threads
-from . import beyond, cs1, cs2, cs3, cs4, exhibits, ges, intro
+from . import beyond, certified, cs1, cs2, cs3, cs4, exhibits, ges, intro
 from .claims import NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED, Claim
 from .context import Context, alternatives
 from .headline import Headline, headline
 from .sensitivity import Sensitivity
 from .sensitivity import run as run_sensitivity
 
-CASE_STUDIES = ("CS1", "CS2", "CS3", "CS4", "GES", "INTRO", "BEYOND")
+CASE_STUDIES = ("CS1", "CS2", "CS3", "CS4", "GES", "INTRO", "BEYOND", "CERTIFIED")
 STUDIES = {"CS1": cs1, "CS2": cs2, "CS3": cs3, "CS4": cs4, "GES": ges, "INTRO": intro,
-           "BEYOND": beyond}
+           "BEYOND": beyond, "CERTIFIED": certified}
 EXHIBITS = {"CS1": exhibits.cs1, "CS2": exhibits.cs2, "CS3": exhibits.cs3, "CS4": exhibits.cs4,
-            "GES": exhibits.ges, "INTRO": exhibits.intro, "BEYOND": exhibits.beyond}
+            "GES": exhibits.ges, "INTRO": exhibits.intro, "BEYOND": exhibits.beyond,
+            "CERTIFIED": certified.exhibits}
 
 __all__ = ["CASE_STUDIES", "NOT_CHECKABLE", "NOT_REPRODUCED", "REPRODUCED", "Claim", "Report",
            "reproduce"]

@@ -55,7 +55,9 @@ _TITLES = {"CS1": "Case Study 1 (Sec. V-A): parameter-setting schemes and Assump
            "INTRO": "Sec. I: the paper's controller beside the alternatives it argues with",
            "GES": "Theorem 2's conclusion tested empirically: the global-stability probe",
            "BEYOND": "Beyond the paper: constant-power loads, converters with inner loops, delayed "
-                     "and lossy links (its future work; measurements, no claims)"}
+                     "and lossy links (its future work; measurements, no claims)",
+           "CERTIFIED": "Beyond the paper: Assumption 4 proved or refuted over the box, and "
+                        "tuning to a certificate (measurements, no claims)"}
 
 _e = html.escape
 
