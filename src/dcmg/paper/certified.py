@@ -135,8 +135,9 @@ def exhibits(data: dict):
                           fr[[c for c in cols if c in fr]].rename(
                               columns={"objective": "sharing under events [p.u.]"})))
         figs.append(Figure(f"certified_front_{name}", "CERTIFIED",
-                           f"Tuning front of {name}", "Sharing deviation under the scenario's "
-                           "events against the sampled certificate margin, every design and the "
-                           "front (docs/certificate.md, Tuning to a certificate).", r.plot()))
+                           f"Beyond the paper: the tuning front of {name}",
+                           "Sharing deviation under the scenario's events against the sampled "
+                           "certificate margin, every design and the front (docs/certificate.md, "
+                           "Tuning to a certificate).", r.plot()))
     return figs, tabs
 
