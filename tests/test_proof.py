@@ -117,6 +117,10 @@ def _check_enclosures(fs, lam_eq, rng, n_boxes=6, per_box=8):
         if not ok.any():
             continue
         p = r["sol"].p[ok]
+        if ch.pi:                       # the chart's q = k_p (Lambda I_G - lambda)
+            sol = r["sol"]
+            q = fs.k_p * (sol.I_G / fs.model.net.I_rated[fs.dgs] - sol.lam)[ok]
+            p = np.concatenate([p, q], axis=1)
         lo, hi = p.min(0), p.max(0)
         e = ch.enclose(Interval(lo[None], hi[None]))
         assert not e["excluded"][0]
@@ -128,10 +132,10 @@ def _check_enclosures(fs, lam_eq, rng, n_boxes=6, per_box=8):
             assert low <= np.min(r["min_eig"][ok]) + 1e-7
 
 
-@pytest.mark.parametrize("scheme", ["1", "2", "4", "5"])
+@pytest.mark.parametrize("scheme", ["1", "2", "4", "5", "pi"])
 def test_chart_encloses_the_sampled_sensitivities_on_paper4(scheme):
     fs, lam_eq = _fast(load_case("paper4", scheme=scheme))
-    _check_enclosures(fs, lam_eq, np.random.default_rng(int(scheme)))
+    _check_enclosures(fs, lam_eq, np.random.default_rng(sum(map(ord, scheme))))
 
 
 @settings(max_examples=8, deadline=None, suppress_health_check=list(HealthCheck))
@@ -174,10 +178,22 @@ def test_paper4_scheme4_is_refuted_with_a_verified_witness(paper4_cases):
         np.all(np.array(pr.witness["lambda_hi"]) <= 2)
 
 
+def test_the_pi_variant_is_refuted_at_a_true_counterexample():
+    fs, lam_eq = _fast(load_case("paper4", scheme="pi"))
+    r = evaluate(fs, np.random.default_rng(5).uniform(-2, 2, (200, fs.m)), lam_eq)
+    start = r["lam"][np.nanargmin(np.where(r["converged"], r["min_eig"], np.nan))]
+    pr = prove_fast(fs, budget_s=30.0, start_points=[start])
+    assert pr.verdict == "refuted"
+    w = evaluate(fs, np.array([pr.witness["lambda"]]), lam_eq)
+    assert w["min_eig"][0] <= pr.witness["min_eig_upper"] + 1e-9 < 0
+
+
 def test_proof_mode_scope_is_stated():
-    fs, _ = _fast(load_case("paper4", scheme="pi"))
+    from dcmg import with_constant_power
+
+    fs, _ = _fast(with_constant_power(load_case("paper4", scheme="4"), 0.3))
     pr = prove_fast(fs, budget_s=5.0)
-    assert pr.verdict == "not applicable" and any("k_p" in r for r in pr.reasons)
+    assert pr.verdict == "not applicable" and any("constant-power" in r for r in pr.reasons)
 
 
 # --- honest rates ------------------------------------------------------------------------------

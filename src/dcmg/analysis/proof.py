@@ -14,6 +14,9 @@ short:
    ``v(p)`` is bracketed by floats whose images under ``p(v)`` are checked in interval arithmetic.
    Charting by lambda instead would need boxes of width 1e-6 where a DG enters saturation
    (``dv/dlambda ~ K_v / B_v``); in p the same knee is resolved by bisecting that DG's p alone.
+   With ``k_p != 0`` the chart is ``(p, q)``, ``q = k_p (Lambda I_G - lambda)``, and the equation
+   ``q = k_p (Lambda I_G(p, q) - lambda(p, q))`` is contracted on each box by the Krawczyk
+   operator (:func:`dcmg.numerics.verified.krawczyk` proves a refutation point's q).
 2. **Every quasi-steady state is charted**: with linear loads the reduced equations in ``I_G``
    have a P-matrix Jacobian ``I + A_u D`` (``A_u`` is a Schur complement of the admittance matrix,
    symmetric positive semidefinite, and ``D >= 0`` diagonal) and a bounded nonlinearity, so h(lambda)
@@ -41,8 +44,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..numerics.branch_bound import Bounds, branch_and_bound
-from ..numerics.intervals import Interval, down, matmul, matvec, up
-from ..numerics.verified import min_eig_lower, rayleigh_upper, solve
+from ..numerics.intervals import TINY, Interval, down, eye_minus, matmul, matvec, up
+from ..numerics.verified import inverse, krawczyk, min_eig_lower, rayleigh_upper, solve
 from ..steady.quasi_steady import FastSubsystem
 from ..steady.variables import v_of_p
 
@@ -100,12 +103,17 @@ class Chart:
         lo, hi = self.lambda_box
         self.sig_lo = (self.K_I + self.D_I * (Interval(lo) / self.D_I).tanh()).lo
         self.sig_hi = (self.K_I + self.D_I * (Interval(hi) / self.D_I).tanh()).hi
-        # a priori: u in V* +- D1, so I_G in A_u u + b and p = t + e in [-1, 1] + e
-        U = Interval(self.V_star - self.D1, self.V_star + self.D1)
-        I0 = matvec(self.K, U) + self.bvec
+        # a priori: u in V* +- (D1 + D2), so I_G in A_u u + b and p = t + e in [-1, 1] + e
+        self.pi = bool(np.any(self.k_p != 0))
+        w2 = self.D1 + (self.D2 if self.pi else 0.0)
+        I0 = matvec(self.K, Interval(self.V_star - w2, self.V_star + w2)) + self.bvec
         e_lo = Interval(self.sig_lo) - self.Lam * I0
         e_hi = Interval(self.sig_hi) - self.Lam * I0
-        self.p_box = (down(-1.0 + e_lo.lo), up(1.0 + e_hi.hi))
+        lo_, hi_ = down(-1.0 + e_lo.lo), up(1.0 + e_hi.hi)
+        if self.pi:         # the chart's second half: q = k_p (Lambda I_G - lambda)
+            Q0 = self.k_p * (self.Lam * I0 - Interval(lo, hi))
+            lo_, hi_ = np.concatenate([lo_, Q0.lo]), np.concatenate([hi_, Q0.hi])
+        self.box = (lo_, hi_)
         self.reasons = self.premises()
 
     # --- scope and premises ----------------------------------------------------------------------
@@ -115,9 +123,8 @@ class Chart:
         if fs.cpl:
             out.append("constant-power loads make the network part of h nonlinear; the proof mode "
                        "covers linear (constant-impedance and constant-current) loads")
-        if np.any(self.k_p != 0):
-            out.append("k_p != 0 (the PI variant) makes the chart implicit; the proof mode covers "
-                       "k_p = 0")
+        if np.any(self.k_p != 0) and not np.all(self.k_p > 0):
+            out.append("k_p = 0 on some DGs and not on others: the chart covers all or none")
         conv = fs.model.net.converter
         if np.any(conv.averaged[fs.dgs] & conv.limited[fs.dgs]):
             out.append("averaged converters with duty-cycle limits: their feasibility is not "
@@ -198,51 +205,141 @@ class Chart:
         good = (pv.hi <= p) if side < 0 else (pv.lo >= p)
         return np.where(good, v, -np.inf if side < 0 else np.inf)
 
-    # --- enclosures over p-boxes -----------------------------------------------------------------
-    def enclose(self, P: Interval) -> dict:
-        """Enclosures over the p-boxes ``P`` (N, m): states, sigma, S and its eigenvalue bound.
-
-        Returns a dict with ``excluded`` (no state of a lambda in the box is in the p-box),
-        ``inside`` (every state of the p-box has its lambda in the box), ``sigma``, ``theta``,
-        ``S`` and ``lower`` (a lower bound of lambda_min(S) over the p-box; NaN if not enclosed).
-        """
+    # --- enclosures over chart boxes -------------------------------------------------------------
+    def _p_part(self, P: Interval):
+        """v, t = tanh(v / D1) and e(p) over the p-boxes (e increasing in p: its endpoints)."""
         vlo = self._v_bounds(P.lo, -1)
         vhi = self._v_bounds(P.hi, +1)
         V = Interval(vlo, vhi)
-        T = (V / self.D1).tanh()
-        # e(p) = g(v) / K_v, increasing in p: its bounds at the endpoints
         E = Interval(self._g(Interval(vlo)).lo, self._g(Interval(vhi)).hi) / self.K_v
+        return V, (V / self.D1).tanh(), E
+
+    def _network(self, T: Interval, E: Interval, Q: Interval | None):
+        """I_G, sigma (within the box's range: ``empty`` where none) and lambda."""
         U = self.V_star + self.D1 * T
+        if Q is not None:
+            U = U - self.D2 * Q.tanh()
         I = matvec(self.K[None], U) + self.bvec
-        sig = E + self.Lam * I
-        inside = np.all((sig.lo >= self.sig_lo) & (sig.hi <= self.sig_hi), axis=1)
-        sig = sig.intersect(Interval(self.sig_lo, self.sig_hi))
-        excluded = np.any(sig.empty(), axis=1)
-        sig = Interval(np.where(excluded[:, None], self.sig_lo, sig.lo),
-                       np.where(excluded[:, None], self.sig_hi, sig.hi))
+        raw = E + self.Lam * I
+        sig = raw.intersect(Interval(self.sig_lo, self.sig_hi))
+        empty = np.any(sig.empty(), axis=1)
+        sig = Interval(np.where(empty[:, None], self.sig_lo, sig.lo),
+                       np.where(empty[:, None], self.sig_hi, sig.hi))
+        inside = np.all((raw.lo >= self.sig_lo) & (raw.hi <= self.sig_hi), axis=1)
+        return I, sig, empty, inside
+
+    def _dsigma(self, sig: Interval) -> Interval:
         y = (sig - self.K_I) / self.D_I
-        dsig = Interval(np.maximum((1.0 - y.square()).lo, 0.0), (1.0 - y.square()).hi)
+        d = 1.0 - y.square()
+        return Interval(np.maximum(d.lo, 0.0), d.hi)
+
+    def _q_residual_jac(self, T, E, Q):
+        """``G(q) = q - k_p (Lambda I_G - lambda)`` and ``dG/dq`` over the boxes (PI variant)."""
+        I, sig, empty, _ = self._network(T, E, Q)
+        lam = self.lam_of_sigma(sig)
+        Gq = Q - self.k_p * (self.Lam * I - lam)
+        ds = self._dsigma(sig)
+        inv = Interval(1.0) / Interval(np.maximum(ds.lo, 0.0), ds.hi)
+        m = self.m
+        J = self.LamK[None] * (Q.sech2() * self.D2)[:, None, :]         # Lambda A_u D2 sech^2
+        J = (1.0 - inv)[:, :, None] * J * self.k_p[:, None]
+        J = J + Interval(np.eye(m))
+        return Gq, J, empty
+
+    def _contract_q(self, T, E, Q: Interval, iterations: int = 2):
+        """Shrink the q-boxes to what the equation G(q) = 0 allows (Krawczyk operator, which every
+        root in the box satisfies); empty where no root is left."""
+        dead = np.zeros(Q.shape[0], bool)
+        for _ in range(iterations):
+            qm = Q.mid
+            Gm, _, _ = self._q_residual_jac(T, E, Interval(qm))
+            _, J, _ = self._q_residual_jac(T, E, Q)
+            C, okC = inverse(J.mid)
+            Kq = Interval(qm) - matvec(C, Gm) + matvec(eye_minus(matmul(C, J)), Q - Interval(qm))
+            Kq = Interval(np.where(okC[:, None], Kq.lo, -np.inf),
+                          np.where(okC[:, None], Kq.hi, np.inf))
+            Q = Q.intersect(Kq)
+            dead |= np.any(Q.empty(), axis=1)
+            Q = Interval(np.where(dead[:, None], qm, Q.lo), np.where(dead[:, None], qm, Q.hi))
+        return Q, dead
+
+    def enclose(self, X: Interval) -> dict:
+        """Enclosures over the chart boxes ``X`` (N, m), or (N, 2m) ``(p, q)`` with k_p != 0.
+
+        Returns a dict with ``excluded`` (no state of a lambda in the box is in the chart box),
+        ``inside`` (every state of the box has its lambda in the lambda box), ``sigma``,
+        ``theta``, ``score`` (the split preference per chart coordinate), ``S`` and ``lower``
+        (a lower bound of lambda_min(S) over the box; NaN if not enclosed).
+        """
+        m = self.m
+        N = X.shape[0]
+        P = X[:, :m]
+        V, T, E = self._p_part(P)
+        Q = None
+        dead = np.zeros(N, bool)
+        if self.pi:
+            Q, dead = self._contract_q(T, E, X[:, m:])
+        I, sig, empty, inside = self._network(T, E, Q)
+        excluded = empty | dead
+        dsig = self._dsigma(sig)
         gp = self._gprime(V)
         a = self.K_v * (V / self.D1).sech2() / Interval(np.maximum(gp.lo, 0.0), gp.hi)
         a = Interval(np.maximum(a.lo, 0.0), np.where(gp.lo > 0, a.hi, np.inf))
+        ii = np.arange(m)
+        # the right-hand side Sigma' - Lambda A_u C (1 - Sigma'), C = diag(dw2/d(Lambda I))
+        M = Interval(np.zeros((N, m, m)))
+        M[:, ii, ii] = dsig
+        if self.pi:
+            c = self.D2 * self.k_p * Q.sech2()
+            a = a + c
+            M = M - self.LamK[None] * (c * (1.0 - dsig))[:, None, :]
         phi = self.Delta / (self.Delta + a)                  # 1 - theta, accurate near 0
         phi = Interval(np.clip(phi.lo, 0.0, 1.0), np.clip(phi.hi, 0.0, 1.0))
         theta = 1.0 - phi
-        N, m = P.shape
-        ii = np.arange(m)
-        # S = B_lambda + sym(Phi P2^-1 Sigma'), P2 = I + G Theta (no cancellation: unsaturated
-        # DGs have phi ~ 0, saturated ones P2 ~ I)
+        # S = B_lambda + sym(Phi P2^-1 M), P2 = I + G Theta (no cancellation: unsaturated DGs
+        # have phi ~ 0, saturated ones P2 ~ I)
         P2 = Interval(np.eye(m)) + self.G[None] * theta[:, None, :]
-        Fd = Interval(np.zeros((N, m, m)))
-        Fd[:, ii, ii] = dsig
-        Z, ok = solve(P2, Fd)
+        Z, ok = solve(P2, M)
         R = phi[:, :, None] * Z
         S = 0.5 * (R + Interval(np.swapaxes(R.lo, 1, 2), np.swapaxes(R.hi, 1, 2)))
         S[:, ii, ii] = S[:, ii, ii] + self.B_lambda
-        lower = min_eig_lower(S)
-        lower = np.where(ok, lower, np.nan)
-        return {"excluded": excluded, "inside": inside, "sigma": sig, "theta": theta, "y": y,
-                "S": S, "lower": lower, "V": V}
+        lower = np.where(ok, min_eig_lower(S), np.nan)
+        score = theta.width
+        if self.pi:
+            score = np.concatenate([score, (c.width / (self.D2 * self.k_p))], axis=1)
+        return {"excluded": excluded, "inside": inside & ~excluded, "sigma": sig,
+                "theta": theta, "score": score, "S": S, "lower": lower, "V": V, "Q": Q}
+
+    def settle(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Chart points on the manifold: with k_p != 0, q solved (float Newton from the given q)
+        for each point's p and proved by the Krawczyk operator to be the only root near it.
+        Returns the points and whether each was proved (always True with k_p = 0)."""
+        x = np.atleast_2d(np.asarray(x, float))
+        if not self.pi:
+            return x, np.ones(x.shape[0], bool)
+        m = self.m
+        P = Interval(x[:, :m])
+        _, T, E = self._p_part(P)
+        q = x[:, m:].copy()
+        for _ in range(40):
+            G, J, _ = self._q_residual_jac(T, E, Interval(q))
+            Jm = J.mid
+            try:
+                dq = np.linalg.solve(Jm, G.mid[..., None])[..., 0]
+            except np.linalg.LinAlgError:
+                break
+            q = q - np.where(np.isfinite(dq), dq, 0.0)
+            if np.all(np.abs(dq) <= 1e-14 * (1 + np.abs(q))):
+                break
+        G0, J0, _ = self._q_residual_jac(T, E, Interval(q))
+        C, okC = inverse(J0.mid)
+
+        def jac(Xq, act):
+            return self._q_residual_jac(T[act], E[act], Xq)[1]
+
+        Xq, ok = krawczyk(q, G0, jac, C, 1e-10 * (1.0 + np.abs(q)))
+        ok &= okC
+        return np.concatenate([x[:, :m], np.where(ok[:, None], Xq.mid, q)], axis=1), ok
 
     def lam_of_sigma(self, sig: Interval) -> Interval:
         """The lambda enclosure of a sigma enclosure (``lambda = D_I artanh((sigma - K_I) / D_I)``),
@@ -251,22 +348,31 @@ class Chart:
         with np.errstate(divide="ignore", invalid="ignore"):
             lo = np.arctanh(np.clip(y.lo, -1.0, 1.0)) * self.D_I
             hi = np.arctanh(np.clip(y.hi, -1.0, 1.0)) * self.D_I
-        w = 2.0 ** -40
-        lo, hi = down(lo - np.abs(lo) * w), up(hi + np.abs(hi) * w)
+        w = 2.0 ** -40            # artanh is not correctly rounded: widened as tanh is
+        lo, hi = down(lo - np.abs(lo) * w - TINY), up(hi + np.abs(hi) * w + TINY)
         L = self.lambda_box
         return Interval(np.clip(lo, L[0], L[1]), np.clip(hi, L[0], L[1]))
 
-    def refute(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """At the p points (N, m): an upper bound of lambda_min(S) (a verified Rayleigh quotient at
-        the midpoint's eigenvector) and whether the state's lambda is verified inside the box."""
-        r = self.enclose(Interval(p))
+    def refute(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """At chart points (N, m or 2m): an upper bound of lambda_min(S) (a verified Rayleigh
+        quotient at the midpoint's eigenvector) and whether the point is verified to be a
+        quasi-steady state with its lambda inside the box."""
+        x, proved = self.settle(x)
+        if self.pi:          # the q of the point: the Krawczyk box around it
+            m = self.m
+            w = 1e-9 * (1.0 + np.abs(x[:, m:]))
+            X = Interval(np.concatenate([x[:, :m], x[:, m:] - w], 1),
+                         np.concatenate([x[:, :m], x[:, m:] + w], 1))
+        else:
+            X = Interval(x)
+        r = self.enclose(X)
         S = r["S"]
         M = S.mid
         fin = np.all(np.isfinite(M), axis=(1, 2))
         M = np.where(fin[:, None, None], 0.5 * (M + np.swapaxes(M, 1, 2)), 0.0)
         _, Q = np.linalg.eigh(M)
         upper = np.where(fin, rayleigh_upper(S, Q[:, :, 0]), np.inf)
-        return upper, r["inside"] & ~r["excluded"]
+        return upper, r["inside"] & ~r["excluded"] & proved
 
     def bounds(self, lo: np.ndarray, hi: np.ndarray) -> Bounds:
         """:class:`~dcmg.numerics.branch_bound.Bounds` of the p-boxes ``[lo, hi]``: the split
@@ -278,16 +384,16 @@ class Chart:
         if fin.any():
             Mf = M[fin]
             est[fin] = np.linalg.eigvalsh(0.5 * (Mf + np.swapaxes(Mf, 1, 2)))[:, 0]
-        return Bounds(excluded=r["excluded"], lower=r["lower"], estimate=est,
-                      score=r["theta"].width)
+        return Bounds(excluded=r["excluded"], lower=r["lower"], estimate=est, score=r["score"])
 
-    def witness(self, p: np.ndarray, upper: float) -> dict:
-        """The refuting state: its lambda enclosure, p, and the verified bound."""
-        r = self.enclose(Interval(np.asarray(p, float)[None]))
+    def witness(self, x: np.ndarray, upper: float) -> dict:
+        """The refuting state: its lambda enclosure, its chart point, and the verified bound."""
+        x, _ = self.settle(np.asarray(x, float)[None])
+        r = self.enclose(Interval(x))
         lam = self.lam_of_sigma(r["sigma"])
         return {"lambda": lam.mid[0].tolist(), "lambda_lo": lam.lo[0].tolist(),
-                "lambda_hi": lam.hi[0].tolist(), "p": np.asarray(p).tolist(),
-                "min_eig_upper": float(upper)}
+                "lambda_hi": lam.hi[0].tolist(), "p": x[0, :self.m].tolist(),
+                "chart_point": x[0].tolist(), "min_eig_upper": float(upper)}
 
     def lambda_share(self, lo: np.ndarray, hi: np.ndarray, batch: int = 4096) -> float:
         """An upper bound of the share of the lambda box whose states lie in the p-boxes."""
@@ -392,13 +498,17 @@ def prove_fast(fs: FastSubsystem, lambda_min: float = -2.0, lambda_max: float = 
         sol = fs.solve(lam, sensitivity=False)
         if sol.converged.any():
             p = sol.p[sol.converged]
+            if chart.pi:       # q = k_p (Lambda I_G - lambda) of the state
+                q = fs.k_p * (sol.I_G[sol.converged] / fs.model.net.I_rated[fs.dgs]
+                              - sol.lam[sol.converged])
+                p = np.concatenate([p, q], axis=1)
             up_, ins = chart.refute(p)
             hit = np.flatnonzero(ins & (up_ < target))
             if hit.size:
                 k = hit[np.argmin(up_[hit])]
                 return Proof("refuted", target, box, seconds=time.perf_counter() - t0,
                              budget_s=budget_s, witness=chart.witness(p[k], up_[k]))
-    res = branch_and_bound(chart.bounds, chart.refute, *chart.p_box, target=target,
+    res = branch_and_bound(chart.bounds, chart.refute, *chart.box, target=target,
                            budget_s=max(budget_s - (time.perf_counter() - t0), 0.0),
                            batch=batch, min_width=min_width, progress=progress)
     secs = time.perf_counter() - t0

@@ -21,10 +21,10 @@ import numpy as np
 
 from .intervals import Interval, as_interval, down, eye_minus, matmul, matvec, up
 
-__all__ = ["krawczyk", "min_eig_lower", "rayleigh_upper", "row_sum_mag", "solve"]
+__all__ = ["inverse", "krawczyk", "min_eig_lower", "rayleigh_upper", "row_sum_mag", "solve"]
 
 
-def _inverse(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def inverse(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Batched float inverse; rows where it fails or is not finite get NaN and ok=False."""
     n = M.shape[-1]
     C = np.full(M.shape, np.nan)
@@ -58,7 +58,7 @@ def solve(A, B, iterations: int = 3) -> tuple[Interval, np.ndarray]:
     line.
     """
     A, B = as_interval(A), as_interval(B)
-    C, ok = _inverse(A.mid)
+    C, ok = inverse(A.mid)
     E = eye_minus(matmul(C, A))
     beta = row_sum_mag(E)
     ok &= beta < 1.0
@@ -84,7 +84,8 @@ def krawczyk(center: np.ndarray, F_center: Interval, jacobian, C: np.ndarray,
     F_center : Interval (N, n)
         The equations at ``center`` over the parameter set.
     jacobian : callable
-        ``jacobian(X) -> Interval (N, n, n)``: the Jacobian over the box ``X`` and the parameters.
+        ``jacobian(X, rows) -> Interval (len(rows), n, n)``: the Jacobian over the boxes ``X`` of
+        the problems ``rows`` and their parameters.
     C : array (N, n, n)
         The preconditioner, an approximate inverse of the Jacobian at the center.
     radius : array (N, n)
