@@ -228,7 +228,8 @@ class Chart:
         inside = np.all((raw.lo >= self.sig_lo) & (raw.hi <= self.sig_hi), axis=1)
         return I, sig, empty, inside
 
-    def _dsigma(self, sig: Interval) -> Interval:
+    def dsigma(self, sig: Interval) -> Interval:
+        """sigma'(lambda) = 1 - ((sigma - K_I) / D_I)^2 over a sigma enclosure."""
         y = (sig - self.K_I) / self.D_I
         d = 1.0 - y.square()
         return Interval(np.maximum(d.lo, 0.0), d.hi)
@@ -238,7 +239,7 @@ class Chart:
         I, sig, empty, _ = self._network(T, E, Q)
         lam = self.lam_of_sigma(sig)
         Gq = Q - self.k_p * (self.Lam * I - lam)
-        ds = self._dsigma(sig)
+        ds = self.dsigma(sig)
         inv = Interval(1.0) / Interval(np.maximum(ds.lo, 0.0), ds.hi)
         m = self.m
         J = self.LamK[None] * (Q.sech2() * self.D2)[:, None, :]         # Lambda A_u D2 sech^2
@@ -281,7 +282,7 @@ class Chart:
             Q, dead = self._contract_q(T, E, X[:, m:])
         I, sig, empty, inside = self._network(T, E, Q)
         excluded = empty | dead
-        dsig = self._dsigma(sig)
+        dsig = self.dsigma(sig)
         gp = self._gprime(V)
         a = self.K_v * (V / self.D1).sech2() / Interval(np.maximum(gp.lo, 0.0), gp.hi)
         a = Interval(np.maximum(a.lo, 0.0), np.where(gp.lo > 0, a.hi, np.inf))

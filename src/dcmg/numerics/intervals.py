@@ -15,11 +15,13 @@ exact result for every choice of points in its operands:
   about 1100 units in the last place) and :data:`TINY` (absolute). The test suite compares them
   with python-flint's arb ball arithmetic (rigorous) on points where a naive rounding fails.
 
-Why not a library: the maintained interval libraries (python-flint's arb, mpmath's ``iv``,
-pyinterval) work on scalars; the branch and bound of :mod:`dcmg.analysis.proof` evaluates
-thousands of boxes at once, which numpy does in one vectorized operation per step. NaN bounds
-(``0 * inf``, an overflow) are widened to the whole line, so they never make an enclosure too
-small.
+Why not a library: python-flint's arb (rigorous ball arithmetic, C) is the reference of the tests
+and, measured on the proof's core kernel (``benchmarks/bench_proof_intervals.py``), about as fast
+per box (1.2x slower) with a slightly tighter solve; but it works on scalars and small matrices,
+while the proof mode's chart (bracketing v(p), the elementary functions, the exclusion tests and
+the branch and bound's bookkeeping) runs on thousands of boxes as numpy arrays, the same code path
+as the rest of dcmg. NaN bounds (``0 * inf``, an overflow) are widened to the whole line, so they
+never make an enclosure too small.
 """
 
 from __future__ import annotations
