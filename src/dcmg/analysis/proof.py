@@ -495,7 +495,10 @@ def prove_fast(fs: FastSubsystem, lambda_min: float = -2.0, lambda_max: float = 
     if chart.reasons:
         return Proof("not applicable", target, box, chart.reasons, budget_s=budget_s)
     if start_points is not None and np.size(start_points):
-        lam = np.clip(np.atleast_2d(np.asarray(start_points, float)), *box)
+        # a point on the box's face is moved inside by 1e-9 of its width, so that its lambda
+        # enclosure is verified inside the box
+        eps = 1e-9 * (box[1] - box[0])
+        lam = np.clip(np.atleast_2d(np.asarray(start_points, float)), box[0] + eps, box[1] - eps)
         sol = fs.solve(lam, sensitivity=False)
         if sol.converged.any():
             p = sol.p[sol.converged]

@@ -64,6 +64,8 @@ def certify_cmd(case, scheme, sets, lambda_min, lambda_max, points, samples, no_
                        f"witness {fmt_lam(r['witness_lambda'])}); Assumption 2 {r['assumption2']} "
                        f"(epsilon {r['epsilon_s']:.3g} s)")
             click.echo(f"          paper: {r['paper_says'] or '-'} -> {r['agreement']}")
+            if r["proof"] != "not run":
+                click.echo("          " + proof_line(cs.certificates[s].assumption4["proof"]))
         return
     c = load(case, scheme, sets)
     if prove and not as_json:

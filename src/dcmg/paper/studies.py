@@ -67,6 +67,7 @@ class CaseStudy1:
                 "agreement": (_agreement(a4["passed"], meta.get("paper_assumption4"))
                               if a4["verdict"] != "not evaluated" else "not evaluated"),
                 "paper_says": meta.get("paper_says"),
+                "proof": a4.get("decided", "not run"),
             })
         return pd.DataFrame(rows).set_index("scheme")
 
