@@ -148,3 +148,24 @@ def test_eigenvalue_bounds_bracket_every_member(seed, n, r):
         assert lo <= ev + 1e-12 * (1 + abs(ev))
         assert ev <= hi + 1e-12 * (1 + abs(ev))
     assert lo <= hi
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.integers(1, 6), st.integers(1, 6), st.booleans())
+def test_a_point_matrix_times_an_interval_matrix_encloses_every_member(seed, n, k, left):
+    """The midpoint-radius (BLAS) path of matmul, against exact rational products of members."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(n, k)) * 10.0 ** rng.integers(-3, 3, (n, k))
+    Bm = rng.normal(size=(k, n))
+    Br = np.abs(rng.normal(size=(k, n))) * 10.0 ** rng.integers(-12, 0)
+    B = Interval(Bm - Br, Bm + Br)
+    C = matmul(A, B) if left else matmul(Interval(Bm.T - Br.T, Bm.T + Br.T), A.T)
+    for _ in range(3):
+        Bs = Bm + Br * rng.uniform(-1, 1, Bm.shape)
+        for i in range(n):
+            for j in range(n):
+                if left:
+                    exact = sum(Fraction(A[i, q]) * Fraction(Bs[q, j]) for q in range(k))
+                else:        # (B^T A^T)_ij = (A B)_ji
+                    exact = sum(Fraction(A[j, q]) * Fraction(Bs[q, i]) for q in range(k))
+                assert contains_exact(C[i, j], exact)

@@ -260,8 +260,42 @@ def _sum(x: Interval, axis: int) -> Interval:
     return Interval(*_clean(down(lo - elo), up(hi + ehi)))
 
 
+def _point_matmul(A: np.ndarray, B: Interval, left: bool) -> Interval:
+    """``A @ [B]`` (``left``) or ``[B] @ A`` for a float matrix ``A``, in midpoint-radius form with
+    three BLAS products: ``A m +- (|A| r + 2 (k + 2) u |A| |m| + k TINY)``, every bound rounded
+    up (``|fl(A m) - A m| <= gamma_k |A| |m|``; the radius' own rounding is covered by the factor
+    2 on gamma and the final widening)."""
+    m, r = B.mid, B.rad
+    if not (np.all(np.isfinite(m)) and np.all(np.isfinite(r))):
+        return None
+    aA = np.abs(A)
+    if left:
+        k = A.shape[-1]
+        c, rr, mm = A @ m, aA @ r, aA @ np.abs(m)
+    else:
+        k = A.shape[-2]
+        c, rr, mm = m @ A, r @ aA, np.abs(m) @ aA
+    g = 2.0 * (k + 2) * U
+    rad = up(up(rr * (1.0 + g)) + up(g * up(mm)) + k * TINY)
+    return Interval(*_clean(down(c - rad), up(c + rad)))
+
+
 def matmul(a, b) -> Interval:
-    """Interval matrix product over the last two axes (``(..., m, k) @ (..., k, n)``)."""
+    """Interval matrix product over the last two axes (``(..., m, k) @ (..., k, n)``); a product
+    with a point matrix takes the midpoint-radius path (BLAS)."""
+    a_pt, b_pt = not isinstance(a, Interval), not isinstance(b, Interval)
+    if isinstance(a, Interval) and a.lo is a.hi:
+        a, a_pt = a.lo, True
+    if isinstance(b, Interval) and b.lo is b.hi:
+        b, b_pt = b.lo, True
+    if a_pt and not b_pt:
+        r = _point_matmul(np.asarray(a, float), b, left=True)
+        if r is not None:
+            return r
+    elif b_pt and not a_pt:
+        r = _point_matmul(np.asarray(b, float), a, left=False)
+        if r is not None:
+            return r
     a, b = as_interval(a), as_interval(b)
     prod = a[..., :, :, None] * b[..., None, :, :]
     return _sum(prod, axis=-2)
