@@ -169,3 +169,19 @@ def test_a_point_matrix_times_an_interval_matrix_encloses_every_member(seed, n, 
                 else:        # (B^T A^T)_ij = (A B)_ji
                     exact = sum(Fraction(A[j, q]) * Fraction(Bs[q, i]) for q in range(k))
                 assert contains_exact(C[i, j], exact)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(-40, 40), st.floats(0, 30), st.floats(0, 1), st.floats(0, 1))
+def test_elementary_functions_enclose_every_point_of_a_wide_interval(a, w, s, t):
+    """tanh and sech^2 over intervals of positive width (not only points), against arb at points
+    inside; the bounds are ordered."""
+    x = Interval(a, a + w)
+    th, s2 = x.tanh(), x.sech2()
+    assert th.lo <= th.hi and s2.lo <= s2.hi
+    for f in (s, t, 0.0, 1.0):
+        p = flint.arb(a) + flint.arb(f) * flint.arb(w)
+        if not (flint.arb(float(x.lo)) <= p and p <= flint.arb(float(x.hi))):
+            continue
+        assert _arb_in(th.lo, th.hi, p.tanh(), cap=1.0)
+        assert _arb_in(s2.lo, s2.hi, 1 / p.cosh() ** 2, cap=1.0)

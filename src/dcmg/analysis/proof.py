@@ -62,7 +62,7 @@ def _rho(V: Interval, alpha, b, vp, vn) -> Interval:
 
 
 def _d_rho(V: Interval, alpha, b, vp, vn) -> Interval:
-    return (0.5 * alpha * b) * ((b * (V - vp)).sech2() - (b * (V - vn)).sech2())
+    return (Interval(alpha) * b * 0.5) * ((b * (V - vp)).sech2() - (b * (V - vn)).sech2())
 
 
 class Chart:
@@ -101,12 +101,15 @@ class Chart:
         self.Delta = 1.0 / self.LamK.mid[np.arange(m), np.arange(m)]
         self.G = (self.LamK * self.Delta[None, :]) - Interval(np.eye(m))   # zero diagonal
         lo, hi = self.lambda_box
-        self.sig_lo = (self.K_I + self.D_I * (Interval(lo) / self.D_I).tanh()).lo
-        self.sig_hi = (self.K_I + self.D_I * (Interval(hi) / self.D_I).tanh()).hi
+        s_lo = self.K_I + self.D_I * (Interval(lo) / self.D_I).tanh()
+        s_hi = self.K_I + self.D_I * (Interval(hi) / self.D_I).tanh()
+        # outer bounds of sigma over the box (exclusion) and inner ones (a lambda verified inside)
+        self.sig_lo, self.sig_hi = s_lo.lo, s_hi.hi
+        self.sig_in_lo, self.sig_in_hi = s_lo.hi, s_hi.lo
         # a priori: u in V* +- (D1 + D2), so I_G in A_u u + b and p = t + e in [-1, 1] + e
         self.pi = bool(np.any(self.k_p != 0))
-        w2 = self.D1 + (self.D2 if self.pi else 0.0)
-        I0 = matvec(self.K, Interval(self.V_star - w2, self.V_star + w2)) + self.bvec
+        w2 = Interval(self.D1) + (Interval(self.D2) if self.pi else 0.0)
+        I0 = matvec(self.K, Interval(self.V_star) + Interval(-w2.hi, w2.hi)) + self.bvec
         e_lo = Interval(self.sig_lo) - self.Lam * I0
         e_hi = Interval(self.sig_hi) - self.Lam * I0
         lo_, hi_ = down(-1.0 + e_lo.lo), up(1.0 + e_hi.hi)
@@ -214,19 +217,36 @@ class Chart:
         E = Interval(self._g(Interval(vlo)).lo, self._g(Interval(vhi)).hi) / self.K_v
         return V, (V / self.D1).tanh(), E
 
-    def _network(self, T: Interval, E: Interval, Q: Interval | None):
-        """I_G, sigma (within the box's range: ``empty`` where none) and lambda."""
+    def _network(self, T: Interval, E: Interval, Q: Interval | None) -> dict:
+        """I_G, sigma' and (with k_p != 0) lambda of the states in the boxes; ``empty`` where
+        no state of the boxes has its lambda in the box, ``inside`` where every one has."""
         U = self.V_star + self.D1 * T
         if Q is not None:
-            U = U - self.D2 * Q.tanh()
+            U = U - Interval(self.D2) * Q.tanh()
         I = matvec(self.K[None], U) + self.bvec
-        raw = E + self.Lam * I
-        sig = raw.intersect(Interval(self.sig_lo, self.sig_hi))
-        empty = np.any(sig.empty(), axis=1)
-        sig = Interval(np.where(empty[:, None], self.sig_lo, sig.lo),
-                       np.where(empty[:, None], self.sig_hi, sig.hi))
-        inside = np.all((raw.lo >= self.sig_lo) & (raw.hi <= self.sig_hi), axis=1)
-        return I, sig, empty, inside
+        if Q is None:                  # sigma(lambda) = e(p) + Lambda I_G
+            raw = E + self.Lam * I
+            sig = raw.intersect(Interval(self.sig_lo, self.sig_hi))
+            empty = np.any(sig.empty(), axis=1)
+            sig = Interval(np.where(empty[:, None], self.sig_lo, sig.lo),
+                           np.where(empty[:, None], self.sig_hi, sig.hi))
+            inside = np.all((raw.lo >= self.sig_in_lo) & (raw.hi <= self.sig_in_hi), axis=1)
+            return {"I": I, "sigma": sig, "dsigma": self.dsigma(sig), "lam": None,
+                    "empty": empty, "inside": inside}
+        # k_p != 0: lambda = Lambda I_G - q / k_p, and sigma(lambda) = e(p) + Lambda I_G
+        lo, hi = self.lambda_box
+        raw = self.Lam * I - Q / self.k_p
+        lam = raw.intersect(Interval(lo, hi))
+        empty = np.any(lam.empty(), axis=1)
+        lam = Interval(np.where(empty[:, None], lo, lam.lo), np.where(empty[:, None], hi, lam.hi))
+        H = self._sigma(lam) - E - self.Lam * I
+        empty |= np.any((H.lo > 0) | (H.hi < 0), axis=1)
+        inside = np.all((raw.lo >= lo) & (raw.hi <= hi), axis=1)
+        return {"I": I, "sigma": self._sigma(lam), "dsigma": (lam / self.D_I).sech2(),
+                "lam": lam, "empty": empty, "inside": inside}
+
+    def _sigma(self, lam: Interval) -> Interval:
+        return self.K_I + self.D_I * (lam / self.D_I).tanh()
 
     def dsigma(self, sig: Interval) -> Interval:
         """sigma'(lambda) = 1 - ((sigma - K_I) / D_I)^2 over a sigma enclosure."""
@@ -234,29 +254,29 @@ class Chart:
         d = 1.0 - y.square()
         return Interval(np.maximum(d.lo, 0.0), d.hi)
 
-    def _q_residual_jac(self, T, E, Q):
-        """``G(q) = q - k_p (Lambda I_G - lambda)`` and ``dG/dq`` over the boxes (PI variant)."""
-        I, sig, empty, _ = self._network(T, E, Q)
-        lam = self.lam_of_sigma(sig)
-        Gq = Q - self.k_p * (self.Lam * I - lam)
-        ds = self.dsigma(sig)
-        inv = Interval(1.0) / Interval(np.maximum(ds.lo, 0.0), ds.hi)
+    def _h_jac(self, T, E, Q):
+        """The PI variant's equation in q, ``H(q) = sigma(lambda) - e(p) - Lambda I_G`` with
+        ``lambda = Lambda I_G - q / k_p`` (defined for every q: nothing clipped), and dH/dq."""
+        U = self.V_star + self.D1 * T - Interval(self.D2) * Q.tanh()
+        I = matvec(self.K[None], U) + self.bvec
+        lam = self.Lam * I - Q / self.k_p
+        H = self._sigma(lam) - E - self.Lam * I
+        LdI = -(self.LamK[None] * (Interval(self.D2) * Q.sech2())[:, None, :])  # Lambda dI/dq
         m = self.m
-        J = self.LamK[None] * (Q.sech2() * self.D2)[:, None, :]         # Lambda A_u D2 sech^2
-        J = (1.0 - inv)[:, :, None] * J * self.k_p[:, None]
-        J = J + Interval(np.eye(m))
-        return Gq, J, empty
+        dl = LdI - Interval(np.eye(m)) * (Interval(1.0) / self.k_p)[None, :]    # dlambda/dq
+        J = (lam / self.D_I).sech2()[:, :, None] * dl - LdI
+        return H, J
 
     def _contract_q(self, T, E, Q: Interval, iterations: int = 2):
-        """Shrink the q-boxes to what the equation G(q) = 0 allows (Krawczyk operator, which every
-        root in the box satisfies); empty where no root is left."""
+        """Shrink the q-boxes to what H(q) = 0 allows (the Krawczyk operator: every root in the
+        box lies in its image); ``dead`` where no root is left."""
         dead = np.zeros(Q.shape[0], bool)
         for _ in range(iterations):
             qm = Q.mid
-            Gm, _, _ = self._q_residual_jac(T, E, Interval(qm))
-            _, J, _ = self._q_residual_jac(T, E, Q)
+            Hm, _ = self._h_jac(T, E, Interval(qm))
+            _, J = self._h_jac(T, E, Q)
             C, okC = inverse(J.mid)
-            Kq = Interval(qm) - matvec(C, Gm) + matvec(eye_minus(matmul(C, J)), Q - Interval(qm))
+            Kq = Interval(qm) - matvec(C, Hm) + matvec(eye_minus(matmul(C, J)), Q - Interval(qm))
             Kq = Interval(np.where(okC[:, None], Kq.lo, -np.inf),
                           np.where(okC[:, None], Kq.hi, np.inf))
             Q = Q.intersect(Kq)
@@ -280,9 +300,10 @@ class Chart:
         dead = np.zeros(N, bool)
         if self.pi:
             Q, dead = self._contract_q(T, E, X[:, m:])
-        I, sig, empty, inside = self._network(T, E, Q)
-        excluded = empty | dead
-        dsig = self.dsigma(sig)
+        net = self._network(T, E, Q)
+        sig, inside = net["sigma"], net["inside"]
+        excluded = net["empty"] | dead
+        dsig = net["dsigma"]
         gp = self._gprime(V)
         a = self.K_v * (V / self.D1).sech2() / Interval(np.maximum(gp.lo, 0.0), gp.hi)
         a = Interval(np.maximum(a.lo, 0.0), np.where(gp.lo > 0, a.hi, np.inf))
@@ -291,7 +312,7 @@ class Chart:
         M = Interval(np.zeros((N, m, m)))
         M[:, ii, ii] = dsig
         if self.pi:
-            c = self.D2 * self.k_p * Q.sech2()
+            c = (Interval(self.D2) * self.k_p) * Q.sech2()
             a = a + c
             M = M - self.LamK[None] * (c * (1.0 - dsig))[:, None, :]
         phi = self.Delta / (self.Delta + a)                  # 1 - theta, accurate near 0
@@ -309,38 +330,40 @@ class Chart:
         if self.pi:
             score = np.concatenate([score, (c.width / (self.D2 * self.k_p))], axis=1)
         return {"excluded": excluded, "inside": inside & ~excluded, "sigma": sig,
-                "theta": theta, "score": score, "S": S, "lower": lower, "V": V, "Q": Q}
+                "lam": net["lam"], "theta": theta, "score": score, "S": S, "lower": lower,
+                "V": V, "Q": Q}
 
-    def settle(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Chart points on the manifold: with k_p != 0, q solved (float Newton from the given q)
-        for each point's p and proved by the Krawczyk operator to be the only root near it.
-        Returns the points and whether each was proved (always True with k_p = 0)."""
+    def settle(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, Interval | None]:
+        """Chart points on the manifold: with k_p != 0, q solved (float Newton on H from the
+        given q) for each point's p and proved by the Krawczyk operator to be the only root in
+        the returned enclosure. Returns the points, whether each was proved (always with
+        k_p = 0) and the q enclosures (None with k_p = 0)."""
         x = np.atleast_2d(np.asarray(x, float))
         if not self.pi:
-            return x, np.ones(x.shape[0], bool)
+            return x, np.ones(x.shape[0], bool), None
         m = self.m
-        P = Interval(x[:, :m])
-        _, T, E = self._p_part(P)
+        _, T, E = self._p_part(Interval(x[:, :m]))
         q = x[:, m:].copy()
         for _ in range(40):
-            G, J, _ = self._q_residual_jac(T, E, Interval(q))
-            Jm = J.mid
+            H, J = self._h_jac(T, E, Interval(q))
             try:
-                dq = np.linalg.solve(Jm, G.mid[..., None])[..., 0]
+                dq = np.linalg.solve(J.mid, H.mid[..., None])[..., 0]
             except np.linalg.LinAlgError:
                 break
             q = q - np.where(np.isfinite(dq), dq, 0.0)
             if np.all(np.abs(dq) <= 1e-14 * (1 + np.abs(q))):
                 break
-        G0, J0, _ = self._q_residual_jac(T, E, Interval(q))
+        H0, J0 = self._h_jac(T, E, Interval(q))
         C, okC = inverse(J0.mid)
 
         def jac(Xq, act):
-            return self._q_residual_jac(T[act], E[act], Xq)[1]
+            return self._h_jac(T[act], E[act], Xq)[1]
 
-        Xq, ok = krawczyk(q, G0, jac, C, 1e-10 * (1.0 + np.abs(q)))
-        ok &= okC
-        return np.concatenate([x[:, :m], np.where(ok[:, None], Xq.mid, q)], axis=1), ok
+        Xq, ok = krawczyk(q, H0, jac, C, 1e-10 * (1.0 + np.abs(q)))
+        ok &= okC & np.all(np.isfinite(Xq.lo) & np.isfinite(Xq.hi), axis=1)
+        q = np.where(ok[:, None], Xq.mid, q)
+        Xq = Interval(np.where(ok[:, None], Xq.lo, q), np.where(ok[:, None], Xq.hi, q))
+        return np.concatenate([x[:, :m], q], axis=1), ok, Xq
 
     def lam_of_sigma(self, sig: Interval) -> Interval:
         """The lambda enclosure of a sigma enclosure (``lambda = D_I artanh((sigma - K_I) / D_I)``),
@@ -358,12 +381,10 @@ class Chart:
         """At chart points (N, m or 2m): an upper bound of lambda_min(S) (a verified Rayleigh
         quotient at the midpoint's eigenvector) and whether the point is verified to be a
         quasi-steady state with its lambda inside the box."""
-        x, proved = self.settle(x)
-        if self.pi:          # the q of the point: the Krawczyk box around it
+        x, proved, Xq = self.settle(x)
+        if self.pi:          # the q of the point: its Krawczyk enclosure
             m = self.m
-            w = 1e-9 * (1.0 + np.abs(x[:, m:]))
-            X = Interval(np.concatenate([x[:, :m], x[:, m:] - w], 1),
-                         np.concatenate([x[:, :m], x[:, m:] + w], 1))
+            X = Interval(np.concatenate([x[:, :m], Xq.lo], 1), np.concatenate([x[:, :m], Xq.hi], 1))
         else:
             X = Interval(x)
         r = self.enclose(X)
@@ -389,9 +410,9 @@ class Chart:
 
     def witness(self, x: np.ndarray, upper: float) -> dict:
         """The refuting state: its lambda enclosure, its chart point, and the verified bound."""
-        x, _ = self.settle(np.asarray(x, float)[None])
+        x, _, _ = self.settle(np.asarray(x, float)[None])
         r = self.enclose(Interval(x))
-        lam = self.lam_of_sigma(r["sigma"])
+        lam = r["lam"] if r["lam"] is not None else self.lam_of_sigma(r["sigma"])
         return {"lambda": lam.mid[0].tolist(), "lambda_lo": lam.lo[0].tolist(),
                 "lambda_hi": lam.hi[0].tolist(), "p": x[0, :self.m].tolist(),
                 "chart_point": x[0].tolist(), "min_eig_upper": float(upper)}
@@ -404,7 +425,8 @@ class Chart:
             r = self.enclose(Interval(lo[s:s + batch], hi[s:s + batch]))
             keep = np.flatnonzero(~r["excluded"])
             if keep.size:
-                lam = self.lam_of_sigma(r["sigma"][keep])
+                lam = (r["lam"][keep] if r["lam"] is not None else
+                       self.lam_of_sigma(r["sigma"][keep]))
                 tot += float(np.sum(np.prod(lam.width, axis=1)))
         return min(tot / vol, 1.0)
 

@@ -215,13 +215,14 @@ class Interval:
         return Interval(np.maximum(lo, -1.0), np.minimum(hi, 1.0))
 
     def sech2(self) -> Interval:
-        """``sech^2 = 1 / cosh^2`` (decreasing in ``|x|``), within [0, 1]."""
+        """``sech^2 = 1 / cosh^2`` (decreasing in ``|x|``), within [0, 1]: its lower bound at
+        ``max |x|``, its upper bound at ``min |x|``."""
         with np.errstate(over="ignore"):
-            c_lo = _elem_down(np.cosh(self.mag()))     # the smallest value at max |x|
-            c_hi = _elem_up(np.cosh(self.mig()))
-        c_lo = np.maximum(c_lo, 1.0)
-        lo = Interval(c_hi).square().reciprocal().lo
-        hi = Interval(c_lo).square().reciprocal().hi
+            c_mag = _elem_up(np.cosh(self.mag()))      # above cosh at max |x|
+            c_mig = _elem_down(np.cosh(self.mig()))    # below cosh at min |x|
+        c_mig = np.maximum(c_mig, 1.0)
+        lo = Interval(c_mag).square().reciprocal().lo
+        hi = Interval(c_mig).square().reciprocal().hi
         lo, hi = _clean(lo, hi)
         return Interval(np.maximum(lo, 0.0), np.minimum(np.maximum(hi, TINY), 1.0))
 

@@ -159,4 +159,5 @@ def rayleigh_upper(S, q: np.ndarray) -> np.ndarray:
     num = matvec(matmul(Interval(q[:, None, :]), S)[:, 0, :][:, None, :], Interval(q))[:, 0]
     den = matvec(Interval(q[:, None, :]), Interval(q))[:, 0]
     with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(num.hi < 0, up(num.hi / den.hi), up(num.hi / den.lo))
+        out = np.where(num.hi < 0, up(num.hi / den.hi), up(num.hi / den.lo))
+    return np.where(den.lo > 0, out, np.inf)        # a vector too small to bound anything
