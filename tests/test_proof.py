@@ -232,3 +232,30 @@ def test_certify_cli_prove(tmp_path):
     r = CliRunner().invoke(main, ["certify", "paper4", "--scheme", "4", "--prove", "--points",
                                   "21", "--samples", "50", "--budget", "-1"])
     assert r.exit_code == 2 and "budget" in r.output
+
+
+@pytest.mark.parametrize("scheme", ["2", "pi"])
+def test_no_box_around_a_true_state_is_excluded(scheme):
+    """Boxes of several widths around quasi-steady states (boundary ones included): none is
+    excluded and each encloses the state's S (a review found PI boxes wrongly excluded)."""
+    fs, _ = _fast(load_case("paper4", scheme=scheme))
+    ch = Chart(fs, -2.0, 2.0)
+    rng = np.random.default_rng(11)
+    lam = rng.uniform(-2, 2, (150, fs.m))
+    edge = rng.random(lam.shape) < 0.4
+    lam = np.where(edge, np.sign(lam) * (2 - 10.0 ** rng.uniform(-10, -1, lam.shape)), lam)
+    r = evaluate(fs, lam, np.zeros(fs.m))
+    ok = r["converged"]
+    sol = r["sol"]
+    x = sol.p
+    if ch.pi:
+        x = np.concatenate([x, fs.k_p * (sol.I_G / fs.model.net.I_rated[fs.dgs] - sol.lam)], 1)
+    x, S = x[ok], r["S"][ok]
+    span = ch.box[1] - ch.box[0]
+    for w in (1e-9, 1e-6, 1e-3, 3e-2):
+        lo = x - w * span * rng.random(x.shape)
+        hi = x + w * span * rng.random(x.shape)
+        e = ch.enclose(Interval(lo, hi))
+        assert not e["excluded"].any(), w
+        tol = 1e-7 * (1 + np.abs(S))
+        assert np.all((e["S"].lo <= S + tol) & (S - tol <= e["S"].hi)), w
