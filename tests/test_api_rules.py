@@ -165,6 +165,10 @@ def _base_calls(tmp_path):
         "set_blas_threads": {"n": 1},
         "blas_threads": {},
         "case_study_1": {"case": "paper4", "schemes": ["4"], "overrides": None},
+        "tune": {"case": case, "knobs": "controller.B_lambda", "objective": "nominal",
+                 "margin": 0.0, "events": False, "maxiter": 0, "popsize": 1, "seed": 0,
+                 "points": 2, "samples": 0, "search": False, "search_maxiter": 1,
+                 "prove": False, "budget": 1.0, "progress": None},
         "load_plugin": {"path": str(EXAMPLE_PLUGIN)},
         "register_controller": {"controller": _Probe(), "replace": True},
     }

@@ -23,9 +23,13 @@ def test_knob_rules():
     assert [x.path for x in k] == ["controller.B_lambda", "controller.alpha", "dg.DG1.I_rated"]
     assert k[1].log and not k[0].log and (k[2].lo, k[2].hi) == (5.0, 20.0)
     assert k[1].value(k[1].bounds[0]) == pytest.approx(k[1].lo)
+    # one scale rule for strings and tuples: the path's default unless :log or :lin is given
+    assert parse_knobs([("controller.B_lambda", 0.01, 3)])[0].log is False
+    assert parse_knobs("controller.K_v:1:5")[0].log and not parse_knobs("controller.K_v:1:5:lin")[0].log
     for bad, words in [("dg.DG1.I_rated", "no default range"), ("controller.k:3:1", "LO < HI"),
-                       ("controller.k:0:5:log", "LO > 0"), ("controller.k,controller.k", "twice"),
-                       ("controller.k:a:b", "numbers"), ("", "no knob")]:
+                       ("controller.B_v:0:5", "LO > 0"), ("controller.k,controller.k", "twice"),
+                       ("controller.k:a:b", "numbers"), ("", "no knob"),
+                       ([("controller.k", "a", 2)], "numbers"), ([("x",)], "tuple")]:
         with pytest.raises(InputError, match=words):
             parse_knobs(bad)
 
@@ -78,3 +82,5 @@ def test_tune_cli(tmp_path):
                                                             "front.csv", "front.png"}
     res = CliRunner().invoke(cli, ["tune", "paper4", "--knobs", "dg.DG1.I_rated"])
     assert res.exit_code == 2 and "no default range" in res.output
+    res = CliRunner().invoke(cli, ["tune", "paper4", "--no-events", "--objective", "events"])
+    assert res.exit_code == 2 and "needs the scenario" in res.output

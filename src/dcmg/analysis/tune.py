@@ -7,15 +7,18 @@ when the user gives its range) with ``scipy.optimize.differential_evolution``:
 - **objective**: the sharing deviation (the spread of the DGs' per-unit currents) at the nominal
   equilibrium (``objective="nominal"``), at the end of every event window of the scenario
   (``"events"``), or the larger of the two (``"both"``);
-- **constraints**: the sampled certificate's margin (the smallest eigenvalue of the symmetric part
-  of dM/dlambda over its lambda set, a worst-case search included) at least ``margin``, and every
-  DG voltage in its band at the equilibrium and, with events, during the whole scenario.
+- **constraints**: Assumption 4 by the sampled certificate (every point evaluated, the smallest
+  eigenvalue of the symmetric part of dM/dlambda over its lambda set, a worst-case search
+  included, above ``margin``), and every DG voltage in its band at the equilibrium and, with
+  events, during the whole scenario. Assumption 2 is reported (``epsilon_ratio``), not
+  constrained: on the paper's grids it fails in saturation for every tuning (docs/certificate.md).
 
 Every design the search evaluates is kept; the **Pareto front** is the set of contained designs
 not dominated in (certificate margin: larger, sharing deviation: smaller, slowest decay rate of
 the linearization: larger). Each front point carries its certificate verdict: ``unrefuted
-(sampled)`` or ``fails (sampled)``, and with ``prove=True`` the proof mode's answer (``proved``,
-``refuted``, ``undecided``) over the box.
+(sampled)``, ``fails (sampled)`` or ``not evaluated (sampled)``, and with ``prove=True`` the proof
+mode's answer (``proved``, ``refuted``, ``undecided``: the smallest eigenvalue above ``margin``,
+or above 0) over the box.
 """
 
 from __future__ import annotations
@@ -31,15 +34,12 @@ import scipy.optimize as so
 from ..arguments import Callback, Choice, Flag, Integer, Real, Unchecked, checked
 from ..errors import InputError, SolverError
 from ..io import save, save_figures, to_json, write_frame, write_text
-from ..model import Model
 from ..model.case import Case, case_rule
-from ..model.events import normal_operation
-from ..steady import with_lambda_star
 from ..threads import dense_threads
 from .certificate import certify
 from .compare import window_metrics
 from .equilibrium import equilibrium
-from .proof import prove_fast
+from .proof import fast_subsystem, prove_fast
 
 __all__ = ["KNOB_RANGES", "Knob", "TuneResult", "parse_knobs", "pareto_front", "tune"]
 
@@ -47,7 +47,7 @@ __all__ = ["KNOB_RANGES", "Knob", "TuneResult", "parse_knobs", "pareto_front", "
 KNOB_RANGES: dict[str, tuple[float, float, bool]] = {
     "controller.B_lambda": (0.0, 3.0, False),
     "controller.alpha": (1e-12, 1e-1, True),
-    "controller.k": (0.0, 10.0, False),
+    "controller.k": (1e-3, 10.0, True),
     "controller.B_v": (1e-7, 1e-2, True),
     "controller.B_zeta": (0.0, 0.1, False),
     "controller.tau_p": (0.1, 100.0, True),
@@ -78,41 +78,46 @@ class Knob:
 
 
 def parse_knobs(spec: str | list, source: str = "--knobs") -> list[Knob]:
-    """``PATH[:LO:HI][:log],...`` (or a list of such strings, or of ``(path, lo, hi)``) -> knobs.
-    Paths the paper names have default ranges (:data:`KNOB_RANGES`); others need ``LO:HI``."""
+    """``PATH[:LO:HI][:log|:lin],...`` (or a list of such strings, or of ``(path, lo, hi)``
+    tuples) -> knobs. Paths the paper names have default ranges (:data:`KNOB_RANGES`); others need
+    ``LO:HI``. The scale is the path's default (log for ``alpha``, ``B_v``, ``tau_p``, ``tau_d``,
+    ``K_v``, ``k``; linear otherwise) unless ``:log`` or ``:lin`` is given."""
     items = spec if isinstance(spec, list | tuple) else [s for s in str(spec).split(",") if s]
     out = []
     for it in items:
+        scale = None
         if isinstance(it, list | tuple):
-            path, lo, hi, *rest = it
-            log = bool(rest[0]) if rest else (lo > 0 and hi / lo >= 100)
-            parts = None
+            if len(it) not in (3, 4):
+                raise InputError(f"{source}: {it!r:.60}: a knob tuple is (path, lo, hi[, log])")
+            path, nums = it[0], list(it[1:3])
+            if len(it) == 4:
+                scale = "log" if it[3] else "lin"
         else:
-            parts = it.strip().split(":")
+            parts = str(it).strip().split(":")
             path = parts[0]
-        if parts is not None:
-            log = parts[-1] == "log"
-            nums = parts[1:-1] if log else parts[1:]
-            if not nums:
-                if path not in KNOB_RANGES:
-                    raise InputError(f"{source}: {path!r}: no default range, give PATH:LO:HI "
-                                     f"(defaults exist for {', '.join(KNOB_RANGES)})")
-                lo, hi, dlog = KNOB_RANGES[path]
-                log = log or dlog
-            elif len(nums) == 2:
-                try:
-                    lo, hi = float(nums[0]), float(nums[1])
-                except ValueError:
-                    raise InputError(f"{source}: {it!r}: LO and HI must be numbers") from None
-                if not log and path in KNOB_RANGES and KNOB_RANGES[path][2] and lo > 0:
-                    log = True
-            else:
-                raise InputError(f"{source}: {it!r}: must be PATH, PATH:LO:HI or PATH:LO:HI:log")
+            if parts[-1] in ("log", "lin") and len(parts) > 1:
+                scale = parts.pop()
+            nums = parts[1:]
+        path = str(path)
+        if not nums:
+            if path not in KNOB_RANGES:
+                raise InputError(f"{source}: {path!r}: no default range, give PATH:LO:HI "
+                                 f"(defaults exist for {', '.join(KNOB_RANGES)})")
+            lo, hi, _ = KNOB_RANGES[path]
+        elif len(nums) == 2:
+            try:
+                lo, hi = float(nums[0]), float(nums[1])
+            except (TypeError, ValueError):
+                raise InputError(f"{source}: {it!r:.60}: LO and HI must be numbers") from None
+        else:
+            raise InputError(f"{source}: {it!r:.60}: must be PATH, PATH:LO:HI or PATH:LO:HI:log")
+        log = KNOB_RANGES.get(path, (0, 0, False))[2] if scale is None else scale == "log"
         if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
             raise InputError(f"{source}: {path}: range {lo!r}..{hi!r}: need finite LO < HI")
         if log and lo <= 0:
-            raise InputError(f"{source}: {path}: a log range needs LO > 0, got {lo!r}")
-        out.append(Knob(str(path), float(lo), float(hi), bool(log)))
+            raise InputError(f"{source}: {path}: a log range needs LO > 0, got {lo!r} "
+                             "(give :lin for a linear range)")
+        out.append(Knob(path, float(lo), float(hi), bool(log)))
     if not out:
         raise InputError(f"{source}: no knob given")
     if len({k.path for k in out}) != len(out):
@@ -178,6 +183,43 @@ def _design(case: Case, knobs: list[Knob], x: np.ndarray, events: bool, cert_kw:
     return row
 
 
+def _table(case: Case, kn: list, rows: list, feasible, share, events: bool, prove: bool,
+           budget: float, margin: float = 0.0):
+    """The candidates' table: feasibility, objective, the Pareto front and each row's verdict
+    (with ``prove``, the proof mode's on the front's rows); and the proofs by row."""
+    import pandas as pd
+
+    df = pd.DataFrame(rows)
+    df["feasible"] = [feasible(r) for r in rows]
+    df["objective"] = [share(r) for r in rows]
+    for col in ("contained_nominal", "margin", "sampled", "witness"):
+        if col not in df:
+            df[col] = np.nan
+    cont = df["contained_nominal"].fillna(False).astype(bool)
+    if events and "contained_events" in df:
+        cont &= df["contained_events"].fillna(False).astype(bool)
+    F = np.column_stack([-df["margin"].to_numpy(float), df["objective"].to_numpy(float),
+                         -df.get("slowest_rate", pd.Series(np.nan, df.index)).to_numpy(float)])
+    with np.errstate(all="ignore"):      # rounding noise must not decide who dominates: 8 digits
+        e = 10.0 ** np.floor(np.log10(np.abs(F) + 1e-300))
+        F = np.where(np.isfinite(F), np.round(F / e, 7) * e, F)
+    F[~cont.to_numpy()] = np.nan
+    df["front"] = pareto_front(F)
+    names = {"holds": "unrefuted (sampled)", "fails": "fails (sampled)",
+             "not evaluated": "not evaluated (sampled)", "error": "error"}
+    df["verdict"] = [names.get(v, str(v)) for v in df["sampled"]]
+    proofs = {}
+    if prove:
+        for i in np.flatnonzero(df["front"].to_numpy()):
+            ck = case.with_overrides({k.path: float(df.iloc[i][k.path]) for k in kn})
+            w = df.iloc[i]["witness"]
+            pr = prove_fast(fast_subsystem(ck), target=max(margin, 0.0), budget_s=budget,
+                            start_points=[w] if w is not None else None)
+            proofs[int(i)] = pr.to_dict()
+            df.loc[df.index[i], "verdict"] = pr.verdict
+    return df, proofs
+
+
 @checked(case=case_rule(), knobs=Unchecked(), objective=Choice(*OBJECTIVES),
          margin=Real(-1e6, 1e6), events=Flag(),
          maxiter=Integer(0, 10_000), popsize=Integer(1, 1000), seed=Integer(0, 2**63 - 1),
@@ -235,9 +277,15 @@ def tune(case: Case, knobs, objective: str = "both", margin: float = 0.0, events
     # the case's own certificate with the default worst-case search (or none, with search off)
     # seeds the worst points
     base = certify(case, seed=seed) if search else certify(case, **cert_kw)
+    if not base.applicable:
+        raise InputError(f"{case.source}: the certificate does not apply: {base.reason}")
     worst: list = ([list(base.assumption4["min_lambda"])]
                    if base.applicable and base.assumption4["min_lambda"] is not None else [])
-    total = (maxiter + 1) * popsize * len(kn)
+    n_pop = max(5, popsize * len(kn))
+    init = "sobol" if n_pop >= 8 else "latinhypercube"   # sobol rounds up to a power of 2
+    if init == "sobol":
+        n_pop = 1 << (n_pop - 1).bit_length()
+    total = (maxiter + 1) * n_pop
 
     def design(x):
         key = tuple(np.round(np.asarray(x, float), 12))
@@ -254,7 +302,9 @@ def tune(case: Case, knobs, objective: str = "both", margin: float = 0.0, events
         return float(max(v)) if v and all(np.isfinite(v)) else 1e6
 
     def feasible(r):
-        ok = np.isfinite(r.get("margin", np.nan)) and r["margin"] >= margin
+        m = r.get("margin", np.nan)
+        ok = (np.isfinite(m) and m > margin and r.get("sampled") == "holds") if margin <= 0 \
+            else (np.isfinite(m) and m >= margin and r.get("sampled") == "holds")
         ok = ok and r.get("contained_nominal", False)
         if events:
             ok = ok and r.get("contained_events", False)
@@ -271,40 +321,12 @@ def tune(case: Case, knobs, objective: str = "both", margin: float = 0.0, events
             (0.0 if not events or r.get("contained_events", False) else 10.0)
 
     res = so.differential_evolution(fun, [k.bounds for k in kn], maxiter=maxiter,
-                                    popsize=popsize, seed=seed, init="sobol", polish=False,
+                                    popsize=popsize, seed=seed, init=init, polish=False,
                                     tol=0.0, updating="immediate")
-    import pandas as pd
-
-    rows = list(cache.values())
-    df = pd.DataFrame(rows)
-    df["feasible"] = [feasible(r) for r in rows]
-    df["objective"] = [share(r) for r in rows]
-    best = dict(design(res.x))
+    best = dict(design(res.x))          # (evaluated, and so in the table, before it is built)
     best["objective"] = share(best)
-    cont = df["contained_nominal"].fillna(False).astype(bool)
-    if events and "contained_events" in df:
-        cont &= df["contained_events"].fillna(False).astype(bool)
-    F = np.column_stack([-df["margin"].to_numpy(float), df["objective"].to_numpy(float),
-                         -df.get("slowest_rate", pd.Series(np.nan, df.index)).to_numpy(float)])
-    F[~cont.to_numpy()] = np.nan
-    df["front"] = pareto_front(F)
-    df["verdict"] = np.where(df["margin"].to_numpy(float) > 0, "unrefuted (sampled)",
-                             np.where(df["sampled"] == "error", "error", "fails (sampled)"))
-    proofs = {}
-    if prove:
-        for i in np.flatnonzero(df["front"].to_numpy()):
-            x = [df.iloc[i][k.path] for k in kn]
-            ck = with_lambda_star(case.with_overrides({k.path: v for k, v in
-                                                       zip(kn, x, strict=True)}))
-            from ..steady.quasi_steady import FastSubsystem
-
-            eq = equilibrium(ck, loadability=False)
-            fs = FastSubsystem(Model(ck.network, ck.controller, normal_operation(ck)),
-                               start=eq.y)
-            w = df.iloc[i]["witness"]
-            pr = prove_fast(fs, budget_s=budget, start_points=[w] if w is not None else None)
-            proofs[int(i)] = pr.to_dict()
-            df.loc[df.index[i], "verdict"] = pr.verdict
+    df, proofs = _table(case, kn, list(cache.values()), feasible, share, events, prove, budget,
+                        margin)
     return TuneResult(case=case, knobs=kn, objective=objective, margin=margin, events=events,
                       candidates=df, best=best, best_feasible=feasible(best),
                       proofs=proofs, seconds=time.perf_counter() - t0,

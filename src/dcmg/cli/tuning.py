@@ -6,6 +6,7 @@ import click
 
 from ..analysis.tune import OBJECTIVES, tune
 from ..arguments import default_of
+from ..errors import InputError
 from .common import SET_HELP, SafePath, cli, guard, load, progress_bar
 
 
@@ -17,9 +18,10 @@ from .common import SET_HELP, SafePath, cli, guard, load, progress_bar
               metavar="PATH[:LO:HI][:log],...",
               help="The parameters searched; the paper's (controller.B_lambda, alpha, k, B_v, "
                    "B_zeta, tau_p, tau_d, K_v) have default ranges, others need LO:HI.")
-@click.option("--objective", type=click.Choice(OBJECTIVES), default="both", show_default=True,
+@click.option("--objective", type=click.Choice(OBJECTIVES), default=None,
               help="Sharing deviation minimized: at the nominal equilibrium, at the end of the "
-                   "scenario's event windows, or the larger of the two.")
+                   "scenario's event windows, or the larger of the two (default: both; nominal "
+                   "with --no-events).")
 @click.option("--margin", type=float, default=default_of(tune, "margin"), show_default=True,
               help="Certificate margin (sampled smallest eigenvalue of dM/dlambda|sym) required.")
 @click.option("--no-events", is_flag=True, help="Do not simulate the scenario (objective nominal).")
@@ -46,8 +48,13 @@ def tune_cmd(case, scheme, sets, knobs, objective, margin, no_events, no_search,
 
     if out:
         check_output_dir(out)
+    objective_given = objective is not None
+    objective = objective or "both"
     c = load(case, scheme, sets)
     if no_events and objective != "nominal":
+        if objective_given:
+            raise InputError(f"--objective {objective} needs the scenario's events (drop "
+                             "--no-events)")
         objective = "nominal"
     kw = dict(knobs=knobs, objective=objective, margin=margin, events=not no_events,
               search=not no_search,

@@ -18,8 +18,7 @@ The paper makes no claim here, so the section reports measurements and no verdic
 from __future__ import annotations
 
 from .. import certify, simulate, tune
-from ..analysis.compare import window_metrics
-from ..analysis.proof import fast_subsystem, prove_fast
+from ..analysis import fast_subsystem, prove_fast
 from .context import CERT_BOX, Context
 
 __all__ = ["claims", "compute", "exhibits"]
@@ -37,7 +36,7 @@ FRONTS = ("paper4", "ieee33")
 
 
 def _sharing_events(case) -> float:
-    w = [r for r in window_metrics(simulate(case)) if r["control_on"]]
+    w = [r for r in simulate(case).summary()["windows"] if r["control_on"]]
     return float(max(r["sharing_spread_end"] for r in w))
 
 
