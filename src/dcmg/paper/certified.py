@@ -80,7 +80,7 @@ def compute(ctx: Context) -> dict:
                           "sharing under events [p.u.]": _sharing_events(ctx.load("paper4", "2"))})
     out["threshold"] = thr
     kw = (dict(maxiter=0, popsize=2, search=False, points=21, samples=50) if quick else
-          dict(maxiter=4, popsize=5))
+          dict(maxiter=3, popsize=4))
     names = FRONTS[:1] if quick else FRONTS
     for k, name in enumerate(names):
         out["fronts"][name] = tune(ctx.load(name), "controller.B_lambda", objective="events",
