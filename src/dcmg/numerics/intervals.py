@@ -75,7 +75,8 @@ class Interval:
     def around(cls, mid, rad) -> Interval:
         """``[mid - rad, mid + rad]``, rounded outward."""
         mid, rad = np.asarray(mid, float), np.asarray(rad, float)
-        return cls(down(mid - rad), up(mid + rad))
+        with np.errstate(over="ignore", invalid="ignore"):
+            return cls(*_clean(down(mid - rad), up(mid + rad)))
 
     @classmethod
     def hull_of(cls, a, b) -> Interval:
