@@ -228,7 +228,7 @@ def _table(case: Case, kn: list, rows: list, feasible, share, events: bool, prov
          budget=Real(0.0, 1e7, lo_open=True, unit="s"), progress=Callback())
 @dense_threads
 def tune(case: Case, knobs, objective: str = "both", margin: float = 0.0, events: bool = True,
-         maxiter: int = 6, popsize: int = 5, seed: int = 0, points: int = 41,
+         maxiter: int = 6, popsize: int = 8, seed: int = 0, points: int = 41,
          samples: int = 200, search: bool = True, search_maxiter: int = 10, prove: bool = False,
          budget: float = 120.0, progress=None) -> TuneResult:
     """Search controller parameters for certified designs with the best current sharing.
