@@ -310,9 +310,13 @@ def plot_tune(res):
     ok = np.isfinite(df["margin"].to_numpy(float)) & (df["objective"].to_numpy(float) < 1e5)
     d = df[ok]
     rate = d["slowest_rate"].to_numpy(float) if "slowest_rate" in d else np.zeros(len(d))
-    sc = ax.scatter(d["margin"], d["objective"], c=np.log10(np.maximum(rate, 1e-300)), s=14,
-                    cmap="viridis", alpha=0.6, label="designs evaluated")
-    fig.colorbar(sc, ax=ax, label="log10 slowest decay rate [1/s]", format="%.3g")
+    lr = np.log10(np.maximum(rate, 1e-300))
+    lo, hi = (float(np.nanmin(lr)), float(np.nanmax(lr))) if lr.size else (0.0, 1.0)
+    if hi - lo < 0.5:                   # one rate for every design: a colour scale of one decade
+        lo, hi = lo - 0.5, hi + 0.5
+    sc = ax.scatter(d["margin"], d["objective"], c=lr, s=14, cmap="viridis", alpha=0.6,
+                    vmin=lo, vmax=hi, label="designs evaluated")
+    fig.colorbar(sc, ax=ax, label="log10 slowest decay rate [1/s]", format="%.2f")
     fr = res.front
     fr = fr[np.isfinite(fr["margin"].to_numpy(float))].sort_values("margin")
     ax.plot(fr["margin"], fr["objective"], "k-", lw=0.8)
