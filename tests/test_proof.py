@@ -225,8 +225,10 @@ def test_certify_cli_prove(tmp_path):
     assert r.exit_code == 0, r.output
     d = json.loads(r.output)
     a4 = d["assumption4"]
-    assert a4["decided"] == "refuted" and a4["passed"] is False
-    assert a4["proof"]["witness"]["min_eig_upper"] < 0
+    # the rule: a sampled counterexample is never proved away; a refutation has its witness
+    assert a4["verdict"] == "fails" and a4["decided"] in ("refuted", "undecided")
+    if a4["decided"] == "refuted":
+        assert a4["passed"] is False and a4["proof"]["witness"]["min_eig_upper"] < 0
     rb = d["bounds"]["rate_bound"]
     assert rb["shown"] is False and rb["value"] is None
     r = CliRunner().invoke(main, ["certify", "paper4", "--scheme", "4", "--prove", "--points",

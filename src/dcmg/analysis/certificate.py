@@ -251,7 +251,7 @@ def certify(case: Case, lambda_min: float = -2.0, lambda_max: float = 2.0, point
     return Certificate(case=case, results=results, lam_eq=lam_eq,
                        dgs=[case.network.dgs[i] for i in fs.dgs], assumption1=a1, assumption2=a2,
                        assumption4=a4, bounds=bounds, line_time_constants=tc[:points], line_s=s,
-                       converter=conv)
+                       converter=conv, equilibrium=eq)
 
 
 def _lambda_sets(case: Case, s: np.ndarray, lam_eq: np.ndarray, m: int, lambda_min: float,
@@ -518,6 +518,8 @@ class Certificate:
     line_s: np.ndarray
     #: with averaged converters: what the certificate still states (None when all zero-order)
     converter: dict | None = None
+    #: the normal-operation equilibrium the certificate is evaluated around (an Equilibrium)
+    equilibrium: object = None
 
     applicable = True
 

@@ -38,7 +38,6 @@ from ..model.case import Case, case_rule
 from ..threads import dense_threads
 from .certificate import certify
 from .compare import window_metrics
-from .equilibrium import equilibrium
 from .proof import fast_subsystem, prove_fast
 
 __all__ = ["KNOB_RANGES", "Knob", "TuneResult", "parse_knobs", "pareto_front", "tune"]
@@ -154,7 +153,7 @@ def _design(case: Case, knobs: list[Knob], x: np.ndarray, events: bool, cert_kw:
         if not cert.applicable:
             raise InputError(f"{case.source}: the certificate does not apply: {cert.reason}")
         a4 = cert.assumption4
-        eq = equilibrium(ck, loadability=False)
+        eq = cert.equilibrium            # the certificate's own equilibrium of the design
         c = ck.controller
         on = eq.op.dg_on
         u = np.asarray(eq.u)[on]
