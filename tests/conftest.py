@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import os
+import shutil
 
 import numpy as np
 import pytest
@@ -95,3 +96,46 @@ def random_grid(n_bus: int, extra: int, seed: int):
     dg_buses = sorted(rng.choice(n_bus, int(rng.integers(1, n_bus + 1)), replace=False).tolist())
     comm = [(i, i + 1) for i in range(len(dg_buses) - 1)]
     return grid_raw(n_bus, lines, dg_buses, comm=comm, seed=seed), lines, dg_buses
+
+
+def chromium_path() -> str:
+    """The headless browser (Debian's chromium in CI): a skip where there is none, a failure
+    where DCMG_REQUIRE_BROWSER says there must be one."""
+    exe = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome")
+                if shutil.which(n)), None)
+    if exe is None:
+        if os.environ.get("DCMG_REQUIRE_BROWSER"):
+            pytest.fail("DCMG_REQUIRE_BROWSER is set but no chromium was found")
+        pytest.skip("no chromium on this machine (.ci/run installs Debian's)")
+    return exe
+
+
+#: Chromium's flags on a machine without a network (no background connections)
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update",
+                 "--disable-sync"]
+
+
+@pytest.fixture(scope="module")
+def browser():
+    exe = chromium_path()
+    sync = pytest.importorskip("playwright.sync_api")
+    with sync.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=exe, headless=True, args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+def open_page(browser, path, ready: str = "document.body.getAttribute('data-plots') !== null"):
+    """The page at ``path`` opened (until the script ``ready`` is true), with every console error,
+    uncaught exception and request that leaves the machine (the pages work offline) recorded."""
+    pg = browser.new_page(viewport={"width": 1300, "height": 1000})
+    errors = []
+    pg.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    pg.on("request", lambda q: None if q.url.startswith(
+        ("file:", "data:", "blob:", "http://127.0.0.1", "http://localhost"))
+        else errors.append(f"request to {q.url}"))
+    pg.goto(path.as_uri())
+    pg.wait_for_function(ready, timeout=60_000)
+    return pg, errors

@@ -132,7 +132,10 @@ def test_quick_report_files_and_page(report):
     assert p.rows == {c.id: c.verdict.replace(" ", "-") for c in r.claims}
     assert p.sens_rows == len(r.sensitivity.claims) + 1
     assert p.imgs == len(r.figures) and "src='data:image/png;base64," in page
-    assert "http://" not in page and "https://" not in page   # self-contained, readable offline
+    from dcmg.plotting.web import plotly_js
+
+    own = page.replace(plotly_js(), "")          # plotly.js's code names URLs it never fetches here
+    assert "http://" not in own and "https://" not in own   # self-contained, readable offline
     assert "NOTES" not in page and "docs/model.md" in page
     d = json.loads((out / "report.json").read_text())
     assert d["quick"] is True and d["headline"]["summary"] == h.summary()
@@ -183,6 +186,36 @@ def test_report_renders_in_a_headless_browser(report, tmp_path):
     n = len(r.figures)
     assert f'data-figures="{n}/{n}"' in dom, dom[:300]
     assert not re.search(r"<body[^>]*data-errors=", dom)
+
+
+def test_reports_interactive_figures_draw_in_chromium_without_errors(report, browser):
+    """Every interactive figure of the report draws when its section opens, with the page's one
+    copy of plotly.js, and the page raises no console error; its size is its PNGs plus the
+    stated limit of its series."""
+    from dcmg.plotting import page_limit
+
+    from .conftest import open_page
+
+    r, out = report
+    html = (out / "index.html").read_text()
+    n = sum(len(f.interactive) for f in r.figures)
+    assert n >= 5 and html.count("class='interactive'") == n
+    assert html.count("<script type='text/javascript'>") == 1          # plotly.js once
+    pngs = sum(p.stat().st_size for p in (out / "figures").glob("*.png"))
+    series = sum(len(g.data) for f in r.figures for g in f.interactive)
+    assert len(html.encode()) <= 4 / 3 * pngs + page_limit(series)
+    pg, errors = open_page(browser, out / "index.html", "document.readyState === 'complete'")
+    summaries = pg.locator("details.interactive > summary")
+    assert summaries.count() == n
+    for k in range(n):
+        summaries.nth(k).click()
+    pg.wait_for_function(f"document.body.getAttribute('data-lazy-drawn') === '{n}'",
+                         timeout=120_000)
+    drawn = pg.evaluate("Array.from(document.querySelectorAll('.lazy-plot'))"
+                        ".filter(g => g._fullLayout && g.data.length > 0).length")
+    assert drawn == n
+    assert not errors, errors
+    pg.close()
 
 
 def test_beyond_the_paper_section(report):

@@ -302,18 +302,21 @@ class Trajectory:
         return df
 
     def save(self, out: str | Path, fmt: str = "csv", figures: bool = True, select=None,
-             every: int | None = None, dt: float | None = None) -> list[Path]:
-        """Write ``timeseries.<csv|parquet>``, ``summary.json`` and (optionally) the PNG panels.
+             every: int | None = None, dt: float | None = None,
+             interactive: bool = False) -> list[Path]:
+        """Write ``timeseries.<csv|parquet>``, ``summary.json``, (optionally) the PNG panels and
+        (``interactive``) ``trajectory.html``, the panels as one interactive page.
         ``select``, ``every`` and ``dt`` choose the table's columns and times
         (:meth:`to_frame`); ``summary.json`` and the figures always come from every output time
         and state."""
         self.output_quantities(select)          # bad arguments fail before anything is written
         self.output_rows(every, dt)
         return save(out, lambda d: self.write(d, fmt=fmt, figures=figures, select=select,
-                                              every=every, dt=dt))
+                                              every=every, dt=dt, interactive=interactive))
 
     def write(self, out: Path, fmt: str = "csv", figures: bool = True, select=None,
-              every: int | None = None, dt: float | None = None) -> list[Path]:
+              every: int | None = None, dt: float | None = None,
+              interactive: bool = False) -> list[Path]:
         """The files of :meth:`save` written into the directory ``out`` (not as one atomic unit:
         :meth:`save` wraps this)."""
         frame = self.to_frame(select=select, every=every, dt=dt)
@@ -327,11 +330,35 @@ class Trajectory:
 
             for key in PANELS:
                 paths += save_figures(self.plot(which=key), out / f"{key}.png")
+        if interactive:
+            from .plotting import write_page
+
+            paths.append(write_page(out / "trajectory.html", [self.plot(interactive=True)],
+                                    f"dcmg simulate: {self.case.label}",
+                                    _interactive_note(self.t.size)))
         return paths
 
-    def plot(self, which: str = "all"):
-        """Matplotlib figure of the paper's panels: DG voltages, DG currents, integration errors."""
+    def plot(self, which: str | list = "all", interactive: bool = False):
+        """Matplotlib figure of the paper's panels: DG voltages, DG currents, integration errors
+        (``which``: one panel of :data:`dcmg.plotting.PANELS`). With ``interactive``, a plotly
+        figure of every panel the case has (or of ``which``: a panel or a list of them) on one
+        time axis, each series decimated to the extremes of :data:`dcmg.plotting.BINS` time
+        bins."""
+        if interactive:
+            from .plotting import trajectory_figure
+
+            return trajectory_figure(self, panels=None if which == "all" else
+                                     [which] if isinstance(which, str) else list(which))
         from .plotting import plot_trajectory
 
         return plot_trajectory(self, which=which)
 
+
+
+def _interactive_note(n: int) -> str:
+    from .plotting import BINS
+
+    return (f"{n} output times; each series is drawn from the first, last, lowest and highest "
+            f"sample of each of {BINS} equal time bins (every sample when there are at most "
+            f"{4 * BINS}), so every peak is kept. Drag to zoom, double-click to reset; a legend "
+            "entry toggles a unit in every panel.")

@@ -314,12 +314,13 @@ class Comparison:
                 "windows": self.windows_frame().to_dict(orient="records"),
                 "errors": self.errors}
 
-    def save(self, out: str | Path, figures: bool = True) -> list[Path]:
-        """``comparison.csv`` (per controller), ``comparison_windows.csv``, ``comparison.json`` and
-        one figure per quantity (``compare_<quantity>.png``)."""
-        return save(out, lambda d: self.write(d, figures=figures))
+    def save(self, out: str | Path, figures: bool = True, interactive: bool = False) -> list[Path]:
+        """``comparison.csv`` (per controller), ``comparison_windows.csv``, ``comparison.json``,
+        one figure per quantity (``compare_<quantity>.png``) and (``interactive``)
+        ``comparison.html``, every quantity interactive on one page."""
+        return save(out, lambda d: self.write(d, figures=figures, interactive=interactive))
 
-    def write(self, out: Path, figures: bool = True) -> list[Path]:
+    def write(self, out: Path, figures: bool = True, interactive: bool = False) -> list[Path]:
         """The files of :meth:`save` written into the directory ``out``."""
         paths = [write_frame(self.to_frame(), out / "comparison.csv"),
                  write_frame(self.windows_frame().set_index(["controller", "window"]),
@@ -330,11 +331,24 @@ class Comparison:
 
             for q in COMPARE_QUANTITIES:
                 paths += save_figures(self.plot(q), out / f"compare_{q}.png")
+        if interactive:
+            from ..plotting import COMPARE_QUANTITIES, write_page
+
+            paths.append(write_page(out / "comparison.html",
+                                    [self.plot(q, interactive=True) for q in COMPARE_QUANTITIES],
+                                    f"dcmg compare: {self.case.label}",
+                                    "Each series is decimated to the first, last, lowest and "
+                                    "highest sample per time bin: every peak is kept."))
         return paths
 
-    def plot(self, quantity: str = "dg_voltages"):
+    def plot(self, quantity: str = "dg_voltages", interactive: bool = False):
         """One figure of ``quantity`` (:data:`dcmg.plotting.COMPARE_QUANTITIES`) with every
-        controller: a panel per controller, or overlaid for the grid-wide signals."""
+        controller: a panel per controller, or overlaid for the grid-wide signals; a plotly
+        figure with ``interactive``."""
+        if interactive:
+            from ..plotting import comparison_figure
+
+            return comparison_figure(self, quantity)
         from ..plotting import plot_comparison
 
         return plot_comparison(self, quantity)

@@ -493,18 +493,32 @@ class SweepResult:
         return pd.DataFrame({"value": np.repeat(self.values, m), "mode": np.tile(np.arange(m), n),
                              "re": self.eigenvalues.real.ravel(), "im": self.eigenvalues.imag.ravel()})
 
-    def save(self, out: str | Path) -> list[Path]:
-        """``sweep.json``, ``sweep.csv`` and the loci ``sweep_loci.png``."""
-        return save(out, self.write)
+    def save(self, out: str | Path, interactive: bool = False) -> list[Path]:
+        """``sweep.json``, ``sweep.csv``, the loci ``sweep_loci.png`` (and ``.pdf``) and
+        (``interactive``) ``sweep_loci.html``."""
+        return save(out, lambda d: self.write(d, interactive=interactive))
 
-    def write(self, out: Path) -> list[Path]:
+    def write(self, out: Path, interactive: bool = False) -> list[Path]:
         """The files of :meth:`save` written into the directory ``out``."""
-        return [write_text(out / "sweep.json", to_json(self.to_dict())),
-                write_frame(self.to_frame().set_index("value"), out / "sweep.csv"),
-                *save_figures(self.plot(), out / "sweep_loci.png", out / "sweep_loci.pdf")]
+        paths = [write_text(out / "sweep.json", to_json(self.to_dict())),
+                 write_frame(self.to_frame().set_index("value"), out / "sweep.csv"),
+                 *save_figures(self.plot(), out / "sweep_loci.png", out / "sweep_loci.pdf")]
+        if interactive:
+            from ..plotting import write_page
 
-    def plot(self, zoom: float | None = None):
-        """Eigenvalue loci coloured by the swept value: full view and a zoom near the imaginary axis."""
+            paths.append(write_page(out / "sweep_loci.html", [self.plot(interactive=True)],
+                                    f"dcmg eig --sweep: {self.case.label}",
+                                    f"{self.values.size} points x {self.eigenvalues.shape[1]} "
+                                    "modes; hover a mode for its value of the swept parameter."))
+        return paths
+
+    def plot(self, zoom: float | None = None, interactive: bool = False):
+        """Eigenvalue loci coloured by the swept value: full view and a zoom near the imaginary
+        axis; a plotly figure with ``interactive``."""
+        if interactive:
+            from ..plotting import sweep_figure
+
+            return sweep_figure(self, zoom=zoom)
         from ..plotting import plot_sweep
 
         return plot_sweep(self, zoom=zoom)

@@ -63,6 +63,9 @@ def controllers_cmd(markdown):
 @click.option("--max-steps", type=click.IntRange(min=1), default=1_000_000, show_default=True,
               help="Step limit per event window.")
 @click.option("--no-figures", is_flag=True, help="Skip the PNG panels.")
+@click.option("--interactive", is_flag=True,
+              help="Also write trajectory.html: every panel interactive (plotly, works offline; "
+                   "each series keeps the extremes of 1,200 time bins).")
 @click.option("--save", "select", default=None, metavar="QUANTITY,...",
               help="Columns of the time series (default: all): groups dg (u, integration_error, "
                    "I_G), buses (V_N), lines (I_E), controllers (v, lambda, zeta), converters, "
@@ -77,7 +80,7 @@ def controllers_cmd(markdown):
 @click.option("--json", "as_json", is_flag=True, help="Print summary.json to stdout.")
 @guard
 def simulate_cmd(case, scheme, sets, t_end, out, fmt, rtol, atol, method, max_steps, no_figures,
-                 select, every, dt_out, as_json):
+                 interactive, select, every, dt_out, as_json):
     """Simulate CASE (built-in name or TOML file) through its event scenario. The time series
     holds every state at every output time unless --save, --every or --dt-out say otherwise
     (a generated 3,000-bus feeder: 6,180 columns, 261 MB of Parquet; docs/model.md)."""
@@ -111,7 +114,7 @@ def simulate_cmd(case, scheme, sets, t_end, out, fmt, rtol, atol, method, max_st
                               "marked incomplete in its manifest)") from None
         raise
     paths = traj.save(out, fmt=fmt, figures=not no_figures, select=select, every=every,
-                      dt=dt_out)
+                      dt=dt_out, interactive=interactive)
     s = traj.summary()
     if as_json:
         click.echo(to_json(s))
@@ -148,7 +151,8 @@ def simulate_cmd(case, scheme, sets, t_end, out, fmt, rtol, atol, method, max_st
     from ..plotting import PANELS
 
     click.echo(f"results in {out}/ (timeseries.{fmt}, summary.json"
-               + ("".join(f", {k}.png" for k in PANELS) + ")" if not no_figures else ")"))
+               + ("".join(f", {k}.png" for k in PANELS) if not no_figures else "")
+               + (", trajectory.html" if interactive else "") + ")")
     ts = next(p for p in paths if p.name == f"timeseries.{fmt}")
     rows, cols = traj.output_shape(select, every, dt_out)
     qs = traj.output_quantities(select)
@@ -177,9 +181,12 @@ def simulate_cmd(case, scheme, sets, t_end, out, fmt, rtol, atol, method, max_st
               help="Output directory (default: out/compare-<case>-<scheme>).")
 @tolerances
 @click.option("--no-figures", is_flag=True, help="Skip the figures.")
+@click.option("--interactive", is_flag=True,
+              help="Also write comparison.html: every quantity interactive (plotly, offline).")
 @click.option("--json", "as_json", is_flag=True, help="Print comparison.json to stdout.")
 @guard
-def compare_cmd(case, controllers, scheme, sets, t_end, out, rtol, atol, no_figures, as_json):
+def compare_cmd(case, controllers, scheme, sets, t_end, out, rtol, atol, no_figures, interactive,
+                as_json):
     """Simulate CASE under each controller (same grid, same events) and tabulate the metrics:
     DG-voltage and bus-voltage containment, sharing spread, settling, current peaks and the
     average-voltage error. Four controllers over paper4's 400 s take about 0.2 s after the
@@ -196,7 +203,7 @@ def compare_cmd(case, controllers, scheme, sets, t_end, out, rtol, atol, no_figu
                                                 + (f"-{c.variant}" if c.variant else ""))
     check_output_dir(out)
     cmp = compare(c, specs, t_end=t_end, rtol=rtol, atol=atol)
-    cmp.save(out, figures=not no_figures)
+    cmp.save(out, figures=not no_figures, interactive=interactive)
     if as_json:
         click.echo(to_json(cmp.to_dict()))
         return
@@ -222,7 +229,8 @@ def compare_cmd(case, controllers, scheme, sets, t_end, out, rtol, atol, no_figu
             err = str(r["error"])
             click.echo(f"  {spec}: " + (err if err.startswith("not run:") else f"run failed: {err}"))
     click.echo(f"results in {out}/ (comparison.csv, comparison_windows.csv, comparison.json"
-               + (", compare_<quantity>.png)" if not no_figures else ")"))
+               + (", compare_<quantity>.png" if not no_figures else "")
+               + (", comparison.html" if interactive else "") + ")")
 
 
 @cli.command("equilibrium")

@@ -159,51 +159,31 @@ def proof_line(pr: dict) -> str:
 @click.option("--json", "as_json", is_flag=True, help="One JSON object on stdout.")
 @click.option("--out", default=None, type=SafePath(file_okay=False),
               help="Write eigen.json, modes.csv, participation.csv, linear_model.npz/.mat and plots.")
+@click.option("--interactive", is_flag=True,
+              help="With --sweep: also write sweep_loci.html, the loci interactive (plotly, "
+                   "offline), into --out (default: out/eig-<case>-<scheme>).")
 @guard
-def eig_cmd(case, scheme, sets, sweep_spec, tie, opname, at, state_at, delay, as_json, out):
+def eig_cmd(case, scheme, sets, sweep_spec, tie, opname, at, state_at, delay, as_json, out,
+            interactive):
     """Small-signal analysis of CASE: modes at the equilibrium, eigenvalue loci of a sweep, or
     with --delay the rightmost roots with every communication link delayed."""
+    from pathlib import Path
+
     from ..analysis.eigen import eig, sweep
     from ..io import check_output_dir, save, to_json
 
     c = load(case, scheme, sets)
+    if interactive and not sweep_spec:
+        raise InputError(f"{c.source}: --interactive draws the loci of a sweep: give --sweep")
+    if interactive and not out:
+        out = str(Path("out") / ("eig-" + c.name + (f"-{c.variant}" if c.variant else "")))
     if out:
         check_output_dir(out)
     if delay is not None:
         if sweep_spec or at is not None or state_at is not None or opname != "normal":
             raise InputError(f"{c.source}: --delay takes the normal operating point, without "
                              "--sweep, --at or --state-at")
-        from ..analysis.delays import delay_eig
-
-        if delay == "case":
-            delay = None
-        else:
-            try:
-                delay = float(delay)
-            except ValueError:
-                raise InputError(f"{c.source}: --delay {delay!r}: a number of seconds or 'case'"
-                                 ) from None
-        dm = delay_eig(c, delay)
-        if out:
-            dm.save(out)
-        if as_json:
-            click.echo(to_json(dm.to_dict()))
-            return
-        what = (f"every link delayed by {delay:g} s" if delay is not None else
-                f"its own links' delays plus half their periods (largest {dm.delay:g} s)")
-        ck = dm.check
-        if dm.verified is not None:
-            how = (f"{'verified' if dm.verified else 'NOT verified'}: {ck['count']} roots right "
-                   f"of Re = {ck['abscissa']:.4g} by the argument principle, {ck['found']} found")
-        elif dm.rightmost_2N is not None:
-            how = (f"{'converged' if dm.converged else 'NOT converged'}: rightmost root with 2N "
-                   f"nodes {dm.rightmost_2N.real:.6g} {dm.rightmost_2N.imag:+.6g}j")
-        else:
-            how = "no delay: the ordinary eigenproblem"
-        click.echo(f"{c.label}, {what}: max Re = {dm.max_real:.4g} 1/s "
-                   f"-> {'stable' if dm.stable else 'UNSTABLE'} (spectral method, N = {dm.N} "
-                   f"nodes, {how})")
-        click.echo(dm.to_frame().head(8).to_string(float_format=lambda x: f"{x:.5g}"))
+        _delay_eig(c, delay, out, as_json)
         return
     er = eig(c, operating_point=opname, at=at, state_at=state_at)
     if not c.network.link_model.ideal_links.all() and not as_json:
@@ -221,7 +201,7 @@ def eig_cmd(case, scheme, sets, sweep_spec, tie, opname, at, state_at, delay, as
             sw = sweep(c, path, values, tie=list(tie), operating_point=opname, at=at,
                        state_at=state_at, progress=(lambda k, n: cb(k, n)) if cb else None)
     if out:  # one output unit for the modes and the sweep
-        save(out, er.write, *([sw.write] if sw else []))
+        save(out, er.write, *([lambda d: sw.write(d, interactive=interactive)] if sw else []))
     d = er.to_dict()
     if sw is not None:
         d.update({k: v for k, v in sw.to_dict().items() if k in ("sweep", "paths", "all_stable")})
@@ -256,6 +236,45 @@ def eig_cmd(case, scheme, sets, sweep_spec, tie, opname, at, state_at, delay, as
                    f"[{sw.values[0]:g}, {sw.values[-1]:g}]: "
                    f"{'stable at every point' if sw.stable.all() else 'UNSTABLE at some points'}; "
                    f"largest max Re = {sw.max_real[i]:.4g} 1/s at {sw.values[i]:g}")
+    if out:
+        click.echo(f"results in {out}/" + (" (sweep_loci.html: the loci interactive)"
+                                           if interactive else ""))
+
+
+def _delay_eig(c, delay: str, out, as_json: bool) -> None:
+    """``dcmg eig --delay``: the rightmost roots with the links delayed."""
+    from ..analysis.delays import delay_eig
+    from ..io import to_json
+
+    if delay == "case":
+        delay = None
+    else:
+        try:
+            delay = float(delay)
+        except ValueError:
+            raise InputError(f"{c.source}: --delay {delay!r}: a number of seconds or 'case'"
+                             ) from None
+    dm = delay_eig(c, delay)
+    if out:
+        dm.save(out)
+    if as_json:
+        click.echo(to_json(dm.to_dict()))
+        return
+    what = (f"every link delayed by {delay:g} s" if delay is not None else
+            f"its own links' delays plus half their periods (largest {dm.delay:g} s)")
+    ck = dm.check
+    if dm.verified is not None:
+        how = (f"{'verified' if dm.verified else 'NOT verified'}: {ck['count']} roots right "
+               f"of Re = {ck['abscissa']:.4g} by the argument principle, {ck['found']} found")
+    elif dm.rightmost_2N is not None:
+        how = (f"{'converged' if dm.converged else 'NOT converged'}: rightmost root with 2N "
+               f"nodes {dm.rightmost_2N.real:.6g} {dm.rightmost_2N.imag:+.6g}j")
+    else:
+        how = "no delay: the ordinary eigenproblem"
+    click.echo(f"{c.label}, {what}: max Re = {dm.max_real:.4g} 1/s "
+               f"-> {'stable' if dm.stable else 'UNSTABLE'} (spectral method, N = {dm.N} "
+               f"nodes, {how})")
+    click.echo(dm.to_frame().head(8).to_string(float_format=lambda x: f"{x:.5g}"))
 
 
 @cli.command("cpl-sweep")

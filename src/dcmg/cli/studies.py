@@ -135,8 +135,11 @@ def metrics_cmd(kind, case, scheme, sets, options, out, as_json):
 @click.option("--out", default=None, type=SafePath(dir_okay=False),
               help="Figure file (default: DIRECTORY/plots/<metric>[-<x>][-<y>].png); the "
                    "aggregated table is written beside it as a .csv of the same name.")
+@click.option("--interactive", is_flag=True,
+              help="Also write the figure interactive (plotly, offline) as a .html of the same "
+                   "name.")
 @guard
-def study_plot_cmd(directory, metric, x, y, by, out):
+def study_plot_cmd(directory, metric, x, y, by, out, interactive):
     """Plot METRIC of the study in DIRECTORY against one parameter (--x; lines, one per --by
     value, with the min-max band over the other parameters), two (--x and --y: a heat map of the
     mean) or none (a histogram over the points). The aggregated table (mean, min, max, count)
@@ -160,11 +163,19 @@ def study_plot_cmd(directory, metric, x, y, by, out):
     path = Path(out) if out is not None else Path(directory) / "plots" / f"{name}.png"
     table = path.with_suffix(".csv")
     check_output_file(table)
+    page = path.with_suffix(".html")
+    if interactive:
+        check_output_file(page)
     save_figure(fig, check_output_file(path))
     write_frame(agg, table)
+    if interactive:
+        from ..plotting import write_page
+
+        write_page(page, [res.plot(metric, x, y, by, interactive=True)],
+                   f"dcmg study-plot: {res.info.get('name', '')} {metric}")
     click.echo(res.describe(agg, metric))
     click.echo(f"table: {table} ({len(agg)} rows: mean, min, max, count)")
-    click.echo(f"figure: {path}")
+    click.echo(f"figure: {path}" + (f" and {page} (interactive)" if interactive else ""))
 
 
 def _study_bar():

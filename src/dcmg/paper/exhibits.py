@@ -6,7 +6,7 @@ in the paper (Fig. 3 monotonicity, Fig. 4 simulations, Fig. 5 eigenvalues, Fig. 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -15,11 +15,15 @@ from .measure import eigen_spread
 
 @dataclass
 class Figure:
+    """A figure of the report: the static one (``fig``, matplotlib) and its interactive
+    counterparts (plotly figures; none where the report shows the static one only)."""
+
     id: str
     case_study: str
     title: str
     caption: str
     fig: object
+    interactive: list = field(default_factory=list)
 
 
 @dataclass
@@ -118,7 +122,9 @@ def cs2(data: dict) -> tuple[list[Figure], list[Table]]:
         "G x1.15 at 75 s; DG1 out 150-220 s; Load 4 out 300-370 s; grey lines mark the events). A "
         "disconnected DG is a gap. Rows: " + "; ".join(controller_caption(t.case)
                                                        for t in trajs.values()),
-        fig4_simulations(trajs))]
+        fig4_simulations(trajs),
+        [t.plot(["dg_voltages", "dg_currents", "integration_errors"], interactive=True)
+         for t in trajs.values()])]
     tabs = [Table("cs2_windows", "CS2", "Case Study 2: the end of every event window",
                   "Largest |integration error| and sharing spread max(I/I_rated) - min(I/I_rated) at "
                   "the end of each window, the lambda spread, and the DGs saturated (anti-windup "
@@ -148,7 +154,8 @@ def cs3(data: dict) -> tuple[list[Figure], list[Table]]:
         Figure("fig5ab_tau_sweep", "CS3", "Fig. 5(a)-(b): eigenvalues over tau_p = tau_d",
                f"{st.values.size} log-spaced values in [{st.values.min():g}, {st.values.max():g}] s, "
                "normal operation, Scheme 4; colour: tau_p = tau_d; hollow circles: the smallest "
-               "value, dots: the largest, red crosses: the base case. " + cap, fig5_tau(st, TAU_BASE)),
+               "value, dots: the largest, red crosses: the base case. " + cap, fig5_tau(st, TAU_BASE),
+               [st.plot(interactive=True)]),
         Figure("fig5_margins", "CS3", "dcmg's reading of Fig. 5(a)-(b): margins over tau_p = tau_d",
                "The slowest decay rate -max Re and the smallest damping ratio of the oscillatory "
                "modes at each point of the sweep above." + "".join(flat),
@@ -161,7 +168,7 @@ def cs3(data: dict) -> tuple[list[Figure], list[Table]]:
         f"largest change of an eigenvalue over the sweep is {ptp:.2e} 1/s"
         + (", so the loci of all values coincide (hollow circles: the smallest alpha, dots: the "
            "largest)" if ptp <= 1e-6 else "") + ". " + cap,
-        fig5_alpha(sa, "(c) normal-operation equilibrium")))
+        fig5_alpha(sa, "(c) normal-operation equilibrium"), [sa.plot(interactive=True)]))
     if "alpha_frozen" in data:
         sf = data["alpha_frozen"]
         fp, _ = eigen_spread(sf.eigenvalues)
@@ -195,7 +202,8 @@ def cs4(data: dict) -> tuple[list[Figure], list[Table]]:
         "(a) generator voltages, (b) integration errors, (c) bus voltages (one colour per bus along "
         "the feeder; a disconnected bus is a gap). Loads on buses 1, 12, 13, 28 x1.25 for 20-30 s, "
         "buses 8, 23 x0.5 for 35-45 s, DG3 out 55-65 s, buses 21-22 (and DG4) out 80-90 s; control "
-        "activated at 5 s (dcmg's completion). " + controller_caption(tr.case), fig6_ieee33(tr))]
+        "activated at 5 s (dcmg's completion). " + controller_caption(tr.case), fig6_ieee33(tr),
+        [tr.plot(["dg_voltages", "integration_errors", "bus_voltages"], interactive=True)])]
     rows = _window_rows({"ieee33": data["stats"]})
     for r in rows:
         r.pop("scheme")
@@ -247,7 +255,7 @@ def intro(data: dict) -> tuple[list[Figure], list[Table]]:
             "(Nasirian et al. 2015; dcmg's default gains kp_v = 0, ki_v = 2 1/s, kp_i = 0, "
             "ki_i = 2 D V/s, tau_o = 0.02 s, m_d = D per p.u.). Dashed: the band. "
             f"`dcmg compare {name} --controllers nested,secondary`.",
-            cmp.plot("dg_voltages")))
+            cmp.plot("dg_voltages"), [cmp.plot("dg_voltages", interactive=True)]))
         df = cmp.to_frame().reset_index()
         df.insert(0, "grid", name)
         rows.append(df)

@@ -1,5 +1,7 @@
 """The report of ``dcmg reproduce``: one self-contained HTML page (figures embedded as PNG data,
-readable offline) plus every figure as PNG and PDF and every table as CSV.
+readable offline; the trajectories, loci and comparisons also interactive, drawn with the page's
+one copy of plotly.js when their section is opened) plus every figure as PNG and PDF and every
+table as CSV.
 
 The page opens with a conclusion computed from the claims (never fixed text), then the claims
 table, the assumption-sensitivity table, the case studies' figures and tables, the vocabulary that
@@ -16,6 +18,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from ..io import save_figures, to_json, write_bytes, write_frame, write_text
+from ..plotting.web import LAZY_SCRIPT, lazy_figure, plotly_js
 from .claims import NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED, VOCABULARY
 
 PAPER = ("C. Skaga, M. S. Sadabadi and G. Bergna-Diaz, \"Large-Signal Stability Guarantees for a DC "
@@ -34,7 +37,7 @@ figcaption{font-size:.85em;color:#444}
 .reproduced{background:#e3f6e3}.not-reproduced{background:#fbe3e3}.not-checkable{background:#f1f1f1}
 .na{color:#999}#sensitivity-table{font-size:.76em}#sensitivity-table th{white-space:nowrap}
 .conclusion{border:2px solid #444;padding:.6em 1em;background:#fafafa}
-details summary{cursor:pointer;color:#235}
+details summary{cursor:pointer;color:#235}details.interactive{margin:.4em 0}
 code{background:#f4f4f4;padding:0 .2em}
 @media print{figure,table{page-break-inside:avoid}details{display:block}}
 """
@@ -189,6 +192,13 @@ def _sensitivity(r) -> str:
             "<table id='sensitivity-table'>" + "".join(rows) + "</table>" + errs + legend)
 
 
+def _summary(f, g, k: int) -> str:
+    title = getattr(getattr(g.layout, "title", None), "text", None)
+    n = len(f.interactive)
+    return ("Interactive version" + (f" {k + 1} of {n}" if n > 1 else "")
+            + (f": {title}" if title and n > 1 else "") + " (zoom, hover, toggle units)")
+
+
 def write_report(r, out, progress=None) -> list[Path]:
     """Write ``index.html``, ``figures/*.png|pdf``, ``tables/*.csv``, ``claims.csv``,
     ``sensitivity.csv``, ``report.json``."""
@@ -233,7 +243,9 @@ def write_report(r, out, progress=None) -> list[Path]:
             parts.append(f"<figure id='{f.id}'><img alt='{_e(f.title)}' "
                          f"src='data:image/png;base64,{b64}'><figcaption><b>{_e(f.title)}."
                          f"</b> {_e(f.caption)} (<a href='figures/{f.id}.png'>PNG</a>, "
-                         f"<a href='figures/{f.id}.pdf'>PDF</a>)</figcaption></figure>")
+                         f"<a href='figures/{f.id}.pdf'>PDF</a>)</figcaption>"
+                         + "".join(lazy_figure(g, f"{f.id}-interactive-{k}", _summary(f, g, k))
+                                   for k, g in enumerate(f.interactive)) + "</figure>")
         for t in (t for t in r.tables if t.case_study == cs):
             paths.append(write_frame(t.frame.set_index(t.frame.columns[0]),
                                      out / "tables" / f"{t.id}.csv"))
@@ -249,8 +261,11 @@ def write_report(r, out, progress=None) -> list[Path]:
                  + _kv_table({**run["version"], "quick": r.quick, "written": run["written"]},
                              "software", "version")
                  + _kv_table(settings, "setting", "value") + _kv_table(timings, "step", "time"))
+    js = (f"<script type='text/javascript'>{plotly_js()}</script>{LAZY_SCRIPT}"
+          if any(f.interactive for f in r.figures) else "")
     page = ("<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>dcmg: a "
-            f"reproduction attempt</title><style>{_CSS}</style><script>{_SCRIPT}</script></head>"
+            f"reproduction attempt</title><style>{_CSS}</style><script>{_SCRIPT}</script>{js}"
+            "</head>"
             "<body>" + "\n".join(parts) + "</body></html>")
     paths.append(write_frame(claims.set_index("id"), out / "claims.csv"))
     if r.sensitivity is not None and r.sensitivity.claims:

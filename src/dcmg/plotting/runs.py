@@ -17,40 +17,44 @@ PANELS = {
 
 
 
+def panel_series(traj, key: str) -> tuple[np.ndarray, list, str, dict]:
+    """The data of panel ``key`` of :data:`PANELS`: the values (times x units, NaN where the unit
+    is disconnected), the units' names, their noun, and the averaged converters' outputs v_C
+    (unit index -> values) on the DG-voltage panel."""
+    net = traj.case.network
+    if key == "bus_voltages":
+        bus_on = np.array([w.op.bus_on for w in traj.windows])[traj.window_index]
+        return np.where(bus_on, traj.V_N, np.nan), list(net.buses), "bus", {}
+    if key not in PANELS:
+        raise ValueError(f"unknown panel {key!r} (known: {', '.join(PANELS)})")
+    data = {"dg_voltages": traj.u, "dg_currents": traj.I_G,
+            "integration_errors": traj.integration_error,
+            "dg_currents_pu": traj.I_G / net.I_rated}[key]
+    on = traj.dg_on
+    cv = net.converter.idx.tolist() if key == "dg_voltages" else []
+    vo = traj.output_voltage if cv else None
+    return (np.where(on, data, np.nan), list(net.dgs), "DG",
+            {i: np.where(on[:, i], vo[:, i], np.nan) for i in cv})
+
+
 def draw_panel(ax, traj, key, legend: bool = True):
     """One panel of the paper's simulation figure; disconnected units are drawn as gaps. Up to
     :data:`LEGEND_MAX` units are named in a legend; more are coloured by number, with a colour
     bar beside the panel when ``legend`` (else the caller draws one key for several panels,
     :func:`unit_key`)."""
-    net, c = traj.case.network, traj.case.controller
-    if key == "bus_voltages":
-        bus_on = np.array([w.op.bus_on for w in traj.windows])[traj.window_index]
-        V = np.where(bus_on, traj.V_N, np.nan)
-        many = net.n_bus > LEGEND_MAX
-        for k, (name, col) in enumerate(zip(net.buses, unit_colors(net.n_bus), strict=True)):
-            ax.plot(traj.t, V[:, k], lw=0.6 if many else 0.9, color=col,
-                    label=None if many else name)
-        names, noun = net.buses, "bus"
-    else:
-        data = {"dg_voltages": traj.u, "dg_currents": traj.I_G,
-                "integration_errors": traj.integration_error,
-                "dg_currents_pu": traj.I_G / net.I_rated}[key]
-        on = traj.dg_on
-        cv = set(net.converter.idx.tolist()) if key == "dg_voltages" else set()
-        vo = traj.output_voltage if cv else None
-        many = net.n_dg > LEGEND_MAX
-        first_cv = True
-        for i, (name, col) in enumerate(zip(net.dgs, unit_colors(net.n_dg), strict=True)):
-            yv = np.where(on[:, i], data[:, i], np.nan)
-            ax.plot(traj.t, yv, lw=0.8 if many else 1.0, color=col,
-                    label=None if many else name + (" u" if cv else ""))
-            if i in cv:           # an averaged converter's output beside its set-point
-                ax.plot(traj.t, np.where(on[:, i], vo[:, i], np.nan), lw=0.7, ls=":",
-                        color=col, label=(f"{name} v_C" if not many else
-                                          "v_C (dotted) of averaged converters"
-                                          if first_cv else None))
-                first_cv = False
-        names, noun = net.dgs, "DG"
+    c = traj.case.controller
+    Y, names, noun, conv = panel_series(traj, key)
+    many = len(names) > LEGEND_MAX
+    first_cv = True
+    for i, (name, col) in enumerate(zip(names, unit_colors(len(names)), strict=True)):
+        ax.plot(traj.t, Y[:, i], lw=(0.6 if noun == "bus" else 0.8) if many else
+                (0.9 if noun == "bus" else 1.0), color=col,
+                label=None if many else name + (" u" if conv else ""))
+        if i in conv:             # an averaged converter's output beside its set-point
+            ax.plot(traj.t, conv[i], lw=0.7, ls=":", color=col,
+                    label=(f"{name} v_C" if not many else "v_C (dotted) of averaged converters"
+                           if first_cv else None))
+            first_cv = False
     if key in ("dg_voltages", "bus_voltages"):
         for lim in (c.V_min, c.V_max):
             ax.axhline(lim, color="k", ls="--", lw=0.7,
@@ -116,10 +120,21 @@ COMPARE_QUANTITIES = {
 }
 
 
-def plot_comparison(cmp, quantity: str):
-    """One figure of ``quantity`` with every controller of a comparison."""
+def comparison_series(tr, quantity: str) -> np.ndarray:
+    """The one-line quantities of a comparison (``average_voltage``, ``sharing_spread``) of one
+    run, at each of its output times."""
     from .. import metrics
 
+    net = tr.case.network
+    if quantity == "average_voltage":
+        return metrics.average_voltage(tr.V_N[:, net.dg_bus], tr.dg_on)
+    r = np.where(tr.dg_on, tr.I_G / net.I_rated, np.nan)
+    with np.errstate(all="ignore"):
+        return np.nanmax(r, axis=1) - np.nanmin(r, axis=1)
+
+
+def plot_comparison(cmp, quantity: str):
+    """One figure of ``quantity`` with every controller of a comparison."""
     if quantity not in COMPARE_QUANTITIES:
         raise ValueError(f"unknown quantity {quantity!r} (known: {', '.join(COMPARE_QUANTITIES)})")
     title, ylabel, per_panel = COMPARE_QUANTITIES[quantity]
@@ -154,14 +169,7 @@ def plot_comparison(cmp, quantity: str):
     fig, ax = plt.subplots(figsize=(9, 3.8), layout="constrained")
     for spec in specs:
         tr = cmp.runs[spec]
-        net = tr.case.network
-        if quantity == "average_voltage":
-            y = metrics.average_voltage(tr.V_N[:, net.dg_bus], tr.dg_on)
-        else:
-            r = np.where(tr.dg_on, tr.I_G / net.I_rated, np.nan)
-            with np.errstate(all="ignore"):
-                y = np.nanmax(r, axis=1) - np.nanmin(r, axis=1)
-        ax.plot(tr.t, y, lw=1.1, label=spec)
+        ax.plot(tr.t, comparison_series(tr, quantity), lw=1.1, label=spec)
     if quantity == "average_voltage":
         for lim in (c.V_min, c.V_max):
             ax.axhline(lim, color="k", ls="--", lw=0.7)

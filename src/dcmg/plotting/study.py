@@ -31,20 +31,20 @@ def plot_study(res, metric: str, x, y, by, agg, values, labels: dict | None = No
         mark_negligible(ax, v, axis="x")
     elif y is None:
         groups = [(None, agg)] if by is None else list(agg.groupby(level=0))
-        xs_all, names = _positions(agg.index.get_level_values(-1))
+        xs_all, names = positions(agg.index.get_level_values(-1))
         where = dict(zip(agg.index.get_level_values(-1), xs_all, strict=True))
         for key, g in groups:
             xs = np.array([where[v] for v in g.index.get_level_values(-1)], float)
             order = np.argsort(xs)
             line, = ax.plot(xs[order], g["mean"].to_numpy(float)[order], "o-", ms=3, lw=1.1,
-                            label=None if key is None else f"{by} = {_tick(key)}")
+                            label=None if key is None else f"{by} = {tick_label(key)}")
             if (g["count"] > 1).any():
                 ax.fill_between(xs[order], g["min"].to_numpy(float)[order],
                                 g["max"].to_numpy(float)[order], color=line.get_color(),
                                 alpha=0.15, lw=0)
         if names is not None:
             _index_ticks(ax.xaxis, names)
-        elif _log_spaced(xs_all):
+        elif log_spaced(xs_all):
             ax.set_xscale("log")
         if by is not None:
             ax.legend(fontsize=8, ncol=max(1, len(groups) // 12 + 1))
@@ -57,8 +57,8 @@ def plot_study(res, metric: str, x, y, by, agg, values, labels: dict | None = No
     else:
         mean = agg["mean"].unstack(level=-1).T.sort_index(axis=0).sort_index(axis=1)
         X, Y = list(mean.columns), list(mean.index)
-        xe, xnames, xlog = _cell_edges(X)
-        ye, ynames, ylog = _cell_edges(Y)
+        xe, xnames, xlog = cell_edges(X)
+        ye, ynames, ylog = cell_edges(Y)
         im = ax.pcolormesh(xe, ye, mean.to_numpy(float), shading="flat", cmap="viridis")
         for axis, nm, log in ((ax.xaxis, xnames, xlog), (ax.yaxis, ynames, ylog)):
             if nm is not None:
@@ -76,20 +76,20 @@ def plot_study(res, metric: str, x, y, by, agg, values, labels: dict | None = No
     return fig
 
 
-def _log_spaced(xs) -> bool:
+def log_spaced(xs) -> bool:
     xs = np.asarray(xs, float)
     return bool(xs.size and xs.min() > 0 and xs.max() / xs.min() > 50)
 
 
-def _cell_edges(values) -> tuple[np.ndarray, list | None, bool]:
+def cell_edges(values) -> tuple[np.ndarray, list | None, bool]:
     """Edges of heat-map cells centred on parameter values (midway between neighbours, in log
     space when the values are positive and span more than a factor 50), or on 0, 1, ... for text
     values (with their names); and whether the axis is logarithmic."""
-    xs, names = _positions(values)
+    xs, names = positions(values)
     if names is not None:
         return np.arange(len(names) + 1) - 0.5, names, False
     xs = np.sort(xs)
-    log = _log_spaced(xs)
+    log = log_spaced(xs)
     z = np.log10(xs) if log else xs
     if z.size == 1:
         half = 0.5 if z[0] == 0 else 0.1 * abs(z[0])
@@ -108,11 +108,11 @@ def _index_ticks(axis, names: list) -> None:
 
 
 
-def _tick(v) -> str:
+def tick_label(v) -> str:
     return f"{v:.3g}" if isinstance(v, int | float | np.number) and not isinstance(v, bool) else str(v)
 
 
-def _positions(values) -> tuple[np.ndarray, list | None]:
+def positions(values) -> tuple[np.ndarray, list | None]:
     """x positions of parameter values: the numbers themselves, or 0, 1, ... in order of first
     appearance (repeated values share one position), with their labels."""
     vals = list(values)

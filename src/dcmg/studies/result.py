@@ -115,17 +115,20 @@ class StudyResult:
         u = self.unit(name)
         return f"{name} [{u}]" if u else name
 
-    def plot(self, metric: str, x: str | None = None, y: str | None = None, by: str | None = None):
+    def plot(self, metric: str, x: str | None = None, y: str | None = None, by: str | None = None,
+             interactive: bool = False):
         """``metric`` against one parameter (lines, one per value of ``by``, with the min-max
         band over the other parameters), two (a heat map of the mean) or none (a histogram);
-        axes labelled with their units where known (:meth:`label`)."""
-        from ..plotting import plot_study
+        axes labelled with their units where known (:meth:`label`); a plotly figure with
+        ``interactive``."""
+        from ..plotting import plot_study, study_figure
 
         agg = self.aggregate(metric, x, y, by)
         ok = self.results["status"] == "ok"
         labels = {k: self.label(k) for k in (metric, x, y, by) if k is not None}
-        return plot_study(self, metric, x, y, by, agg, self.results.loc[ok, metric].astype(float),
-                          labels=labels)
+        draw = study_figure if interactive else plot_study
+        return draw(self, metric, x, y, by, agg, self.results.loc[ok, metric].astype(float),
+                    labels=labels)
 
     def describe(self, agg, metric: str, full_up_to: int = 20, extremes: int = 3) -> str:
         """A short text of an aggregated table (:meth:`aggregate`): the table itself when it has at
