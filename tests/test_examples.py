@@ -1,4 +1,4 @@
-"""Every Python example of README.md and docs/*.md runs as written (in a scratch directory, with
+"""Every Python example of README.md and docs/**/*.md runs as written (in a scratch directory, with
 the repository's examples/ at hand), so that what a user copies works. A block whose first line
 is a comment starting with "# not run by the tests:" says why it cannot run here (a cluster it
 needs) and is skipped, visibly."""
@@ -13,7 +13,7 @@ import matplotlib
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-FILES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+FILES = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
 SKIP = "# not run by the tests:"
 
 

@@ -1,6 +1,6 @@
 """Tables of the docs generated from the code (the parameter registry, the controllers).
 
-``python -m dcmg.docgen`` rewrites the generated blocks of ``docs/*.md`` in place; a test fails when
+``python -m dcmg.docgen`` rewrites the generated blocks of ``docs/**/*.md`` in place; a test fails when
 a block is stale. A block is delimited by ``<!-- BEGIN generated:<name> -->`` and
 ``<!-- END generated:<name> -->``.
 """
@@ -85,12 +85,13 @@ def render(text: str) -> str:
 
 def stale(docs: Path = DOCS) -> list[str]:
     """The docs files whose generated blocks differ from the code."""
-    return [p.name for p in sorted(docs.glob("*.md")) if render(p.read_text()) != p.read_text()]
+    return [p.relative_to(docs).as_posix() for p in sorted(docs.rglob("*.md"))
+            if render(p.read_text()) != p.read_text()]
 
 
 def main() -> int:
     changed = 0
-    for p in sorted(DOCS.glob("*.md")):
+    for p in sorted(DOCS.rglob("*.md")):
         old = p.read_text()
         new = render(old)
         if new != old:

@@ -133,8 +133,9 @@ def metrics_cmd(kind, case, scheme, sets, options, out, as_json):
               help="Second parameter (with --x: a heat map of the mean).")
 @click.option("--by", default=None, metavar="PARAM", help="One line per value of this parameter.")
 @click.option("--out", default=None, type=SafePath(dir_okay=False),
-              help="Figure file (default: DIRECTORY/plots/<metric>[-<x>][-<y>].png); the "
-                   "aggregated table is written beside it as a .csv of the same name.")
+              help="Figure file (default: DIRECTORY/plots/METRIC.png, with -X, -Y and -BY "
+                   "appended for the parameters given); the aggregated table is written beside "
+                   "it as a .csv of the same name.")
 @click.option("--interactive", is_flag=True,
               help="Also write the figure interactive (plotly, offline) as a .html of the same "
                    "name.")
