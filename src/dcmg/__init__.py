@@ -53,7 +53,18 @@ def __getattr__(name: str):
 
 
 def cases() -> dict[str, str]:
-    """Built-in cases and their one-line descriptions."""
+    """Built-in cases and their one-line descriptions.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> sorted(dcmg.cases())
+    ['ieee33', 'nahata-cpl', 'paper4', 'tucci6', 'zip-ring4']
+    >>> dcmg.cases()["paper4"]
+    '4-DG 48 V meshed DC microgrid of the paper (case studies 1-3), events 0-400 s'
+    >>> all(dcmg.load_case(name).name == name for name in dcmg.cases())
+    True
+    """
     from .cases import builtin_raw
 
     return {n: builtin_raw(n)["case"].get("description", "") for n in builtin_names()}

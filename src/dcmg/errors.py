@@ -31,15 +31,53 @@ def interrupted(exc: BaseException) -> bool:
 
 
 class DcmgError(Exception):
-    """Base class of all dcmg errors."""
+    """Base class of all dcmg errors.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> try:
+    ...     dcmg.load_case("no-such-case")
+    ... except dcmg.DcmgError as e:            # every dcmg error, one except clause
+    ...     print(type(e).__name__, str(e).startswith("unknown case 'no-such-case'"))
+    InputError True
+    >>> all(issubclass(E, dcmg.DcmgError) for E in (dcmg.InputError, dcmg.ModelError,
+    ...                                            dcmg.NonUniqueEquilibrium, dcmg.SolverError))
+    True
+    """
 
 
 class ModelError(DcmgError, ValueError):
-    """The model is inconsistent (raised by the pure core, no file context)."""
+    """The model is inconsistent (raised by the pure core, no file context).
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> net = dcmg.load_case("paper4").network
+    >>> net.index("dg", "DG2")                  # position of a unit by its case-file name
+    1
+    >>> try:
+    ...     net.index("dg", "DG9")
+    ... except dcmg.ModelError as e:
+    ...     print(e)
+    unknown dg 'DG9' (known: DG1, DG2, DG3, DG4)
+    """
 
 
 class InputError(DcmgError, ValueError):
-    """Bad user input: one line naming the file, field, value and the rule it breaks."""
+    """Bad user input: one line naming the file, field, value and the rule it breaks.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> try:
+    ...     dcmg.load_case("paper4", overrides={"controller.tau_p": -1.0})
+    ... except dcmg.InputError as e:
+    ...     print("tau_p" in str(e), "\\n" in str(e))     # names the field, in one line
+    True False
+    >>> issubclass(dcmg.InputError, ValueError)
+    True
+    """
 
 
 class InputTypeError(InputError, TypeError):
@@ -52,8 +90,32 @@ class WriteError(InputError):
 
 
 class NonUniqueEquilibrium(DcmgError):
-    """The equilibrium is not isolated: a direction of states is left undetermined."""
+    """The equilibrium is not isolated: a direction of states is left undetermined.
+
+    Examples
+    --------
+    Without the leakage ``B_v`` the common mode of the inner integrators ``v`` is free:
+
+    >>> import dcmg
+    >>> case = dcmg.load_case("paper4", scheme="4", overrides={"controller.B_v": 0.0})
+    >>> try:
+    ...     dcmg.equilibrium(case)
+    ... except dcmg.NonUniqueEquilibrium as e:
+    ...     print("v[DG1]" in str(e))          # names the undetermined states
+    True
+    """
 
 
 class SolverError(DcmgError, RuntimeError):
-    """A numerical solve failed (integrator step failure, non-finite state, Newton divergence)."""
+    """A numerical solve failed (integrator step failure, non-finite state, Newton divergence).
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> case = dcmg.load_case("paper4", scheme="4")
+    >>> try:
+    ...     dcmg.simulate(case, t_end=20.0, max_steps=3)     # far too few steps
+    ... except dcmg.SolverError as e:
+    ...     print("max_steps" in str(e))
+    True
+    """

@@ -288,6 +288,14 @@ def generate(buses: int, dgs: int, meshed: int = 0, seed: int = 0, t_end: float 
     dict
         The raw case (:func:`feeder_statistics` measures it). Its scenario starts the controller
         warm unless the grid is stressed (:func:`warm_start`).
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> raw = dcmg.generate(12, 3, seed=0)           # 12 buses, 3 DGs, radial: a raw case
+    >>> eq = dcmg.equilibrium(dcmg.casefile.build_case(raw, "generated"))
+    >>> eq.case.network.n_line, eq.voltage_ok, bool(eq.saturated.any())   # a tree; the promise
+    (11, True, False)
     """
     if dgs > buses:
         raise InputError(f"buses = {buses}, dgs = {dgs}: need dgs <= buses")

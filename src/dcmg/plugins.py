@@ -53,6 +53,29 @@ def load_plugin(path: str | Path) -> list[str]:
     ------
     InputError
         The file is missing, not a ``.py`` file, fails to run or defines no controller (one line).
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> from pathlib import Path
+    >>> _ = Path("hold.py").write_text('''
+    ... import dcmg
+    ... from dcmg.controllers.droop import V_REF
+    ...
+    ... class Hold(dcmg.ControllerType):
+    ...     name = "hold"
+    ...     params = (V_REF,)
+    ...
+    ...     def assemble(self, asm):
+    ...         part = dcmg.Part()
+    ...         part.u0 = [(asm.idx, asm.ctrl.V_ref[asm.idx])]
+    ...         return part
+    ... ''')
+    >>> dcmg.load_plugin("hold.py")
+    ['hold']
+    >>> case = dcmg.load_case("paper4", overrides={"controller.type": "hold"})
+    >>> dcmg.equilibrium(case).u.tolist() == case.controller.V_ref.tolist()
+    True
     """
     p = Path(path)
     if p.suffix != ".py":

@@ -125,6 +125,22 @@ def simulate(case: Case, t_end: float | None = None, t_eval: np.ndarray | None =
     Returns
     -------
     Trajectory
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> case = dcmg.load_case("paper4", scheme="4")
+    >>> traj = dcmg.simulate(case, t_end=60.0)      # control from 10 s, a load step at 50 s
+    >>> [w.start for w in traj.windows]             # the event windows of the case file
+    [0.0, 10.0, 50.0]
+    >>> traj.summary()["voltage_containment"]       # the nested controller keeps u in its band
+    True
+    >>> traj.u.shape[1] == case.network.n_dg
+    True
+    >>> lossy = case.with_overrides({"communication.period": 0.1, "communication.loss": 0.2})
+    >>> run = dcmg.simulate(lossy, t_end=20.0, atol={"A": 1e-6, "V": 1e-5, "ctrl": 1e-8})
+    >>> run.summary()["voltage_containment"]        # sampled, lossy links: still contained
+    True
     """
     if isinstance(atol, dict):
         bad = sorted(set(atol) - set(atol_keys()))

@@ -65,7 +65,18 @@ def _check(n, where: str) -> int:
 @checked(n=Integer(1, 4096, none=True))
 def set_blas_threads(n: int | None) -> None:
     """Threads for dcmg's dense linear algebra from now on in this process (``None``: the
-    ``DCMG_BLAS_THREADS`` variable, else one)."""
+    ``DCMG_BLAS_THREADS`` variable, else one).
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> dcmg.set_blas_threads(2)                   # e.g. for a large feeder's dense eigenvalues
+    >>> dcmg.blas_threads()
+    2
+    >>> dcmg.eig(dcmg.load_case("paper4", scheme="4")).A.shape    # runs on 2 BLAS threads
+    (25, 25)
+    >>> dcmg.set_blas_threads(None)                # back to DCMG_BLAS_THREADS, else one
+    """
     global _setting
     _setting = n
 
@@ -73,7 +84,18 @@ def set_blas_threads(n: int | None) -> None:
 @checked()
 def blas_threads() -> int:
     """The thread count dcmg's analyses use: :func:`set_blas_threads`, else ``DCMG_BLAS_THREADS``,
-    else one."""
+    else one.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> dcmg.set_blas_threads(3)
+    >>> dcmg.blas_threads()
+    3
+    >>> dcmg.set_blas_threads(None)
+    >>> dcmg.blas_threads() >= 1                   # DCMG_BLAS_THREADS, else one
+    True
+    """
     if _setting is not None:
         return _setting
     raw = os.environ.get(ENV)

@@ -93,6 +93,23 @@ class Trajectory:
         State at the end of each window (before the next event).
     stats : dict
         Integrator statistics (``steps``, ``rhs_evals``, ``jac_evals``, ``wall_s``, ...).
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> traj = dcmg.simulate(dcmg.load_case("paper4", scheme="4"), t_end=20.0)
+    >>> traj.y.shape[1] == len(traj.names), traj.names[:2]
+    (True, ['I_G[DG1]', 'I_G[DG2]'])
+    >>> traj.block("lambda").shape == traj.u.shape          # one column per DG
+    True
+    >>> df = traj.to_frame(select="u")                      # pandas, indexed by time [s]
+    >>> df.index.name, list(df.columns)
+    ('t', ['window', 'u[DG1]', 'u[DG2]', 'u[DG3]', 'u[DG4]'])
+    >>> paths = traj.save("out/run", figures=False, select="dg", every=10)
+    >>> sorted(p.name for p in paths)
+    ['manifest.json', 'summary.json', 'timeseries.csv']
+    >>> fig = traj.plot("dg_voltages")                      # a matplotlib figure
+    >>> ifig = traj.plot(interactive=True)                  # a plotly figure, every panel
     """
 
     case: Case

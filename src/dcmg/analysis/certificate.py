@@ -193,6 +193,19 @@ def certify(case: Case, lambda_min: float = -2.0, lambda_max: float = 2.0, point
     Certificate or NotApplicable
         :class:`~dcmg.analysis.protocol.NotApplicable` (with the reason) when a DG runs another controller
         than the paper's nested one.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> case = dcmg.load_case("paper4", scheme="4")
+    >>> cert = dcmg.certify(case, points=11, samples=0, search=False)     # a quick sampled check
+    >>> cert.assumption1["passed"]                      # the ring of links is connected
+    True
+    >>> sorted(cert.results)                            # the lambda sets evaluated
+    ['consensus', 'sweeps']
+    >>> proof = dcmg.certify(case, points=5, samples=0, search=False, prove=True, budget=10.0)
+    >>> proof.assumption4["proof"]["verdict"] in ("proved", "refuted", "undecided")
+    True
     """
 
     if not lambda_min < lambda_max:
@@ -504,6 +517,20 @@ class Certificate:
     ``results`` maps each lambda set (``consensus``, ``sweeps``, ``random``, ``worst_case``) to its
     points: ``lam`` (N, m), ``S`` (N, m, m) the symmetric part of dM/dlambda, ``min_eig``,
     ``dd_margin``, ``converged``, ``residual``.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> cert = dcmg.certify(dcmg.load_case("paper4", scheme="4"), points=11, samples=0, search=False)
+    >>> cert.dgs, cert.lam_eq.shape
+    (['DG1', 'DG2', 'DG3', 'DG4'], (4,))
+    >>> cert.results["consensus"]["S"].shape            # 11 points, one m x m matrix each
+    (11, 4, 4)
+    >>> cert.passed == (cert.assumption1["passed"] and cert.assumption2["passed"]
+    ...                 and cert.assumption4["passed"])
+    True
+    >>> sorted(p.name for p in cert.save("out/cert"))
+    ['certificate.json', 'manifest.json', 'monotonicity.png', 'points.csv']
     """
 
     case: Case

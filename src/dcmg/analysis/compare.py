@@ -161,6 +161,21 @@ def compare(case: Case, controllers: Sequence[str] = DEFAULT, t_end: float | Non
         A failed run (the integrator stopped) is kept with its error and partial trajectory; a
         controller whose parameter rules the case breaks (:func:`rule_problem`) is not run and
         kept with that error.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> case = dcmg.load_case("paper4", scheme="4")
+    >>> cmp = dcmg.compare(case, ["nested", "secondary", "nested/nested/droop/droop"], t_end=60.0)
+    >>> df = cmp.to_frame()                          # one row per controller spec
+    >>> df.index.tolist()
+    ['nested', 'secondary', 'nested/nested/droop/droop']
+    >>> bool(df.loc["nested", "u_contained"])        # the nested controller's band containment
+    True
+    >>> df["certificate"].tolist()                   # the paper's certificate: nested only
+    ['applies', 'not applicable', 'not applicable']
+    >>> cmp.runs["nested/nested/droop/droop"].case.controller.types
+    ('nested', 'nested', 'droop', 'droop')
     """
     from ..simulate import simulate
 
@@ -246,6 +261,18 @@ class Comparison:
 
     ``runs`` maps each spec to its :class:`Trajectory` (partial when the run failed, see
     ``errors``); ``wall_s`` the wall time of each run (compilation excluded after the first).
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> cmp = dcmg.compare(dcmg.load_case("paper4", scheme="4"), ["nested", "droop"], t_end=60.0)
+    >>> cmp.specs, cmp.errors                        # every run completed
+    (['nested', 'droop'], {})
+    >>> len(cmp.windows_frame()) == 2 * len(cmp.runs["nested"].windows)   # per run and window
+    True
+    >>> sorted(p.name for p in cmp.save("out/compare", figures=False))
+    ['comparison.csv', 'comparison.json', 'comparison_windows.csv', 'manifest.json']
+    >>> fig = cmp.plot("dg_voltages")                # u of every DG under each controller
     """
 
     case: Case

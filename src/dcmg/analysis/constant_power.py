@@ -28,7 +28,26 @@ SHARES_MAX = 10_000
 @checked(case=case_rule(), share=Real(0.0, 1.0))
 def with_constant_power(case: Case, share: float) -> Case:
     """``case`` with the fraction ``share`` (in [0, 1]) of every load's nominal demand at ``V_n``
-    turned into constant power."""
+    turned into constant power.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> import numpy as np
+    >>> case = dcmg.load_case("paper4", scheme="4")
+    >>> half = dcmg.with_constant_power(case, 0.5)
+    >>> net, new = case.network, half.network        # the same demand at V_n, half of it constant
+    >>> bool(np.allclose(new.P_load, 0.5 * (net.G_load * net.V_n**2 + net.I_load * net.V_n)))
+    True
+    >>> bool(np.allclose(new.G_load, 0.5 * net.G_load) and np.allclose(new.I_load, 0.5 * net.I_load))
+    True
+    >>> eq = dcmg.equilibrium(half, loadability=False)
+    >>> bool(np.isclose(eq.constant_power["demand_W"], new.P_load.sum()))
+    True
+    >>> rebuilt = half.with_overrides({"controller.tau_p": 20.0})    # the share is kept
+    >>> bool(np.allclose(rebuilt.network.P_load, new.P_load))
+    True
+    """
     if not (isinstance(share, int | float | np.floating) and 0.0 <= float(share) <= 1.0):
         raise InputError(f"{case.source}: share = {share!r}: the constant-power share must be "
                          "in [0, 1]")
@@ -126,6 +145,18 @@ def stability_limit(case: Case, tol: float = 1e-3, grid=None) -> dict:
     Returns ``{"share": s or None, "cause": "unstable" | "no equilibrium" | None,
     "max_real_below": ..., "regained": [shares on the grid past s with a stable equilibrium],
     "points": n}``; ``share`` None when the loop is stable with an equilibrium at every grid point.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> case = dcmg.load_case("paper4", scheme="4")
+    >>> lim = dcmg.stability_limit(case, tol=0.1, grid=[0.0, 1.0])     # coarse, for speed
+    >>> sorted(lim)
+    ['cause', 'max_real_below', 'points', 'regained', 'share']
+    >>> lim["cause"] == "unstable"                    # constant power destabilizes the loop
+    True
+    >>> dcmg.eig(dcmg.with_constant_power(case, lim["share"])).stable       # lost at that share
+    False
     """
     grid = np.linspace(0.0, 1.0, 11) if grid is None else np.unique(np.asarray(grid, float))
 
@@ -177,6 +208,19 @@ def cpl_sweep(case: Case, shares=None, simulate: bool = True, limit: bool = True
     Returns
     -------
     ConstantPowerSweep
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> case = dcmg.load_case("paper4", scheme="4")
+    >>> cps = dcmg.cpl_sweep(case, shares=[0.0, 0.25], limit=False)   # limit=True: the share found
+    >>> df = cps.to_frame()                          # one row per share
+    >>> df.index.tolist(), float(df.loc[0.0, "loadability"])     # no constant power: no end
+    ([0.0, 0.25], inf)
+    >>> bool(df["u_in_band"].all())                  # the nested controller's containment
+    True
+    >>> cps.limit is None
+    True
     """
 
     shares = np.linspace(0.0, 1.0, 11) if shares is None else np.asarray(shares, float).ravel()
@@ -191,7 +235,18 @@ def cpl_sweep(case: Case, shares=None, simulate: bool = True, limit: bool = True
 class ConstantPowerSweep:
     """Result of :func:`dcmg.cpl_sweep`: one row per constant-power share (equilibrium,
     loadability limit, rightmost mode, damping, and the scenario's containment and sharing) and
-    the share where stability or the equilibrium is lost (``limit``, or None)."""
+    the share where stability or the equilibrium is lost (``limit``, or None).
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> cps = dcmg.cpl_sweep(dcmg.load_case("paper4", scheme="4"), shares=[0.5], simulate=False,
+    ...                      limit=False)
+    >>> cps.to_frame().columns.tolist()[:4]
+    ['equilibrium', 'served', 'loadability', 'limit_end']
+    >>> sorted(p.name for p in cps.save("out/cpl"))
+    ['cpl_sweep.csv', 'cpl_sweep.json', 'cpl_sweep.pdf', 'cpl_sweep.png', 'manifest.json']
+    """
 
     case: Case
     rows: list

@@ -139,6 +139,17 @@ def delay_eig(case: Case, delay: float | None, N: int = 24, k: int = 12):
     Returns
     -------
     DelayModes
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> case = dcmg.load_case("paper4", scheme="4")
+    >>> dm = dcmg.delay_eig(case, 0.5, N=12)            # every link delayed by 0.5 s
+    >>> dm.stable, dm.converged, dm.roots.shape         # the k = 12 rightmost roots
+    (True, True, (12,))
+    >>> d0 = dcmg.delay_eig(case, 0.0, N=12)            # no delay: the ordinary linearization
+    >>> bool(abs(d0.max_real - dcmg.eig(case).max_real) < 1e-9)
+    True
     """
     if delay is not None:
         _check_delay(case, delay, "delay", zero_ok=True)
@@ -261,6 +272,17 @@ def delay_margin(case: Case, d_max: float = 10.0, tol: float = 1e-3, N: int = 24
     Returns
     -------
     DelayMargin
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> case = dcmg.load_case("paper4", scheme="4", overrides={"controller.tau_d": 0.2})
+    >>> dm = dcmg.delay_margin(case, tol=0.05, N=12, points=6)     # coarse, for speed
+    >>> m = dm.margin_s                                 # [s]; None: stable up to d_max
+    >>> dcmg.delay_eig(case, 0.9 * m, N=12).stable, dcmg.delay_eig(case, 1.1 * m, N=12).stable
+    (True, False)
+    >>> [c["grows"] for c in dm.checks]                 # nudged runs at 0.9 and 1.1 times m
+    [False, True]
     """
 
     _check_delay(case, d_max, "d_max", zero_ok=False)
@@ -346,7 +368,21 @@ class DelayModes:
     argument principle counted as many roots right of a line left of them as the discretization
     found (``verified``; ``check`` has the line ``abscissa``, the ``count``, the ``found`` and the
     eigen-``solver``), or, when no count could be made, the rightmost root with ``2 N`` nodes
-    (``rightmost_2N``) agrees to 1e-6."""
+    (``rightmost_2N``) agrees to 1e-6.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> dm = dcmg.delay_eig(dcmg.load_case("paper4", scheme="4"), 0.1, N=12, k=4)
+    >>> dm.delay, dm.roots.shape == dm.residuals.shape
+    (0.1, True)
+    >>> dm.stable == bool(dm.max_real < 0)
+    True
+    >>> dm.to_frame().columns.tolist()
+    ['re', 'im', 'freq_hz', 'residual']
+    >>> sorted(p.name for p in dm.save("out/delay"))
+    ['delay_modes.csv', 'delay_modes.json', 'delay_modes.pdf', 'delay_modes.png', 'manifest.json']
+    """
 
     case: Case
     delay: float
@@ -398,7 +434,21 @@ class DelayMargin:
     """Result of :func:`dcmg.delay_margin`: ``result`` (``margin_s`` or None, the rightmost root
     just past it and its frequency), the scanned delays with the rightmost non-conserved real part
     at each and whether the spectral discretization converged there, and the simulation checks
-    at 0.9 and 1.1 times the margin."""
+    at 0.9 and 1.1 times the margin.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> case = dcmg.load_case("paper4", scheme="4", overrides={"controller.tau_d": 0.2})
+    >>> dm = dcmg.delay_margin(case, tol=0.05, N=12, points=6, simulate=False)
+    >>> df = dm.to_frame()                              # the delays evaluated, sorted
+    >>> bool((df.index[df["stable"]] < dm.margin_s).all())   # the first loss of stability
+    True
+    >>> dm.checks                                       # simulate=False: no nudged runs
+    []
+    >>> sorted(p.name for p in dm.save("out/margin"))
+    ['delay_margin.csv', 'delay_margin.json', 'delay_margin.pdf', 'delay_margin.png', 'manifest.json']
+    """
 
     case: Case
     result: dict

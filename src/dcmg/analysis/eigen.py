@@ -108,6 +108,20 @@ def eig(case: Case, operating_point: str = "normal", at: float | None = None,
     EigenResult
         ``residual`` is the max abs of the right-hand side at the linearization state (the drift,
         for a frozen state); ``equilibrium`` says whether that state is an equilibrium.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> case = dcmg.load_case("paper4", scheme="4")
+    >>> er = dcmg.eig(case)
+    >>> er.stable, er.A.shape                       # 25 states: 4 DGs x 4, 5 lines, 4 buses
+    (True, (25, 25))
+    >>> out = dcmg.eig(case, operating_point="outage")   # DG1 out: its 4 held states removed
+    >>> len(er.names) - len(out.names)
+    4
+    >>> frozen = dcmg.eig(case, state_at=20.0)      # at the simulated state at 20 s
+    >>> frozen.equilibrium
+    False
     """
 
     case = with_lambda_star(case)
@@ -188,6 +202,18 @@ def sweep(case: Case, path: str, values, tie: tuple[str, ...] | list[str] = (),
     Returns
     -------
     SweepResult
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> case = dcmg.load_case("paper4", scheme="4")
+    >>> sw = dcmg.sweep(case, "controller.tau_p", [1.0, 10.0, 100.0], tie=["controller.tau_d"])
+    >>> sw.paths
+    ['controller.tau_p', 'controller.tau_d']
+    >>> sw.eigenvalues.shape, sw.max_real.shape     # (points, states), one per point
+    ((3, 25), (3,))
+    >>> bool(sw.stable.all() == (sw.max_real < 0).all())
+    True
     """
 
     if not isinstance(path, str):
@@ -293,6 +319,23 @@ class EigenResult:
     ``A`` is the state matrix over ``names``; ``right``/``left`` the eigenvectors (``w_i^H v_i = 1``);
     ``participation_complex[k, i] = v_ki conj(w_ki)``; ``B`` maps the per-bus constant-current loads
     (``input_names``) into the states.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> import numpy as np
+    >>> er = dcmg.eig(dcmg.load_case("paper4", scheme="4"))
+    >>> bool(np.allclose(np.sort_complex(np.linalg.eigvals(er.A)), np.sort_complex(er.eigenvalues)))
+    True
+    >>> bool(np.allclose(er.participation_complex.sum(axis=0), 1.0))   # w_i^H v_i = 1
+    True
+    >>> er.B.shape, er.input_names[:2]
+    ((25, 4), ['I_cte[B1]', 'I_cte[B2]'])
+    >>> sorted(er.modes()[er.slowest])              # the slowest mode, its top participations
+    ['damping', 'freq_hz', 'im', 'participation', 're']
+    >>> sorted(p.name for p in er.save("out/eig"))
+    ['eigen.json', 'eigenvalues.png', 'linear_model.mat', 'linear_model.npz', 'manifest.json',
+     'modes.csv', 'participation.csv']
     """
 
     case: Case
@@ -456,7 +499,21 @@ class EigenResult:
 
 @dataclass(eq=False)
 class SweepResult:
-    """Eigenvalues along a parameter sweep (``paths`` all set to each of ``values``)."""
+    """Eigenvalues along a parameter sweep (``paths`` all set to each of ``values``).
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> sw = dcmg.sweep(dcmg.load_case("paper4", scheme="4"), "controller.tau_p", [1.0, 10.0])
+    >>> sw.values.tolist(), sw.stable.shape
+    ([1.0, 10.0], (2,))
+    >>> df = sw.to_frame()                          # long: one row per point and mode
+    >>> list(df.columns), len(df) == sw.eigenvalues.size
+    (['value', 'mode', 're', 'im'], True)
+    >>> sorted(p.name for p in sw.save("out/sweep"))
+    ['manifest.json', 'sweep.csv', 'sweep.json', 'sweep_loci.pdf', 'sweep_loci.png']
+    >>> fig = sw.plot()                             # the eigenvalue loci (matplotlib)
+    """
 
     case: Case
     paths: list

@@ -48,6 +48,21 @@ def equilibrium(case: Case, at: float | None = None, op: Operating | None = None
     Returns
     -------
     Equilibrium
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> case = dcmg.load_case("paper4", scheme="4")
+    >>> eq = dcmg.equilibrium(case)                 # normal operation
+    >>> eq.residual < 1e-8, eq.voltage_ok           # a steady state, u inside the band
+    (True, True)
+    >>> net, V = case.network, eq.block("V_N")      # KCL: the DGs feed exactly the loads
+    >>> load = net.G_load * V[net.load_bus] + net.I_load
+    >>> bool(abs(eq.block("I_G").sum() - load.sum()) < 1e-8)
+    True
+    >>> out = dcmg.equilibrium(case, at=160.0)      # the scenario's state at 160 s: DG1 out
+    >>> out.to_dict()["connected_dgs"]
+    ['DG2', 'DG3', 'DG4']
     """
 
     case = with_lambda_star(case)
@@ -130,6 +145,20 @@ class Equilibrium:
     ``loadability_end`` what ends the branch there (``threshold``, ``fold``, ``set-point range``,
     or a ``solver stall`` that makes the value a lower bound: the label before the colon) and
     ``branch`` says which equilibrium ``y`` is.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> eq = dcmg.equilibrium(dcmg.load_case("paper4", scheme="4"))
+    >>> eq.u.shape, eq.block("lambda").shape        # per DG
+    ((4,), (4,))
+    >>> df = eq.to_frame()                          # one row per DG
+    >>> df.index.tolist(), "I_G_pu" in df.columns
+    (['DG1', 'DG2', 'DG3', 'DG4'], True)
+    >>> eq.constant_power is None                   # paper4's loads have no constant-power part
+    True
+    >>> sorted(p.name for p in eq.save("out/eq"))
+    ['equilibrium.csv', 'equilibrium.json', 'manifest.json']
     """
 
     case: Case

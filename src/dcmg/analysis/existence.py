@@ -121,7 +121,26 @@ def cpl_existence(case: Case, loadability: bool = True) -> CplExistence:
     ``loadability``) dcmg's equilibrium and loadability limit beside it (module docstring).
 
     Raises an InputError when the case has a controller other than ``tucci_consensus`` or a bus
-    without exactly one DG."""
+    without exactly one DG.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> case = dcmg.load_case("nahata-cpl")             # 6 DGUs, 100 W of constant power per bus
+    >>> ex = dcmg.cpl_existence(case, loadability=False)  # loadability=True: dcmg's limit beside
+    >>> ex.V_star.shape, ex.Pcri.shape, ex.P.tolist()
+    ((6,), (6, 6), [100.0, 100.0, 100.0, 100.0, 100.0, 100.0])
+    >>> bool(ex.Delta <= ex.Delta_abs)                  # the signed entries' form is the smaller
+    True
+    >>> lo, hi = ex.interval()                          # where the source puts the equilibrium
+    >>> bool((lo < ex.V_star).all() and (ex.V_star < hi).all())
+    True
+    >>> try:
+    ...     dcmg.cpl_existence(dcmg.load_case("paper4"))
+    ... except dcmg.InputError as e:
+    ...     print("tucci_consensus" in str(e))          # derived for that controller only
+    True
+    """
     why = _problem(case)
     if why:
         raise InputError(f"{case.source}: {why}")
@@ -152,7 +171,24 @@ class CplExistence:
     constant-power part), ``Pcri`` [1/W], ``Delta`` (the source's form) and ``Delta_abs`` (with the
     magnitudes of ``Pcri``'s entries), and, with ``loadability``, dcmg's equilibrium bus voltages
     ``V`` [V] and its loadability limit (the factor on every constant power where the branch
-    ends; inf when it does not end)."""
+    ends; inf when it does not end).
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> ex = dcmg.cpl_existence(dcmg.load_case("nahata-cpl"), loadability=False)
+    >>> ex.factor_bound() == 1.0 / ex.Delta             # the condition holds up to this factor
+    True
+    >>> d_minus, d_plus = ex.deltas()                   # the roots of 4 d (1 - d) = Delta
+    >>> bool(abs(4 * d_minus * (1 - d_minus) - ex.Delta) < 1e-12 and abs(d_minus + d_plus - 1) < 1e-12)
+    True
+    >>> ex.V is None, ex.within_bounds() is None        # dcmg's equilibrium not computed
+    (True, True)
+    >>> ex.to_frame().index.tolist()
+    ['B1', 'B2', 'B3', 'B4', 'B5', 'B6']
+    >>> sorted(p.name for p in ex.save("out/existence"))
+    ['existence.csv', 'existence.json', 'manifest.json']
+    """
 
     case: Case
     V_star: np.ndarray

@@ -36,7 +36,26 @@ def with_converter(case: Case, **params) -> Case:
     """``case`` with every DG on the averaged converter model; ``params`` set converter parameters
     for every DG (``f_v=30.0``; names of :data:`dcmg.components.converter.PARAMS`), checked against their
     bounds and the loops' rules. The rest of the case (a constant-power share, for example) is
-    kept."""
+    kept.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> case = dcmg.load_case("paper4", scheme="4")
+    >>> inner = dcmg.with_converter(case, f_v=30.0)      # a 30 Hz voltage loop on every DG
+    >>> inner.network.converter.averaged.tolist(), inner.network.converter.f_v.tolist()
+    ([True, True, True, True], [30.0, 30.0, 30.0, 30.0])
+    >>> len(dcmg.eig(inner).names) - len(dcmg.eig(case).names)    # i_L, v_C, x_v, x_c per DG
+    16
+    >>> a, b = dcmg.equilibrium(case), dcmg.equilibrium(inner)     # the zero-order steady state
+    >>> bool(abs(a.u - b.u).max() < 1e-9)
+    True
+    >>> try:
+    ...     dcmg.with_converter(case, f_x=3.0)
+    ... except dcmg.InputError as e:
+    ...     print("f_v" in str(e))                       # the message lists the known names
+    True
+    """
     kw = {}
     for name, v in params.items():
         p = CONVERTER_PARAMS.get(name)
@@ -157,6 +176,17 @@ def converter_sweep(case: Case, f_v=None, simulate: bool = True):
     Returns
     -------
     ConverterSweep
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> cvs = dcmg.converter_sweep(dcmg.load_case("paper4", scheme="4"), f_v=[10.0, 100.0])
+    >>> df = cvs.to_frame()                          # one row per bandwidth [Hz]
+    >>> df.index.tolist(), "epsilon_s" in df and "slowdown" in df
+    ([10.0, 100.0], True)
+    >>> scen = cvs.scenario_frame()                  # the scenario with either converter model
+    >>> scen.index.tolist(), bool(scen["u_in_band"].all())   # the set-points stay in the band
+    (['zero-order', 'averaged'], True)
     """
 
     grid = np.geomspace(0.01, 300.0, 16) if f_v is None else np.asarray(f_v, float).ravel()
@@ -183,7 +213,22 @@ class ConverterSweep:
     (rightmost mode, the fast subsystem's slowest time constant ``epsilon_s`` at the equilibrium,
     ``ratio = min(tau_p, tau_d) / epsilon``, ``slowdown`` against the zero-order model), the
     zero-order reference row, the separation limit [Hz] (or None) and the scenario with each
-    converter model (or None)."""
+    converter model (or None).
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> import numpy as np
+    >>> cvs = dcmg.converter_sweep(dcmg.load_case("paper4", scheme="4"), f_v=[1.0, 100.0],
+    ...                            simulate=False)
+    >>> cvs.scenario is None, len(cvs.to_frame())
+    (True, 2)
+    >>> bool(np.isnan(cvs.zero_order["f_v"]))          # the reference row: no voltage loop
+    True
+    >>> sorted(p.name for p in cvs.save("out/cvs"))
+    ['converter_sweep.csv', 'converter_sweep.json', 'converter_sweep.pdf', 'converter_sweep.png',
+     'manifest.json']
+    """
 
     case: Case
     rows: list

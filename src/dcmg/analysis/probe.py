@@ -176,6 +176,19 @@ def probe(case: Case, samples: int = 16, box: dict | None = None, seed: int = 0,
     Returns
     -------
     Probe
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> pr = dcmg.probe(dcmg.load_case("tucci6"), samples=4)       # Tucci et al.'s 6-DGU grid
+    >>> pr.samples, pr.distance.shape                 # t = 0 and 400 log-spaced times
+    (4, (4, 401))
+    >>> bool(pr.reached.all())                        # every far start returns to the equilibrium
+    True
+    >>> pr.certificate is None                        # the paper's certificate does not apply
+    True
+    >>> pr.box == {"I": 1.0, "V": 0.5, "v": 1.0, "lambda": 2.0, "zeta": 2.0, "x": 0.0}   # default
+    True
     """
     from ..simulate import simulate
     from .certificate import certify
@@ -301,6 +314,22 @@ class Probe:
     ``certificate`` the case's :class:`Certificate` (None when not computed or not applicable).
     ``peaks[block][k]`` is sample k's largest deviation from the equilibrium in that state block
     over its run, in units of the states' scales (NaN for a failed run).
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> pr = dcmg.probe(dcmg.load_case("tucci6"), samples=2, box={"I": 2.0, "V": 1.0})
+    >>> bool((pr.overshoot >= 1.0).all())             # max distance over the initial distance
+    True
+    >>> m = pr.metrics()                              # the scalars a study records
+    >>> m["samples"], m["fraction_reached"] == pr.fraction_reached
+    (2, True)
+    >>> len(pr.to_frame())                            # one row per sample
+    2
+    >>> sorted(pr.peaks)                              # the state blocks of tucci6's model
+    ['I_E', 'I_G', 'V_N', 'psi', 'v_int']
+    >>> sorted(p.name for p in pr.save("out/probe"))
+    ['distance.csv', 'manifest.json', 'probe.json', 'probe.png', 'samples.csv']
     """
 
     case: Case

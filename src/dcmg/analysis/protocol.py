@@ -83,7 +83,23 @@ def number(x) -> float:
 @dataclass(eq=False)
 class NotApplicable:
     """Result of :func:`dcmg.certify` for a case the paper's certificate does not cover (a DG on
-    another controller than the paper's): ``reason`` says why."""
+    another controller than the paper's): ``reason`` says why.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> na = dcmg.certify(dcmg.load_case("tucci6"))           # Tucci et al.'s consensus layer
+    >>> type(na).__name__, na.applicable, na.passed
+    ('NotApplicable', False, False)
+    >>> na.reason.startswith("DGU1, DGU2, DGU3, DGU4, DGU5, DGU6 run tucci_consensus")
+    True
+    >>> mixed = dcmg.load_case("paper4", overrides={"controller.type": ["nested", "nested",
+    ...                                                                "droop", "droop"]})
+    >>> dcmg.certify(mixed).to_dict()["controllers"]
+    {'DG1': 'nested', 'DG2': 'nested', 'DG3': 'droop', 'DG4': 'droop'}
+    >>> sorted(p.name for p in na.save("out/cert"))
+    ['certificate.json', 'manifest.json']
+    """
 
     case: Case
     reason: str

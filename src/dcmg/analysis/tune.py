@@ -256,6 +256,15 @@ def tune(case: Case, knobs, objective: str = "both", margin: float = 0.0, events
     Returns
     -------
     TuneResult
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> tuned = dcmg.tune(dcmg.load_case("paper4", scheme="4"), "controller.B_lambda:0.5:2",
+    ...                   objective="nominal", events=False, maxiter=0, popsize=1, points=3,
+    ...                   samples=0, search=False)                   # a tiny search, for speed
+    >>> bool(0.5 <= tuned.best["controller.B_lambda"] <= 2.0)      # within the knob's bounds
+    True
     """
     kn = parse_knobs(knobs, f"{case.source}: knobs")
     if objective not in OBJECTIVES:
@@ -335,7 +344,23 @@ def tune(case: Case, knobs, objective: str = "both", margin: float = 0.0, events
 @dataclass(eq=False)
 class TuneResult:
     """Result of :func:`dcmg.tune`: every evaluated design (``candidates``, with ``front`` and
-    ``verdict``), the best feasible one (``best``) and the front points' proofs."""
+    ``verdict``), the best feasible one (``best``) and the front points' proofs.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> tuned = dcmg.tune(dcmg.load_case("paper4", scheme="4"),
+    ...                   "controller.B_lambda:0.5:2,controller.tau_p:1:100:log", objective="nominal",
+    ...                   events=False, maxiter=0, popsize=1, points=3, samples=0, search=False)
+    >>> [k.path for k in tuned.knobs], [k.log for k in tuned.knobs]
+    (['controller.B_lambda', 'controller.tau_p'], [False, True])
+    >>> len(tuned.candidates) == tuned.evaluations      # one row per evaluated design
+    True
+    >>> bool(tuned.front["front"].all())                # the Pareto front's rows
+    True
+    >>> sorted(p.name for p in tuned.save("out/tune"))
+    ['candidates.csv', 'front.csv', 'front.png', 'manifest.json', 'tune.json']
+    """
 
     case: Case
     knobs: list

@@ -36,7 +36,21 @@ def load_case(case: str | Path, scheme: str | None = None,
 
     Examples
     --------
-    >>> c = load_case("paper4", scheme="5", overrides={"controller.tau_p": 20.0})
+    >>> import dcmg
+    >>> case = dcmg.load_case("paper4", scheme="5", overrides={"controller.tau_p": 20.0})
+    >>> case.label, case.network.n_dg
+    ('paper4 (scheme 5)', 4)
+    >>> case.controller.tau_p.tolist()
+    [20.0, 20.0, 20.0, 20.0]
+    >>> dcmg.load_case("ieee33").network.n_bus                  # the IEEE 33-bus feeder
+    33
+    >>> dcmg.load_case("paper4", overrides={"controller.type": "droop"}).controller.types
+    ('droop', 'droop', 'droop', 'droop')
+    >>> try:
+    ...     dcmg.load_case("paper4", scheme="9")
+    ... except dcmg.InputError as e:                          # one line naming the variants
+    ...     print("pi" in str(e))
+    True
     """
     from ..cases import builtin_names, builtin_raw
 

@@ -66,6 +66,19 @@ class State:
         With ``scenario.lambda0 = "equilibrium"`` the state starts, when the controller starts,
         at its value at the normal-operation equilibrium (a controller that has been running);
         else from zero. The nested family's ``lambda`` and ``zeta``.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> xi = dcmg.State("xi", "V", "the restoration integral added to the droop's set-point")
+    >>> xi.group, xi.box, xi.equilibrium_start          # the defaults
+    ('ctrl', 'lambda', False)
+    >>> [s.name for s in dcmg.controllers.CONTROLLERS["nested"].states]   # the paper's controller
+    ['v', 'lambda', 'zeta']
+    >>> v = dcmg.controllers.CONTROLLERS["nested"].states[0]
+    >>> band = dcmg.load_case("paper4").controller.band
+    >>> v.scale == "D" and v.scale_for(band) == band.D    # v is measured on the band's half-width
+    True
     """
 
     name: str
@@ -85,7 +98,38 @@ class State:
 class Assembly:
     """What a controller needs to write its terms: the state offsets, its DGs, masks and the
     communication links among its DGs (the ``lap_*`` triplets of the weighted Laplacian restricted
-    to the links whose two ends run this controller and are connected)."""
+    to the links whose two ends run this controller and are connected).
+
+    Examples
+    --------
+    A controller that keeps the context it is handed, on DG1-DG3 of paper4 (DG4 stays nested):
+
+    >>> import dcmg
+    >>> import numpy as np
+    >>> from dcmg.controllers.droop import V_REF
+    >>> seen = []
+    >>> class Spy(dcmg.ControllerType):
+    ...     name = "spy"
+    ...     params = (V_REF,)
+    ...     communicates = True
+    ...     def assemble(self, asm):
+    ...         seen.append(asm)
+    ...         part = dcmg.Part()
+    ...         part.u0 = [(asm.idx, asm.ctrl.V_ref[asm.idx])]
+    ...         return part
+    >>> _ = dcmg.register_controller(Spy())
+    >>> case = dcmg.load_case("paper4", overrides={"controller.type": ["spy", "spy", "spy", "nested"]})
+    >>> _ = dcmg.equilibrium(case)
+    >>> asm = seen[-1]
+    >>> asm.idx.tolist()                            # its DGs
+    [0, 1, 2]
+    >>> bool(np.allclose(asm.Lam, 1.0 / case.network.I_rated))
+    True
+    >>> L = np.zeros((4, 4))                        # the ring's links among its DGs: a path
+    >>> np.add.at(L, (asm.lap_i, asm.lap_j), asm.lap_w)
+    >>> L.astype(int).tolist()
+    [[1, -1, 0, 0], [-1, 2, -1, 0], [0, -1, 1, 0], [0, 0, 0, 0]]
+    """
 
     net: object
     ctrl: object
@@ -118,7 +162,30 @@ class Assembly:
 @dataclass
 class Part:
     """A controller's constant contribution: ``A`` triplets and constants of its state rows, and
-    the linear set-point map ``u[i] = sum U[i, k] y[k] + u0[i]`` of its DGs."""
+    the linear set-point map ``u[i] = sum U[i, k] y[k] + u0[i]`` of its DGs.
+
+    Examples
+    --------
+    The I-V droop ``u = V_ref - m_d I_G / I_rated`` (``V*`` before the controller starts) as a
+    set-point map:
+
+    >>> import dcmg
+    >>> from dcmg.controllers.droop import M_D, V_REF
+    >>> class MyDroop(dcmg.ControllerType):
+    ...     name = "my_droop"
+    ...     params = (V_REF, M_D)
+    ...     def assemble(self, asm):
+    ...         c, idx, on = asm.ctrl, asm.idx, asm.active[asm.idx].astype(float)
+    ...         part = dcmg.Part()
+    ...         part.U = [(idx, asm.offsets["I_G"] + idx, -on * c.m_d[idx] * asm.Lam[idx])]
+    ...         part.u0 = [(idx, on * c.V_ref[idx] + (1.0 - on) * c.V_star)]
+    ...         return part
+    >>> _ = dcmg.register_controller(MyDroop())
+    >>> mine = dcmg.equilibrium(dcmg.load_case("paper4", overrides={"controller.type": "my_droop"}))
+    >>> ref = dcmg.equilibrium(dcmg.load_case("paper4", overrides={"controller.type": "droop"}))
+    >>> bool(abs(mine.u - ref.u).max() < 1e-9)      # the shipped droop's equations
+    True
+    """
 
     A: list = field(default_factory=list)        # [(rows, cols, vals)]
     c: list = field(default_factory=list)        # [(rows, vals)]
@@ -149,6 +216,28 @@ class ControllerType(ABC):
         Parameters this controller fixes (value or band symbol), whatever the case file says.
     certificate : str
         Empty when the paper's certificate applies, else why it does not.
+
+    Examples
+    --------
+    A controller without states that holds every DG at its reference ``V_ref`` (no feedback):
+
+    >>> import dcmg
+    >>> from dcmg.controllers.droop import V_REF
+    >>> class Hold(dcmg.ControllerType):
+    ...     name = "hold"
+    ...     title = "every DG holds V_ref"
+    ...     params = (V_REF,)
+    ...     def assemble(self, asm):
+    ...         part = dcmg.Part()
+    ...         part.u0 = [(asm.idx, asm.ctrl.V_ref[asm.idx])]
+    ...         return part
+    >>> _ = dcmg.register_controller(Hold())
+    >>> case = dcmg.load_case("paper4", overrides={"controller.type": "hold",
+    ...                                            "controller.V_ref": 48.0})
+    >>> dcmg.equilibrium(case).u.tolist()
+    [48.0, 48.0, 48.0, 48.0]
+    >>> type(dcmg.certify(case)).__name__             # the paper's certificate does not apply
+    'NotApplicable'
     """
 
     name = ""

@@ -75,6 +75,20 @@ class Param:
         The default as a function of the band, for ``default = None``.
     hi_symbol : str
         A band symbol (:data:`SYMBOLS`) whose value is an open upper bound beside ``hi``.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> k_r = dcmg.Param("k_r", "k_r", "1/s", 5.0, 0.0, 1e6, True,
+    ...                  "integral gain of the voltage restoration", lo_open=True)
+    >>> k_r.path, k_r.bounds_text, k_r.label
+    ('controller.k_r', '(0, 1e+06] 1/s', '$k_r$ [1/s]')
+    >>> k_r.check(5.0), k_r.check(0.0)                  # 0 is outside the open lower bound
+    (True, False)
+    >>> m_d = dcmg.controllers.PARAMS["m_d"]             # a shipped one: droop's slope, "D"
+    >>> band = dcmg.load_case("paper4").controller.band
+    >>> m_d.default, m_d.default_for(band) == band.D
+    ('D', True)
     """
 
     name: str

@@ -136,6 +136,28 @@ def register_controller(controller: ControllerType, replace: bool = False) -> Co
     ------
     InputError
         One line naming the field and the rule it breaks.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> from dcmg.controllers.droop import V_REF
+    >>> class Hold(dcmg.ControllerType):
+    ...     name = "hold"
+    ...     params = (V_REF,)
+    ...     def assemble(self, asm):
+    ...         part = dcmg.Part()
+    ...         part.u0 = [(asm.idx, asm.ctrl.V_ref[asm.idx])]   # u = V_ref
+    ...         return part
+    >>> dcmg.register_controller(Hold()).name
+    'hold'
+    >>> case = dcmg.load_case("paper4", overrides={"controller.type": "hold"})
+    >>> case.controller.types
+    ('hold', 'hold', 'hold', 'hold')
+    >>> try:
+    ...     dcmg.register_controller(Hold())              # again, without replace=True
+    ... except dcmg.InputError as e:
+    ...     print("registered already" in str(e))
+    True
     """
     why = _problem(controller, replace)
     if why is not None:

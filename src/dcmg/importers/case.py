@@ -154,6 +154,19 @@ def import_case(path: str | Path, dgs: list[tuple[int, float]], comm: str = "rin
     ``BUS_I``, pandapower's bus index); ``kw`` are the options of :func:`feeder_to_raw` plus
     ``branch_units`` / ``load_units`` for MATPOWER files. Writes ``out`` (TOML) when given and
     returns the raw case (validated by building it once).
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> from importlib import resources
+    >>> feeder = resources.files("dcmg.cases") / "data/case33bw.m"     # Baran & Wu's 33 buses
+    >>> raw = dcmg.import_case(str(feeder), [(18, 0.75e6), (22, 1.0e6)], comm="ring",
+    ...                        out="case33.toml")
+    >>> len(raw["bus"]), [dg["bus"] for dg in raw["dg"]]    # the DGs at MATPOWER's buses 18, 22
+    (33, ['B18', 'B22'])
+    >>> case = dcmg.load_case("case33.toml")                # the written case file
+    >>> case.network.n_bus, case.network.dgs
+    (33, ('DG1', 'DG2'))
     """
     import numbers
 

@@ -15,6 +15,20 @@ class Case:
     """Everything needed to simulate or analyse one grid.
 
     ``params`` records the resolved input values (after the variant and overrides) for reports.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> case = dcmg.load_case("paper4", scheme="5")
+    >>> case.label
+    'paper4 (scheme 5)'
+    >>> case.network.dgs, case.network.buses
+    (('DG1', 'DG2', 'DG3', 'DG4'), ('B1', 'B2', 'B3', 'B4'))
+    >>> case.scenario.t_end, list(case.operating_points)
+    (400.0, ['outage'])
+    >>> slower = case.with_overrides({"controller.tau_p": 20.0})    # rebuilt, validated like --set
+    >>> slower.controller.tau_p.tolist(), slower.variant
+    ([20.0, 20.0, 20.0, 20.0], '5')
     """
 
     name: str

@@ -18,7 +18,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from ..io import save_figures, to_json, write_bytes, write_frame, write_text
-from ..plotting.web import LAZY_SCRIPT, lazy_figure, plotly_js
+from ..plotting import LAZY_SCRIPT, lazy_figure, plotly_js
 from .claims import NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED, VOCABULARY
 
 PAPER = ("C. Skaga, M. S. Sadabadi and G. Bergna-Diaz, \"Large-Signal Stability Guarantees for a DC "

@@ -24,6 +24,18 @@ def case_study_1(case: str = "paper4", schemes: list[str] | None = None,
 
     ``schemes`` defaults to the variants named ``1``..``9`` of the case (paper4: 1-5); ``kw`` go to
     :func:`dcmg.certify`.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> cs1 = dcmg.case_study_1("paper4", points=11, samples=0, search=False)   # a quick certify
+    >>> df = cs1.to_frame()                          # one row per scheme
+    >>> df.index.tolist()
+    ['1', '2', '3', '4', '5']
+    >>> df["paper_assumption4"].tolist()             # what the paper says (from the case file)
+    ['fails', 'fails', 'inconclusive', 'likely holds', 'holds']
+    >>> set(df["agreement"]) <= {"agrees", "differs", "paper inconclusive"}
+    True
     """
     names = schemes or [v for v in variant_names(case) if v.isdigit()]
     if not names:
@@ -44,7 +56,22 @@ def _agreement(ours: bool, paper: str | None) -> str:
 
 @dataclass(eq=False)
 class CaseStudy1:
-    """Certificates of several schemes of one case (the paper's Case Study 1)."""
+    """Certificates of several schemes of one case (the paper's Case Study 1).
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> cs1 = dcmg.case_study_1("paper4", schemes=["4", "5"], points=5, samples=0, search=False)
+    >>> list(cs1.certificates), type(cs1.certificates["4"]).__name__
+    (['4', '5'], 'Certificate')
+    >>> cs1.to_dict()["table"][0]["scheme"]
+    '4'
+    >>> paths = cs1.save("out/cs1")                  # the table, the figure, each certificate
+    >>> sorted(p.name for p in paths if p.parent.name == "cs1")
+    ['case_study_1.csv', 'case_study_1.json', 'case_study_1.pdf', 'case_study_1.png', 'manifest.json']
+    >>> sorted({p.parent.name for p in paths} - {"cs1"})
+    ['scheme-4', 'scheme-5']
+    """
 
     certificates: dict
 

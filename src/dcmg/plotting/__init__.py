@@ -34,10 +34,11 @@ from .stability import (
 )
 from .study import HEAT_TICKS, plot_study
 from .style import LEGEND_MAX, UNIT_CMAP, mark_negligible, plt, show_time_ticks, unit_colors, unit_key
-from .web import BINS, UNITS_MAX, decimate, page, page_limit, write_page
+from .web import BINS, LAZY_SCRIPT, UNITS_MAX, decimate, lazy_figure, page, page_limit, plotly_js, write_page
 
 __all__ = [
-    "BINS", "UNITS_MAX", "comparison_figure", "comparison_series", "decimate", "page", "page_limit",
+    "BINS", "LAZY_SCRIPT", "UNITS_MAX", "comparison_figure", "comparison_series", "decimate",
+    "lazy_figure", "page", "page_limit", "plotly_js",
     "panel_series", "study_figure", "sweep_figure", "trajectory_figure", "trajectory_panels",
     "write_page",
     "COMPARE_QUANTITIES", "HEAT_TICKS", "LEGEND_MAX", "PANELS", "SYMBOLS", "UNIT_CMAP", "ZOOM",

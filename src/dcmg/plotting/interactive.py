@@ -66,7 +66,24 @@ def _band(fig, c, row: int | None, col: int = 1) -> None:
 
 def trajectory_figure(traj, panels: list[str] | None = None, bins: int = BINS):
     """The panels (default :func:`trajectory_panels`) one below the other on a shared time axis;
-    one legend entry per unit toggles it in every panel; the band dashed, event times grey."""
+    one legend entry per unit toggles it in every panel; the band dashed, event times grey.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> from dcmg.plotting import trajectory_figure, trajectory_panels
+    >>> traj = dcmg.simulate(dcmg.load_case("paper4", scheme="4"), t_end=20.0)
+    >>> trajectory_panels(traj)
+    ['dg_voltages', 'dg_currents', 'integration_errors', 'dg_currents_pu', 'bus_voltages']
+    >>> fig = trajectory_figure(traj)                   # what traj.plot(interactive=True) draws
+    >>> len(fig.data) == 5 * 4                          # a trace per unit and panel
+    True
+    >>> sorted({tr.legendgroup for tr in fig.data})     # one legend entry per unit
+    ['DG:DG1', 'DG:DG2', 'DG:DG3', 'DG:DG4', 'bus:B1', 'bus:B2', 'bus:B3', 'bus:B4']
+    >>> tucci = dcmg.simulate(dcmg.load_case("tucci6"), t_end=2.0)
+    >>> "integration_errors" in trajectory_panels(tucci)     # the nested family's only
+    False
+    """
     from plotly.subplots import make_subplots
 
     keys = trajectory_panels(traj) if panels is None else list(panels)
@@ -103,7 +120,20 @@ def trajectory_figure(traj, panels: list[str] | None = None, bins: int = BINS):
 
 def comparison_figure(cmp, quantity: str, bins: int = BINS):
     """``quantity`` of :data:`COMPARE_QUANTITIES` under every controller of a comparison: one
-    panel per controller (shared axes) for the per-unit quantities, else one line each."""
+    panel per controller (shared axes) for the per-unit quantities, else one line each.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> from dcmg.plotting import COMPARE_QUANTITIES, comparison_figure
+    >>> cmp = dcmg.compare(dcmg.load_case("paper4", scheme="4"), ["nested", "droop"], t_end=20.0)
+    >>> list(COMPARE_QUANTITIES)
+    ['dg_voltages', 'dg_currents_pu', 'bus_voltages', 'average_voltage', 'sharing_spread']
+    >>> len(comparison_figure(cmp, "dg_voltages").data)        # a panel per controller, 4 DGs each
+    8
+    >>> [tr.name for tr in comparison_figure(cmp, "sharing_spread").data]   # a line per controller
+    ['nested', 'droop']
+    """
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
 
@@ -149,7 +179,17 @@ def comparison_figure(cmp, quantity: str, bins: int = BINS):
 
 def sweep_figure(sw, zoom: float | None = None):
     """Eigenvalue loci of a sweep coloured by the swept value (hover: the value), all modes and
-    a zoom near the imaginary axis (half-width ``zoom``, default :data:`ZOOM` 1/s)."""
+    a zoom near the imaginary axis (half-width ``zoom``, default :data:`ZOOM` 1/s).
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> from dcmg.plotting import sweep_figure
+    >>> sw = dcmg.sweep(dcmg.load_case("paper4", scheme="4"), "controller.tau_p", [1.0, 10.0])
+    >>> fig = sweep_figure(sw, zoom=1.0)                # what sw.plot(interactive=True) draws
+    >>> [len(tr.x) for tr in fig.data] == [sw.eigenvalues.size] * 2   # all modes; the zoom
+    True
+    """
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
 
@@ -184,7 +224,32 @@ def sweep_figure(sw, zoom: float | None = None):
 def study_figure(res, metric: str, x, y, by, agg, values, labels: dict | None = None):
     """A study's metric as :func:`.study.plot_study` draws it: lines against ``x`` (one per
     ``by`` value, the min-max band shaded), a heat map of the mean over ``x`` and ``y``, or a
-    histogram over every point; hover gives each value."""
+    histogram over every point; hover gives each value.
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> from pathlib import Path
+    >>> from dcmg.plotting import study_figure
+    >>> _ = Path("tau.toml").write_text('''
+    ... [study]
+    ... name = "tau"
+    ... case = "paper4"
+    ... [[parameter]]
+    ... path = "controller.tau_p"
+    ... values = [1.0, 10.0, 100.0]
+    ... [analysis]
+    ... kind = "eig"
+    ... ''')
+    >>> res = dcmg.study("tau.toml", out="out/tau", serial=True)
+    >>> fig = res.plot("max_real", x="controller.tau_p", interactive=True)   # draws study_figure
+    >>> fig.data[0].type, len(fig.data[0].x)            # a line over the three values
+    ('scatter', 3)
+    >>> agg = res.aggregate("max_real")
+    >>> hist = study_figure(res, "max_real", None, None, None, agg, res.results["max_real"])
+    >>> hist.data[0].type                               # no parameter named: a histogram
+    'histogram'
+    """
     import plotly.graph_objects as go
 
     def lab(k):

@@ -31,7 +31,16 @@ PAGE_OVERHEAD = 300_000
 def page_limit(n_series: int, bins: int = BINS) -> int:
     """The stated size limit of a page of :func:`write_page` [bytes]: plotly.js (about 4.8 MB),
     :data:`PAGE_OVERHEAD`, and per time series at most ``5 * bins`` samples of a float64 time
-    and a float32 value, base64-encoded (16 bytes a sample: 96 kB a series at 1,200 bins)."""
+    and a float32 value, base64-encoded (16 bytes a sample: 96 kB a series at 1,200 bins).
+
+    Examples
+    --------
+    >>> from dcmg.plotting import BINS, page_limit
+    >>> page_limit(5) - page_limit(4) == 5 * BINS * 16   # bytes one more series may add
+    True
+    >>> page_limit(1, bins=100) < page_limit(1)          # fewer bins, a smaller page
+    True
+    """
     return len(plotly_js()) + PAGE_OVERHEAD + n_series * 5 * bins * 16
 
 
@@ -39,7 +48,26 @@ def decimate(t, Y, bins: int = BINS) -> list[np.ndarray]:
     """The samples of each column of ``Y`` (over the nondecreasing times ``t``) to draw: per bin
     of ``bins`` equal bins of ``[t[0], t[-1]]``, the first and the last finite sample, the first
     minimum, the first maximum and the first non-finite sample (a gap), in time order. Returns
-    one index array per column; every sample when there are at most ``4 * bins``."""
+    one index array per column; every sample when there are at most ``4 * bins``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dcmg.plotting import decimate
+    >>> t = np.linspace(0.0, 100.0, 200_001)
+    >>> y = np.sin(t)
+    >>> y[123_457] = 5.0                                 # a one-sample spike
+    >>> y[1_000:2_000] = np.nan                          # a gap
+    >>> idx, = decimate(t, y, bins=100)
+    >>> len(idx) <= 5 * 100, bool((np.diff(idx) > 0).all())   # at most 5 a bin, in time order
+    (True, True)
+    >>> float(y[idx][np.isfinite(y[idx])].max()), bool(np.isnan(y[idx]).any())   # both kept
+    (5.0, True)
+    >>> int(idx[0]), int(idx[-1])                        # the first and the last sample
+    (0, 200000)
+    >>> len(decimate(t[:400], y[:400], bins=100)[0])     # at most 4 bins' worth: every sample
+    400
+    """
     t = np.asarray(t, float)
     Y = np.asarray(Y, float)
     Y = Y[:, None] if Y.ndim == 1 else Y
@@ -160,7 +188,22 @@ def page(figures, title: str, note: str = "", script: str | None = None) -> str:
 
 
 def write_page(path: str | Path, figures, title: str, note: str = "") -> Path:
-    """Write :func:`page` to ``path`` atomically, plotly.js inside (the page works offline)."""
+    """Write :func:`page` to ``path`` atomically, plotly.js inside (the page works offline).
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> from dcmg.plotting import page_limit, trajectory_figure, write_page
+    >>> traj = dcmg.simulate(dcmg.load_case("paper4", scheme="4"), t_end=20.0)
+    >>> figs = [trajectory_figure(traj, panels=["dg_voltages"]),
+    ...         trajectory_figure(traj, panels=["bus_voltages"])]
+    >>> page = write_page("run.html", figs, "paper4, the first 20 s", note="DG and bus voltages")
+    >>> page.name, page.read_text(encoding="utf-8").startswith("<!DOCTYPE html>")
+    ('run.html', True)
+    >>> n_series = sum(len(f.data) for f in figs)       # 4 DGs and 4 buses
+    >>> n_series, page.stat().st_size <= page_limit(n_series)
+    (8, True)
+    """
     from ..io import write_text
 
     return write_text(Path(path), page(list(figures), title, note))

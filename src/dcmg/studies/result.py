@@ -14,7 +14,41 @@ from .store import Store
 class StudyResult:
     """What a study directory holds: ``info`` (study.json), ``points`` (every point's parameter
     values) and ``results`` (one row per finished point: parameters, status, metrics, error, run
-    time, worker)."""
+    time, worker).
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> from pathlib import Path
+    >>> _ = Path("grid.toml").write_text('''
+    ... [study]
+    ... name = "grid"
+    ... case = "paper4"
+    ...
+    ... [[parameter]]
+    ... path = "scheme"
+    ... values = ["4", "5"]
+    ...
+    ... [[parameter]]
+    ... path = "controller.tau_p"
+    ... values = [5.0, 20.0]
+    ...
+    ... [analysis]
+    ... kind = "eig"
+    ... ''')
+    >>> res = dcmg.study("grid.toml", out="out/grid", serial=True)
+    >>> res.params, res.complete
+    (['scheme', 'controller.tau_p'], True)
+    >>> res.to_frame()[["scheme", "controller.tau_p"]].values.tolist()   # the last varies fastest
+    [['4', 5.0], ['4', 20.0], ['5', 5.0], ['5', 20.0]]
+    >>> res.aggregate("max_real", x="controller.tau_p", y="scheme").shape   # mean, min, max, count
+    (4, 4)
+    >>> res.label("max_real"), res.label("controller.tau_p")
+    ('max_real [1/s]', 'controller.tau_p [s]')
+    >>> fig = res.plot("max_real", x="controller.tau_p", y="scheme")    # a heat map
+    >>> sorted(p.name for p in res.save("out/grid-summary"))
+    ['manifest.json', 'results.csv', 'results.parquet', 'summary.json']
+    """
 
     root: Path
     info: dict
@@ -183,7 +217,29 @@ def _numeric(s) -> bool:
 
 @checked(root=FilePath())
 def open_study(root: str | Path) -> StudyResult:
-    """The results of the study in ``root`` (finished or not)."""
+    """The results of the study in ``root`` (finished or not).
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> from pathlib import Path
+    >>> _ = Path("tau.toml").write_text('''
+    ... [study]
+    ... name = "tau"
+    ... case = "paper4"
+    ... [[parameter]]
+    ... path = "controller.tau_p"
+    ... values = [10.0, 20.0]
+    ... [analysis]
+    ... kind = "equilibrium"
+    ... ''')
+    >>> _ = dcmg.study("tau.toml", out="out/tau", serial=True)
+    >>> res = dcmg.open_study("out/tau")              # later, or from another process
+    >>> res.info["name"], res.info["analysis"], res.counts
+    ('tau', 'equilibrium', {'points': 2, 'done': 2, 'failed': 0, 'remaining': 0})
+    >>> bool(res.to_frame()["voltage_ok"].all())      # the nested controller's containment
+    True
+    """
     store = Store.open(root)
     return StudyResult(root=Path(root), info=store.info, points=store.points(),
                        results=store.read())

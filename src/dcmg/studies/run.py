@@ -140,6 +140,30 @@ def study(spec: str | Path | Study, out: str | Path | None = None, scheduler: st
     Returns
     -------
     StudyResult
+
+    Examples
+    --------
+    >>> import dcmg
+    >>> from pathlib import Path
+    >>> _ = Path("tau.toml").write_text('''
+    ... [study]
+    ... name = "tau"
+    ... case = "paper4"
+    ... scheme = "4"
+    ... [[parameter]]
+    ... path = "controller.tau_p"
+    ... values = [5.0, -1.0, 20.0]    # -1 breaks the parameter's bounds
+    ... [analysis]
+    ... kind = "eig"
+    ... metrics = ["max_real", "stable"]
+    ... ''')
+    >>> res = dcmg.study("tau.toml", out="out/tau", serial=True)    # serial: in this process
+    >>> res.counts                                    # the failing point is recorded, not fatal
+    {'points': 3, 'done': 3, 'failed': 1, 'remaining': 0}
+    >>> res.to_frame()["status"].tolist()
+    ['ok', 'failed', 'ok']
+    >>> dcmg.study("tau.toml", out="out/tau", serial=True, resume=True).complete   # nothing left
+    True
     """
     from .result import open_study
 
