@@ -48,7 +48,7 @@ nav:
   - Reference:
       - Python API: reference/api.md
       - Command line: reference/cli.md
-      - Parameters and case-file tables: reference/tables.md
+      - Generated tables (parameters, controllers, studies): reference/tables.md
 
 plugins:
   - search

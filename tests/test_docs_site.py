@@ -54,11 +54,52 @@ def test_every_page_is_built_and_every_tutorial_ran_within_its_minute(site):
         html = path / p.relative_to(DOCS).with_suffix(".html")
         assert html.is_file(), html
     t = json.loads((path / "tutorials" / "timings.json").read_text())
-    assert set(t["seconds"]) - {"all (wall)"} == {f"tutorials/{p.name}" for p in TUTORIALS}
-    assert all(s < t["budget_s"] for k, s in t["seconds"].items() if k != "all (wall)"), t
+    runs = {k: v for k, v in t["seconds"].items() if k.startswith("tutorials/")}
+    assert set(runs) == {f"tutorials/{p.name}" for p in TUTORIALS}
+    assert t["budget_s"] == 60 and all(s < 60 for s in runs.values()), t
     for p in TUTORIALS:                    # the executed copy is what the page shows
         html = (path / "tutorials" / p.with_suffix(".html").name).read_text()
         assert "Out[" in html or "output_area" in html or "jp-OutputArea" in html, p.name
+
+
+_MINI = """site_name: hook test
+docs_dir: docs
+use_directory_urls: false
+plugins:
+  - mkdocs-jupyter
+hooks:
+  - {hook}
+"""
+
+
+def _notebook(path: Path, code: str) -> None:
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [nbformat.v4.new_markdown_cell("# A tutorial"), nbformat.v4.new_code_cell(code)]
+    nbformat.write(nb, path)
+
+
+@pytest.mark.parametrize("code, says", [
+    ("raise ValueError('no such grid')", "no such grid"),
+    ("import time\ntime.sleep(60)", "over its budget of 4 s"),
+])
+def test_a_tutorial_that_raises_or_overruns_fails_the_build(tmp_path, code, says):
+    """The hook fails the build on a raising cell, and stops a notebook over its budget (a
+    watchdog kills its kernel) instead of waiting for it."""
+    import os
+    import time
+
+    (tmp_path / "docs" / "tutorials").mkdir(parents=True)
+    (tmp_path / "docs" / "index.md").write_text("# Home\n")
+    _notebook(tmp_path / "docs" / "tutorials" / "bad.ipynb", code)
+    (tmp_path / "examples").mkdir()
+    (tmp_path / "mkdocs.yml").write_text(_MINI.format(hook=DOCS / "hooks" / "notebooks.py"))
+    t0 = time.perf_counter()
+    run = subprocess.run([sys.executable, "-m", "mkdocs", "build", "-d", str(tmp_path / "site")],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "DCMG_DOCS_BUDGET_S": "4"})
+    assert run.returncode != 0
+    assert "bad.ipynb" in run.stderr and says in run.stderr, run.stderr[-2000:]
+    assert time.perf_counter() - t0 < 45                  # not the cell's 60 s
 
 
 def _api_id(name: str) -> str:

@@ -202,8 +202,10 @@ def test_reports_interactive_figures_draw_in_chromium_without_errors(report, bro
     assert n >= 5 and html.count("class='interactive'") == n
     assert html.count("<script type='text/javascript'>") == 1          # plotly.js once
     pngs = sum(p.stat().st_size for p in (out / "figures").glob("*.png"))
-    series = sum(len(g.data) for f in r.figures for g in f.interactive)
-    assert len(html.encode()) <= 4 / 3 * pngs + page_limit(series)
+    traces = [t for f in r.figures for g in f.interactive for t in g.data]
+    series = sum(1 for t in traces if t.mode != "markers")
+    points = sum(len(t.x) for t in traces if t.mode == "markers")
+    assert len(html.encode()) <= 4 / 3 * pngs + page_limit(series, n_points=points)
     pg, errors = open_page(browser, out / "index.html", "document.readyState === 'complete'")
     summaries = pg.locator("details.interactive > summary")
     assert summaries.count() == n

@@ -1,6 +1,7 @@
 """mkdocs hook: the docs name each other in prose as ``docs/<page>.md`` (readable as plain text
-and on a code host); on the site each such name becomes a link to the page. Code blocks and
-inline code are left as they are; a name of a page that does not exist is left as text and
+and on a code host); on the site each such name becomes a link to the page (with its
+``#anchor``, if any), also when it is inline code (`` `docs/model.md` ``); fenced code blocks
+are left as they are; a name of a page that does not exist is left as text and
 reported (strict builds fail on it). The docstrings' Sphinx roles (``:func:`dcmg.simulate```)
 are shown as plain code."""
 
@@ -14,7 +15,7 @@ log = logging.getLogger("mkdocs.hooks.links")
 
 _FENCE = re.compile(r"^(\s*)(```|~~~).*?^\1\2[^\n]*$", re.S | re.M)
 _CODE = re.compile(r"`[^`\n]+`")
-_NAME = re.compile(r"(?<![\w/.\[(])docs/([\w-]+(?:/[\w-]+)*\.md)")
+_NAME = re.compile(r"(?<![\w/.\[(])docs/([\w-]+(?:/[\w-]+)*\.md)(#[\w-]+)?")
 
 
 def _link(text: str, page, pages: set[str]) -> str:
@@ -26,7 +27,8 @@ def _link(text: str, page, pages: set[str]) -> str:
             log.warning("%s: names docs/%s, which is not a page of the site", page.file.src_uri,
                         target)
             return m.group(0)
-        return f"[docs/{target}]({posixpath.relpath(target, here or '.')})"
+        anchor = m.group(2) or ""
+        return f"[docs/{target}{anchor}]({posixpath.relpath(target, here or '.')}{anchor})"
 
     out, last = [], 0
     for c in _CODE.finditer(text):

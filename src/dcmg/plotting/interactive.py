@@ -45,8 +45,8 @@ def _unit_traces(t, Y, names, noun, group: str, show: bool, bins: int, unit: str
             env = np.column_stack([np.nanmin(Y, axis=1), np.nanmean(Y, axis=1),
                                    np.nanmax(Y, axis=1)])
     n = len(names)
-    labels = [f"min over {n} {noun}es" if noun == "bus" else f"min over {n} {noun}s",
-              f"mean over {n}", f"max over {n}"]
+    plural = f"{noun}es" if noun == "bus" else f"{noun}s"
+    labels = [f"min over {n} {plural}", f"mean over {n} {plural}", f"max over {n} {plural}"]
     return time_traces(t, env, labels, ["#1f77b4", "#444444", "#d62728"], bins=bins, group=group,
                        show=show, unit=unit, dash=dash)
 
@@ -101,12 +101,16 @@ def trajectory_figure(traj, panels: list[str] | None = None, bins: int = BINS):
         shown.add(group)
         for tr in _unit_traces(traj.t, Y, names, noun, group, show, bins, unit):
             fig.add_trace(tr, row=r, col=1)
-        if conv:
+        if conv:                  # the averaged converters' outputs v_C, dotted
             idx = sorted(conv)
-            for tr in time_traces(traj.t, np.column_stack([conv[i] for i in idx]),
-                                  [f"{names[i]} v_C" for i in idx],
-                                  [unit_colors(len(names))[i] for i in idx], bins=bins,
-                                  dash="dot", group="vC:", unit=unit):
+            Yc = np.column_stack([conv[i] for i in idx])
+            cnames = [f"{names[i]} v_C" for i in idx]
+            traces = (time_traces(traj.t, Yc, cnames, [unit_colors(len(names))[i] for i in idx],
+                                  bins=bins, dash="dot", group="vC:", unit=unit)
+                      if len(idx) <= UNITS_MAX else
+                      _unit_traces(traj.t, Yc, cnames, "converter", "vC:", True,
+                                   bins, unit, dash="dot"))
+            for tr in traces:
                 fig.add_trace(tr, row=r, col=1)
         if key in ("dg_voltages", "bus_voltages"):
             _band(fig, traj.case.controller, r)
@@ -294,19 +298,25 @@ def study_figure(res, metric: str, x, y, by, agg, values, labels: dict | None = 
         axes = []
         for vals in (list(mean.columns), list(mean.index)):
             _, nm, lg = cell_edges(vals)
-            pos = (list(range(len(nm))) if nm is not None else np.asarray(vals, float))
-            axes.append((pos, nm, lg))
-        (xp, xn, xl), (yp, yn, yl) = axes
+            if nm is not None:                      # text values: cells 0, 1, ... named
+                pos = np.arange(len(nm), dtype=float)
+                ticks = (pos, nm)
+            else:                                   # numbers: log-spaced ones on log10 cells
+                v = np.asarray(vals, float)
+                pos = np.log10(v) if lg else v
+                k = np.unique(np.round(np.linspace(0, v.size - 1, min(v.size, 8))).astype(int))
+                ticks = (pos[k], [tick_label(float(t)) for t in v[k]])
+            axes.append((pos, [str(t) if nm is not None else tick_label(float(t)) for t in vals],
+                         ticks))
+        (xp, xl, xt), (yp, yl, yt) = axes
+        real = np.dstack(np.meshgrid(np.array(xl, dtype=object), np.array(yl, dtype=object)))
         fig.add_trace(go.Heatmap(
-            x=np.log10(xp) if xl else xp, y=np.log10(yp) if yl else yp, z=mean.to_numpy(float),
-            colorscale="Viridis", colorbar={"title": lab(metric)},
-            hovertemplate=f"{x} = %{{x}}<br>{y} = %{{y}}<br>{metric} = %{{z:.6g}}<extra></extra>"))
-        for axis, pos, nm, lg, key in (("x", xp, xn, xl, x), ("y", yp, yn, yl, y)):
-            upd = fig.update_xaxes if axis == "x" else fig.update_yaxes
-            if nm is not None:
-                upd(tickvals=pos, ticktext=nm, title_text=lab(key))
-            else:
-                upd(title_text=("log10 " if lg else "") + lab(key))
+            x=xp, y=yp, z=mean.to_numpy(float), customdata=real, colorscale="Viridis",
+            colorbar={"title": lab(metric)},
+            hovertemplate=f"{x} = %{{customdata[0]}}<br>{y} = %{{customdata[1]}}<br>{metric} = "
+                          "%{z:.6g}<extra></extra>"))
+        fig.update_xaxes(tickvals=list(xt[0]), ticktext=list(xt[1]), title_text=lab(x))
+        fig.update_yaxes(tickvals=list(yt[0]), ticktext=list(yt[1]), title_text=lab(y))
         fig.update_layout(title=f"study {name}: {metric} over {x} and {y}")
     fig.update_layout(height=520, template="plotly_white")
     return fig

@@ -1,8 +1,8 @@
 """Interactive figures (plotly): the decimation that keeps every peak, the traces built from it,
 and pages that carry plotly.js once however many figures they hold.
 
-A page works offline: plotly.js is written into it (or beside it, for the report) from the
-installed plotly package, never fetched. Long time series are decimated for display per bin of
+A page works offline: plotly.js is written into it from the installed plotly package, never
+fetched. Long time series are decimated for display per bin of
 the time axis (:data:`BINS` bins, about one per pixel of a wide figure): each bin keeps its first
 and last sample, its minimum and its maximum (the "M4" rule) and its first gap, so that the drawn
 line has the same extremes in every bin as the run, and a zoom shows the run's own samples.
@@ -28,10 +28,12 @@ UNITS_MAX = 60
 PAGE_OVERHEAD = 300_000
 
 
-def page_limit(n_series: int, bins: int = BINS) -> int:
+def page_limit(n_series: int = 0, bins: int = BINS, n_points: int = 0) -> int:
     """The stated size limit of a page of :func:`write_page` [bytes]: plotly.js (about 4.8 MB),
-    :data:`PAGE_OVERHEAD`, and per time series at most ``5 * bins`` samples of a float64 time
-    and a float32 value, base64-encoded (16 bytes a sample: 96 kB a series at 1,200 bins).
+    :data:`PAGE_OVERHEAD`, per time series at most ``5 * bins`` samples of a float64 time and a
+    float32 value, base64-encoded (16 bytes a sample: 96 kB a series at 1,200 bins), and per
+    marker of a scatter (``n_points``: an eigenvalue in each panel of a sweep) four float64
+    values, base64-encoded (43 bytes).
 
     Examples
     --------
@@ -41,13 +43,14 @@ def page_limit(n_series: int, bins: int = BINS) -> int:
     >>> page_limit(1, bins=100) < page_limit(1)          # fewer bins, a smaller page
     True
     """
-    return len(plotly_js()) + PAGE_OVERHEAD + n_series * 5 * bins * 16
+    return len(plotly_js()) + PAGE_OVERHEAD + n_series * 5 * bins * 16 + n_points * 43
 
 
 def decimate(t, Y, bins: int = BINS) -> list[np.ndarray]:
     """The samples of each column of ``Y`` (over the nondecreasing times ``t``) to draw: per bin
     of ``bins`` equal bins of ``[t[0], t[-1]]``, the first and the last finite sample, the first
-    minimum, the first maximum and the first non-finite sample (a gap), in time order. Returns
+    minimum, the first maximum and the first non-finite sample (a gap: a bin with gaps draws at
+    least one), in time order. Returns
     one index array per column; every sample when there are at most ``4 * bins``.
 
     Examples
@@ -72,6 +75,8 @@ def decimate(t, Y, bins: int = BINS) -> list[np.ndarray]:
     Y = np.asarray(Y, float)
     Y = Y[:, None] if Y.ndim == 1 else Y
     n, m = Y.shape
+    if m == 0:
+        return []
     if n <= 4 * bins or t[-1] <= t[0]:
         return [np.arange(n) for _ in range(m)]
     starts = np.unique(np.searchsorted(t, np.linspace(t[0], t[-1], bins + 1)[:-1]))
@@ -119,7 +124,8 @@ def time_traces(t, Y, names, colors, bins: int = BINS, dash: str | None = None,
         out.append(go.Scatter(
             x=t[i], y=Y[i, k].astype(np.float32), mode="lines", name=name,
             legendgroup=(group or "") + name, showlegend=show,
-            line={"color": rgb(col), "width": 1.2, **({"dash": dash} if dash else {})},
+            line={"color": rgb(col), "width": 1.2, "simplify": False,   # every kept sample drawn
+                  **({"dash": dash} if dash else {})},
             hovertemplate=f"{html.escape(name)}<br>t = %{{x:.6g}} s<br>%{{y:.6g}} {unit}"
                           "<extra></extra>"))
     return out
@@ -174,11 +180,10 @@ def lazy_figure(fig, div_id: str, summary: str) -> str:
             f"<script type='application/json' id='{div_id}-json'>{js}</script></details>")
 
 
-def page(figures, title: str, note: str = "", script: str | None = None) -> str:
-    """An HTML page of plotly ``figures`` with plotly.js written in once (or loaded from the file
-    ``script`` beside the page) and the page's error and drawing marks."""
-    js = (f"<script src='{html.escape(script)}'></script>" if script is not None else
-          f"<script type='text/javascript'>{plotly_js()}</script>")
+def page(figures, title: str, note: str = "") -> str:
+    """An HTML page of plotly ``figures`` with plotly.js written in once and the page's error and
+    drawing marks."""
+    js = f"<script type='text/javascript'>{plotly_js()}</script>"
     divs = "\n".join(figure_div(f, f"figure-{k}") for k, f in enumerate(figures))
     return ("<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
             f"<title>{html.escape(title)}</title><style>{_CSS}</style>{_SCRIPT}{js}</head><body>"
