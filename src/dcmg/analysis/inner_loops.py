@@ -141,8 +141,8 @@ def separation_limit(case: Case, grid: np.ndarray, rows: list[dict], eps0: float
                      rtol: float = 0.02) -> float | None:
     """The voltage-loop bandwidth [Hz] below which epsilon exceeds :data:`SLOWDOWN` times the
     zero-order ``eps0``: the highest grid point past the threshold, then bisection (in log f_v) to
-    a relative ``rtol`` with the next grid point; None when no grid point is past it (the lowest
-    grid value, when every point is)."""
+    a relative ``rtol`` with the next grid point; None when no grid point is past it, and the
+    highest grid value, only a lower bound of the limit, when that point is past it too."""
     slow = np.array([r["epsilon_s"] > SLOWDOWN * eps0 for r in rows])
     if not slow.any():
         return None
