@@ -80,7 +80,7 @@ def _notebook(path: Path, code: str) -> None:
 
 @pytest.mark.parametrize("code, says", [
     ("raise ValueError('no such grid')", "no such grid"),
-    ("import time\ntime.sleep(60)", "over its budget of 4 s"),
+    ("import time\ntime.sleep(300)", "over its budget of 4 s"),
 ])
 def test_a_tutorial_that_raises_or_overruns_fails_the_build(tmp_path, code, says):
     """The hook fails the build on a raising cell, and stops a notebook over its budget (a
@@ -95,11 +95,13 @@ def test_a_tutorial_that_raises_or_overruns_fails_the_build(tmp_path, code, says
     (tmp_path / "mkdocs.yml").write_text(_MINI.format(hook=DOCS / "hooks" / "notebooks.py"))
     t0 = time.perf_counter()
     run = subprocess.run([sys.executable, "-m", "mkdocs", "build", "-d", str(tmp_path / "site")],
-                         cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                         cwd=tmp_path, capture_output=True, text=True, timeout=600,
                          env={**os.environ, "DCMG_DOCS_BUDGET_S": "4"})
     assert run.returncode != 0
     assert "bad.ipynb" in run.stderr and says in run.stderr, run.stderr[-2000:]
-    assert time.perf_counter() - t0 < 45                  # not the cell's 60 s
+    # stopped at its budget, not after the cell's 300 s (the kernels' load before it takes 2 s,
+    # or about 40 s where they are compiled first)
+    assert time.perf_counter() - t0 < 150
 
 
 def _api_id(name: str) -> str:
