@@ -119,7 +119,12 @@ CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-
 @pytest.fixture(scope="module")
 def browser():
     exe = chromium_path()
-    sync = pytest.importorskip("playwright.sync_api")
+    try:
+        import playwright.sync_api as sync
+    except ImportError:
+        if os.environ.get("DCMG_REQUIRE_BROWSER"):
+            pytest.fail("DCMG_REQUIRE_BROWSER is set but playwright is not installed")
+        pytest.skip("playwright is not installed (the test extra has it)")
     with sync.sync_playwright() as p:
         b = p.chromium.launch(executable_path=exe, headless=True, args=CHROMIUM_ARGS)
         yield b
