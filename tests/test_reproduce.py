@@ -7,9 +7,7 @@ say.
 """
 
 import json
-import os
 import re
-import shutil
 import subprocess
 from html.parser import HTMLParser
 
@@ -164,24 +162,13 @@ def test_cli_reproduce(tmp_path):
     assert r.exit_code == 2 and "--out" in r.output and "Traceback" not in r.output
 
 
-def _browser():
-    for name in ("chromium", "chromium-browser", "google-chrome"):
-        if shutil.which(name):
-            return shutil.which(name)
-    return None
-
-
 def test_report_renders_in_a_headless_browser(report, tmp_path):
-    exe = _browser()
-    if exe is None:
-        if os.environ.get("DCMG_REQUIRE_BROWSER"):
-            pytest.fail("DCMG_REQUIRE_BROWSER is set but no chromium was found")
-        pytest.skip("no chromium on this machine (.ci/run installs Debian's)")
+    from .conftest import CHROMIUM_ARGS, chromium_path
+
+    exe = chromium_path()
     r, out = report
-    cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-           "--disable-component-update", "--disable-sync", "--no-first-run",
-           f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=5000", "--dump-dom",
-           (out / "index.html").as_uri()]
+    cmd = [exe, "--headless", *CHROMIUM_ARGS, f"--user-data-dir={tmp_path / 'profile'}",
+           "--virtual-time-budget=5000", "--dump-dom", (out / "index.html").as_uri()]
     dom = subprocess.run(cmd, capture_output=True, text=True, timeout=120).stdout
     n = len(r.figures)
     assert f'data-figures="{n}/{n}"' in dom, dom[:300]
